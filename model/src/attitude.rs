@@ -1,0 +1,247 @@
+//! Attitude: ZYX Euler helpers, the desired-attitude map (eq. 12) and the attitude controller
+//! (eqs. 7 and 8).
+//!
+//! Θ = (φ, θ, ψ) = (roll, pitch, yaw), ZYX convention: world_from_body = Rz(ψ) Ry(θ) Rx(φ).
+//! Body x forward, y left, z up; a positive pitch tilts the thrust towards +x.
+
+use nalgebra::{Matrix3, UnitQuaternion, Vector2, Vector3};
+
+/// ZYX Euler angles (φ, θ, ψ) of an attitude, radians.
+pub fn euler_zyx(world_from_body: &UnitQuaternion<f64>) -> Vector3<f64> {
+    let (roll, pitch, yaw) = world_from_body.euler_angles();
+    Vector3::new(roll, pitch, yaw)
+}
+
+/// The attitude of ZYX Euler angles (φ, θ, ψ).
+pub fn from_euler_zyx(rpy: &Vector3<f64>) -> UnitQuaternion<f64> {
+    UnitQuaternion::from_euler_angles(rpy.x, rpy.y, rpy.z)
+}
+
+/// T_i of eq. (7): maps Euler rates Θ̇ to the body angular velocity ω = T Θ̇.
+pub fn euler_rate_to_body_rate(rpy: &Vector3<f64>) -> Matrix3<f64> {
+    let (sp, cp) = rpy.x.sin_cos();
+    let (st, ct) = rpy.y.sin_cos();
+    Matrix3::new(1.0, 0.0, -st, 0.0, cp, ct * sp, 0.0, -sp, ct * cp)
+}
+
+/// T_i⁻¹: maps the body angular velocity to Euler rates, Θ̇ = T⁻¹ ω (singular at θ = ±90°).
+pub fn body_rate_to_euler_rate(rpy: &Vector3<f64>) -> Matrix3<f64> {
+    let (sp, cp) = rpy.x.sin_cos();
+    let (st, ct) = rpy.y.sin_cos();
+    let tt = st / ct;
+    Matrix3::new(1.0, sp * tt, cp * tt, 0.0, cp, -sp, 0.0, sp / ct, cp / ct)
+}
+
+/// T̃_i of eq. (7), the Coriolis-like term of the Euler kinematics.
+pub fn t_tilde(rpy: &Vector3<f64>) -> Matrix3<f64> {
+    let (st, ct) = rpy.y.sin_cos();
+    let tt = st / ct;
+    Matrix3::new(tt, 0.0, ct + tt * st, 0.0, -ct, 0.0, 1.0 / ct, 0.0, tt)
+}
+
+/// The skew map S(v) with S(v) w = v × w.
+pub fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
+    v.cross_matrix()
+}
+
+/// Desired attitude of eq. (12), exact (no small-angle approximation), from the formation
+/// commands u^X, u^Y (m/s²) and gravity g: θ^d = atan(u^X/g), φ^d = atan(−u^Y cos θ^d / g),
+/// ψ^d = 0. Returned as (φ^d, θ^d, ψ^d).
+pub fn desired_attitude(u_m_s2: &Vector2<f64>, gravity_m_s2: f64) -> Vector3<f64> {
+    let pitch = (u_m_s2.x / gravity_m_s2).atan();
+    let roll = (-u_m_s2.y * pitch.cos() / gravity_m_s2).atan();
+    Vector3::new(roll, pitch, 0.0)
+}
+
+/// Gains of the attitude loop of eq. (8).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AttitudeGains {
+    /// Diagonal of k1Θ (roll, pitch, yaw).
+    pub k1: Vector3<f64>,
+    /// Diagonal of k2Θ (roll, pitch, yaw).
+    pub k2: Vector3<f64>,
+    /// Time-scale parameter ε ∈ (0, 1].
+    pub epsilon: f64,
+}
+
+impl AttitudeGains {
+    /// The same gains with k1Θ and k2Θ multiplied by `factor` (a degraded attitude loop).
+    pub fn scaled(&self, factor: f64) -> Self {
+        Self { k1: self.k1 * factor, k2: self.k2 * factor, epsilon: self.epsilon }
+    }
+}
+
+/// A desired attitude with the derivatives eq. (8) needs.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct DesiredAttitude {
+    /// Θ^d, radians.
+    pub angle_rad: Vector3<f64>,
+    /// Θ̇^d, rad/s.
+    pub rate_rad_s: Vector3<f64>,
+    /// Θ̈^d, rad/s².
+    pub accel_rad_s2: Vector3<f64>,
+}
+
+/// Virtual input τ̄ = Θ̈^d − (k2Θ/ε)(Θ̇ − Θ̇^d) − (k1Θ/ε²)(Θ − Θ^d), eq. (8).
+///
+/// The yaw error is wrapped to (−π, π] so that a yaw near ±π does not command a full turn.
+pub fn virtual_input(
+    gains: &AttitudeGains,
+    rpy: &Vector3<f64>,
+    rpy_rate: &Vector3<f64>,
+    desired: &DesiredAttitude,
+) -> Vector3<f64> {
+    let mut error = rpy - desired.angle_rad;
+    error.z = wrap_angle(error.z);
+    let eps = gains.epsilon;
+    desired.accel_rad_s2
+        - (gains.k2 / eps).component_mul(&(rpy_rate - desired.rate_rad_s))
+        - (gains.k1 / (eps * eps)).component_mul(&error)
+}
+
+/// Body torque of eq. (7): τ = J T τ̄ − J T T̃ [φ̇θ̇, φ̇ψ̇, θ̇ψ̇]ᵀ − Sᵀ(T Θ̇) J T Θ̇.
+///
+/// With the vehicle's true inertia this makes the closed loop Θ̈ = τ̄ exactly.
+pub fn torque(
+    inertia: &Matrix3<f64>,
+    rpy: &Vector3<f64>,
+    rpy_rate: &Vector3<f64>,
+    tau_bar: &Vector3<f64>,
+) -> Vector3<f64> {
+    let t = euler_rate_to_body_rate(rpy);
+    let products = Vector3::new(
+        rpy_rate.x * rpy_rate.y,
+        rpy_rate.x * rpy_rate.z,
+        rpy_rate.y * rpy_rate.z,
+    );
+    let omega = t * rpy_rate;
+    inertia * t * tau_bar - inertia * t * t_tilde(rpy) * products
+        - skew(&omega).transpose() * (inertia * omega)
+}
+
+/// Wraps an angle to (−π, π].
+pub fn wrap_angle(a: f64) -> f64 {
+    let two_pi = std::f64::consts::TAU;
+    let w = a.rem_euclid(two_pi);
+    if w > std::f64::consts::PI { w - two_pi } else { w }
+}
+
+/// How the firmware forms Θ̇^d and Θ̈^d for eq. (8) (the paper does not say; ERRATA 5).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum DesiredDerivatives {
+    /// Θ̇^d = Θ̈^d = 0.
+    Zero,
+    /// Rate and acceleration states of a critically damped second-order filter of Θ^d with
+    /// natural frequency 2π·`cutoff_hz`: ÿ = ω²(Θ^d − y) − 2ω ẏ, stepped by semi-implicit Euler
+    /// at the attitude-loop rate. Θ^d itself enters eq. (8) unfiltered.
+    Filtered {
+        /// Natural frequency of the filter, Hz.
+        cutoff_hz: f64,
+    },
+}
+
+/// State of the desired-attitude derivative source (one per drone).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DesiredAttitudeFilter {
+    mode: DesiredDerivatives,
+    angle: Option<Vector3<f64>>,
+    rate: Vector3<f64>,
+}
+
+impl DesiredAttitudeFilter {
+    /// A filter in `mode`, empty until the first sample.
+    pub fn new(mode: DesiredDerivatives) -> Self {
+        Self { mode, angle: None, rate: Vector3::zeros() }
+    }
+
+    /// Feeds Θ^d for an attitude-loop step of `dt_s` and returns Θ^d with its derivatives.
+    pub fn update(&mut self, desired_rad: &Vector3<f64>, dt_s: f64) -> DesiredAttitude {
+        match self.mode {
+            DesiredDerivatives::Zero => DesiredAttitude {
+                angle_rad: *desired_rad,
+                ..Default::default()
+            },
+            DesiredDerivatives::Filtered { cutoff_hz } => {
+                let w = std::f64::consts::TAU * cutoff_hz;
+                let y = *self.angle.get_or_insert(*desired_rad);
+                let accel = (desired_rad - y) * (w * w) - self.rate * (2.0 * w);
+                self.rate += accel * dt_s;
+                self.angle = Some(y + self.rate * dt_s);
+                DesiredAttitude { angle_rad: *desired_rad, rate_rad_s: self.rate, accel_rad_s2: accel }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn t_and_its_inverse() {
+        let rpy = Vector3::new(0.3, -0.25, 1.2);
+        let product = euler_rate_to_body_rate(&rpy) * body_rate_to_euler_rate(&rpy);
+        assert!((product - Matrix3::identity()).norm() < 1e-12);
+    }
+
+    #[test]
+    fn t_maps_euler_rates_to_body_rates_like_quaternion_differentiation() {
+        // ω from finite differences of the rotation must equal T Θ̇.
+        let rpy = Vector3::new(0.2, 0.35, -0.7);
+        let rate = Vector3::new(0.5, -0.3, 0.9);
+        let h = 1e-6;
+        let q0 = from_euler_zyx(&(rpy - rate * h));
+        let q1 = from_euler_zyx(&(rpy + rate * h));
+        let omega_body = (q0.inverse() * q1).scaled_axis() / (2.0 * h);
+        assert!((omega_body - euler_rate_to_body_rate(&rpy) * rate).norm() < 1e-6);
+    }
+
+    #[test]
+    fn desired_attitude_by_hand_and_exact() {
+        let g = 10.0;
+        let u = Vector2::new(3.6, -2.0);
+        let d = desired_attitude(&u, g);
+        assert!((d.y - (0.36f64).atan()).abs() < 1e-15);
+        assert!((d.x - (2.0 * (0.36f64).atan().cos() / g).atan()).abs() < 1e-15);
+        // Exactness: thrust g/(cosθ cosφ) along body z gives horizontal acceleration u.
+        let body_z = from_euler_zyx(&d) * Vector3::z();
+        let acc = body_z * (g / (d.x.cos() * d.y.cos()));
+        assert!((acc.x - u.x).abs() < 1e-12 && (acc.y - u.y).abs() < 1e-12);
+        assert!((acc.z - g).abs() < 1e-12);
+    }
+
+    #[test]
+    fn virtual_input_by_hand() {
+        let gains = AttitudeGains { k1: Vector3::new(1.0, 2.0, 3.0), k2: Vector3::new(0.5, 0.5, 1.0), epsilon: 0.5 };
+        let desired = DesiredAttitude {
+            angle_rad: Vector3::new(0.1, 0.0, 0.0),
+            rate_rad_s: Vector3::zeros(),
+            accel_rad_s2: Vector3::new(0.0, 1.0, 0.0),
+        };
+        let tb = virtual_input(&gains, &Vector3::new(0.0, 0.1, 0.0), &Vector3::new(0.2, 0.0, 0.0), &desired);
+        // roll: −(0.5/0.5)·0.2 − (1/0.25)·(−0.1) = 0.2; pitch: 1 − (2/0.25)·0.1 = 0.2; yaw 0.
+        assert!((tb - Vector3::new(0.2, 0.2, 0.0)).norm() < 1e-14, "{tb}");
+    }
+
+    #[test]
+    fn wrap_angle_range() {
+        assert!((wrap_angle(3.0 * std::f64::consts::PI) - std::f64::consts::PI).abs() < 1e-12);
+        assert!((wrap_angle(-0.5) + 0.5).abs() < 1e-15);
+        assert!((wrap_angle(7.0) - (7.0 - std::f64::consts::TAU)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn filtered_derivatives_track_a_ramp() {
+        let mut f = DesiredAttitudeFilter::new(DesiredDerivatives::Filtered { cutoff_hz: 5.0 });
+        let dt = 1e-3;
+        let mut out = DesiredAttitude::default();
+        for k in 0..3000 {
+            let angle = Vector3::new(0.0, 0.2 * k as f64 * dt, 0.0);
+            out = f.update(&angle, dt);
+        }
+        assert!((out.rate_rad_s.y - 0.2).abs() < 1e-3, "{}", out.rate_rad_s);
+        assert!(out.accel_rad_s2.y.abs() < 1e-2);
+        let mut zero = DesiredAttitudeFilter::new(DesiredDerivatives::Zero);
+        assert_eq!(zero.update(&Vector3::new(0.1, 0.2, 0.0), dt).rate_rad_s, Vector3::zeros());
+    }
+}

@@ -1,0 +1,297 @@
+//! Rigid-body quadrotor dynamics: translation with thrust along body z, full nonlinear rotation
+//! J ω̇ = τ − ω × J ω, and the plant effects a twin would not know exactly (motor lag, drag,
+//! external wrenches).
+
+use nalgebra::{Matrix3, Quaternion, SVector, UnitQuaternion, Vector3};
+
+use crate::integrate::rk4;
+
+/// Physical parameters of one quadrotor.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VehicleParams {
+    /// Mass m, kg.
+    pub mass_kg: f64,
+    /// Inertia J in the body frame, kg·m².
+    pub inertia_kg_m2: Matrix3<f64>,
+    /// Gravity g, m/s² (the paper's simulations use 10).
+    pub gravity_m_s2: f64,
+    /// Distance from the centre to each rotor, m (X configuration).
+    pub arm_length_m: f64,
+    /// Yaw torque per newton of rotor thrust, m (rotor drag).
+    pub yaw_torque_per_thrust_m: f64,
+}
+
+/// Effects of the real plant around the ideal rigid body.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PlantEffects {
+    /// Time constant of the first-order lag from commanded to actual thrust and torque, s
+    /// (0 = no lag).
+    pub motor_time_constant_s: f64,
+    /// Linear drag coefficient, N·s/m: F_drag = −c v in the world frame.
+    pub linear_drag_n_s_m: f64,
+}
+
+/// The state of one rigid body.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BodyState {
+    /// Position in the world frame (Z up), m.
+    pub position_m: Vector3<f64>,
+    /// Velocity in the world frame, m/s.
+    pub velocity_m_s: Vector3<f64>,
+    /// Attitude: maps body vectors to world vectors.
+    pub world_from_body: UnitQuaternion<f64>,
+    /// Angular velocity in the body frame, rad/s.
+    pub rate_in_body_rad_s: Vector3<f64>,
+    /// Actual total thrust after the motor lag, N.
+    pub thrust_n: f64,
+    /// Actual body torque after the motor lag, N·m.
+    pub torque_in_body_nm: Vector3<f64>,
+}
+
+impl BodyState {
+    /// A body at rest at `position_m`, level, with the thrust that holds it (hover).
+    pub fn hovering(position_m: Vector3<f64>, vehicle: &VehicleParams) -> Self {
+        Self {
+            position_m,
+            velocity_m_s: Vector3::zeros(),
+            world_from_body: UnitQuaternion::identity(),
+            rate_in_body_rad_s: Vector3::zeros(),
+            thrust_n: vehicle.mass_kg * vehicle.gravity_m_s2,
+            torque_in_body_nm: Vector3::zeros(),
+        }
+    }
+}
+
+/// What acts on the body during one step (held constant over it).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Wrench {
+    /// Commanded total thrust along body z, N.
+    pub thrust_command_n: f64,
+    /// Commanded body torque, N·m.
+    pub torque_command_in_body_nm: Vector3<f64>,
+    /// External force in the world frame (wind, contact), N.
+    pub external_force_in_world_n: Vector3<f64>,
+    /// External torque in the body frame, N·m.
+    pub external_torque_in_body_nm: Vector3<f64>,
+    /// Thrust removed after the lag (e.g. a failing motor), N.
+    pub thrust_loss_n: f64,
+}
+
+const STATE_LEN: usize = 17;
+type StateVector = SVector<f64, STATE_LEN>;
+
+fn pack(s: &BodyState) -> StateVector {
+    let q = s.world_from_body.quaternion();
+    let mut x = StateVector::zeros();
+    x.fixed_rows_mut::<3>(0).copy_from(&s.position_m);
+    x.fixed_rows_mut::<3>(3).copy_from(&s.velocity_m_s);
+    x[6] = q.w;
+    x[7] = q.i;
+    x[8] = q.j;
+    x[9] = q.k;
+    x.fixed_rows_mut::<3>(10).copy_from(&s.rate_in_body_rad_s);
+    x[13] = s.thrust_n;
+    x.fixed_rows_mut::<3>(14).copy_from(&s.torque_in_body_nm);
+    x
+}
+
+fn unpack(x: &StateVector) -> BodyState {
+    BodyState {
+        position_m: x.fixed_rows::<3>(0).into(),
+        velocity_m_s: x.fixed_rows::<3>(3).into(),
+        world_from_body: UnitQuaternion::from_quaternion(Quaternion::new(x[6], x[7], x[8], x[9])),
+        rate_in_body_rad_s: x.fixed_rows::<3>(10).into(),
+        thrust_n: x[13],
+        torque_in_body_nm: x.fixed_rows::<3>(14).into(),
+    }
+}
+
+/// Time derivative of the packed state under `wrench`.
+fn derivative(
+    x: &StateVector,
+    vehicle: &VehicleParams,
+    plant: &PlantEffects,
+    inertia_inv: &Matrix3<f64>,
+    wrench: &Wrench,
+) -> StateVector {
+    let q = Quaternion::new(x[6], x[7], x[8], x[9]);
+    // Normalise inside the stages too: RK4 stages leave the unit sphere slightly.
+    let rot = UnitQuaternion::from_quaternion(q);
+    let velocity: Vector3<f64> = x.fixed_rows::<3>(3).into();
+    let omega: Vector3<f64> = x.fixed_rows::<3>(10).into();
+    let lagged = plant.motor_time_constant_s > 0.0;
+    let (thrust, torque) = if lagged {
+        (x[13], x.fixed_rows::<3>(14).into())
+    } else {
+        (wrench.thrust_command_n, wrench.torque_command_in_body_nm)
+    };
+    let thrust_effective = (thrust - wrench.thrust_loss_n).max(0.0);
+    let force = rot * Vector3::new(0.0, 0.0, thrust_effective) - velocity * plant.linear_drag_n_s_m
+        + wrench.external_force_in_world_n;
+    let acceleration = force / vehicle.mass_kg - Vector3::new(0.0, 0.0, vehicle.gravity_m_s2);
+    let j = &vehicle.inertia_kg_m2;
+    let total_torque: Vector3<f64> = torque + wrench.external_torque_in_body_nm;
+    let omega_dot = inertia_inv * (total_torque - omega.cross(&(j * omega)));
+    let q_dot = q * Quaternion::new(0.0, omega.x, omega.y, omega.z) * 0.5;
+
+    let mut dx = StateVector::zeros();
+    dx.fixed_rows_mut::<3>(0).copy_from(&velocity);
+    dx.fixed_rows_mut::<3>(3).copy_from(&acceleration);
+    dx[6] = q_dot.w;
+    dx[7] = q_dot.i;
+    dx[8] = q_dot.j;
+    dx[9] = q_dot.k;
+    dx.fixed_rows_mut::<3>(10).copy_from(&omega_dot);
+    if lagged {
+        let tau = plant.motor_time_constant_s;
+        dx[13] = (wrench.thrust_command_n - x[13]) / tau;
+        let torque_now: Vector3<f64> = x.fixed_rows::<3>(14).into();
+        dx.fixed_rows_mut::<3>(14)
+            .copy_from(&((wrench.torque_command_in_body_nm - torque_now) / tau));
+    }
+    dx
+}
+
+/// Body angular acceleration J⁻¹(τ − ω × Jω) for a torque applied without lag.
+pub fn angular_acceleration(
+    inertia: &Matrix3<f64>,
+    rate_in_body_rad_s: &Vector3<f64>,
+    torque_in_body_nm: &Vector3<f64>,
+) -> Vector3<f64> {
+    let inv = inertia.try_inverse().unwrap_or_else(Matrix3::zeros);
+    inv * (torque_in_body_nm - rate_in_body_rad_s.cross(&(inertia * rate_in_body_rad_s)))
+}
+
+/// Advances `state` by `dt_s` with RK4, holding `wrench` constant.
+pub fn step(
+    state: &BodyState,
+    vehicle: &VehicleParams,
+    plant: &PlantEffects,
+    wrench: &Wrench,
+    dt_s: f64,
+) -> BodyState {
+    let inertia_inv = vehicle.inertia_kg_m2.try_inverse().unwrap_or_else(Matrix3::zeros);
+    let x = pack(state);
+    let next = rk4(&x, dt_s, |x| derivative(x, vehicle, plant, &inertia_inv, wrench));
+    let mut out = unpack(&next);
+    if plant.motor_time_constant_s <= 0.0 {
+        out.thrust_n = wrench.thrust_command_n;
+        out.torque_in_body_nm = wrench.torque_command_in_body_nm;
+    }
+    out
+}
+
+/// Position of rotor `motor` (1–4) in the body frame: X configuration, 1 front-left,
+/// 2 rear-left, 3 rear-right, 4 front-right; odd rotors spin counter-clockwise.
+pub fn rotor_position_in_body(vehicle: &VehicleParams, motor: u8) -> Vector3<f64> {
+    let a = vehicle.arm_length_m * std::f64::consts::FRAC_1_SQRT_2;
+    match motor {
+        1 => Vector3::new(a, a, 0.0),
+        2 => Vector3::new(-a, a, 0.0),
+        3 => Vector3::new(-a, -a, 0.0),
+        _ => Vector3::new(a, -a, 0.0),
+    }
+}
+
+/// Thrust and body torque disturbance when rotor `motor` loses `loss_fraction` of its share
+/// (a quarter) of the total thrust `thrust_n`: the lost lift at the rotor's arm gives a roll and
+/// pitch torque, and the missing rotor drag a yaw torque.
+pub fn motor_loss_disturbance(
+    vehicle: &VehicleParams,
+    motor: u8,
+    loss_fraction: f64,
+    thrust_n: f64,
+) -> (f64, Vector3<f64>) {
+    let lost = loss_fraction * thrust_n / 4.0;
+    let arm = rotor_position_in_body(vehicle, motor);
+    let mut torque = arm.cross(&Vector3::new(0.0, 0.0, -lost));
+    // A counter-clockwise rotor (seen from above) pushes the body clockwise: losing it adds +yaw.
+    let spin = if motor % 2 == 1 { 1.0 } else { -1.0 };
+    torque.z = spin * vehicle.yaw_torque_per_thrust_m * lost;
+    (lost, torque)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn vehicle() -> VehicleParams {
+        VehicleParams {
+            mass_kg: 0.45,
+            inertia_kg_m2: Matrix3::from_diagonal(&Vector3::new(2.4e-3, 2.9e-3, 4.8e-3)),
+            gravity_m_s2: 10.0,
+            arm_length_m: 0.13,
+            yaw_torque_per_thrust_m: 0.016,
+        }
+    }
+
+    #[test]
+    fn hover_is_an_equilibrium() {
+        let v = vehicle();
+        let plant = PlantEffects { motor_time_constant_s: 0.02, linear_drag_n_s_m: 0.1 };
+        let s0 = BodyState::hovering(Vector3::new(1.0, 2.0, 1.0), &v);
+        let wrench = Wrench { thrust_command_n: v.mass_kg * v.gravity_m_s2, ..Default::default() };
+        let mut s = s0;
+        for _ in 0..10_000 {
+            s = step(&s, &v, &plant, &wrench, 1e-3);
+        }
+        assert!((s.position_m - s0.position_m).norm() < 1e-9);
+        assert!(s.velocity_m_s.norm() < 1e-9);
+        assert!(s.world_from_body.angle() < 1e-12);
+    }
+
+    #[test]
+    fn free_fall_and_tilted_thrust() {
+        let v = vehicle();
+        let plant = PlantEffects::default();
+        let mut s = BodyState::hovering(Vector3::zeros(), &v);
+        s.world_from_body = UnitQuaternion::from_euler_angles(0.0, 0.3, 0.0);
+        let thrust = v.mass_kg * v.gravity_m_s2 / 0.3f64.cos();
+        let wrench = Wrench { thrust_command_n: thrust, ..Default::default() };
+        let s1 = step(&s, &v, &plant, &wrench, 0.01);
+        // Positive pitch accelerates towards +x with g·tanθ and holds altitude.
+        let ax = s1.velocity_m_s.x / 0.01;
+        assert!((ax - 10.0 * 0.3f64.tan()).abs() < 1e-9, "{ax}");
+        assert!(s1.velocity_m_s.z.abs() < 1e-12);
+    }
+
+    #[test]
+    fn torque_free_rotation_conserves_angular_momentum() {
+        let v = vehicle();
+        let mut s = BodyState::hovering(Vector3::zeros(), &v);
+        s.rate_in_body_rad_s = Vector3::new(1.0, 2.0, 3.0);
+        let plant = PlantEffects::default();
+        let wrench = Wrench::default();
+        let momentum = |s: &BodyState| s.world_from_body * (v.inertia_kg_m2 * s.rate_in_body_rad_s);
+        let h0 = momentum(&s);
+        for _ in 0..2000 {
+            s = step(&s, &v, &plant, &wrench, 1e-3);
+        }
+        assert!((momentum(&s) - h0).norm() < 1e-9 * h0.norm().max(1.0) * 1e3);
+    }
+
+    #[test]
+    fn motor_loss_torque_points_down_the_failed_arm() {
+        let v = vehicle();
+        // Losing front-left rotor 1 (at +x, +y) drops that corner.
+        let (lost, torque) = motor_loss_disturbance(&v, 1, 0.5, 4.0);
+        assert!((lost - 0.5).abs() < 1e-15);
+        let a = 0.13 * std::f64::consts::FRAC_1_SQRT_2;
+        // r × (0,0,−lost) = (−r_y·lost, r_x·lost, 0)
+        assert!((torque.x + a * lost).abs() < 1e-15 && (torque.y - a * lost).abs() < 1e-15);
+        assert!(torque.z > 0.0);
+    }
+
+    #[test]
+    fn motor_lag_is_first_order() {
+        let v = vehicle();
+        let plant = PlantEffects { motor_time_constant_s: 0.05, linear_drag_n_s_m: 0.0 };
+        let mut s = BodyState::hovering(Vector3::zeros(), &v);
+        s.thrust_n = 0.0;
+        let wrench = Wrench { thrust_command_n: 1.0, ..Default::default() };
+        for _ in 0..50 {
+            s = step(&s, &v, &plant, &wrench, 1e-3);
+        }
+        assert!((s.thrust_n - (1.0 - (-1.0f64).exp())).abs() < 1e-6, "{}", s.thrust_n);
+    }
+}

@@ -1,0 +1,45 @@
+//! Pure math of quadtwin, the digital twin of the leader-follower quadrotor formation of
+//! Hou & Fantoni ("Interactive leader-follower consensus of multiple quadrotors based on
+//! composite nonlinear feedback control").
+//!
+//! No IO, no async, no logging: the twin and the simulator call the same functions.
+//!
+//! - [`graph`]: formation graph, interaction matrix G (eq. 1), Ḡ, λmin, Corollary 1.
+//! - [`formation`]: tracking error (eq. 2) and formation error (eq. 5).
+//! - [`control`]: CNF controller (eqs. 15, 16, 23) and the Table I presets.
+//! - [`feedforward`]: sources of Ẍ^d (zero, neighbours' broadcast commands, eq. 17 jointly).
+//! - [`altitude`]: eqs. (9)–(11).
+//! - [`attitude`]: desired attitude (eq. 12), attitude controller (eqs. 7–8), Euler kinematics.
+//! - [`dynamics`]: rigid-body quadrotor with motor lag, drag and disturbances.
+//! - [`integrate`]: RK4.
+//! - [`reference`]: r(t) with analytic derivatives.
+//! - [`estimator`]: velocity from mocap positions.
+//! - [`mocap`], [`faults`], [`scenario`], [`sim`]: the flight simulator.
+//! - [`paper`]: the Section IV-A comparison of Table I.
+//!
+//! ```
+//! use quadtwin_model::{control::AxisController, graph::FormationGraph};
+//! let graph = FormationGraph::paper_ring();
+//! assert!(graph.lambda_min() > 0.0); // every connected sub-group has a leader
+//! let u = AxisController::paper_circle().feedback(0.1, 0.0);
+//! assert!(u < 0.0 && u.abs() <= 6.0); // bounded by 2M (Proposition 4)
+//! ```
+
+pub mod altitude;
+pub mod attitude;
+pub mod control;
+pub mod dynamics;
+pub mod error;
+pub mod estimator;
+pub mod faults;
+pub mod feedforward;
+pub mod formation;
+pub mod graph;
+pub mod integrate;
+pub mod mocap;
+pub mod paper;
+pub mod reference;
+pub mod scenario;
+pub mod sim;
+
+pub use error::ModelError;

@@ -1,0 +1,1 @@
+//! Placeholder for the Section IV-A reproduction (filled in below).

@@ -1,0 +1,168 @@
+//! Reference formation trajectories r(t) with analytic ṙ and r̈.
+
+use nalgebra::Vector2;
+
+use crate::formation::ReferenceSample;
+
+/// A planar reference trajectory of the formation.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Reference {
+    /// r(t) = point.
+    Fixed {
+        /// The point, m.
+        point_m: Vector2<f64>,
+    },
+    /// A circle run counter-clockwise, whose speed ramps from 0 to `speed_m_s` with a quintic
+    /// smooth step (zero acceleration and jerk at both ends) over `ramp_s`, starting at
+    /// `start_s`. Before `start_s` the reference rests at the starting phase.
+    Circle {
+        /// Centre, m.
+        centre_m: Vector2<f64>,
+        /// Radius, m.
+        radius_m: f64,
+        /// Cruise speed, m/s.
+        speed_m_s: f64,
+        /// Duration of the speed ramp, s (0 = start at full speed).
+        ramp_s: f64,
+        /// Time at which the motion starts, s.
+        start_s: f64,
+        /// Angle of the starting point on the circle, rad.
+        phase_rad: f64,
+    },
+    /// Rest-to-rest segments between waypoints, each with a quintic smooth step (zero velocity
+    /// and acceleration at every waypoint).
+    Waypoints {
+        /// The waypoints, m; held before the first and after the last time.
+        points_m: Vec<Vector2<f64>>,
+        /// Time of each waypoint, s, strictly increasing.
+        times_s: Vec<f64>,
+    },
+}
+
+/// Quintic smooth step s(τ) = 10τ³ − 15τ⁴ + 6τ⁵ on [0, 1], with s′ and s″ (per unit τ).
+fn smoothstep(tau: f64) -> (f64, f64, f64) {
+    let t = tau.clamp(0.0, 1.0);
+    let t2 = t * t;
+    let t3 = t2 * t;
+    (
+        t3 * (10.0 - 15.0 * t + 6.0 * t2),
+        30.0 * t2 * (1.0 - 2.0 * t + t2),
+        60.0 * t * (1.0 - 3.0 * t + 2.0 * t2),
+    )
+}
+
+/// ∫₀^τ s(σ) dσ = 2.5τ⁴ − 3τ⁵ + τ⁶ for τ ∈ [0, 1].
+fn smoothstep_integral(tau: f64) -> f64 {
+    let t = tau.clamp(0.0, 1.0);
+    let t4 = t * t * t * t;
+    t4 * (2.5 - 3.0 * t + t * t)
+}
+
+impl Reference {
+    /// r(t), ṙ(t), r̈(t) at flight time `t_s`.
+    pub fn sample(&self, t_s: f64) -> ReferenceSample {
+        match self {
+            Self::Fixed { point_m } => ReferenceSample { position_m: *point_m, ..Default::default() },
+            Self::Circle { centre_m, radius_m, speed_m_s, ramp_s, start_s, phase_rad } => {
+                let omega = speed_m_s / radius_m;
+                let t = (t_s - start_s).max(0.0);
+                // Phase φ(t), angular rate φ̇ = ω s(t/T), angular acceleration φ̈ = ω s′/T.
+                let (phi, phi_dot, phi_ddot) = if *ramp_s <= 0.0 {
+                    (omega * t, omega, 0.0)
+                } else if t < *ramp_s {
+                    let tau = t / ramp_s;
+                    let (s, ds, _) = smoothstep(tau);
+                    (omega * ramp_s * smoothstep_integral(tau), omega * s, omega * ds / ramp_s)
+                } else {
+                    (omega * (ramp_s / 2.0 + (t - ramp_s)), omega, 0.0)
+                };
+                let angle = phase_rad + phi;
+                let (sin, cos) = angle.sin_cos();
+                let radial = Vector2::new(cos, sin);
+                let tangent = Vector2::new(-sin, cos);
+                ReferenceSample {
+                    position_m: centre_m + radial * *radius_m,
+                    velocity_m_s: tangent * (radius_m * phi_dot),
+                    acceleration_m_s2: tangent * (radius_m * phi_ddot)
+                        - radial * (radius_m * phi_dot * phi_dot),
+                }
+            }
+            Self::Waypoints { points_m, times_s } => waypoint_sample(points_m, times_s, t_s),
+        }
+    }
+}
+
+fn waypoint_sample(points: &[Vector2<f64>], times: &[f64], t_s: f64) -> ReferenceSample {
+    let (Some(first), Some(last)) = (points.first(), points.last()) else {
+        return ReferenceSample::default();
+    };
+    let at_rest = |p: &Vector2<f64>| ReferenceSample { position_m: *p, ..Default::default() };
+    let Some(segment) = times.windows(2).position(|w| t_s >= w[0] && t_s < w[1]) else {
+        return if times.first().is_some_and(|&t0| t_s < t0) { at_rest(first) } else { at_rest(last) };
+    };
+    let (t0, t1) = (times[segment], times[segment + 1]);
+    let (p0, p1) = (points[segment], points[segment + 1]);
+    let span = t1 - t0;
+    let (s, ds, dds) = smoothstep((t_s - t0) / span);
+    let delta = p1 - p0;
+    ReferenceSample {
+        position_m: p0 + delta * s,
+        velocity_m_s: delta * (ds / span),
+        acceleration_m_s2: delta * (dds / (span * span)),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn circle() -> Reference {
+        Reference::Circle {
+            centre_m: Vector2::new(0.5, -0.5),
+            radius_m: 2.0,
+            speed_m_s: 2.7,
+            ramp_s: 6.0,
+            start_s: 1.0,
+            phase_rad: 0.3,
+        }
+    }
+
+    /// Checks ṙ and r̈ against central differences of r and ṙ.
+    fn assert_derivatives_consistent(r: &Reference, times: &[f64]) {
+        let h = 1e-5;
+        for &t in times {
+            let s = r.sample(t);
+            let dr = (r.sample(t + h).position_m - r.sample(t - h).position_m) / (2.0 * h);
+            let ddr = (r.sample(t + h).velocity_m_s - r.sample(t - h).velocity_m_s) / (2.0 * h);
+            assert!((dr - s.velocity_m_s).norm() < 1e-6, "t={t}: ṙ {dr} vs {}", s.velocity_m_s);
+            assert!((ddr - s.acceleration_m_s2).norm() < 1e-5, "t={t}: r̈ {ddr} vs {}", s.acceleration_m_s2);
+        }
+    }
+
+    #[test]
+    fn circle_derivatives_are_analytic_and_consistent() {
+        assert_derivatives_consistent(&circle(), &[0.5, 1.3, 3.0, 6.9, 7.5, 20.0]);
+    }
+
+    #[test]
+    fn circle_cruise_speed_and_centripetal_acceleration() {
+        let s = circle().sample(30.0);
+        assert!((s.velocity_m_s.norm() - 2.7).abs() < 1e-12);
+        // v²/R = 3.645 m/s², the tilt atan(3.645/10) ≈ 20° of the paper's Fig. 14.
+        assert!((s.acceleration_m_s2.norm() - 2.7 * 2.7 / 2.0).abs() < 1e-12);
+        assert!(((s.position_m - Vector2::new(0.5, -0.5)).norm() - 2.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn waypoints_rest_to_rest() {
+        let r = Reference::Waypoints {
+            points_m: vec![Vector2::new(0.0, 0.0), Vector2::new(2.0, 1.0), Vector2::new(2.0, -1.0)],
+            times_s: vec![1.0, 4.0, 6.0],
+        };
+        assert_derivatives_consistent(&r, &[1.5, 2.5, 3.9, 4.5, 5.5]);
+        assert!((r.sample(4.0).position_m - Vector2::new(2.0, 1.0)).norm() < 1e-12);
+        assert!(r.sample(4.0).velocity_m_s.norm() < 1e-12);
+        assert!((r.sample(9.0).position_m - Vector2::new(2.0, -1.0)).norm() < 1e-12);
+        assert!((r.sample(0.0).position_m).norm() < 1e-12);
+    }
+}

@@ -1,0 +1,412 @@
+//! The flight simulator: n quadrotors in closed loop, each running its own onboard controllers
+//! from the mocap broadcast and its neighbours' radio messages only.
+//!
+//! Per physics step (rate `physics_rate_hz`, RK4):
+//! 1. mocap frames whose latency has elapsed are delivered: every drone updates its velocity
+//!    estimates and runs its formation (eqs. 5, 15/23 with the chosen Ẍ^d), desired-attitude
+//!    (eq. 12) and altitude (eq. 10) controllers — so these run at the mocap rate;
+//! 2. each drone's attitude loop (eqs. 7–8) runs on its IMU (true attitude and body rate) and
+//!    the thrust of eq. (9) is formed;
+//! 3. the rigid bodies are integrated with the faults' disturbances;
+//! 4. when a mocap capture time falls inside the step, the true poses are interpolated to it and
+//!    the emulator produces the frame, which is returned with the ground truth.
+
+use std::collections::VecDeque;
+
+use nalgebra::{Vector2, Vector3};
+
+use crate::altitude::thrust;
+use crate::attitude::{
+    DesiredAttitudeFilter, body_rate_to_euler_rate, desired_attitude, euler_zyx, torque,
+    virtual_input,
+};
+use crate::dynamics::{BodyState, Wrench, motor_loss_disturbance, step};
+use crate::estimator::VelocityEstimator;
+use crate::faults::FaultKind;
+use crate::feedforward::{FeedForward, JointFeedForward, LowPass, neighbour_command_mean};
+use crate::formation::{PlanarState, formation_error, tracking_error};
+use crate::mocap::{MocapEmulator, MocapSample, Pose};
+use crate::scenario::Scenario;
+use crate::error::ModelError;
+
+/// One mocap frame as captured, with when it reaches the drones.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MocapFrame {
+    /// Frame number, from 0.
+    pub frame_number: u64,
+    /// Capture time (flight time), s.
+    pub capture_time_s: f64,
+    /// Delivery time = capture + latency, s.
+    pub delivery_time_s: f64,
+    /// One sample per drone, in scenario order.
+    pub samples: Vec<MocapSample>,
+}
+
+/// The simulator's ground truth for one drone at a capture time. Never an input to the twin.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DroneTruth {
+    /// True position, m.
+    pub position_m: Vector3<f64>,
+    /// True velocity, m/s.
+    pub velocity_m_s: Vector3<f64>,
+    /// True attitude (roll, pitch, yaw), rad.
+    pub attitude_rpy_rad: Vector3<f64>,
+    /// The attitude the drone commands (eq. 12), rad.
+    pub desired_rpy_rad: Vector3<f64>,
+    /// Formation controller output (u^X, u^Y), m/s².
+    pub command_u_m_s2: Vector2<f64>,
+    /// Formation error e_i of eq. (5) from true states, m.
+    pub formation_error_m: Vector2<f64>,
+    /// Tracking error x_i − r − d_i0 of eq. (2), m.
+    pub tracking_error_m: Vector2<f64>,
+    /// Labels of the faults acting on this drone.
+    pub faults: Vec<&'static str>,
+}
+
+/// A frame with the truth at its capture time.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimFrame {
+    /// What the mocap system reports.
+    pub mocap: MocapFrame,
+    /// Ground truth, one per drone.
+    pub truth: Vec<DroneTruth>,
+}
+
+/// What a drone knows of another body from the broadcast, at one delivery.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Broadcast {
+    time_s: f64,
+    state: PlanarState,
+    command: Vector2<f64>,
+}
+
+/// Onboard state of one drone's controllers.
+#[derive(Debug, Clone)]
+struct Onboard {
+    desired_rpy: Vector3<f64>,
+    command: Vector2<f64>,
+    u_z: f64,
+    filter: DesiredAttitudeFilter,
+    feed_forward_lowpass: [Option<LowPass>; 2],
+    last_round_s: Option<f64>,
+}
+
+/// A running simulation. Call [`Simulation::next_frame`] until it returns `None`.
+#[derive(Debug)]
+pub struct Simulation {
+    scenario: Scenario,
+    dt_s: f64,
+    steps_total: u64,
+    step_index: u64,
+    bodies: Vec<BodyState>,
+    onboard: Vec<Onboard>,
+    estimators: Vec<VelocityEstimator>,
+    heights: Vec<(f64, f64)>,
+    history: Vec<VecDeque<Broadcast>>,
+    history_span_s: f64,
+    frozen_links: Vec<Option<Broadcast>>,
+    joint: Option<JointFeedForward>,
+    mocap: MocapEmulator,
+    pending: VecDeque<MocapFrame>,
+    next_frame_number: u64,
+}
+
+impl Simulation {
+    /// Starts a simulation of `scenario`, every drone hovering at its initial position.
+    pub fn new(scenario: Scenario) -> Result<Self, ModelError> {
+        let n = scenario.drones.len();
+        let dt_s = 1.0 / scenario.physics_rate_hz;
+        let steps_total = (scenario.duration_s * scenario.physics_rate_hz).round() as u64;
+        let bodies: Vec<_> = scenario
+            .drones
+            .iter()
+            .map(|d| BodyState::hovering(d.initial_position_m, &scenario.vehicle))
+            .collect();
+        let onboard = (0..n)
+            .map(|_| Onboard {
+                desired_rpy: Vector3::zeros(),
+                command: Vector2::zeros(),
+                u_z: 0.0,
+                filter: DesiredAttitudeFilter::new(scenario.desired_derivatives),
+                feed_forward_lowpass: [None, None],
+                last_round_s: None,
+            })
+            .collect();
+        let joint = match scenario.feed_forward {
+            FeedForward::JointSolve => Some(JointFeedForward::new(&scenario.graph)?),
+            _ => None,
+        };
+        let history_span_s = scenario
+            .faults
+            .iter()
+            .filter_map(|f| match f.kind {
+                FaultKind::NeighbourLinkDelay { delay_s, .. } => Some(delay_s),
+                _ => None,
+            })
+            .fold(0.0, f64::max);
+        let estimators = (0..n).map(|_| VelocityEstimator::new(scenario.velocity_cutoff_hz)).collect();
+        let heights = bodies.iter().map(|b| (b.position_m.z, 0.0)).collect();
+        let history = (0..n).map(|_| VecDeque::new()).collect();
+        let frozen_links = vec![None; scenario.faults.len()];
+        let mocap = MocapEmulator::new(scenario.mocap.clone(), scenario.seed);
+        Ok(Self {
+            scenario,
+            dt_s,
+            steps_total,
+            step_index: 0,
+            bodies,
+            onboard,
+            estimators,
+            heights,
+            history,
+            history_span_s,
+            frozen_links,
+            joint,
+            mocap,
+            pending: VecDeque::new(),
+            next_frame_number: 0,
+        })
+    }
+
+    /// The scenario being simulated.
+    pub fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
+
+    /// Current simulation time, s.
+    pub fn time_s(&self) -> f64 {
+        self.step_index as f64 * self.dt_s
+    }
+
+    /// The true body states now.
+    pub fn bodies(&self) -> &[BodyState] {
+        &self.bodies
+    }
+
+    /// Runs until the next mocap capture and returns it; `None` once the flight is over.
+    pub fn next_frame(&mut self) -> Option<SimFrame> {
+        while self.step_index < self.steps_total {
+            let t = self.time_s();
+            while self.pending.front().is_some_and(|f| f.delivery_time_s <= t + 1e-9) {
+                if let Some(frame) = self.pending.pop_front() {
+                    self.control_round(&frame, t);
+                }
+            }
+            let before = self.bodies.clone();
+            self.physics_step(t);
+            self.step_index += 1;
+            let t_next = self.time_s();
+            let capture_t = self.next_frame_number as f64 / self.scenario.mocap.rate_hz;
+            if capture_t <= t_next + 1e-9 {
+                let s = ((capture_t - t) / self.dt_s).clamp(0.0, 1.0);
+                return Some(self.capture(capture_t, &before, s));
+            }
+        }
+        None
+    }
+
+    fn capture(&mut self, capture_t: f64, before: &[BodyState], s: f64) -> SimFrame {
+        let interpolated: Vec<BodyState> = before
+            .iter()
+            .zip(&self.bodies)
+            .map(|(a, b)| BodyState {
+                position_m: a.position_m.lerp(&b.position_m, s),
+                velocity_m_s: a.velocity_m_s.lerp(&b.velocity_m_s, s),
+                world_from_body: a.world_from_body.slerp(&b.world_from_body, s),
+                ..*b
+            })
+            .collect();
+        let poses: Vec<Pose> = interpolated
+            .iter()
+            .map(|b| Pose { position_m: b.position_m, world_from_body: b.world_from_body })
+            .collect();
+        let samples = self.mocap.capture(capture_t, &poses);
+        let frame = MocapFrame {
+            frame_number: self.next_frame_number,
+            capture_time_s: capture_t,
+            delivery_time_s: capture_t + self.scenario.mocap.latency_s,
+            samples,
+        };
+        self.next_frame_number += 1;
+        self.pending.push_back(frame.clone());
+        let truth = self.truth(capture_t, &interpolated);
+        SimFrame { mocap: frame, truth }
+    }
+
+    fn truth(&self, t: f64, bodies: &[BodyState]) -> Vec<DroneTruth> {
+        let sc = &self.scenario;
+        let reference = sc.reference.sample(t);
+        let offsets: Vec<_> = sc.drones.iter().map(|d| d.offset_m).collect();
+        let planar: Vec<PlanarState> = bodies.iter().map(planar_of).collect();
+        bodies
+            .iter()
+            .enumerate()
+            .map(|(i, b)| DroneTruth {
+                position_m: b.position_m,
+                velocity_m_s: b.velocity_m_s,
+                attitude_rpy_rad: euler_zyx(&b.world_from_body),
+                desired_rpy_rad: self.onboard[i].desired_rpy,
+                command_u_m_s2: self.onboard[i].command,
+                formation_error_m: formation_error(&sc.graph, i, &planar, &offsets, &reference).position_m,
+                tracking_error_m: tracking_error(&planar[i], &offsets[i], &reference).position_m,
+                faults: sc.faults.iter().filter(|f| f.drone == i && f.is_active(t)).map(|f| f.kind.label()).collect(),
+            })
+            .collect()
+    }
+
+    /// Delivery of one frame: estimators, then every drone's outer loops in a fixed order.
+    fn control_round(&mut self, frame: &MocapFrame, t: f64) {
+        let sc = &self.scenario;
+        let n = sc.drones.len();
+        for (j, sample) in frame.samples.iter().enumerate() {
+            if let Some(pose) = sample.pose {
+                let v = self.estimators[j].update(frame.capture_time_s, pose.position_m);
+                self.heights[j] = (pose.position_m.z, v.z);
+            }
+        }
+        let current: Vec<Broadcast> = (0..n)
+            .map(|j| Broadcast {
+                time_s: t,
+                state: PlanarState {
+                    position_m: self.estimators[j].position_m().map_or_else(
+                        || self.scenario.drones[j].initial_position_m.xy(),
+                        |p| p.xy(),
+                    ),
+                    velocity_m_s: self.estimators[j].velocity_m_s().xy(),
+                },
+                command: self.onboard[j].command,
+            })
+            .collect();
+        for (k, fault) in sc.faults.iter().enumerate() {
+            if let FaultKind::NeighbourLinkLoss { neighbour } = fault.kind {
+                if fault.is_active(t) && self.frozen_links[k].is_none() {
+                    self.frozen_links[k] = Some(current[neighbour]);
+                }
+                if !fault.is_active(t) {
+                    self.frozen_links[k] = None;
+                }
+            }
+        }
+        let reference = sc.reference.sample(t);
+        let offsets: Vec<_> = sc.drones.iter().map(|d| d.offset_m).collect();
+
+        // What each drone sees of every body (its own from its own mocap stream).
+        let seen: Vec<Vec<Broadcast>> = (0..n).map(|i| self.seen_by(i, t, &current)).collect();
+        let feedback: Vec<Vector2<f64>> = (0..n)
+            .map(|i| {
+                let states: Vec<PlanarState> = seen[i].iter().map(|b| b.state).collect();
+                let e = formation_error(&sc.graph, i, &states, &offsets, &reference);
+                Vector2::new(
+                    sc.controller.feedback(e.position_m.x, e.velocity_m_s.x),
+                    sc.controller.feedback(e.position_m.y, e.velocity_m_s.y),
+                )
+            })
+            .collect();
+        let joint = self.joint.as_ref().map(|j| j.solve(&feedback, &reference.acceleration_m_s2));
+        for i in 0..n {
+            let feed_forward = match sc.feed_forward {
+                FeedForward::Zero => Vector2::zeros(),
+                FeedForward::JointSolve => joint.as_ref().map_or_else(Vector2::zeros, |a| a[i]),
+                FeedForward::NeighbourCommands { lowpass_cutoff_hz } => {
+                    let commands: Vec<Vector2<f64>> = seen[i].iter().map(|b| b.command).collect();
+                    let mean = neighbour_command_mean(&sc.graph, i, &commands, &reference.acceleration_m_s2);
+                    match lowpass_cutoff_hz {
+                        None => mean,
+                        Some(fc) => {
+                            let dt = self.onboard[i].last_round_s.map_or(1.0 / sc.mocap.rate_hz, |t0| (t - t0).max(1e-6));
+                            let lp = &mut self.onboard[i].feed_forward_lowpass;
+                            let mut out = Vector2::zeros();
+                            for axis in 0..2 {
+                                let filter = lp[axis].get_or_insert_with(|| LowPass::new(fc, dt));
+                                out[axis] = filter.update_with_dt(mean[axis], dt, fc);
+                            }
+                            out
+                        }
+                    }
+                }
+            };
+            let u = feedback[i] + feed_forward;
+            let board = &mut self.onboard[i];
+            board.command = u;
+            board.desired_rpy = desired_attitude(&u, sc.vehicle.gravity_m_s2);
+            let (z, z_rate) = self.heights[i];
+            board.u_z = sc.altitude.command(z, z_rate);
+            board.last_round_s = Some(t);
+        }
+        for (j, b) in current.into_iter().enumerate() {
+            let mut entry = b;
+            entry.command = self.onboard[j].command;
+            let hist = &mut self.history[j];
+            hist.push_back(entry);
+            while hist.len() > 1 && hist.front().is_some_and(|h| h.time_s < t - self.history_span_s - 0.05) {
+                hist.pop_front();
+            }
+        }
+    }
+
+    /// Body states as drone `i` knows them at `t`: the broadcast, except across faulty links.
+    fn seen_by(&self, i: usize, t: f64, current: &[Broadcast]) -> Vec<Broadcast> {
+        let mut seen: Vec<Broadcast> = current
+            .iter()
+            .enumerate()
+            .map(|(j, b)| {
+                // Commands come over the radio one round late; positions come from mocap now.
+                let command = self.history[j].back().map_or(Vector2::zeros(), |h| h.command);
+                Broadcast { command, ..*b }
+            })
+            .collect();
+        for (k, fault) in self.scenario.faults.iter().enumerate() {
+            if fault.drone != i || !fault.is_active(t) {
+                continue;
+            }
+            match fault.kind {
+                FaultKind::NeighbourLinkDelay { neighbour, delay_s } => {
+                    let old = self.history[neighbour].iter().rev().find(|h| h.time_s <= t - delay_s);
+                    if let Some(h) = old.or_else(|| self.history[neighbour].front()) {
+                        seen[neighbour] = *h;
+                    }
+                }
+                FaultKind::NeighbourLinkLoss { neighbour } => {
+                    if let Some(frozen) = self.frozen_links[k] {
+                        seen[neighbour] = frozen;
+                    }
+                }
+                _ => {}
+            }
+        }
+        seen
+    }
+
+    fn physics_step(&mut self, t: f64) {
+        let sc = &self.scenario;
+        for i in 0..self.bodies.len() {
+            let body = self.bodies[i];
+            let board = &mut self.onboard[i];
+            let mut gains = sc.attitude;
+            let mut wrench = Wrench::default();
+            for fault in sc.faults.iter().filter(|f| f.drone == i && f.is_active(t)) {
+                match fault.kind {
+                    FaultKind::AttitudeGainDegradation { factor } => gains = gains.scaled(factor),
+                    FaultKind::MotorThrustLoss { motor, loss_fraction } => {
+                        let (lost, torque) = motor_loss_disturbance(&sc.vehicle, motor, loss_fraction, body.thrust_n);
+                        wrench.thrust_loss_n += lost;
+                        wrench.external_torque_in_body_nm += torque;
+                    }
+                    FaultKind::WindGust { .. } => wrench.external_force_in_world_n += fault.gust_force_n(t),
+                    _ => {}
+                }
+            }
+            let rpy = euler_zyx(&body.world_from_body);
+            let rpy_rate = body_rate_to_euler_rate(&rpy) * body.rate_in_body_rad_s;
+            let desired = board.filter.update(&board.desired_rpy, self.dt_s);
+            let tau_bar = virtual_input(&gains, &rpy, &rpy_rate, &desired);
+            wrench.torque_command_in_body_nm = torque(&sc.vehicle.inertia_kg_m2, &rpy, &rpy_rate, &tau_bar);
+            wrench.thrust_command_n = thrust(sc.vehicle.mass_kg, sc.vehicle.gravity_m_s2, board.u_z, rpy.x, rpy.y);
+            self.bodies[i] = step(&body, &sc.vehicle, &sc.plant, &wrench, self.dt_s);
+        }
+    }
+}
+
+fn planar_of(b: &BodyState) -> PlanarState {
+    PlanarState { position_m: b.position_m.xy(), velocity_m_s: b.velocity_m_s.xy() }
+}
