@@ -1,0 +1,118 @@
+//! The one error type of this crate.
+
+/// Result alias used throughout `quadtwin-ingest`.
+pub type Result<T, E = IngestError> = std::result::Result<T, E>;
+
+/// Everything that can go wrong while writing or reading quadtwin recordings.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum IngestError {
+    /// The MCAP library rejected a write or could not parse a file.
+    #[error("MCAP: {0}")]
+    Mcap(#[from] mcap::McapError),
+
+    /// Reading or writing the underlying stream failed.
+    #[error("I/O: {0}")]
+    Io(#[from] std::io::Error),
+
+    /// The `cdr` crate could not encode or decode a ROS 2 message.
+    #[error("CDR {message_type}: {source}")]
+    Cdr {
+        /// ROS 2 type being encoded or decoded, e.g. `geometry_msgs/msg/PoseStamped`.
+        message_type: &'static str,
+        /// The underlying CDR error.
+        source: cdr::Error,
+    },
+
+    /// A JSON message could not be encoded or decoded.
+    #[error("JSON: {0}")]
+    Json(#[from] serde_json::Error),
+
+    /// A CDR message ended before a field that it must contain.
+    #[error(
+        "CDR message truncated: {needed} bytes needed at offset {offset}, but the message has {len} bytes"
+    )]
+    Truncated {
+        /// Byte offset (from the start of the message) where the missing field starts.
+        offset: usize,
+        /// Bytes the field needs.
+        needed: usize,
+        /// Total length of the message.
+        len: usize,
+    },
+
+    /// The 4-byte CDR encapsulation header is not plain little-endian CDR.
+    #[error("unsupported CDR encapsulation {found:02x?}, expected [00, 01] (CDR little-endian)")]
+    UnsupportedEncapsulation {
+        /// The first two bytes of the message.
+        found: [u8; 2],
+    },
+
+    /// A CDR string has length 0 or does not end with its NUL terminator.
+    #[error("CDR string at offset {offset} (length field {length}) is not NUL-terminated")]
+    UnterminatedString {
+        /// Byte offset of the string's length field.
+        offset: usize,
+        /// The length field as read (it counts the terminator).
+        length: u32,
+    },
+
+    /// A string to be encoded contains a NUL byte, which ROS 2 strings cannot hold.
+    #[error("{field} contains a NUL byte at index {index}")]
+    NulInString {
+        /// Message field, e.g. `header.frame_id`.
+        field: &'static str,
+        /// Byte index of the first NUL.
+        index: usize,
+    },
+
+    /// A float in a ground-truth record is NaN or infinite, which JSON cannot carry.
+    #[error("ground truth field {field} is not finite ({value})")]
+    NonFiniteTruth {
+        /// Field name, e.g. `velocity_m_s[1]`.
+        field: String,
+        /// The offending value.
+        value: f64,
+    },
+
+    /// A drone name is not a valid ROS topic token (`[A-Za-z][A-Za-z0-9_]*`).
+    #[error("drone name {name:?} is not a valid ROS topic token ([A-Za-z][A-Za-z0-9_]*)")]
+    InvalidDroneName {
+        /// The rejected name.
+        name: String,
+    },
+
+    /// A drone was registered twice.
+    #[error("drone {name:?} is already registered")]
+    DuplicateDrone {
+        /// The repeated name.
+        name: String,
+    },
+
+    /// A message was written for a drone that was never registered with `add_drone`.
+    #[error("unknown drone {name:?}: register it with add_drone first")]
+    UnknownDrone {
+        /// The unknown name.
+        name: String,
+    },
+
+    /// A nanosecond time does not fit in ROS `builtin_interfaces/Time` (`sec` is an `i32`).
+    #[error("time {nanos} ns does not fit in builtin_interfaces/Time (max {max_sec} s)")]
+    TimeOutOfRange {
+        /// The time in nanoseconds.
+        nanos: u64,
+        /// Largest representable whole second.
+        max_sec: i32,
+    },
+
+    /// A ROS time is negative or has `nanosec` outside `[0, 1e9)`.
+    #[error(
+        "invalid builtin_interfaces/Time: sec {sec}, nanosec {nanosec} (need sec >= 0 and nanosec < 1000000000)"
+    )]
+    InvalidRosTime {
+        /// Seconds field.
+        sec: i32,
+        /// Nanoseconds field.
+        nanosec: u32,
+    },
+}
