@@ -29,8 +29,14 @@ impl AltitudeController {
 ///
 /// The tilt compensation is limited to 80° so that a tumbling vehicle gets a finite command.
 pub fn thrust(mass_kg: f64, gravity_m_s2: f64, u_z_m_s2: f64, roll_rad: f64, pitch_rad: f64) -> f64 {
-    let tilt_cos = (pitch_rad.cos() * roll_rad.cos()).max(80f64.to_radians().cos());
-    mass_kg * (gravity_m_s2 + u_z_m_s2) / tilt_cos
+    thrust_with_tilt(mass_kg, gravity_m_s2, u_z_m_s2, pitch_rad.cos() * roll_rad.cos())
+}
+
+/// [`thrust`] from cos θ cos φ directly.
+pub fn thrust_with_tilt(mass_kg: f64, gravity_m_s2: f64, u_z_m_s2: f64, tilt_cos: f64) -> f64 {
+    // cos 80°: beyond that tilt the compensation is held.
+    const MIN_TILT_COS: f64 = 0.173_648_177_666_930_4;
+    mass_kg * (gravity_m_s2 + u_z_m_s2) / tilt_cos.max(MIN_TILT_COS)
 }
 
 #[cfg(test)]

@@ -17,26 +17,82 @@ pub fn from_euler_zyx(rpy: &Vector3<f64>) -> UnitQuaternion<f64> {
     UnitQuaternion::from_euler_angles(rpy.x, rpy.y, rpy.z)
 }
 
+/// The trigonometry of an attitude's ZYX Euler angles, computed once per step and shared by
+/// T_i, T_i⁻¹, T̃_i and the thrust of eq. (9).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EulerTrig {
+    /// (φ, θ, ψ), rad.
+    pub rpy: Vector3<f64>,
+    sin_roll: f64,
+    cos_roll: f64,
+    sin_pitch: f64,
+    cos_pitch: f64,
+}
+
+impl EulerTrig {
+    /// From the angles (φ, θ, ψ).
+    pub fn from_rpy(rpy: &Vector3<f64>) -> Self {
+        let (sin_roll, cos_roll) = rpy.x.sin_cos();
+        let (sin_pitch, cos_pitch) = rpy.y.sin_cos();
+        Self { rpy: *rpy, sin_roll, cos_roll, sin_pitch, cos_pitch }
+    }
+
+    /// From an attitude: the angles, and their sines and cosines read off the rotation matrix's
+    /// last row (−sin θ, sin φ cos θ, cos φ cos θ) instead of calling sin and cos again.
+    pub fn from_attitude(world_from_body: &UnitQuaternion<f64>) -> Self {
+        let rpy = euler_zyx(world_from_body);
+        let q = world_from_body.quaternion();
+        let (w, x, y, z) = (q.w, q.i, q.j, q.k);
+        let r31 = 2.0 * (x * z - w * y);
+        let r32 = 2.0 * (y * z + w * x);
+        let r33 = w * w - x * x - y * y + z * z;
+        let sin_pitch = (-r31).clamp(-1.0, 1.0);
+        let cos_pitch = (1.0 - sin_pitch * sin_pitch).sqrt();
+        if cos_pitch < 1e-9 {
+            return Self::from_rpy(&rpy);
+        }
+        Self { rpy, sin_roll: r32 / cos_pitch, cos_roll: r33 / cos_pitch, sin_pitch, cos_pitch }
+    }
+
+    /// cos θ cos φ, the tilt factor of eq. (9).
+    pub fn tilt_cos(&self) -> f64 {
+        self.cos_pitch * self.cos_roll
+    }
+
+    /// T_i of eq. (7): maps Euler rates Θ̇ to the body angular velocity ω = T Θ̇.
+    pub fn t(&self) -> Matrix3<f64> {
+        let (sp, cp, st, ct) = (self.sin_roll, self.cos_roll, self.sin_pitch, self.cos_pitch);
+        Matrix3::new(1.0, 0.0, -st, 0.0, cp, ct * sp, 0.0, -sp, ct * cp)
+    }
+
+    /// T_i⁻¹: Θ̇ = T⁻¹ ω (singular at θ = ±90°).
+    pub fn t_inverse(&self) -> Matrix3<f64> {
+        let (sp, cp, st, ct) = (self.sin_roll, self.cos_roll, self.sin_pitch, self.cos_pitch);
+        let tt = st / ct;
+        Matrix3::new(1.0, sp * tt, cp * tt, 0.0, cp, -sp, 0.0, sp / ct, cp / ct)
+    }
+
+    /// T̃_i of eq. (7), the Coriolis-like term of the Euler kinematics.
+    pub fn t_tilde(&self) -> Matrix3<f64> {
+        let (st, ct) = (self.sin_pitch, self.cos_pitch);
+        let tt = st / ct;
+        Matrix3::new(tt, 0.0, ct + tt * st, 0.0, -ct, 0.0, 1.0 / ct, 0.0, tt)
+    }
+}
+
 /// T_i of eq. (7): maps Euler rates Θ̇ to the body angular velocity ω = T Θ̇.
 pub fn euler_rate_to_body_rate(rpy: &Vector3<f64>) -> Matrix3<f64> {
-    let (sp, cp) = rpy.x.sin_cos();
-    let (st, ct) = rpy.y.sin_cos();
-    Matrix3::new(1.0, 0.0, -st, 0.0, cp, ct * sp, 0.0, -sp, ct * cp)
+    EulerTrig::from_rpy(rpy).t()
 }
 
 /// T_i⁻¹: maps the body angular velocity to Euler rates, Θ̇ = T⁻¹ ω (singular at θ = ±90°).
 pub fn body_rate_to_euler_rate(rpy: &Vector3<f64>) -> Matrix3<f64> {
-    let (sp, cp) = rpy.x.sin_cos();
-    let (st, ct) = rpy.y.sin_cos();
-    let tt = st / ct;
-    Matrix3::new(1.0, sp * tt, cp * tt, 0.0, cp, -sp, 0.0, sp / ct, cp / ct)
+    EulerTrig::from_rpy(rpy).t_inverse()
 }
 
 /// T̃_i of eq. (7), the Coriolis-like term of the Euler kinematics.
 pub fn t_tilde(rpy: &Vector3<f64>) -> Matrix3<f64> {
-    let (st, ct) = rpy.y.sin_cos();
-    let tt = st / ct;
-    Matrix3::new(tt, 0.0, ct + tt * st, 0.0, -ct, 0.0, 1.0 / ct, 0.0, tt)
+    EulerTrig::from_rpy(rpy).t_tilde()
 }
 
 /// The skew map S(v) with S(v) w = v × w.
@@ -108,14 +164,24 @@ pub fn torque(
     rpy_rate: &Vector3<f64>,
     tau_bar: &Vector3<f64>,
 ) -> Vector3<f64> {
-    let t = euler_rate_to_body_rate(rpy);
+    torque_with(inertia, &EulerTrig::from_rpy(rpy), rpy_rate, tau_bar)
+}
+
+/// [`torque`] with the attitude's trigonometry already computed.
+pub fn torque_with(
+    inertia: &Matrix3<f64>,
+    trig: &EulerTrig,
+    rpy_rate: &Vector3<f64>,
+    tau_bar: &Vector3<f64>,
+) -> Vector3<f64> {
+    let t = trig.t();
     let products = Vector3::new(
         rpy_rate.x * rpy_rate.y,
         rpy_rate.x * rpy_rate.z,
         rpy_rate.y * rpy_rate.z,
     );
     let omega = t * rpy_rate;
-    inertia * t * tau_bar - inertia * t * t_tilde(rpy) * products
+    inertia * t * (tau_bar - trig.t_tilde() * products)
         - skew(&omega).transpose() * (inertia * omega)
 }
 
@@ -176,6 +242,16 @@ impl DesiredAttitudeFilter {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn trig_from_attitude_matches_trig_from_angles() {
+        let rpy = Vector3::new(0.4, -0.7, 2.5);
+        let a = EulerTrig::from_attitude(&from_euler_zyx(&rpy));
+        let b = EulerTrig::from_rpy(&rpy);
+        assert!((a.t() - b.t()).norm() < 1e-12);
+        assert!((a.t_tilde() - b.t_tilde()).norm() < 1e-12);
+        assert!((a.tilt_cos() - 0.4f64.cos() * 0.7f64.cos()).abs() < 1e-12);
+    }
 
     #[test]
     fn t_and_its_inverse() {

@@ -21,6 +21,13 @@ pub struct VehicleParams {
     pub yaw_torque_per_thrust_m: f64,
 }
 
+impl VehicleParams {
+    /// J⁻¹ (zero if J is singular, which validation rules out: J is a positive diagonal).
+    pub fn inertia_inverse(&self) -> Matrix3<f64> {
+        self.inertia_kg_m2.try_inverse().unwrap_or_else(Matrix3::zeros)
+    }
+}
+
 /// Effects of the real plant around the ideal rigid body.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct PlantEffects {
@@ -114,9 +121,9 @@ fn derivative(
     inertia_inv: &Matrix3<f64>,
     wrench: &Wrench,
 ) -> StateVector {
-    let q = Quaternion::new(x[6], x[7], x[8], x[9]);
-    // Normalise inside the stages too: RK4 stages leave the unit sphere slightly.
-    let rot = UnitQuaternion::from_quaternion(q);
+    let (w, qi, qj, qk) = (x[6], x[7], x[8], x[9]);
+    // RK4 stages leave the unit sphere slightly: use the normalized rotation.
+    let inv_norm_sq = 1.0 / (w * w + qi * qi + qj * qj + qk * qk);
     let velocity: Vector3<f64> = x.fixed_rows::<3>(3).into();
     let omega: Vector3<f64> = x.fixed_rows::<3>(10).into();
     let lagged = plant.motor_time_constant_s > 0.0;
@@ -126,13 +133,20 @@ fn derivative(
         (wrench.thrust_command_n, wrench.torque_command_in_body_nm)
     };
     let thrust_effective = (thrust - wrench.thrust_loss_n).max(0.0);
-    let force = rot * Vector3::new(0.0, 0.0, thrust_effective) - velocity * plant.linear_drag_n_s_m
+    // Body z axis in the world frame, R e3, from the quaternion directly.
+    let body_z = Vector3::new(
+        2.0 * (qi * qk + w * qj),
+        2.0 * (qj * qk - w * qi),
+        w * w - qi * qi - qj * qj + qk * qk,
+    ) * inv_norm_sq;
+    let force = body_z * thrust_effective - velocity * plant.linear_drag_n_s_m
         + wrench.external_force_in_world_n;
     let acceleration = force / vehicle.mass_kg - Vector3::new(0.0, 0.0, vehicle.gravity_m_s2);
     let j = &vehicle.inertia_kg_m2;
     let total_torque: Vector3<f64> = torque + wrench.external_torque_in_body_nm;
     let omega_dot = inertia_inv * (total_torque - omega.cross(&(j * omega)));
-    let q_dot = q * Quaternion::new(0.0, omega.x, omega.y, omega.z) * 0.5;
+    // q̇ = ½ q ⊗ (0, ω)
+    let q_dot = Quaternion::new(w, qi, qj, qk) * Quaternion::new(0.0, omega.x, omega.y, omega.z) * 0.5;
 
     let mut dx = StateVector::zeros();
     dx.fixed_rows_mut::<3>(0).copy_from(&velocity);
@@ -170,9 +184,20 @@ pub fn step(
     wrench: &Wrench,
     dt_s: f64,
 ) -> BodyState {
-    let inertia_inv = vehicle.inertia_kg_m2.try_inverse().unwrap_or_else(Matrix3::zeros);
+    step_with_inverse(state, vehicle, &vehicle.inertia_inverse(), plant, wrench, dt_s)
+}
+
+/// [`step`] with J⁻¹ computed once by the caller.
+pub fn step_with_inverse(
+    state: &BodyState,
+    vehicle: &VehicleParams,
+    inertia_inv: &Matrix3<f64>,
+    plant: &PlantEffects,
+    wrench: &Wrench,
+    dt_s: f64,
+) -> BodyState {
     let x = pack(state);
-    let next = rk4(&x, dt_s, |x| derivative(x, vehicle, plant, &inertia_inv, wrench));
+    let next = rk4(&x, dt_s, |x| derivative(x, vehicle, plant, inertia_inv, wrench));
     let mut out = unpack(&next);
     if plant.motor_time_constant_s <= 0.0 {
         out.thrust_n = wrench.thrust_command_n;

@@ -408,6 +408,11 @@ impl ScenarioConfig {
         toml::from_str(text).map_err(|e| ModelError::Parse(e.to_string()))
     }
 
+    /// Reads a scenario from an already parsed TOML table (e.g. after merging a base file).
+    pub fn from_table(table: toml::Table) -> Result<Self, ModelError> {
+        table.try_into().map_err(|e: toml::de::Error| ModelError::Parse(e.to_string()))
+    }
+
     /// Parses and validates in one go.
     pub fn parse_scenario(text: &str) -> Result<Scenario, ModelError> {
         Self::from_toml(text)?.validate()

@@ -15,12 +15,13 @@ use std::collections::VecDeque;
 
 use nalgebra::{Vector2, Vector3};
 
-use crate::altitude::thrust;
+use nalgebra::Matrix3;
+
+use crate::altitude::thrust_with_tilt;
 use crate::attitude::{
-    DesiredAttitudeFilter, body_rate_to_euler_rate, desired_attitude, euler_zyx, torque,
-    virtual_input,
+    DesiredAttitudeFilter, EulerTrig, desired_attitude, euler_zyx, torque_with, virtual_input,
 };
-use crate::dynamics::{BodyState, Wrench, motor_loss_disturbance, step};
+use crate::dynamics::{BodyState, Wrench, motor_loss_disturbance, step_with_inverse};
 use crate::estimator::VelocityEstimator;
 use crate::faults::FaultKind;
 use crate::feedforward::{FeedForward, JointFeedForward, LowPass, neighbour_command_mean};
@@ -98,7 +99,10 @@ pub struct Simulation {
     dt_s: f64,
     steps_total: u64,
     step_index: u64,
+    inertia_inverse: Matrix3<f64>,
     bodies: Vec<BodyState>,
+    /// The bodies at the start of the current step (for interpolating captures).
+    before: Vec<BodyState>,
     onboard: Vec<Onboard>,
     estimators: Vec<VelocityEstimator>,
     heights: Vec<(f64, f64)>,
@@ -149,11 +153,14 @@ impl Simulation {
         let history = (0..n).map(|_| VecDeque::new()).collect();
         let frozen_links = vec![None; scenario.faults.len()];
         let mocap = MocapEmulator::new(scenario.mocap.clone(), scenario.seed);
+        let inertia_inverse = scenario.vehicle.inertia_inverse();
         Ok(Self {
             scenario,
             dt_s,
             steps_total,
             step_index: 0,
+            inertia_inverse,
+            before: bodies.clone(),
             bodies,
             onboard,
             estimators,
@@ -192,14 +199,17 @@ impl Simulation {
                     self.control_round(&frame, t);
                 }
             }
-            let before = self.bodies.clone();
+            self.before.copy_from_slice(&self.bodies);
             self.physics_step(t);
             self.step_index += 1;
             let t_next = self.time_s();
             let capture_t = self.next_frame_number as f64 / self.scenario.mocap.rate_hz;
             if capture_t <= t_next + 1e-9 {
                 let s = ((capture_t - t) / self.dt_s).clamp(0.0, 1.0);
-                return Some(self.capture(capture_t, &before, s));
+                let before = std::mem::take(&mut self.before);
+                let frame = self.capture(capture_t, &before, s);
+                self.before = before;
+                return Some(frame);
             }
         }
         None
@@ -396,13 +406,14 @@ impl Simulation {
                     _ => {}
                 }
             }
-            let rpy = euler_zyx(&body.world_from_body);
-            let rpy_rate = body_rate_to_euler_rate(&rpy) * body.rate_in_body_rad_s;
+            let trig = EulerTrig::from_attitude(&body.world_from_body);
+            let rpy_rate = trig.t_inverse() * body.rate_in_body_rad_s;
             let desired = board.filter.update(&board.desired_rpy, self.dt_s);
-            let tau_bar = virtual_input(&gains, &rpy, &rpy_rate, &desired);
-            wrench.torque_command_in_body_nm = torque(&sc.vehicle.inertia_kg_m2, &rpy, &rpy_rate, &tau_bar);
-            wrench.thrust_command_n = thrust(sc.vehicle.mass_kg, sc.vehicle.gravity_m_s2, board.u_z, rpy.x, rpy.y);
-            self.bodies[i] = step(&body, &sc.vehicle, &sc.plant, &wrench, self.dt_s);
+            let tau_bar = virtual_input(&gains, &trig.rpy, &rpy_rate, &desired);
+            wrench.torque_command_in_body_nm = torque_with(&sc.vehicle.inertia_kg_m2, &trig, &rpy_rate, &tau_bar);
+            wrench.thrust_command_n =
+                thrust_with_tilt(sc.vehicle.mass_kg, sc.vehicle.gravity_m_s2, board.u_z, trig.tilt_cos());
+            self.bodies[i] = step_with_inverse(&body, &sc.vehicle, &self.inertia_inverse, &sc.plant, &wrench, self.dt_s);
         }
     }
 }

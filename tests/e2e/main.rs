@@ -1,0 +1,21 @@
+//! End-to-end tests: they run the `quadtwin` binary as a user would and check its outputs with
+//! independent tools (the official Python MCAP reader).
+//!
+//! Run with `scripts/test.sh`, which installs the Python tools and runs
+//! `cargo test --workspace` (that builds the binary these tests run).
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests: a panic is the failure report
+
+/// Finding the binary, the Python tools and the bundled data.
+mod support;
+
+/// `quadtwin sim`: recordings read back by an independent MCAP reader.
+mod sim;
+
+/// Bad scenario files: clear errors naming key and value, exit code 3, never a panic.
+mod bad_input;
+
+/// `quadtwin check` and `quadtwin paper`: the reports users read.
+mod reports;
+
+/// The committed sample recordings are what the simulator produces now.
+mod samples;

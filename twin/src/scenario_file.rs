@@ -1,0 +1,150 @@
+//! Scenario files on disk: TOML, optionally extending a base file.
+//!
+//! A file may start with `extends = "other.toml"` (relative to its own folder): the base is
+//! loaded first and this file is merged over it key by key. Values and arrays (including
+//! `[[drones]]` and `[[faults]]`) replace the base's; tables merge, except a table that names
+//! its type (`variant`, `preset`, `kind` or `source`), which replaces the base's table whole,
+//! since the other type's keys would not apply. Faulty variants of a scenario are written this
+//! way.
+
+use std::path::{Path, PathBuf};
+
+use quadtwin_model::scenario::{Scenario, ScenarioConfig};
+use thiserror::Error;
+
+/// Why a scenario file could not be loaded.
+#[derive(Debug, Error)]
+#[non_exhaustive]
+pub enum ScenarioFileError {
+    /// The file could not be read.
+    #[error("{path}: {error}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// The IO error.
+        error: std::io::Error,
+    },
+    /// The file is not valid TOML.
+    #[error("{path}: {message}")]
+    Syntax {
+        /// The file.
+        path: PathBuf,
+        /// What the TOML parser said (with line and column).
+        message: String,
+    },
+    /// `extends` is not a string, or the chain is too deep (a cycle).
+    #[error("{path}: extends: {reason}")]
+    Extends {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+    /// The merged scenario does not fit the schema or fails validation.
+    #[error("{path}: {error}")]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// The model's error, naming key and value.
+        error: quadtwin_model::ModelError,
+    },
+}
+
+const MAX_EXTENDS_DEPTH: usize = 8;
+
+/// A loaded scenario: the file's merged text form and its validated model.
+#[derive(Debug, Clone)]
+pub struct LoadedScenario {
+    /// The merged configuration (what the simulator runs), as TOML text for metadata.
+    pub merged_toml: String,
+    /// The configuration with names.
+    pub config: ScenarioConfig,
+    /// The validated, index-based scenario.
+    pub scenario: Scenario,
+}
+
+/// Loads and validates the scenario at `path`.
+pub fn load(path: &Path) -> Result<LoadedScenario, ScenarioFileError> {
+    let table = load_table(path, 0)?;
+    let merged_toml = toml::to_string(&table).unwrap_or_default();
+    let invalid = |error| ScenarioFileError::Invalid { path: path.to_owned(), error };
+    let config = ScenarioConfig::from_table(table).map_err(invalid)?;
+    let scenario = config.validate().map_err(invalid)?;
+    Ok(LoadedScenario { merged_toml, config, scenario })
+}
+
+fn load_table(path: &Path, depth: usize) -> Result<toml::Table, ScenarioFileError> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|error| ScenarioFileError::Read { path: path.to_owned(), error })?;
+    let mut table: toml::Table = text
+        .parse()
+        .map_err(|e: toml::de::Error| ScenarioFileError::Syntax { path: path.to_owned(), message: e.to_string() })?;
+    let Some(base) = table.remove("extends") else {
+        return Ok(table);
+    };
+    let extends_error = |reason: String| ScenarioFileError::Extends { path: path.to_owned(), reason };
+    let toml::Value::String(base) = base else {
+        return Err(extends_error(format!("expected a file name, found {base}")));
+    };
+    if depth >= MAX_EXTENDS_DEPTH {
+        return Err(extends_error(format!("more than {MAX_EXTENDS_DEPTH} levels (a cycle?)")));
+    }
+    let base_path = path.parent().unwrap_or(Path::new(".")).join(base);
+    let mut merged = load_table(&base_path, depth + 1)?;
+    merge(&mut merged, table);
+    Ok(merged)
+}
+
+/// Keys that give a table's type: a table holding one replaces the base's table whole.
+const TYPE_KEYS: [&str; 4] = ["variant", "preset", "kind", "source"];
+
+/// Merges `over` into `base`: tables merge recursively unless they name their type,
+/// everything else replaces.
+fn merge(base: &mut toml::Table, over: toml::Table) {
+    for (key, value) in over {
+        match (base.get_mut(&key), value) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o))
+                if !TYPE_KEYS.iter().any(|k| o.contains_key(*k)) =>
+            {
+                merge(b, o)
+            }
+            (_, value) => {
+                base.insert(key, value);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn merge_replaces_values_and_arrays_and_merges_tables() {
+        let mut base: toml::Table = "a = 1\nlist = [1, 2]\n[t]\nx = 1\ny = 2\n".parse().unwrap();
+        let over: toml::Table = "list = [3]\n[t]\ny = 5\n".parse().unwrap();
+        merge(&mut base, over);
+        assert_eq!(base["a"].as_integer(), Some(1));
+        assert_eq!(base["list"].as_array().map(Vec::len), Some(1));
+        assert_eq!(base["t"]["x"].as_integer(), Some(1));
+        assert_eq!(base["t"]["y"].as_integer(), Some(5));
+    }
+
+    #[test]
+    fn a_table_naming_its_type_replaces_the_base_table() {
+        let mut base: toml::Table = "[controller]\nvariant = \"cnf\"\neta1 = 1.0\n".parse().unwrap();
+        let over: toml::Table = "[controller]\nvariant = \"bounded-pd\"\nm = 4.0\n".parse().unwrap();
+        merge(&mut base, over);
+        assert!(base["controller"].get("eta1").is_none());
+        assert_eq!(base["controller"]["variant"].as_str(), Some("bounded-pd"));
+    }
+
+    #[test]
+    fn extends_cycle_is_an_error_not_a_stack_overflow() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(dir.path().join("a.toml"), "extends = \"b.toml\"\n").unwrap();
+        std::fs::write(dir.path().join("b.toml"), "extends = \"a.toml\"\n").unwrap();
+        let err = load(&dir.path().join("a.toml")).unwrap_err();
+        assert!(matches!(err, ScenarioFileError::Extends { .. }), "{err}");
+    }
+}
