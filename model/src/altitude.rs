@@ -21,15 +21,29 @@ pub struct AltitudeController {
 impl AltitudeController {
     /// u^Z = σ_b(−k2Z Ż − k1Z (Z − Z^d)), eq. (10).
     pub fn command(&self, z_m: f64, z_rate_m_s: f64) -> f64 {
-        saturate(-self.k2 * z_rate_m_s - self.k1 * (z_m - self.target_m), self.bound_m_s2)
+        saturate(
+            -self.k2 * z_rate_m_s - self.k1 * (z_m - self.target_m),
+            self.bound_m_s2,
+        )
     }
 }
 
 /// Total thrust F = (m g + m u^Z) / (cos θ cos φ), eq. (9), in newtons.
 ///
 /// The tilt compensation is limited to 80° so that a tumbling vehicle gets a finite command.
-pub fn thrust(mass_kg: f64, gravity_m_s2: f64, u_z_m_s2: f64, roll_rad: f64, pitch_rad: f64) -> f64 {
-    thrust_with_tilt(mass_kg, gravity_m_s2, u_z_m_s2, pitch_rad.cos() * roll_rad.cos())
+pub fn thrust(
+    mass_kg: f64,
+    gravity_m_s2: f64,
+    u_z_m_s2: f64,
+    roll_rad: f64,
+    pitch_rad: f64,
+) -> f64 {
+    thrust_with_tilt(
+        mass_kg,
+        gravity_m_s2,
+        u_z_m_s2,
+        pitch_rad.cos() * roll_rad.cos(),
+    )
 }
 
 /// [`thrust`] from cos θ cos φ directly.
@@ -52,7 +66,12 @@ mod tests {
 
     #[test]
     fn altitude_command_by_hand() {
-        let c = AltitudeController { k1: 2.0, k2: 3.0, bound_m_s2: 1.0, target_m: 1.0 };
+        let c = AltitudeController {
+            k1: 2.0,
+            k2: 3.0,
+            bound_m_s2: 1.0,
+            target_m: 1.0,
+        };
         // −3·0.1 − 2·(0.8 − 1) = 0.1
         assert!((c.command(0.8, 0.1) - 0.1).abs() < 1e-15);
         assert!((c.command(0.0, 0.0) - 1.0).abs() < 1e-15);

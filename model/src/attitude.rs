@@ -34,7 +34,13 @@ impl EulerTrig {
     pub fn from_rpy(rpy: &Vector3<f64>) -> Self {
         let (sin_roll, cos_roll) = rpy.x.sin_cos();
         let (sin_pitch, cos_pitch) = rpy.y.sin_cos();
-        Self { rpy: *rpy, sin_roll, cos_roll, sin_pitch, cos_pitch }
+        Self {
+            rpy: *rpy,
+            sin_roll,
+            cos_roll,
+            sin_pitch,
+            cos_pitch,
+        }
     }
 
     /// From an attitude: the angles, and their sines and cosines read off the rotation matrix's
@@ -51,7 +57,13 @@ impl EulerTrig {
         if cos_pitch < 1e-9 {
             return Self::from_rpy(&rpy);
         }
-        Self { rpy, sin_roll: r32 / cos_pitch, cos_roll: r33 / cos_pitch, sin_pitch, cos_pitch }
+        Self {
+            rpy,
+            sin_roll: r32 / cos_pitch,
+            cos_roll: r33 / cos_pitch,
+            sin_pitch,
+            cos_pitch,
+        }
     }
 
     /// cos θ cos φ, the tilt factor of eq. (9).
@@ -123,7 +135,11 @@ pub struct AttitudeGains {
 impl AttitudeGains {
     /// The same gains with k1Θ and k2Θ multiplied by `factor` (a degraded attitude loop).
     pub fn scaled(&self, factor: f64) -> Self {
-        Self { k1: self.k1 * factor, k2: self.k2 * factor, epsilon: self.epsilon }
+        Self {
+            k1: self.k1 * factor,
+            k2: self.k2 * factor,
+            epsilon: self.epsilon,
+        }
     }
 }
 
@@ -189,7 +205,11 @@ pub fn torque_with(
 pub fn wrap_angle(a: f64) -> f64 {
     let two_pi = std::f64::consts::TAU;
     let w = a.rem_euclid(two_pi);
-    if w > std::f64::consts::PI { w - two_pi } else { w }
+    if w > std::f64::consts::PI {
+        w - two_pi
+    } else {
+        w
+    }
 }
 
 /// How the firmware forms Θ̇^d and Θ̈^d for eq. (8) (the paper does not say; ERRATA 5).
@@ -197,9 +217,11 @@ pub fn wrap_angle(a: f64) -> f64 {
 pub enum DesiredDerivatives {
     /// Θ̇^d = Θ̈^d = 0.
     Zero,
-    /// Rate and acceleration states of a critically damped second-order filter of Θ^d with
-    /// natural frequency 2π·`cutoff_hz`: ÿ = ω²(Θ^d − y) − 2ω ẏ, stepped by semi-implicit Euler
-    /// at the attitude-loop rate. Θ^d itself enters eq. (8) unfiltered.
+    /// A command filter: a critically damped second-order filter of Θ^d with natural frequency
+    /// 2π·`cutoff_hz`, ÿ = ω²(Θ^d − y) − 2ω ẏ, stepped by semi-implicit Euler at the
+    /// attitude-loop rate; eq. (8) tracks its output y with ẏ and ÿ as Θ̇^d and Θ̈^d. Using the
+    /// filtered angle with its own derivatives keeps the reference consistent (an unfiltered
+    /// angle with filtered derivatives would kick Θ̈^d by ω² on every step of Θ^d).
     Filtered {
         /// Natural frequency of the filter, Hz.
         cutoff_hz: f64,
@@ -217,7 +239,11 @@ pub struct DesiredAttitudeFilter {
 impl DesiredAttitudeFilter {
     /// A filter in `mode`, empty until the first sample.
     pub fn new(mode: DesiredDerivatives) -> Self {
-        Self { mode, angle: None, rate: Vector3::zeros() }
+        Self {
+            mode,
+            angle: None,
+            rate: Vector3::zeros(),
+        }
     }
 
     /// Feeds Θ^d for an attitude-loop step of `dt_s` and returns Θ^d with its derivatives.
@@ -232,8 +258,13 @@ impl DesiredAttitudeFilter {
                 let y = *self.angle.get_or_insert(*desired_rad);
                 let accel = (desired_rad - y) * (w * w) - self.rate * (2.0 * w);
                 self.rate += accel * dt_s;
-                self.angle = Some(y + self.rate * dt_s);
-                DesiredAttitude { angle_rad: *desired_rad, rate_rad_s: self.rate, accel_rad_s2: accel }
+                let angle = y + self.rate * dt_s;
+                self.angle = Some(angle);
+                DesiredAttitude {
+                    angle_rad: angle,
+                    rate_rad_s: self.rate,
+                    accel_rad_s2: accel,
+                }
             }
         }
     }
@@ -288,13 +319,22 @@ mod tests {
 
     #[test]
     fn virtual_input_by_hand() {
-        let gains = AttitudeGains { k1: Vector3::new(1.0, 2.0, 3.0), k2: Vector3::new(0.5, 0.5, 1.0), epsilon: 0.5 };
+        let gains = AttitudeGains {
+            k1: Vector3::new(1.0, 2.0, 3.0),
+            k2: Vector3::new(0.5, 0.5, 1.0),
+            epsilon: 0.5,
+        };
         let desired = DesiredAttitude {
             angle_rad: Vector3::new(0.1, 0.0, 0.0),
             rate_rad_s: Vector3::zeros(),
             accel_rad_s2: Vector3::new(0.0, 1.0, 0.0),
         };
-        let tb = virtual_input(&gains, &Vector3::new(0.0, 0.1, 0.0), &Vector3::new(0.2, 0.0, 0.0), &desired);
+        let tb = virtual_input(
+            &gains,
+            &Vector3::new(0.0, 0.1, 0.0),
+            &Vector3::new(0.2, 0.0, 0.0),
+            &desired,
+        );
         // roll: −(0.5/0.5)·0.2 − (1/0.25)·(−0.1) = 0.2; pitch: 1 − (2/0.25)·0.1 = 0.2; yaw 0.
         assert!((tb - Vector3::new(0.2, 0.2, 0.0)).norm() < 1e-14, "{tb}");
     }
@@ -317,7 +357,16 @@ mod tests {
         }
         assert!((out.rate_rad_s.y - 0.2).abs() < 1e-3, "{}", out.rate_rad_s);
         assert!(out.accel_rad_s2.y.abs() < 1e-2);
+        // The filtered angle lags the ramp by 2/ω (critically damped): 0.2 · 2/(2π·5) rad.
+        let lag = 0.2 * 2999.0 * dt - out.angle_rad.y;
+        assert!(
+            (lag - 0.2 * 2.0 / (std::f64::consts::TAU * 5.0)).abs() < 1e-3,
+            "{lag}"
+        );
         let mut zero = DesiredAttitudeFilter::new(DesiredDerivatives::Zero);
-        assert_eq!(zero.update(&Vector3::new(0.1, 0.2, 0.0), dt).rate_rad_s, Vector3::zeros());
+        assert_eq!(
+            zero.update(&Vector3::new(0.1, 0.2, 0.0), dt).rate_rad_s,
+            Vector3::zeros()
+        );
     }
 }

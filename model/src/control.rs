@@ -72,12 +72,36 @@ pub struct TablePreset {
 
 /// The six rows of Table I, in order.
 pub const TABLE_I: [TablePreset; 6] = [
-    TablePreset { row: 1, name: "table1-1", family: "bounded PD" },
-    TablePreset { row: 2, name: "table1-2", family: "bounded PD, high gain" },
-    TablePreset { row: 3, name: "table1-3", family: "CNF" },
-    TablePreset { row: 4, name: "table1-4", family: "CNF" },
-    TablePreset { row: 5, name: "table1-5", family: "nested" },
-    TablePreset { row: 6, name: "table1-6", family: "added" },
+    TablePreset {
+        row: 1,
+        name: "table1-1",
+        family: "bounded PD",
+    },
+    TablePreset {
+        row: 2,
+        name: "table1-2",
+        family: "bounded PD, high gain",
+    },
+    TablePreset {
+        row: 3,
+        name: "table1-3",
+        family: "CNF",
+    },
+    TablePreset {
+        row: 4,
+        name: "table1-4",
+        family: "CNF",
+    },
+    TablePreset {
+        row: 5,
+        name: "table1-5",
+        family: "nested",
+    },
+    TablePreset {
+        row: 6,
+        name: "table1-6",
+        family: "added",
+    },
 ];
 
 /// Outcome of checking Proposition 5's gain condition k1 ≥ η1·k2·M.
@@ -103,40 +127,93 @@ impl AxisController {
     /// exp(−20 e²) (ERRATA 1): k_N must be even in e to be a damping gain. Row 4's factor 5 is η1.
     pub fn table_i(row: u8) -> Option<Self> {
         Some(match row {
-            1 => Self::BoundedPd { m: 4.0, k1: 0.5, k2: 0.5 },
-            2 => Self::BoundedPd { m: 4.0, k1: 3.0, k2: 10.0 },
-            3 => Self::Cnf { m: 2.0, k1: 0.1, k2: 0.5, eta1: 1.0, eta2: 20.0 },
-            4 => Self::Cnf { m: 2.0, k1: 0.5, k2: 0.5, eta1: 5.0, eta2: 20.0 },
-            5 => Self::Nested { m: 4.0, k1: 10.0, k2: 5.0, inner_gain: 0.5, rate_gain: 2.0 },
-            6 => Self::Added { m: 2.0, k1: 8.0, k2: 6.5, rate_gain: 4.5 },
+            1 => Self::BoundedPd {
+                m: 4.0,
+                k1: 0.5,
+                k2: 0.5,
+            },
+            2 => Self::BoundedPd {
+                m: 4.0,
+                k1: 3.0,
+                k2: 10.0,
+            },
+            3 => Self::Cnf {
+                m: 2.0,
+                k1: 0.1,
+                k2: 0.5,
+                eta1: 1.0,
+                eta2: 20.0,
+            },
+            4 => Self::Cnf {
+                m: 2.0,
+                k1: 0.5,
+                k2: 0.5,
+                eta1: 5.0,
+                eta2: 20.0,
+            },
+            5 => Self::Nested {
+                m: 4.0,
+                k1: 10.0,
+                k2: 5.0,
+                inner_gain: 0.5,
+                rate_gain: 2.0,
+            },
+            6 => Self::Added {
+                m: 2.0,
+                k1: 8.0,
+                k2: 6.5,
+                rate_gain: 4.5,
+            },
             _ => return None,
         })
     }
 
     /// The Table I row of a preset name such as `table1-4`.
     pub fn preset(name: &str) -> Option<Self> {
-        TABLE_I.iter().find(|p| p.name == name).and_then(|p| Self::table_i(p.row))
+        TABLE_I
+            .iter()
+            .find(|p| p.name == name)
+            .and_then(|p| Self::table_i(p.row))
     }
 
     /// The paper's circle experiment gains (Section IV-B.2): CNF, M=3, k1=1.5, k2=0.1, η1=1, η2=10.
     pub fn paper_circle() -> Self {
-        Self::Cnf { m: 3.0, k1: 1.5, k2: 0.1, eta1: 1.0, eta2: 10.0 }
+        Self::Cnf {
+            m: 3.0,
+            k1: 1.5,
+            k2: 0.1,
+            eta1: 1.0,
+            eta2: 10.0,
+        }
     }
 
     /// The feedback part of u, i.e. u − Ẍ^d, for error `e` (m) and rate `e_dot` (m/s).
     pub fn feedback(&self, e: f64, e_dot: f64) -> f64 {
         match *self {
             Self::BoundedPd { m, k1, k2 } => -m * (k2 * e_dot + k1 * e).tanh(),
-            Self::Cnf { m, k1, k2, eta1, eta2 } => {
+            Self::Cnf {
+                m,
+                k1,
+                k2,
+                eta1,
+                eta2,
+            } => {
                 let rho = nonlinear_gain(eta1, eta2, e) * e_dot;
                 -m * (k2 * e_dot + k1 * e).tanh() - m * rho.tanh()
             }
-            Self::Nested { m, k1, k2, inner_gain, rate_gain } => {
-                -m * (inner_gain * (k2 * e_dot + k1 * e).tanh() + rate_gain * e_dot).tanh()
-            }
-            Self::Added { m, k1, k2, rate_gain } => {
-                -m * (k2 * e_dot + k1 * e).tanh() - m * (rate_gain * e_dot).tanh()
-            }
+            Self::Nested {
+                m,
+                k1,
+                k2,
+                inner_gain,
+                rate_gain,
+            } => -m * (inner_gain * (k2 * e_dot + k1 * e).tanh() + rate_gain * e_dot).tanh(),
+            Self::Added {
+                m,
+                k1,
+                k2,
+                rate_gain,
+            } => -m * (k2 * e_dot + k1 * e).tanh() - m * (rate_gain * e_dot).tanh(),
         }
     }
 
@@ -152,7 +229,12 @@ impl AxisController {
     /// Proposition 5's condition k1 ≥ η1·k2·M, for the CNF controller only.
     pub fn proposition5(&self) -> Option<Prop5Check> {
         match *self {
-            Self::Cnf { m, k1, k2, eta1, .. } => Some(Prop5Check { k1, bound: eta1 * k2 * m }),
+            Self::Cnf {
+                m, k1, k2, eta1, ..
+            } => Some(Prop5Check {
+                k1,
+                bound: eta1 * k2 * m,
+            }),
             _ => None,
         }
     }
@@ -170,7 +252,13 @@ impl AxisController {
     /// dV/dt along the nominal error dynamics ë = u − Ẍ^d (eq. 18), as in eq. (20).
     pub fn lyapunov_rate(&self, e: f64, e_dot: f64) -> Option<f64> {
         match *self {
-            Self::Cnf { m, k1, k2, eta1, eta2 } => {
+            Self::Cnf {
+                m,
+                k1,
+                k2,
+                eta1,
+                eta2,
+            } => {
                 let t_u = (k2 * e_dot + k1 * e).tanh();
                 let t_rho = (nonlinear_gain(eta1, eta2, e) * e_dot).tanh();
                 Some(-k2 * m * t_u * t_u - k2 * m * t_u * t_rho - k1 * e_dot * t_rho)
@@ -221,7 +309,10 @@ mod tests {
         assert!((row(5) - (-4.0 * (0.5 * ub(10.0, 5.0).tanh() + 2.0 * ed).tanh())).abs() < 1e-15);
         assert!((row(6) - (-2.0 * ub(8.0, 6.5).tanh() - 2.0 * (4.5 * ed).tanh())).abs() < 1e-15);
         assert!(AxisController::table_i(7).is_none());
-        assert_eq!(AxisController::preset("table1-4"), AxisController::table_i(4));
+        assert_eq!(
+            AxisController::preset("table1-4"),
+            AxisController::table_i(4)
+        );
     }
 
     #[test]
@@ -234,7 +325,12 @@ mod tests {
     #[test]
     fn proposition5_condition_reported_per_preset() {
         // Circle gains: 1.5 ≥ 1·0.1·3 holds; Table I rows 3 and 4 do not satisfy it.
-        assert!(AxisController::paper_circle().proposition5().unwrap().holds());
+        assert!(
+            AxisController::paper_circle()
+                .proposition5()
+                .unwrap()
+                .holds()
+        );
         let row3 = AxisController::table_i(3).unwrap().proposition5().unwrap();
         assert!(!row3.holds() && (row3.bound - 1.0).abs() < 1e-15);
         let row4 = AxisController::table_i(4).unwrap().proposition5().unwrap();

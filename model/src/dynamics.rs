@@ -24,7 +24,9 @@ pub struct VehicleParams {
 impl VehicleParams {
     /// J⁻¹ (zero if J is singular, which validation rules out: J is a positive diagonal).
     pub fn inertia_inverse(&self) -> Matrix3<f64> {
-        self.inertia_kg_m2.try_inverse().unwrap_or_else(Matrix3::zeros)
+        self.inertia_kg_m2
+            .try_inverse()
+            .unwrap_or_else(Matrix3::zeros)
     }
 }
 
@@ -146,7 +148,8 @@ fn derivative(
     let total_torque: Vector3<f64> = torque + wrench.external_torque_in_body_nm;
     let omega_dot = inertia_inv * (total_torque - omega.cross(&(j * omega)));
     // q̇ = ½ q ⊗ (0, ω)
-    let q_dot = Quaternion::new(w, qi, qj, qk) * Quaternion::new(0.0, omega.x, omega.y, omega.z) * 0.5;
+    let q_dot =
+        Quaternion::new(w, qi, qj, qk) * Quaternion::new(0.0, omega.x, omega.y, omega.z) * 0.5;
 
     let mut dx = StateVector::zeros();
     dx.fixed_rows_mut::<3>(0).copy_from(&velocity);
@@ -184,7 +187,14 @@ pub fn step(
     wrench: &Wrench,
     dt_s: f64,
 ) -> BodyState {
-    step_with_inverse(state, vehicle, &vehicle.inertia_inverse(), plant, wrench, dt_s)
+    step_with_inverse(
+        state,
+        vehicle,
+        &vehicle.inertia_inverse(),
+        plant,
+        wrench,
+        dt_s,
+    )
 }
 
 /// [`step`] with J⁻¹ computed once by the caller.
@@ -197,7 +207,9 @@ pub fn step_with_inverse(
     dt_s: f64,
 ) -> BodyState {
     let x = pack(state);
-    let next = rk4(&x, dt_s, |x| derivative(x, vehicle, plant, inertia_inv, wrench));
+    let next = rk4(&x, dt_s, |x| {
+        derivative(x, vehicle, plant, inertia_inv, wrench)
+    });
     let mut out = unpack(&next);
     if plant.motor_time_constant_s <= 0.0 {
         out.thrust_n = wrench.thrust_command_n;
@@ -253,9 +265,15 @@ mod tests {
     #[test]
     fn hover_is_an_equilibrium() {
         let v = vehicle();
-        let plant = PlantEffects { motor_time_constant_s: 0.02, linear_drag_n_s_m: 0.1 };
+        let plant = PlantEffects {
+            motor_time_constant_s: 0.02,
+            linear_drag_n_s_m: 0.1,
+        };
         let s0 = BodyState::hovering(Vector3::new(1.0, 2.0, 1.0), &v);
-        let wrench = Wrench { thrust_command_n: v.mass_kg * v.gravity_m_s2, ..Default::default() };
+        let wrench = Wrench {
+            thrust_command_n: v.mass_kg * v.gravity_m_s2,
+            ..Default::default()
+        };
         let mut s = s0;
         for _ in 0..10_000 {
             s = step(&s, &v, &plant, &wrench, 1e-3);
@@ -272,7 +290,10 @@ mod tests {
         let mut s = BodyState::hovering(Vector3::zeros(), &v);
         s.world_from_body = UnitQuaternion::from_euler_angles(0.0, 0.3, 0.0);
         let thrust = v.mass_kg * v.gravity_m_s2 / 0.3f64.cos();
-        let wrench = Wrench { thrust_command_n: thrust, ..Default::default() };
+        let wrench = Wrench {
+            thrust_command_n: thrust,
+            ..Default::default()
+        };
         let s1 = step(&s, &v, &plant, &wrench, 0.01);
         // Positive pitch accelerates towards +x with g·tanθ and holds altitude.
         let ax = s1.velocity_m_s.x / 0.01;
@@ -310,13 +331,23 @@ mod tests {
     #[test]
     fn motor_lag_is_first_order() {
         let v = vehicle();
-        let plant = PlantEffects { motor_time_constant_s: 0.05, linear_drag_n_s_m: 0.0 };
+        let plant = PlantEffects {
+            motor_time_constant_s: 0.05,
+            linear_drag_n_s_m: 0.0,
+        };
         let mut s = BodyState::hovering(Vector3::zeros(), &v);
         s.thrust_n = 0.0;
-        let wrench = Wrench { thrust_command_n: 1.0, ..Default::default() };
+        let wrench = Wrench {
+            thrust_command_n: 1.0,
+            ..Default::default()
+        };
         for _ in 0..50 {
             s = step(&s, &v, &plant, &wrench, 1e-3);
         }
-        assert!((s.thrust_n - (1.0 - (-1.0f64).exp())).abs() < 1e-6, "{}", s.thrust_n);
+        assert!(
+            (s.thrust_n - (1.0 - (-1.0f64).exp())).abs() < 1e-6,
+            "{}",
+            s.thrust_n
+        );
     }
 }

@@ -106,7 +106,10 @@ pub(crate) fn finite(key: &str, value: f64) -> Result<f64, ModelError> {
     if value.is_finite() {
         Ok(value)
     } else {
-        Err(ModelError::NotFinite { key: key.to_owned(), value })
+        Err(ModelError::NotFinite {
+            key: key.to_owned(),
+            value,
+        })
     }
 }
 
@@ -116,7 +119,10 @@ pub(crate) fn positive(key: &str, value: f64) -> Result<f64, ModelError> {
     if value > 0.0 {
         Ok(value)
     } else {
-        Err(ModelError::NotPositive { key: key.to_owned(), value })
+        Err(ModelError::NotPositive {
+            key: key.to_owned(),
+            value,
+        })
     }
 }
 
@@ -126,6 +132,10 @@ pub(crate) fn non_negative(key: &str, value: f64) -> Result<f64, ModelError> {
     if value >= 0.0 {
         Ok(value)
     } else {
-        Err(ModelError::OutOfRange { key: key.to_owned(), value, range: "[0, ∞)".to_owned() })
+        Err(ModelError::OutOfRange {
+            key: key.to_owned(),
+            value,
+            range: "[0, ∞)".to_owned(),
+        })
     }
 }

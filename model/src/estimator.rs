@@ -18,7 +18,12 @@ pub struct VelocityEstimator {
 impl VelocityEstimator {
     /// An estimator with low-pass cut-off `cutoff_hz`.
     pub fn new(cutoff_hz: f64) -> Self {
-        Self { cutoff_hz, last: None, velocity_m_s: Vector3::zeros(), non_advancing: 0 }
+        Self {
+            cutoff_hz,
+            last: None,
+            velocity_m_s: Vector3::zeros(),
+            non_advancing: 0,
+        }
     }
 
     /// Feeds the position `position_m` measured at `t_s`; returns the velocity estimate.

@@ -92,7 +92,9 @@ mod tests {
             drone: 0,
             start_s: 10.0,
             end_s: 12.0,
-            kind: FaultKind::WindGust { peak_force_n: Vector3::new(1.0, 0.0, 0.0) },
+            kind: FaultKind::WindGust {
+                peak_force_n: Vector3::new(1.0, 0.0, 0.0),
+            },
         };
         assert!((f.gust_force_n(11.0).x - 1.0).abs() < 1e-12);
         assert!(f.gust_force_n(10.0).x.abs() < 1e-12);

@@ -42,7 +42,11 @@ pub fn neighbour_command_mean(
         sum += reference_acceleration;
     }
     let count = graph.normalizer(i);
-    if count == 0.0 { Vector2::zeros() } else { sum / count }
+    if count == 0.0 {
+        Vector2::zeros()
+    } else {
+        sum / count
+    }
 }
 
 /// Joint solution of eq. (17) for all drones at once, with a factorization made once.
@@ -61,15 +65,18 @@ impl JointFeedForward {
     /// Factorizes G once; fails when G is not positive-definite (Corollary 1).
     pub fn new(graph: &FormationGraph) -> Result<Self, ModelError> {
         graph.check_invertible()?;
-        let cholesky = Cholesky::new(graph.interaction_matrix()).ok_or_else(|| {
-            ModelError::Invalid {
+        let cholesky =
+            Cholesky::new(graph.interaction_matrix()).ok_or_else(|| ModelError::Invalid {
                 key: "formation".into(),
                 reason: "interaction matrix G is not positive-definite".into(),
-            }
-        })?;
+            })?;
         let n = graph.len();
         let leaders = DVector::from_fn(n, |i, _| if graph.is_leader(i) { 1.0 } else { 0.0 });
-        Ok(Self { adjacency: graph.adjacency(), leaders, cholesky })
+        Ok(Self {
+            adjacency: graph.adjacency(),
+            leaders,
+            cholesky,
+        })
     }
 
     /// The feed-forward a_i of every drone, from the feedback parts `feedback[j]` (u_j − a_j)
@@ -104,7 +111,10 @@ impl LowPass {
     /// A low-pass with cut-off `cutoff_hz`, updated every `dt_s`.
     pub fn new(cutoff_hz: f64, dt_s: f64) -> Self {
         let tau = 1.0 / (2.0 * std::f64::consts::PI * cutoff_hz);
-        Self { alpha: dt_s / (tau + dt_s), state: None }
+        Self {
+            alpha: dt_s / (tau + dt_s),
+            state: None,
+        }
     }
 
     /// Feeds `x`; the first sample initializes the state.
@@ -137,8 +147,12 @@ mod tests {
     #[test]
     fn follower_and_leader_means() {
         let graph = FormationGraph::paper_ring();
-        let commands =
-            vec![Vector2::new(1.0, 0.0), Vector2::new(2.0, 1.0), Vector2::new(0.0, 0.0), Vector2::new(4.0, -1.0)];
+        let commands = vec![
+            Vector2::new(1.0, 0.0),
+            Vector2::new(2.0, 1.0),
+            Vector2::new(0.0, 0.0),
+            Vector2::new(4.0, -1.0),
+        ];
         let r_dd = Vector2::new(3.0, 3.0);
         // Follower UAV 3: mean of UAV 2 and 4.
         let f = neighbour_command_mean(&graph, 2, &commands, &r_dd);
@@ -152,14 +166,24 @@ mod tests {
     fn joint_solution_satisfies_eq17_row_by_row() {
         let graph = FormationGraph::paper_ring();
         let joint = JointFeedForward::new(&graph).unwrap();
-        let c = vec![Vector2::new(0.3, -0.1), Vector2::new(-0.2, 0.5), Vector2::new(0.1, 0.0), Vector2::new(0.0, 0.2)];
+        let c = vec![
+            Vector2::new(0.3, -0.1),
+            Vector2::new(-0.2, 0.5),
+            Vector2::new(0.1, 0.0),
+            Vector2::new(0.0, 0.2),
+        ];
         let r_dd = Vector2::new(-1.5, 2.0);
         let a = joint.solve(&c, &r_dd);
         let u: Vec<_> = c.iter().zip(&a).map(|(c, a)| c + a).collect();
         for i in 0..4 {
             // a_i is the neighbour mean of the *current* commands u_j = c_j + a_j.
             let mean = neighbour_command_mean(&graph, i, &u, &r_dd);
-            assert!((a[i] - mean).norm() < 1e-12, "drone {i}: {} vs {}", a[i], mean);
+            assert!(
+                (a[i] - mean).norm() < 1e-12,
+                "drone {i}: {} vs {}",
+                a[i],
+                mean
+            );
         }
     }
 

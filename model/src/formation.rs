@@ -65,7 +65,10 @@ pub fn desired_position(
         // scenario validation rejects. Holding the current state keeps the output finite.
         return seen[i];
     }
-    PlanarState { position_m: position / count, velocity_m_s: velocity / count }
+    PlanarState {
+        position_m: position / count,
+        velocity_m_s: velocity / count,
+    }
 }
 
 /// Formation error e_i = x_i − X̄_i^d, eq. (5), and its rate ė_i, per axis.
@@ -90,7 +93,12 @@ mod tests {
 
     fn paper_offsets() -> Vec<Vector2<f64>> {
         let s = std::f64::consts::SQRT_2;
-        vec![Vector2::new(0.0, s), Vector2::new(-s, 0.0), Vector2::new(0.0, -s), Vector2::new(s, 0.0)]
+        vec![
+            Vector2::new(0.0, s),
+            Vector2::new(-s, 0.0),
+            Vector2::new(0.0, -s),
+            Vector2::new(s, 0.0),
+        ]
     }
 
     #[test]

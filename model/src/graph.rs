@@ -39,7 +39,10 @@ impl FormationGraph {
                 return Err(ModelError::SelfLoop { name: name(a) });
             }
             if neighbours[a].contains(&b) {
-                return Err(ModelError::DuplicateEdge { a: name(a), b: name(b) });
+                return Err(ModelError::DuplicateEdge {
+                    a: name(a),
+                    b: name(b),
+                });
             }
             neighbours[a].push(b);
             neighbours[b].push(a);
@@ -58,7 +61,10 @@ impl FormationGraph {
             }
             is_leader[l] = true;
         }
-        Ok(Self { neighbours, leaders: is_leader })
+        Ok(Self {
+            neighbours,
+            leaders: is_leader,
+        })
     }
 
     /// Number of agents n = |V|.
@@ -214,7 +220,9 @@ impl FormationGraph {
     }
 
     fn leaderless_error(&self, members: Vec<usize>) -> ModelError {
-        ModelError::LeaderlessGroup { members: members.iter().map(|i| format!("#{i}")).collect() }
+        ModelError::LeaderlessGroup {
+            members: members.iter().map(|i| format!("#{i}")).collect(),
+        }
     }
 
     /// The paper's topology of Fig. 1(b): ring 1-2-3-4-1, UAV 1 the only leader (indices 0..4).
@@ -280,7 +288,10 @@ mod tests {
 
     #[test]
     fn simple_graph_is_enforced() {
-        assert!(matches!(FormationGraph::new(2, &[(0, 0)], &[0]), Err(ModelError::SelfLoop { .. })));
+        assert!(matches!(
+            FormationGraph::new(2, &[(0, 0)], &[0]),
+            Err(ModelError::SelfLoop { .. })
+        ));
         assert!(matches!(
             FormationGraph::new(2, &[(0, 1), (1, 0)], &[0]),
             Err(ModelError::DuplicateEdge { .. })

@@ -2,7 +2,7 @@
 //! tracking loss, reproducible from a seed.
 
 use nalgebra::{UnitQuaternion, Vector3};
-use rand::Rng;
+use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, Normal};
 use rand_pcg::Pcg64Mcg;
 
@@ -99,7 +99,11 @@ impl MocapEmulator {
     /// An emulator with `settings`, its noise drawn from `seed`.
     pub fn new(settings: MocapSettings, seed: u64) -> Self {
         let glitch_done = vec![false; settings.glitches.len()];
-        Self { settings, rng: Pcg64Mcg::new(u128::from(seed) | 1), glitch_done }
+        Self {
+            settings,
+            rng: Pcg64Mcg::seed_from_u64(seed),
+            glitch_done,
+        }
     }
 
     /// The settings in use.
@@ -123,11 +127,17 @@ impl MocapEmulator {
                 .iter()
                 .any(|l| l.drone == drone && time_s >= l.start_s && time_s < l.end_s);
             if lost {
-                out.push(MocapSample { pose: None, event: Some(MocapEvent::TrackingLoss) });
+                out.push(MocapSample {
+                    pose: None,
+                    event: Some(MocapEvent::TrackingLoss),
+                });
                 continue;
             }
             if dropped {
-                out.push(MocapSample { pose: None, event: Some(MocapEvent::Dropout) });
+                out.push(MocapSample {
+                    pose: None,
+                    event: Some(MocapEvent::Dropout),
+                });
                 continue;
             }
             let mut reported = Pose {
@@ -142,7 +152,10 @@ impl MocapEmulator {
                     event = Some(MocapEvent::Glitch);
                 }
             }
-            out.push(MocapSample { pose: Some(reported), event });
+            out.push(MocapSample {
+                pose: Some(reported),
+                event,
+            });
         }
         out
     }
@@ -164,15 +177,26 @@ mod tests {
             orientation_noise_rad: 0.002,
             latency_s: 0.004,
             dropout_probability: 0.1,
-            glitches: vec![Glitch { drone: 1, time_s: 0.5, offset_m: Vector3::new(0.3, 0.0, 0.0) }],
-            tracking_losses: vec![TrackingLoss { drone: 0, start_s: 1.0, end_s: 1.5 }],
+            glitches: vec![Glitch {
+                drone: 1,
+                time_s: 0.5,
+                offset_m: Vector3::new(0.3, 0.0, 0.0),
+            }],
+            tracking_losses: vec![TrackingLoss {
+                drone: 0,
+                start_s: 1.0,
+                end_s: 1.5,
+            }],
         }
     }
 
     #[test]
     fn noise_statistics_dropouts_glitch_and_loss() {
         let mut mocap = MocapEmulator::new(settings(), 3);
-        let truth = [Pose { position_m: Vector3::zeros(), world_from_body: UnitQuaternion::identity() }; 2];
+        let truth = [Pose {
+            position_m: Vector3::zeros(),
+            world_from_body: UnitQuaternion::identity(),
+        }; 2];
         let (mut sum_sq, mut count, mut dropouts, mut glitches, mut losses) = (0.0, 0, 0, 0, 0);
         for k in 0..2400 {
             let t = k as f64 / 240.0;
@@ -200,16 +224,36 @@ mod tests {
         assert_eq!(glitches, 1);
         assert_eq!(losses, 120);
         let expected = 0.1 * (4800 - 120) as f64;
-        assert!((dropouts as f64 - expected).abs() < 4.0 * expected.sqrt(), "{dropouts}");
+        assert!(
+            (dropouts as f64 - expected).abs() < 4.0 * expected.sqrt(),
+            "{dropouts}"
+        );
+    }
+
+    #[test]
+    fn neighbouring_seeds_give_different_noise() {
+        let truth = [Pose {
+            position_m: Vector3::zeros(),
+            world_from_body: UnitQuaternion::identity(),
+        }];
+        let a = MocapEmulator::new(settings(), 2).capture(0.0, &truth);
+        let b = MocapEmulator::new(settings(), 3).capture(0.0, &truth);
+        assert_ne!(a, b);
     }
 
     #[test]
     fn same_seed_same_frames() {
-        let truth = [Pose { position_m: Vector3::new(1.0, 2.0, 3.0), world_from_body: UnitQuaternion::identity() }];
+        let truth = [Pose {
+            position_m: Vector3::new(1.0, 2.0, 3.0),
+            world_from_body: UnitQuaternion::identity(),
+        }];
         let mut a = MocapEmulator::new(settings(), 9);
         let mut b = MocapEmulator::new(settings(), 9);
         for k in 0..100 {
-            assert_eq!(a.capture(k as f64 * 0.01, &truth), b.capture(k as f64 * 0.01, &truth));
+            assert_eq!(
+                a.capture(k as f64 * 0.01, &truth),
+                b.capture(k as f64 * 0.01, &truth)
+            );
         }
     }
 }

@@ -62,8 +62,18 @@ impl Reference {
     /// r(t), ṙ(t), r̈(t) at flight time `t_s`.
     pub fn sample(&self, t_s: f64) -> ReferenceSample {
         match self {
-            Self::Fixed { point_m } => ReferenceSample { position_m: *point_m, ..Default::default() },
-            Self::Circle { centre_m, radius_m, speed_m_s, ramp_s, start_s, phase_rad } => {
+            Self::Fixed { point_m } => ReferenceSample {
+                position_m: *point_m,
+                ..Default::default()
+            },
+            Self::Circle {
+                centre_m,
+                radius_m,
+                speed_m_s,
+                ramp_s,
+                start_s,
+                phase_rad,
+            } => {
                 let omega = speed_m_s / radius_m;
                 let t = (t_s - start_s).max(0.0);
                 // Phase φ(t), angular rate φ̇ = ω s(t/T), angular acceleration φ̈ = ω s′/T.
@@ -72,7 +82,11 @@ impl Reference {
                 } else if t < *ramp_s {
                     let tau = t / ramp_s;
                     let (s, ds, _) = smoothstep(tau);
-                    (omega * ramp_s * smoothstep_integral(tau), omega * s, omega * ds / ramp_s)
+                    (
+                        omega * ramp_s * smoothstep_integral(tau),
+                        omega * s,
+                        omega * ds / ramp_s,
+                    )
                 } else {
                     (omega * (ramp_s / 2.0 + (t - ramp_s)), omega, 0.0)
                 };
@@ -96,9 +110,16 @@ fn waypoint_sample(points: &[Vector2<f64>], times: &[f64], t_s: f64) -> Referenc
     let (Some(first), Some(last)) = (points.first(), points.last()) else {
         return ReferenceSample::default();
     };
-    let at_rest = |p: &Vector2<f64>| ReferenceSample { position_m: *p, ..Default::default() };
+    let at_rest = |p: &Vector2<f64>| ReferenceSample {
+        position_m: *p,
+        ..Default::default()
+    };
     let Some(segment) = times.windows(2).position(|w| t_s >= w[0] && t_s < w[1]) else {
-        return if times.first().is_some_and(|&t0| t_s < t0) { at_rest(first) } else { at_rest(last) };
+        return if times.first().is_some_and(|&t0| t_s < t0) {
+            at_rest(first)
+        } else {
+            at_rest(last)
+        };
     };
     let (t0, t1) = (times[segment], times[segment + 1]);
     let (p0, p1) = (points[segment], points[segment + 1]);
@@ -134,8 +155,16 @@ mod tests {
             let s = r.sample(t);
             let dr = (r.sample(t + h).position_m - r.sample(t - h).position_m) / (2.0 * h);
             let ddr = (r.sample(t + h).velocity_m_s - r.sample(t - h).velocity_m_s) / (2.0 * h);
-            assert!((dr - s.velocity_m_s).norm() < 1e-6, "t={t}: ṙ {dr} vs {}", s.velocity_m_s);
-            assert!((ddr - s.acceleration_m_s2).norm() < 1e-5, "t={t}: r̈ {ddr} vs {}", s.acceleration_m_s2);
+            assert!(
+                (dr - s.velocity_m_s).norm() < 1e-6,
+                "t={t}: ṙ {dr} vs {}",
+                s.velocity_m_s
+            );
+            assert!(
+                (ddr - s.acceleration_m_s2).norm() < 1e-5,
+                "t={t}: r̈ {ddr} vs {}",
+                s.acceleration_m_s2
+            );
         }
     }
 
@@ -156,7 +185,11 @@ mod tests {
     #[test]
     fn waypoints_rest_to_rest() {
         let r = Reference::Waypoints {
-            points_m: vec![Vector2::new(0.0, 0.0), Vector2::new(2.0, 1.0), Vector2::new(2.0, -1.0)],
+            points_m: vec![
+                Vector2::new(0.0, 0.0),
+                Vector2::new(2.0, 1.0),
+                Vector2::new(2.0, -1.0),
+            ],
             times_s: vec![1.0, 4.0, 6.0],
         };
         assert_derivatives_consistent(&r, &[1.5, 2.5, 3.9, 4.5, 5.5]);

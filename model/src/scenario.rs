@@ -120,7 +120,10 @@ pub struct FeedForwardConfig {
 
 impl Default for FeedForwardConfig {
     fn default() -> Self {
-        Self { source: "zero".into(), lowpass_cutoff_hz: None }
+        Self {
+            source: "zero".into(),
+            lowpass_cutoff_hz: None,
+        }
     }
 }
 
@@ -169,7 +172,12 @@ pub struct AltitudeConfig {
 
 impl Default for AltitudeConfig {
     fn default() -> Self {
-        Self { k1: 4.0, k2: 3.0, bound_m_s2: 1.0, target_m: 1.0 }
+        Self {
+            k1: 4.0,
+            k2: 3.0,
+            bound_m_s2: 1.0,
+            target_m: 1.0,
+        }
     }
 }
 
@@ -243,7 +251,9 @@ pub struct EstimatorConfig {
 
 impl Default for EstimatorConfig {
     fn default() -> Self {
-        Self { velocity_cutoff_hz: 15.0 }
+        Self {
+            velocity_cutoff_hz: 15.0,
+        }
     }
 }
 
@@ -261,7 +271,11 @@ pub struct SimConfig {
 
 impl Default for SimConfig {
     fn default() -> Self {
-        Self { duration_s: 30.0, physics_rate_hz: 1000.0, seed: 1 }
+        Self {
+            duration_s: 30.0,
+            physics_rate_hz: 1000.0,
+            seed: 1,
+        }
     }
 }
 
@@ -410,7 +424,9 @@ impl ScenarioConfig {
 
     /// Reads a scenario from an already parsed TOML table (e.g. after merging a base file).
     pub fn from_table(table: toml::Table) -> Result<Self, ModelError> {
-        table.try_into().map_err(|e: toml::de::Error| ModelError::Parse(e.to_string()))
+        table
+            .try_into()
+            .map_err(|e: toml::de::Error| ModelError::Parse(e.to_string()))
     }
 
     /// Parses and validates in one go.
@@ -422,11 +438,14 @@ impl ScenarioConfig {
     pub fn validate(&self) -> Result<Scenario, ModelError> {
         let names = self.drone_names()?;
         let index = |key: &str, name: &str| -> Result<usize, ModelError> {
-            names.iter().position(|n| n == name).ok_or_else(|| ModelError::UnknownDrone {
-                key: key.to_owned(),
-                name: name.to_owned(),
-                declared: names.join(", "),
-            })
+            names
+                .iter()
+                .position(|n| n == name)
+                .ok_or_else(|| ModelError::UnknownDrone {
+                    key: key.to_owned(),
+                    name: name.to_owned(),
+                    declared: names.join(", "),
+                })
         };
 
         let mut edges = Vec::new();
@@ -438,7 +457,8 @@ impl ScenarioConfig {
         for (k, l) in self.formation.leaders.iter().enumerate() {
             leaders.push(index(&format!("formation.leaders[{k}]"), l)?);
         }
-        let graph = FormationGraph::new(names.len(), &edges, &leaders).map_err(|e| rename(e, &names))?;
+        let graph =
+            FormationGraph::new(names.len(), &edges, &leaders).map_err(|e| rename(e, &names))?;
         graph.check_invertible().map_err(|e| rename(e, &names))?;
 
         let controller = self.controller.resolve()?;
@@ -451,7 +471,10 @@ impl ScenarioConfig {
                 "vehicle.motor_time_constant_s",
                 vehicle_cfg.motor_time_constant_s,
             )?,
-            linear_drag_n_s_m: non_negative("vehicle.linear_drag_n_s_m", vehicle_cfg.linear_drag_n_s_m)?,
+            linear_drag_n_s_m: non_negative(
+                "vehicle.linear_drag_n_s_m",
+                vehicle_cfg.linear_drag_n_s_m,
+            )?,
         };
         let altitude = AltitudeController {
             k1: positive("altitude.k1", self.altitude.k1)?,
@@ -469,7 +492,11 @@ impl ScenarioConfig {
                 Some(p) => vec3(&format!("drones[{k}].initial_position_m"), p)?,
                 None => Vector3::new(r0.x + offset.x, r0.y + offset.y, altitude.target_m),
             };
-            drones.push(DroneSpec { name: d.name.clone(), offset_m: offset, initial_position_m: initial });
+            drones.push(DroneSpec {
+                name: d.name.clone(),
+                offset_m: offset,
+                initial_position_m: initial,
+            });
         }
 
         let sim = &self.sim;
@@ -501,7 +528,10 @@ impl ScenarioConfig {
             vehicle,
             plant,
             reference,
-            velocity_cutoff_hz: positive("estimator.velocity_cutoff_hz", self.estimator.velocity_cutoff_hz)?,
+            velocity_cutoff_hz: positive(
+                "estimator.velocity_cutoff_hz",
+                self.estimator.velocity_cutoff_hz,
+            )?,
             duration_s,
             physics_rate_hz,
             seed: sim.seed,
@@ -516,8 +546,14 @@ impl ScenarioConfig {
         }
         let mut names: Vec<String> = Vec::new();
         for (k, d) in self.drones.iter().enumerate() {
-            let valid = d.name.chars().next().is_some_and(|c| c.is_ascii_alphabetic())
-                && d.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_');
+            let valid = d
+                .name
+                .chars()
+                .next()
+                .is_some_and(|c| c.is_ascii_alphabetic())
+                && d.name
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '_');
             if !valid {
                 return Err(ModelError::Invalid {
                     key: format!("drones[{k}].name"),
@@ -529,7 +565,9 @@ impl ScenarioConfig {
                 });
             }
             if names.contains(&d.name) {
-                return Err(ModelError::DuplicateDrone { name: d.name.clone() });
+                return Err(ModelError::DuplicateDrone {
+                    name: d.name.clone(),
+                });
             }
             names.push(d.name.clone());
         }
@@ -546,17 +584,25 @@ fn rename(error: ModelError, names: &[String]) -> ModelError {
             .unwrap_or_else(|| s.to_owned())
     };
     match error {
-        ModelError::LeaderlessGroup { members } => {
-            ModelError::LeaderlessGroup { members: members.iter().map(|m| name_of(m)).collect() }
-        }
-        ModelError::SelfLoop { name } => ModelError::SelfLoop { name: name_of(&name) },
-        ModelError::DuplicateEdge { a, b } => ModelError::DuplicateEdge { a: name_of(&a), b: name_of(&b) },
+        ModelError::LeaderlessGroup { members } => ModelError::LeaderlessGroup {
+            members: members.iter().map(|m| name_of(m)).collect(),
+        },
+        ModelError::SelfLoop { name } => ModelError::SelfLoop {
+            name: name_of(&name),
+        },
+        ModelError::DuplicateEdge { a, b } => ModelError::DuplicateEdge {
+            a: name_of(&a),
+            b: name_of(&b),
+        },
         other => other,
     }
 }
 
 fn vec2(key: &str, v: [f64; 2]) -> Result<Vector2<f64>, ModelError> {
-    Ok(Vector2::new(finite(&format!("{key}[0]"), v[0])?, finite(&format!("{key}[1]"), v[1])?))
+    Ok(Vector2::new(
+        finite(&format!("{key}[0]"), v[0])?,
+        finite(&format!("{key}[1]"), v[1])?,
+    ))
 }
 
 fn vec3(key: &str, v: [f64; 3]) -> Result<Vector3<f64>, ModelError> {
@@ -568,12 +614,18 @@ fn vec3(key: &str, v: [f64; 3]) -> Result<Vector3<f64>, ModelError> {
 }
 
 fn required<T: Copy>(key: &str, value: Option<T>, context: &str) -> Result<T, ModelError> {
-    value.ok_or_else(|| ModelError::Invalid { key: key.to_owned(), reason: format!("required {context}") })
+    value.ok_or_else(|| ModelError::Invalid {
+        key: key.to_owned(),
+        reason: format!("required {context}"),
+    })
 }
 
 fn forbidden<T>(key: &str, value: &Option<T>, context: &str) -> Result<(), ModelError> {
     match value {
-        Some(_) => Err(ModelError::Invalid { key: key.to_owned(), reason: format!("not used {context}") }),
+        Some(_) => Err(ModelError::Invalid {
+            key: key.to_owned(),
+            reason: format!("not used {context}"),
+        }),
         None => Ok(()),
     }
 }
@@ -600,7 +652,10 @@ impl ControllerConfig {
         };
         let ctx = format!("for controller.variant = {variant:?}");
         let get = |key: &str, v: Option<f64>| -> Result<f64, ModelError> {
-            positive(&format!("controller.{key}"), required(&format!("controller.{key}"), v, &ctx)?)
+            positive(
+                &format!("controller.{key}"),
+                required(&format!("controller.{key}"), v, &ctx)?,
+            )
         };
         let m = get("m", self.m)?;
         let k1 = get("k1", self.k1)?;
@@ -608,8 +663,17 @@ impl ControllerConfig {
         let controller = match variant.as_str() {
             "bounded-pd" => AxisController::BoundedPd { m, k1, k2 },
             "cnf" => {
-                let eta1 = non_negative("controller.eta1", required("controller.eta1", self.eta1, &ctx)?)?;
-                AxisController::Cnf { m, k1, k2, eta1, eta2: get("eta2", self.eta2)? }
+                let eta1 = non_negative(
+                    "controller.eta1",
+                    required("controller.eta1", self.eta1, &ctx)?,
+                )?;
+                AxisController::Cnf {
+                    m,
+                    k1,
+                    k2,
+                    eta1,
+                    eta2: get("eta2", self.eta2)?,
+                }
             }
             "nested" => AxisController::Nested {
                 m,
@@ -618,7 +682,12 @@ impl ControllerConfig {
                 inner_gain: get("inner_gain", self.inner_gain)?,
                 rate_gain: get("rate_gain", self.rate_gain)?,
             },
-            "added" => AxisController::Added { m, k1, k2, rate_gain: get("rate_gain", self.rate_gain)? },
+            "added" => AxisController::Added {
+                m,
+                k1,
+                k2,
+                rate_gain: get("rate_gain", self.rate_gain)?,
+            },
             other => {
                 return Err(ModelError::Invalid {
                     key: "controller.variant".into(),
@@ -627,10 +696,25 @@ impl ControllerConfig {
             }
         };
         let unused: &[(&str, Option<f64>)] = match variant.as_str() {
-            "bounded-pd" => &[("controller.eta1", self.eta1), ("controller.eta2", self.eta2), ("controller.inner_gain", self.inner_gain), ("controller.rate_gain", self.rate_gain)],
-            "cnf" => &[("controller.inner_gain", self.inner_gain), ("controller.rate_gain", self.rate_gain)],
-            "added" => &[("controller.eta1", self.eta1), ("controller.eta2", self.eta2), ("controller.inner_gain", self.inner_gain)],
-            _ => &[("controller.eta1", self.eta1), ("controller.eta2", self.eta2)],
+            "bounded-pd" => &[
+                ("controller.eta1", self.eta1),
+                ("controller.eta2", self.eta2),
+                ("controller.inner_gain", self.inner_gain),
+                ("controller.rate_gain", self.rate_gain),
+            ],
+            "cnf" => &[
+                ("controller.inner_gain", self.inner_gain),
+                ("controller.rate_gain", self.rate_gain),
+            ],
+            "added" => &[
+                ("controller.eta1", self.eta1),
+                ("controller.eta2", self.eta2),
+                ("controller.inner_gain", self.inner_gain),
+            ],
+            _ => &[
+                ("controller.eta1", self.eta1),
+                ("controller.eta2", self.eta2),
+            ],
         };
         for (key, v) in unused {
             forbidden(key, v, &ctx)?;
@@ -665,7 +749,10 @@ impl FeedForwardConfig {
                 Ok(FeedForward::JointSolve)
             }
             "neighbour-commands" => Ok(FeedForward::NeighbourCommands {
-                lowpass_cutoff_hz: self.lowpass_cutoff_hz.map(|f| positive(key, f)).transpose()?,
+                lowpass_cutoff_hz: self
+                    .lowpass_cutoff_hz
+                    .map(|f| positive(key, f))
+                    .transpose()?,
             }),
             other => Err(ModelError::Invalid {
                 key: "controller.feed_forward.source".into(),
@@ -686,16 +773,31 @@ impl AttitudeConfig {
         }
         let epsilon = positive("attitude.epsilon", self.epsilon)?;
         if epsilon > 1.0 {
-            return Err(ModelError::OutOfRange { key: "attitude.epsilon".into(), value: epsilon, range: "(0, 1]".into() });
+            return Err(ModelError::OutOfRange {
+                key: "attitude.epsilon".into(),
+                value: epsilon,
+                range: "(0, 1]".into(),
+            });
         }
         let key = "attitude.derivative_cutoff_hz";
         let derivatives = match self.derivatives.as_str() {
             "zero" => {
-                forbidden(key, &self.derivative_cutoff_hz, "with derivatives = \"zero\"")?;
+                forbidden(
+                    key,
+                    &self.derivative_cutoff_hz,
+                    "with derivatives = \"zero\"",
+                )?;
                 DesiredDerivatives::Zero
             }
             "filtered" => DesiredDerivatives::Filtered {
-                cutoff_hz: positive(key, required(key, self.derivative_cutoff_hz, "with derivatives = \"filtered\"")?)?,
+                cutoff_hz: positive(
+                    key,
+                    required(
+                        key,
+                        self.derivative_cutoff_hz,
+                        "with derivatives = \"filtered\"",
+                    )?,
+                )?,
             },
             other => {
                 return Err(ModelError::Invalid {
@@ -713,14 +815,20 @@ impl VehicleConfig {
     pub fn resolve(&self) -> Result<VehicleParams, ModelError> {
         let mut inertia = Vector3::zeros();
         for i in 0..3 {
-            inertia[i] = positive(&format!("vehicle.inertia_kg_m2[{i}]"), self.inertia_kg_m2[i])?;
+            inertia[i] = positive(
+                &format!("vehicle.inertia_kg_m2[{i}]"),
+                self.inertia_kg_m2[i],
+            )?;
         }
         Ok(VehicleParams {
             mass_kg: positive("vehicle.mass_kg", self.mass_kg)?,
             inertia_kg_m2: Matrix3::from_diagonal(&inertia),
             gravity_m_s2: positive("vehicle.gravity_m_s2", self.gravity_m_s2)?,
             arm_length_m: positive("vehicle.arm_length_m", self.arm_length_m)?,
-            yaw_torque_per_thrust_m: non_negative("vehicle.yaw_torque_per_thrust_m", self.yaw_torque_per_thrust_m)?,
+            yaw_torque_per_thrust_m: non_negative(
+                "vehicle.yaw_torque_per_thrust_m",
+                self.yaw_torque_per_thrust_m,
+            )?,
         })
     }
 }
@@ -731,15 +839,25 @@ impl ReferenceConfig {
         let ctx = format!("for reference.kind = {:?}", self.kind);
         match self.kind.as_str() {
             "fixed" => Ok(Reference::Fixed {
-                point_m: vec2("reference.point_m", required("reference.point_m", self.point_m, &ctx)?)?,
+                point_m: vec2(
+                    "reference.point_m",
+                    required("reference.point_m", self.point_m, &ctx)?,
+                )?,
             }),
             "circle" => Ok(Reference::Circle {
                 centre_m: vec2("reference.centre_m", self.centre_m.unwrap_or([0.0, 0.0]))?,
-                radius_m: positive("reference.radius_m", required("reference.radius_m", self.radius_m, &ctx)?)?,
-                speed_m_s: positive("reference.speed_m_s", required("reference.speed_m_s", self.speed_m_s, &ctx)?)?,
+                radius_m: positive(
+                    "reference.radius_m",
+                    required("reference.radius_m", self.radius_m, &ctx)?,
+                )?,
+                speed_m_s: positive(
+                    "reference.speed_m_s",
+                    required("reference.speed_m_s", self.speed_m_s, &ctx)?,
+                )?,
                 ramp_s: non_negative("reference.ramp_s", self.ramp_s.unwrap_or(0.0))?,
                 start_s: non_negative("reference.start_s", self.start_s.unwrap_or(0.0))?,
-                phase_rad: finite("reference.phase_deg", self.phase_deg.unwrap_or(0.0))?.to_radians(),
+                phase_rad: finite("reference.phase_deg", self.phase_deg.unwrap_or(0.0))?
+                    .to_radians(),
             }),
             "waypoints" => {
                 let points = self.points_m.clone().ok_or_else(|| ModelError::Invalid {
@@ -751,10 +869,17 @@ impl ReferenceConfig {
                     reason: format!("required {ctx}"),
                 })?;
                 if times.len() != points.len() {
-                    return Err(ModelError::WrongLength { key: "reference.times_s".into(), expected: points.len(), found: times.len() });
+                    return Err(ModelError::WrongLength {
+                        key: "reference.times_s".into(),
+                        expected: points.len(),
+                        found: times.len(),
+                    });
                 }
                 if points.is_empty() {
-                    return Err(ModelError::Invalid { key: "reference.points_m".into(), reason: "needs at least one point".into() });
+                    return Err(ModelError::Invalid {
+                        key: "reference.points_m".into(),
+                        reason: "needs at least one point".into(),
+                    });
                 }
                 let mut pts = Vec::new();
                 for (k, p) in points.iter().enumerate() {
@@ -764,10 +889,16 @@ impl ReferenceConfig {
                     let key = format!("reference.times_s[{k}]");
                     finite(&key, *t)?;
                     if k > 0 && *t <= times[k - 1] {
-                        return Err(ModelError::Invalid { key, reason: format!("{t} must be after {}", times[k - 1]) });
+                        return Err(ModelError::Invalid {
+                            key,
+                            reason: format!("{t} must be after {}", times[k - 1]),
+                        });
                     }
                 }
-                Ok(Reference::Waypoints { points_m: pts, times_s: times })
+                Ok(Reference::Waypoints {
+                    points_m: pts,
+                    times_s: times,
+                })
             }
             other => Err(ModelError::Invalid {
                 key: "reference.kind".into(),
@@ -793,7 +924,11 @@ impl MocapConfig {
         }
         let p = non_negative("mocap.dropout_probability", self.dropout_probability)?;
         if p >= 1.0 {
-            return Err(ModelError::OutOfRange { key: "mocap.dropout_probability".into(), value: p, range: "[0, 1)".into() });
+            return Err(ModelError::OutOfRange {
+                key: "mocap.dropout_probability".into(),
+                value: p,
+                range: "[0, 1)".into(),
+            });
         }
         let mut glitches = Vec::new();
         for (k, g) in self.glitches.iter().enumerate() {
@@ -808,12 +943,20 @@ impl MocapConfig {
         for (k, l) in self.tracking_loss.iter().enumerate() {
             let key = format!("mocap.tracking_loss[{k}]");
             let (start_s, end_s) = window(&key, l.start_s, l.end_s)?;
-            tracking_losses.push(TrackingLoss { drone: index(&format!("{key}.drone"), &l.drone)?, start_s, end_s });
+            tracking_losses.push(TrackingLoss {
+                drone: index(&format!("{key}.drone"), &l.drone)?,
+                start_s,
+                end_s,
+            });
         }
         Ok(MocapSettings {
             rate_hz,
             position_noise_m: non_negative("mocap.position_noise_m", self.position_noise_m)?,
-            orientation_noise_rad: non_negative("mocap.orientation_noise_deg", self.orientation_noise_deg)?.to_radians(),
+            orientation_noise_rad: non_negative(
+                "mocap.orientation_noise_deg",
+                self.orientation_noise_deg,
+            )?
+            .to_radians(),
             latency_s: non_negative("mocap.latency_s", self.latency_s)?,
             dropout_probability: p,
             glitches,
@@ -826,7 +969,10 @@ fn window(key: &str, start_s: f64, end_s: f64) -> Result<(f64, f64), ModelError>
     let start = non_negative(&format!("{key}.start_s"), start_s)?;
     let end = finite(&format!("{key}.end_s"), end_s)?;
     if end <= start {
-        return Err(ModelError::Invalid { key: format!("{key}.end_s"), reason: format!("{end} must be after start_s = {start}") });
+        return Err(ModelError::Invalid {
+            key: format!("{key}.end_s"),
+            reason: format!("{end} must be after start_s = {start}"),
+        });
     }
     Ok((start, end))
 }
@@ -848,33 +994,59 @@ impl FaultConfig {
                 used.extend(["motor", "loss_fraction"]);
                 let motor = required(&field("motor"), self.motor, &ctx)?;
                 if !(1..=4).contains(&motor) {
-                    return Err(ModelError::OutOfRange { key: field("motor"), value: f64::from(motor), range: "1..=4".into() });
+                    return Err(ModelError::OutOfRange {
+                        key: field("motor"),
+                        value: f64::from(motor),
+                        range: "1..=4".into(),
+                    });
                 }
-                let loss = positive(&field("loss_fraction"), required(&field("loss_fraction"), self.loss_fraction, &ctx)?)?;
+                let loss = positive(
+                    &field("loss_fraction"),
+                    required(&field("loss_fraction"), self.loss_fraction, &ctx)?,
+                )?;
                 if loss > 1.0 {
-                    return Err(ModelError::OutOfRange { key: field("loss_fraction"), value: loss, range: "(0, 1]".into() });
+                    return Err(ModelError::OutOfRange {
+                        key: field("loss_fraction"),
+                        value: loss,
+                        range: "(0, 1]".into(),
+                    });
                 }
-                FaultKind::MotorThrustLoss { motor, loss_fraction: loss }
+                FaultKind::MotorThrustLoss {
+                    motor,
+                    loss_fraction: loss,
+                }
             }
             "attitude-gain-degradation" => {
                 used.push("factor");
-                let factor = positive(&field("factor"), required(&field("factor"), self.factor, &ctx)?)?;
+                let factor = positive(
+                    &field("factor"),
+                    required(&field("factor"), self.factor, &ctx)?,
+                )?;
                 if factor > 1.0 {
-                    return Err(ModelError::OutOfRange { key: field("factor"), value: factor, range: "(0, 1]".into() });
+                    return Err(ModelError::OutOfRange {
+                        key: field("factor"),
+                        value: factor,
+                        range: "(0, 1]".into(),
+                    });
                 }
                 FaultKind::AttitudeGainDegradation { factor }
             }
             "wind-gust" => {
                 used.push("peak_force_n");
                 let f = required(&field("peak_force_n"), self.peak_force_n, &ctx)?;
-                FaultKind::WindGust { peak_force_n: vec3(&field("peak_force_n"), f)? }
+                FaultKind::WindGust {
+                    peak_force_n: vec3(&field("peak_force_n"), f)?,
+                }
             }
             "neighbour-link-delay" | "neighbour-link-loss" => {
                 used.push("neighbour");
-                let name = self.neighbour.as_deref().ok_or_else(|| ModelError::Invalid {
-                    key: field("neighbour"),
-                    reason: format!("required {ctx}"),
-                })?;
+                let name = self
+                    .neighbour
+                    .as_deref()
+                    .ok_or_else(|| ModelError::Invalid {
+                        key: field("neighbour"),
+                        reason: format!("required {ctx}"),
+                    })?;
                 let neighbour = index(&field("neighbour"), name)?;
                 if !graph.neighbours(drone).contains(&neighbour) {
                     return Err(ModelError::Invalid {
@@ -884,8 +1056,14 @@ impl FaultConfig {
                 }
                 if self.kind == "neighbour-link-delay" {
                     used.push("delay_s");
-                    let delay = positive(&field("delay_s"), required(&field("delay_s"), self.delay_s, &ctx)?)?;
-                    FaultKind::NeighbourLinkDelay { neighbour, delay_s: delay }
+                    let delay = positive(
+                        &field("delay_s"),
+                        required(&field("delay_s"), self.delay_s, &ctx)?,
+                    )?;
+                    FaultKind::NeighbourLinkDelay {
+                        neighbour,
+                        delay_s: delay,
+                    }
                 } else {
                     FaultKind::NeighbourLinkLoss { neighbour }
                 }
@@ -910,9 +1088,17 @@ impl FaultConfig {
         ];
         for (name, is_set) in present {
             if is_set && !used.contains(&name) {
-                return Err(ModelError::Invalid { key: field(name), reason: format!("not used {ctx}") });
+                return Err(ModelError::Invalid {
+                    key: field(name),
+                    reason: format!("not used {ctx}"),
+                });
             }
         }
-        Ok(Fault { drone, start_s, end_s, kind })
+        Ok(Fault {
+            drone,
+            start_s,
+            end_s,
+            kind,
+        })
     }
 }

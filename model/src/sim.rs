@@ -22,13 +22,13 @@ use crate::attitude::{
     DesiredAttitudeFilter, EulerTrig, desired_attitude, euler_zyx, torque_with, virtual_input,
 };
 use crate::dynamics::{BodyState, Wrench, motor_loss_disturbance, step_with_inverse};
+use crate::error::ModelError;
 use crate::estimator::VelocityEstimator;
 use crate::faults::FaultKind;
 use crate::feedforward::{FeedForward, JointFeedForward, LowPass, neighbour_command_mean};
 use crate::formation::{PlanarState, formation_error, tracking_error};
 use crate::mocap::{MocapEmulator, MocapSample, Pose};
 use crate::scenario::Scenario;
-use crate::error::ModelError;
 
 /// One mocap frame as captured, with when it reaches the drones.
 #[derive(Debug, Clone, PartialEq)]
@@ -148,7 +148,9 @@ impl Simulation {
                 _ => None,
             })
             .fold(0.0, f64::max);
-        let estimators = (0..n).map(|_| VelocityEstimator::new(scenario.velocity_cutoff_hz)).collect();
+        let estimators = (0..n)
+            .map(|_| VelocityEstimator::new(scenario.velocity_cutoff_hz))
+            .collect();
         let heights = bodies.iter().map(|b| (b.position_m.z, 0.0)).collect();
         let history = (0..n).map(|_| VecDeque::new()).collect();
         let frozen_links = vec![None; scenario.faults.len()];
@@ -194,7 +196,11 @@ impl Simulation {
     pub fn next_frame(&mut self) -> Option<SimFrame> {
         while self.step_index < self.steps_total {
             let t = self.time_s();
-            while self.pending.front().is_some_and(|f| f.delivery_time_s <= t + 1e-9) {
+            while self
+                .pending
+                .front()
+                .is_some_and(|f| f.delivery_time_s <= t + 1e-9)
+            {
                 if let Some(frame) = self.pending.pop_front() {
                     self.control_round(&frame, t);
                 }
@@ -228,7 +234,10 @@ impl Simulation {
             .collect();
         let poses: Vec<Pose> = interpolated
             .iter()
-            .map(|b| Pose { position_m: b.position_m, world_from_body: b.world_from_body })
+            .map(|b| Pose {
+                position_m: b.position_m,
+                world_from_body: b.world_from_body,
+            })
             .collect();
         let samples = self.mocap.capture(capture_t, &poses);
         let frame = MocapFrame {
@@ -240,7 +249,10 @@ impl Simulation {
         self.next_frame_number += 1;
         self.pending.push_back(frame.clone());
         let truth = self.truth(capture_t, &interpolated);
-        SimFrame { mocap: frame, truth }
+        SimFrame {
+            mocap: frame,
+            truth,
+        }
     }
 
     fn truth(&self, t: f64, bodies: &[BodyState]) -> Vec<DroneTruth> {
@@ -257,9 +269,15 @@ impl Simulation {
                 attitude_rpy_rad: euler_zyx(&b.world_from_body),
                 desired_rpy_rad: self.onboard[i].desired_rpy,
                 command_u_m_s2: self.onboard[i].command,
-                formation_error_m: formation_error(&sc.graph, i, &planar, &offsets, &reference).position_m,
+                formation_error_m: formation_error(&sc.graph, i, &planar, &offsets, &reference)
+                    .position_m,
                 tracking_error_m: tracking_error(&planar[i], &offsets[i], &reference).position_m,
-                faults: sc.faults.iter().filter(|f| f.drone == i && f.is_active(t)).map(|f| f.kind.label()).collect(),
+                faults: sc
+                    .faults
+                    .iter()
+                    .filter(|f| f.drone == i && f.is_active(t))
+                    .map(|f| f.kind.label())
+                    .collect(),
             })
             .collect()
     }
@@ -312,18 +330,28 @@ impl Simulation {
                 )
             })
             .collect();
-        let joint = self.joint.as_ref().map(|j| j.solve(&feedback, &reference.acceleration_m_s2));
+        let joint = self
+            .joint
+            .as_ref()
+            .map(|j| j.solve(&feedback, &reference.acceleration_m_s2));
         for i in 0..n {
             let feed_forward = match sc.feed_forward {
                 FeedForward::Zero => Vector2::zeros(),
                 FeedForward::JointSolve => joint.as_ref().map_or_else(Vector2::zeros, |a| a[i]),
                 FeedForward::NeighbourCommands { lowpass_cutoff_hz } => {
                     let commands: Vec<Vector2<f64>> = seen[i].iter().map(|b| b.command).collect();
-                    let mean = neighbour_command_mean(&sc.graph, i, &commands, &reference.acceleration_m_s2);
+                    let mean = neighbour_command_mean(
+                        &sc.graph,
+                        i,
+                        &commands,
+                        &reference.acceleration_m_s2,
+                    );
                     match lowpass_cutoff_hz {
                         None => mean,
                         Some(fc) => {
-                            let dt = self.onboard[i].last_round_s.map_or(1.0 / sc.mocap.rate_hz, |t0| (t - t0).max(1e-6));
+                            let dt = self.onboard[i]
+                                .last_round_s
+                                .map_or(1.0 / sc.mocap.rate_hz, |t0| (t - t0).max(1e-6));
                             let lp = &mut self.onboard[i].feed_forward_lowpass;
                             let mut out = Vector2::zeros();
                             for axis in 0..2 {
@@ -348,7 +376,11 @@ impl Simulation {
             entry.command = self.onboard[j].command;
             let hist = &mut self.history[j];
             hist.push_back(entry);
-            while hist.len() > 1 && hist.front().is_some_and(|h| h.time_s < t - self.history_span_s - 0.05) {
+            while hist.len() > 1
+                && hist
+                    .front()
+                    .is_some_and(|h| h.time_s < t - self.history_span_s - 0.05)
+            {
                 hist.pop_front();
             }
         }
@@ -361,7 +393,9 @@ impl Simulation {
             .enumerate()
             .map(|(j, b)| {
                 // Commands come over the radio one round late; positions come from mocap now.
-                let command = self.history[j].back().map_or(Vector2::zeros(), |h| h.command);
+                let command = self.history[j]
+                    .back()
+                    .map_or(Vector2::zeros(), |h| h.command);
                 Broadcast { command, ..*b }
             })
             .collect();
@@ -371,7 +405,10 @@ impl Simulation {
             }
             match fault.kind {
                 FaultKind::NeighbourLinkDelay { neighbour, delay_s } => {
-                    let old = self.history[neighbour].iter().rev().find(|h| h.time_s <= t - delay_s);
+                    let old = self.history[neighbour]
+                        .iter()
+                        .rev()
+                        .find(|h| h.time_s <= t - delay_s);
                     if let Some(h) = old.or_else(|| self.history[neighbour].front()) {
                         seen[neighbour] = *h;
                     }
@@ -397,12 +434,22 @@ impl Simulation {
             for fault in sc.faults.iter().filter(|f| f.drone == i && f.is_active(t)) {
                 match fault.kind {
                     FaultKind::AttitudeGainDegradation { factor } => gains = gains.scaled(factor),
-                    FaultKind::MotorThrustLoss { motor, loss_fraction } => {
-                        let (lost, torque) = motor_loss_disturbance(&sc.vehicle, motor, loss_fraction, body.thrust_n);
+                    FaultKind::MotorThrustLoss {
+                        motor,
+                        loss_fraction,
+                    } => {
+                        let (lost, torque) = motor_loss_disturbance(
+                            &sc.vehicle,
+                            motor,
+                            loss_fraction,
+                            body.thrust_n,
+                        );
                         wrench.thrust_loss_n += lost;
                         wrench.external_torque_in_body_nm += torque;
                     }
-                    FaultKind::WindGust { .. } => wrench.external_force_in_world_n += fault.gust_force_n(t),
+                    FaultKind::WindGust { .. } => {
+                        wrench.external_force_in_world_n += fault.gust_force_n(t)
+                    }
                     _ => {}
                 }
             }
@@ -410,14 +457,29 @@ impl Simulation {
             let rpy_rate = trig.t_inverse() * body.rate_in_body_rad_s;
             let desired = board.filter.update(&board.desired_rpy, self.dt_s);
             let tau_bar = virtual_input(&gains, &trig.rpy, &rpy_rate, &desired);
-            wrench.torque_command_in_body_nm = torque_with(&sc.vehicle.inertia_kg_m2, &trig, &rpy_rate, &tau_bar);
-            wrench.thrust_command_n =
-                thrust_with_tilt(sc.vehicle.mass_kg, sc.vehicle.gravity_m_s2, board.u_z, trig.tilt_cos());
-            self.bodies[i] = step_with_inverse(&body, &sc.vehicle, &self.inertia_inverse, &sc.plant, &wrench, self.dt_s);
+            wrench.torque_command_in_body_nm =
+                torque_with(&sc.vehicle.inertia_kg_m2, &trig, &rpy_rate, &tau_bar);
+            wrench.thrust_command_n = thrust_with_tilt(
+                sc.vehicle.mass_kg,
+                sc.vehicle.gravity_m_s2,
+                board.u_z,
+                trig.tilt_cos(),
+            );
+            self.bodies[i] = step_with_inverse(
+                &body,
+                &sc.vehicle,
+                &self.inertia_inverse,
+                &sc.plant,
+                &wrench,
+                self.dt_s,
+            );
         }
     }
 }
 
 fn planar_of(b: &BodyState) -> PlanarState {
-    PlanarState { position_m: b.position_m.xy(), velocity_m_s: b.velocity_m_s.xy() }
+    PlanarState {
+        position_m: b.position_m.xy(),
+        velocity_m_s: b.velocity_m_s.xy(),
+    }
 }

@@ -17,7 +17,11 @@ const EXIT_INPUT: u8 = 3;
 const EXIT_RUNTIME: u8 = 1;
 
 #[derive(Parser)]
-#[command(name = "quadtwin", version, about = "Digital twin of a leader-follower quadrotor formation (Hou & Fantoni CNF controller)")]
+#[command(
+    name = "quadtwin",
+    version,
+    about = "Digital twin of a leader-follower quadrotor formation (Hou & Fantoni CNF controller)"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -61,11 +65,17 @@ struct Failure {
 }
 
 fn input(error: impl Into<anyhow::Error>) -> Failure {
-    Failure { code: EXIT_INPUT, error: error.into() }
+    Failure {
+        code: EXIT_INPUT,
+        error: error.into(),
+    }
 }
 
 fn runtime(error: impl Into<anyhow::Error>) -> Failure {
-    Failure { code: EXIT_RUNTIME, error: error.into() }
+    Failure {
+        code: EXIT_RUNTIME,
+        error: error.into(),
+    }
 }
 
 fn main() -> ExitCode {
@@ -87,9 +97,19 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> Result<(), Failure> {
     match cli.command {
-        Command::Sim { scenario, out, duration_s, mocap_rate_hz, seed, truth_every } => {
+        Command::Sim {
+            scenario,
+            out,
+            duration_s,
+            mocap_rate_hz,
+            seed,
+            truth_every,
+        } => {
             let mut loaded = scenario_file::load(&scenario).map_err(input)?;
-            let overrides = [("sim.duration_s", duration_s), ("mocap.rate_hz", mocap_rate_hz)];
+            let overrides = [
+                ("sim.duration_s", duration_s),
+                ("mocap.rate_hz", mocap_rate_hz),
+            ];
             for (key, value) in overrides {
                 if let Some(v) = value {
                     match key {
@@ -112,17 +132,25 @@ fn run(cli: Cli) -> Result<(), Failure> {
                     .with_context(|| format!("creating {}", parent.display()))
                     .map_err(runtime)?;
             }
-            let file = File::create(&out).with_context(|| format!("creating {}", out.display())).map_err(runtime)?;
+            let file = File::create(&out)
+                .with_context(|| format!("creating {}", out.display()))
+                .map_err(runtime)?;
             let started = std::time::Instant::now();
-            let (summary, writer) =
-                record::record_simulation(
-                    scenario_model,
-                    &merged,
-                    BufWriter::new(file),
-                    record::RecordOptions { truth_every_frames: truth_every, ..Default::default() },
-                )
-                    .map_err(runtime)?;
-            writer.into_inner().map_err(|e| runtime(e.into_error()))?.sync_all().map_err(runtime)?;
+            let (summary, writer) = record::record_simulation(
+                scenario_model,
+                &merged,
+                BufWriter::new(file),
+                record::RecordOptions {
+                    truth_every_frames: truth_every,
+                    ..Default::default()
+                },
+            )
+            .map_err(runtime)?;
+            writer
+                .into_inner()
+                .map_err(|e| runtime(e.into_error()))?
+                .sync_all()
+                .map_err(runtime)?;
             print_sim_summary(&summary, &out, started.elapsed().as_secs_f64());
             Ok(())
         }
@@ -147,7 +175,10 @@ fn print_sim_summary(summary: &record::RecordSummary, out: &std::path::Path, wal
         wall_s,
         summary.duration_s / wall_s.max(1e-9)
     );
-    println!("{:<8} {:>7} {:>7} {:>7} {:>13} {:>12} {:>12}", "drone", "poses", "missing", "glitch", "max |pitch|", "max |roll|", "|e| rms/max");
+    println!(
+        "{:<8} {:>7} {:>7} {:>7} {:>13} {:>12} {:>12}",
+        "drone", "poses", "missing", "glitch", "max |pitch|", "max |roll|", "|e| rms/max"
+    );
     for d in &summary.drones {
         println!(
             "{:<8} {:>7} {:>7} {:>7} {:>12.1}° {:>11.1}° {:>5.3}/{:.3} m",

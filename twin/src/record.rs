@@ -76,7 +76,10 @@ pub struct RecordOptions {
 
 impl Default for RecordOptions {
     fn default() -> Self {
-        Self { epoch_ns: DEFAULT_EPOCH_NS, truth_every_frames: 1 }
+        Self {
+            epoch_ns: DEFAULT_EPOCH_NS,
+            truth_every_frames: 1,
+        }
     }
 }
 
@@ -100,14 +103,23 @@ pub fn record_simulation<W: Write + Seek>(
     writer.write_metadata("quadtwin.scenario", metadata)?;
 
     let mut summary = RecordSummary {
-        drones: names.iter().map(|n| DroneStats { name: n.clone(), ..Default::default() }).collect(),
+        drones: names
+            .iter()
+            .map(|n| DroneStats {
+                name: n.clone(),
+                ..Default::default()
+            })
+            .collect(),
         ..Default::default()
     };
     let mut sum_sq = vec![0.0; names.len()];
     let mut last_faults: Vec<Vec<&'static str>> = vec![Vec::new(); names.len()];
     let to_ns = |t_s: f64| -> Result<Nanos, RecordError> {
         let t = Nanos::from_secs_f64(t_s).ok_or(RecordError::Time(t_s))?;
-        epoch_ns.checked_add(t.0).map(Nanos).ok_or(RecordError::Time(t_s))
+        epoch_ns
+            .checked_add(t.0)
+            .map(Nanos)
+            .ok_or(RecordError::Time(t_s))
     };
     let mut sim = Simulation::new(scenario)?;
     while let Some(frame) = sim.next_frame() {
@@ -118,7 +130,14 @@ pub fn record_simulation<W: Write + Seek>(
             match sample.pose {
                 Some(pose) => {
                     let p = pose.position_m;
-                    writer.write_pose(&names[i], log_time, stamp, "world", Point3::new(p.x, p.y, p.z), pose.world_from_body)?;
+                    writer.write_pose(
+                        &names[i],
+                        log_time,
+                        stamp,
+                        "world",
+                        Point3::new(p.x, p.y, p.z),
+                        pose.world_from_body,
+                    )?;
                     stats.poses += 1;
                 }
                 None => stats.missing += 1,
@@ -127,8 +146,15 @@ pub fn record_simulation<W: Write + Seek>(
                 stats.glitches += 1;
             }
             let faults_changed = last_faults[i] != truth.faults;
-            if frame.mocap.frame_number % truth_every == 0 || sample.event.is_some() || faults_changed {
-                let record = truth_record(frame.mocap.capture_time_s, truth, sample.event.map(|e| e.label()));
+            if frame.mocap.frame_number % truth_every == 0
+                || sample.event.is_some()
+                || faults_changed
+            {
+                let record = truth_record(
+                    frame.mocap.capture_time_s,
+                    truth,
+                    sample.event.map(|e| e.label()),
+                );
                 writer.write_truth(&names[i], stamp, &record)?;
                 last_faults[i].clone_from(&truth.faults);
             }

@@ -67,27 +67,44 @@ pub struct LoadedScenario {
 pub fn load(path: &Path) -> Result<LoadedScenario, ScenarioFileError> {
     let table = load_table(path, 0)?;
     let merged_toml = toml::to_string(&table).unwrap_or_default();
-    let invalid = |error| ScenarioFileError::Invalid { path: path.to_owned(), error };
+    let invalid = |error| ScenarioFileError::Invalid {
+        path: path.to_owned(),
+        error,
+    };
     let config = ScenarioConfig::from_table(table).map_err(invalid)?;
     let scenario = config.validate().map_err(invalid)?;
-    Ok(LoadedScenario { merged_toml, config, scenario })
+    Ok(LoadedScenario {
+        merged_toml,
+        config,
+        scenario,
+    })
 }
 
 fn load_table(path: &Path, depth: usize) -> Result<toml::Table, ScenarioFileError> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|error| ScenarioFileError::Read { path: path.to_owned(), error })?;
-    let mut table: toml::Table = text
-        .parse()
-        .map_err(|e: toml::de::Error| ScenarioFileError::Syntax { path: path.to_owned(), message: e.to_string() })?;
+    let text = std::fs::read_to_string(path).map_err(|error| ScenarioFileError::Read {
+        path: path.to_owned(),
+        error,
+    })?;
+    let mut table: toml::Table =
+        text.parse()
+            .map_err(|e: toml::de::Error| ScenarioFileError::Syntax {
+                path: path.to_owned(),
+                message: e.to_string(),
+            })?;
     let Some(base) = table.remove("extends") else {
         return Ok(table);
     };
-    let extends_error = |reason: String| ScenarioFileError::Extends { path: path.to_owned(), reason };
+    let extends_error = |reason: String| ScenarioFileError::Extends {
+        path: path.to_owned(),
+        reason,
+    };
     let toml::Value::String(base) = base else {
         return Err(extends_error(format!("expected a file name, found {base}")));
     };
     if depth >= MAX_EXTENDS_DEPTH {
-        return Err(extends_error(format!("more than {MAX_EXTENDS_DEPTH} levels (a cycle?)")));
+        return Err(extends_error(format!(
+            "more than {MAX_EXTENDS_DEPTH} levels (a cycle?)"
+        )));
     }
     let base_path = path.parent().unwrap_or(Path::new(".")).join(base);
     let mut merged = load_table(&base_path, depth + 1)?;
@@ -132,8 +149,12 @@ mod tests {
 
     #[test]
     fn a_table_naming_its_type_replaces_the_base_table() {
-        let mut base: toml::Table = "[controller]\nvariant = \"cnf\"\neta1 = 1.0\n".parse().unwrap();
-        let over: toml::Table = "[controller]\nvariant = \"bounded-pd\"\nm = 4.0\n".parse().unwrap();
+        let mut base: toml::Table = "[controller]\nvariant = \"cnf\"\neta1 = 1.0\n"
+            .parse()
+            .unwrap();
+        let over: toml::Table = "[controller]\nvariant = \"bounded-pd\"\nm = 4.0\n"
+            .parse()
+            .unwrap();
         merge(&mut base, over);
         assert!(base["controller"].get("eta1").is_none());
         assert_eq!(base["controller"]["variant"].as_str(), Some("bounded-pd"));

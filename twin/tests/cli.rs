@@ -4,7 +4,10 @@
 use std::process::Command;
 
 fn quadtwin(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_quadtwin")).args(args).output().unwrap()
+    Command::new(env!("CARGO_BIN_EXE_quadtwin"))
+        .args(args)
+        .output()
+        .unwrap()
 }
 
 #[test]
@@ -13,7 +16,12 @@ fn usage_errors_exit_with_code_2() {
     assert_eq!(quadtwin(&["sim"]).status.code(), Some(2));
     assert_eq!(quadtwin(&["fly-to-the-moon"]).status.code(), Some(2));
     let out = quadtwin(&["sim", "x.toml", "--out", "y.mcap", "--truth-every", "0"]);
-    assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }
 
 #[test]
