@@ -10,7 +10,11 @@ const EXIT_INPUT: i32 = 3;
 fn rejected(dir: &Path, text: &str) -> String {
     let path = dir.join("bad.toml");
     let base = scenario("paper-circle.toml");
-    std::fs::write(&path, format!("extends = {:?}\n{text}", base.to_str().unwrap())).unwrap();
+    std::fs::write(
+        &path,
+        format!("extends = {:?}\n{text}", base.to_str().unwrap()),
+    )
+    .unwrap();
     let out = quadtwin(&["check", path.to_str().unwrap()]);
     let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
     assert_eq!(out.status.code(), Some(EXIT_INPUT), "stderr: {stderr}");
@@ -21,23 +25,38 @@ fn rejected(dir: &Path, text: &str) -> String {
 #[test]
 fn unknown_key_is_named() {
     let dir = tempfile::tempdir().unwrap();
-    let err = rejected(dir.path(), "[sim]\nduration_s = 5.0\nphysics_rate_hz = 1000.0\nseed = 1\nspeed_up = 3\n");
+    let err = rejected(
+        dir.path(),
+        "[sim]\nduration_s = 5.0\nphysics_rate_hz = 1000.0\nseed = 1\nspeed_up = 3\n",
+    );
     assert!(err.contains("speed_up"), "{err}");
 }
 
 #[test]
 fn edge_to_an_undeclared_drone_is_named() {
     let dir = tempfile::tempdir().unwrap();
-    let err = rejected(dir.path(), "[formation]\nleaders = [\"uav1\"]\nedges = [[\"uav1\", \"uav9\"]]\n");
-    assert!(err.contains("formation.edges[0]") && err.contains("uav9"), "{err}");
+    let err = rejected(
+        dir.path(),
+        "[formation]\nleaders = [\"uav1\"]\nedges = [[\"uav1\", \"uav9\"]]\n",
+    );
+    assert!(
+        err.contains("formation.edges[0]") && err.contains("uav9"),
+        "{err}"
+    );
 }
 
 #[test]
 fn leaderless_subgroup_is_diagnosed_by_corollary_1() {
     let dir = tempfile::tempdir().unwrap();
     // Two pairs; only the first has a leader.
-    let err = rejected(dir.path(), "[formation]\nleaders = [\"uav1\"]\nedges = [[\"uav1\", \"uav2\"], [\"uav3\", \"uav4\"]]\n");
-    assert!(err.contains("uav3, uav4") && err.contains("no leader") && err.contains("Corollary 1"), "{err}");
+    let err = rejected(
+        dir.path(),
+        "[formation]\nleaders = [\"uav1\"]\nedges = [[\"uav1\", \"uav2\"], [\"uav3\", \"uav4\"]]\n",
+    );
+    assert!(
+        err.contains("uav3, uav4") && err.contains("no leader") && err.contains("Corollary 1"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -74,7 +93,10 @@ fn fault_on_a_non_neighbour_link_is_rejected() {
         dir.path(),
         "[[faults]]\ndrone = \"uav1\"\nkind = \"neighbour-link-loss\"\nneighbour = \"uav3\"\nstart_s = 1.0\nend_s = 2.0\n",
     );
-    assert!(err.contains("faults[0].neighbour") && err.contains("not a neighbour"), "{err}");
+    assert!(
+        err.contains("faults[0].neighbour") && err.contains("not a neighbour"),
+        "{err}"
+    );
 }
 
 #[test]

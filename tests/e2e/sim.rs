@@ -6,7 +6,12 @@ const DRONES: [&str; 4] = ["uav1", "uav2", "uav3", "uav4"];
 fn circle_recording_has_four_pose_topics_at_the_mocap_rate_and_reaches_20_degrees() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("circle.mcap");
-    let stdout = quadtwin_ok(&["sim", scenario("paper-circle.toml").to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    let stdout = quadtwin_ok(&[
+        "sim",
+        scenario("paper-circle.toml").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert!(stdout.contains("wrote"), "{stdout}");
 
     let summary = mcap_summary(&out);
@@ -30,7 +35,8 @@ fn circle_recording_has_four_pose_topics_at_the_mocap_rate_and_reaches_20_degree
             assert!((18.0..24.0).contains(&deg), "{drone} {key} = {deg}");
         }
         // The header stamp is the capture time; the log time comes 5 ms later (latency).
-        let lead = pose["first_log_time_ns"].as_u64().unwrap() - pose["first_stamp_ns"].as_u64().unwrap();
+        let lead =
+            pose["first_log_time_ns"].as_u64().unwrap() - pose["first_stamp_ns"].as_u64().unwrap();
         assert_eq!(lead, 5_000_000);
         let truth = &summary["topics"][format!("/{drone}/truth")];
         assert_eq!(truth["schema"], "quadtwin.GroundTruth");
@@ -57,7 +63,11 @@ fn mocap_rate_override_gives_120_and_360_hz_topics() {
         let summary = mcap_summary(&out);
         for drone in DRONES {
             let pose = &summary["topics"][format!("/{drone}/pose")];
-            assert_eq!(pose["count"].as_u64().unwrap(), u64::from(5 * rate + 1), "{drone} at {rate} Hz");
+            assert_eq!(
+                pose["count"].as_u64().unwrap(),
+                u64::from(5 * rate + 1),
+                "{drone} at {rate} Hz"
+            );
             let measured = pose["mean_rate_hz"].as_f64().unwrap();
             assert!((measured - f64::from(rate)).abs() < 0.01, "{measured}");
         }
@@ -87,6 +97,11 @@ fn faulty_circle_records_missing_samples_and_labels_faults_in_truth_only() {
     assert!(truth >= 1801 + 45 && truth < 7201 / 2, "{truth}");
     // The glitch on uav3 is reported by the simulator's summary.
     let uav3_line = stdout.lines().find(|l| l.starts_with("uav3")).unwrap();
-    let glitches: u64 = uav3_line.split_whitespace().nth(3).unwrap().parse().unwrap();
+    let glitches: u64 = uav3_line
+        .split_whitespace()
+        .nth(3)
+        .unwrap()
+        .parse()
+        .unwrap();
     assert_eq!(glitches, 1, "{stdout}");
 }

@@ -21,7 +21,11 @@ pub fn quadtwin_bin() -> PathBuf {
     }
     let exe = std::env::current_exe().unwrap();
     // target/<profile>/deps/e2e-<hash> → target/<profile>/quadtwin
-    let bin = exe.parent().and_then(Path::parent).unwrap().join(format!("quadtwin{}", std::env::consts::EXE_SUFFIX));
+    let bin = exe
+        .parent()
+        .and_then(Path::parent)
+        .unwrap()
+        .join(format!("quadtwin{}", std::env::consts::EXE_SUFFIX));
     assert!(
         bin.exists(),
         "{} not found: run the tests with `cargo test --workspace` (it builds the binary) or set QUADTWIN_BIN",
@@ -32,7 +36,11 @@ pub fn quadtwin_bin() -> PathBuf {
 
 /// Runs `quadtwin` with `args` and returns its output.
 pub fn quadtwin(args: &[&str]) -> Output {
-    Command::new(quadtwin_bin()).args(args).current_dir(root()).output().unwrap()
+    Command::new(quadtwin_bin())
+        .args(args)
+        .current_dir(root())
+        .output()
+        .unwrap()
 }
 
 /// Runs `quadtwin`, asserting success, and returns its stdout.
@@ -66,6 +74,10 @@ pub fn mcap_summary(path: &Path) -> Value {
         .arg(path)
         .output()
         .unwrap();
-    assert!(out.status.success(), "mcap_summary.py failed:\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "mcap_summary.py failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     serde_json::from_slice(&out.stdout).unwrap()
 }
