@@ -175,15 +175,10 @@ mod tests {
         let r_dd = Vector2::new(-1.5, 2.0);
         let a = joint.solve(&c, &r_dd);
         let u: Vec<_> = c.iter().zip(&a).map(|(c, a)| c + a).collect();
-        for i in 0..4 {
+        for (i, a_i) in a.iter().enumerate() {
             // a_i is the neighbour mean of the *current* commands u_j = c_j + a_j.
             let mean = neighbour_command_mean(&graph, i, &u, &r_dd);
-            assert!(
-                (a[i] - mean).norm() < 1e-12,
-                "drone {i}: {} vs {}",
-                a[i],
-                mean
-            );
+            assert!((a_i - mean).norm() < 1e-12, "drone {i}: {a_i} vs {mean}");
         }
     }
 

@@ -11,7 +11,7 @@
 //! - [`altitude`]: eqs. (9)–(11).
 //! - [`attitude`]: desired attitude (eq. 12), attitude controller (eqs. 7–8), Euler kinematics.
 //! - [`dynamics`]: rigid-body quadrotor with motor lag, drag and disturbances.
-//! - [`integrate`]: RK4.
+//! - [`integrate`]: the fixed-step RK4 integrator.
 //! - [`reference`]: r(t) with analytic derivatives.
 //! - [`estimator`]: velocity from mocap positions.
 //! - [`mocap`], [`faults`], [`scenario`], [`sim`]: the flight simulator.

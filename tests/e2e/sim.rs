@@ -94,7 +94,7 @@ fn faulty_circle_records_missing_samples_and_labels_faults_in_truth_only() {
     // Truth is decimated to every 4th frame (1801 records), but frames with mocap events are
     // always written: at least the 45 of the 60 tracking-loss frames that are not multiples of 4.
     let truth = topics["/uav2/truth"]["count"].as_u64().unwrap();
-    assert!(truth >= 1801 + 45 && truth < 7201 / 2, "{truth}");
+    assert!((1801 + 45..7201 / 2).contains(&truth), "{truth}");
     // The glitch on uav3 is reported by the simulator's summary.
     let uav3_line = stdout.lines().find(|l| l.starts_with("uav3")).unwrap();
     let glitches: u64 = uav3_line

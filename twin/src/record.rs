@@ -155,7 +155,7 @@ pub fn record_simulation<W: Write + Seek>(
                     truth,
                     sample.event.map(|e| e.label()),
                 );
-                writer.write_truth(&names[i], stamp, &record)?;
+                writer.write_truth(&names[i], log_time, &record)?;
                 last_faults[i].clone_from(&truth.faults);
             }
             stats.max_abs_pitch_rad = stats.max_abs_pitch_rad.max(truth.attitude_rpy_rad.y.abs());
