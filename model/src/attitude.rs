@@ -6,10 +6,21 @@
 
 use nalgebra::{Matrix3, UnitQuaternion, Vector2, Vector3};
 
-/// ZYX Euler angles (φ, θ, ψ) of an attitude, radians.
+/// ZYX Euler angles (φ, θ, ψ) of an attitude, radians: φ = atan2(R32, R33),
+/// θ = asin(−R31), ψ = atan2(R21, R11), from the rotation matrix elements of the quaternion.
 pub fn euler_zyx(world_from_body: &UnitQuaternion<f64>) -> Vector3<f64> {
-    let (roll, pitch, yaw) = world_from_body.euler_angles();
-    Vector3::new(roll, pitch, yaw)
+    let q = world_from_body.quaternion();
+    let (w, x, y, z) = (q.w, q.i, q.j, q.k);
+    let r11 = w * w + x * x - y * y - z * z;
+    let r21 = 2.0 * (x * y + w * z);
+    let r31 = 2.0 * (x * z - w * y);
+    let r32 = 2.0 * (y * z + w * x);
+    let r33 = w * w - x * x - y * y + z * z;
+    Vector3::new(
+        r32.atan2(r33),
+        (-r31).clamp(-1.0, 1.0).asin(),
+        r21.atan2(r11),
+    )
 }
 
 /// The attitude of ZYX Euler angles (φ, θ, ψ).
@@ -197,8 +208,8 @@ pub fn torque_with(
         rpy_rate.y * rpy_rate.z,
     );
     let omega = t * rpy_rate;
-    inertia * t * (tau_bar - trig.t_tilde() * products)
-        - skew(&omega).transpose() * (inertia * omega)
+    // −Sᵀ(ω) Jω = ω × Jω.
+    inertia * (t * (tau_bar - trig.t_tilde() * products)) + omega.cross(&(inertia * omega))
 }
 
 /// Wraps an angle to (−π, π].
@@ -282,6 +293,20 @@ mod tests {
         assert!((a.t() - b.t()).norm() < 1e-12);
         assert!((a.t_tilde() - b.t_tilde()).norm() < 1e-12);
         assert!((a.tilt_cos() - 0.4f64.cos() * 0.7f64.cos()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn euler_angles_round_trip_and_match_nalgebra() {
+        for rpy in [
+            Vector3::new(0.3, -0.2, 2.9),
+            Vector3::new(-1.2, 1.1, -0.4),
+            Vector3::zeros(),
+        ] {
+            let q = from_euler_zyx(&rpy);
+            assert!((euler_zyx(&q) - rpy).norm() < 1e-12);
+            let (r, p, y) = q.euler_angles();
+            assert!((euler_zyx(&q) - Vector3::new(r, p, y)).norm() < 1e-12);
+        }
     }
 
     #[test]

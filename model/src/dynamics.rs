@@ -115,21 +115,25 @@ fn unpack(x: &StateVector) -> BodyState {
     }
 }
 
+/// What the derivative needs, with the divisions done once per step.
+struct StepConstants<'a> {
+    inertia: &'a Matrix3<f64>,
+    inertia_inv: &'a Matrix3<f64>,
+    inv_mass: f64,
+    gravity: f64,
+    drag: f64,
+    /// 1/τ of the motor lag, or `None` without lag.
+    inv_lag: Option<f64>,
+}
+
 /// Time derivative of the packed state under `wrench`.
-fn derivative(
-    x: &StateVector,
-    vehicle: &VehicleParams,
-    plant: &PlantEffects,
-    inertia_inv: &Matrix3<f64>,
-    wrench: &Wrench,
-) -> StateVector {
+fn derivative(x: &StateVector, c: &StepConstants, wrench: &Wrench) -> StateVector {
     let (w, qi, qj, qk) = (x[6], x[7], x[8], x[9]);
     // RK4 stages leave the unit sphere slightly: use the normalized rotation.
     let inv_norm_sq = 1.0 / (w * w + qi * qi + qj * qj + qk * qk);
     let velocity: Vector3<f64> = x.fixed_rows::<3>(3).into();
     let omega: Vector3<f64> = x.fixed_rows::<3>(10).into();
-    let lagged = plant.motor_time_constant_s > 0.0;
-    let (thrust, torque) = if lagged {
+    let (thrust, torque) = if c.inv_lag.is_some() {
         (x[13], x.fixed_rows::<3>(14).into())
     } else {
         (wrench.thrust_command_n, wrench.torque_command_in_body_nm)
@@ -141,12 +145,10 @@ fn derivative(
         2.0 * (qj * qk - w * qi),
         w * w - qi * qi - qj * qj + qk * qk,
     ) * inv_norm_sq;
-    let force = body_z * thrust_effective - velocity * plant.linear_drag_n_s_m
-        + wrench.external_force_in_world_n;
-    let acceleration = force / vehicle.mass_kg - Vector3::new(0.0, 0.0, vehicle.gravity_m_s2);
-    let j = &vehicle.inertia_kg_m2;
+    let force = body_z * thrust_effective - velocity * c.drag + wrench.external_force_in_world_n;
+    let acceleration = force * c.inv_mass - Vector3::new(0.0, 0.0, c.gravity);
     let total_torque: Vector3<f64> = torque + wrench.external_torque_in_body_nm;
-    let omega_dot = inertia_inv * (total_torque - omega.cross(&(j * omega)));
+    let omega_dot = c.inertia_inv * (total_torque - omega.cross(&(c.inertia * omega)));
     // q̇ = ½ q ⊗ (0, ω)
     let q_dot =
         Quaternion::new(w, qi, qj, qk) * Quaternion::new(0.0, omega.x, omega.y, omega.z) * 0.5;
@@ -159,12 +161,11 @@ fn derivative(
     dx[8] = q_dot.j;
     dx[9] = q_dot.k;
     dx.fixed_rows_mut::<3>(10).copy_from(&omega_dot);
-    if lagged {
-        let tau = plant.motor_time_constant_s;
-        dx[13] = (wrench.thrust_command_n - x[13]) / tau;
+    if let Some(inv_lag) = c.inv_lag {
+        dx[13] = (wrench.thrust_command_n - x[13]) * inv_lag;
         let torque_now: Vector3<f64> = x.fixed_rows::<3>(14).into();
         dx.fixed_rows_mut::<3>(14)
-            .copy_from(&((wrench.torque_command_in_body_nm - torque_now) / tau));
+            .copy_from(&((wrench.torque_command_in_body_nm - torque_now) * inv_lag));
     }
     dx
 }
@@ -207,9 +208,15 @@ pub fn step_with_inverse(
     dt_s: f64,
 ) -> BodyState {
     let x = pack(state);
-    let next = rk4(&x, dt_s, |x| {
-        derivative(x, vehicle, plant, inertia_inv, wrench)
-    });
+    let constants = StepConstants {
+        inertia: &vehicle.inertia_kg_m2,
+        inertia_inv,
+        inv_mass: 1.0 / vehicle.mass_kg,
+        gravity: vehicle.gravity_m_s2,
+        drag: plant.linear_drag_n_s_m,
+        inv_lag: (plant.motor_time_constant_s > 0.0).then(|| 1.0 / plant.motor_time_constant_s),
+    };
+    let next = rk4(&x, dt_s, |x| derivative(x, &constants, wrench));
     let mut out = unpack(&next);
     if plant.motor_time_constant_s <= 0.0 {
         out.thrust_n = wrench.thrust_command_n;

@@ -81,6 +81,16 @@ struct Broadcast {
     command: Vector2<f64>,
 }
 
+/// Buffers reused by every control round, so that a round allocates nothing.
+#[derive(Debug, Clone, Default)]
+struct Scratch {
+    broadcast: Vec<Broadcast>,
+    states: Vec<PlanarState>,
+    commands: Vec<Vector2<f64>>,
+    feedback: Vec<Vector2<f64>>,
+    neighbour_means: Vec<Vector2<f64>>,
+}
+
 /// Onboard state of one drone's controllers.
 #[derive(Debug, Clone)]
 struct Onboard {
@@ -110,6 +120,8 @@ pub struct Simulation {
     history_span_s: f64,
     frozen_links: Vec<Option<Broadcast>>,
     joint: Option<JointFeedForward>,
+    offsets_m: Vec<Vector2<f64>>,
+    scratch: Scratch,
     mocap: MocapEmulator,
     pending: VecDeque<MocapFrame>,
     next_frame_number: u64,
@@ -156,6 +168,7 @@ impl Simulation {
         let frozen_links = vec![None; scenario.faults.len()];
         let mocap = MocapEmulator::new(scenario.mocap.clone(), scenario.seed);
         let inertia_inverse = scenario.vehicle.inertia_inverse();
+        let offsets_m = scenario.drones.iter().map(|d| d.offset_m).collect();
         Ok(Self {
             scenario,
             dt_s,
@@ -171,6 +184,8 @@ impl Simulation {
             history_span_s,
             frozen_links,
             joint,
+            offsets_m,
+            scratch: Scratch::default(),
             mocap,
             pending: VecDeque::new(),
             next_frame_number: 0,
@@ -258,7 +273,7 @@ impl Simulation {
     fn truth(&self, t: f64, bodies: &[BodyState]) -> Vec<DroneTruth> {
         let sc = &self.scenario;
         let reference = sc.reference.sample(t);
-        let offsets: Vec<_> = sc.drones.iter().map(|d| d.offset_m).collect();
+        let offsets = &self.offsets_m;
         let planar: Vec<PlanarState> = bodies.iter().map(planar_of).collect();
         bodies
             .iter()
@@ -269,7 +284,7 @@ impl Simulation {
                 attitude_rpy_rad: euler_zyx(&b.world_from_body),
                 desired_rpy_rad: self.onboard[i].desired_rpy,
                 command_u_m_s2: self.onboard[i].command,
-                formation_error_m: formation_error(&sc.graph, i, &planar, &offsets, &reference)
+                formation_error_m: formation_error(&sc.graph, i, &planar, offsets, &reference)
                     .position_m,
                 tracking_error_m: tracking_error(&planar[i], &offsets[i], &reference).position_m,
                 faults: sc
@@ -284,16 +299,19 @@ impl Simulation {
 
     /// Delivery of one frame: estimators, then every drone's outer loops in a fixed order.
     fn control_round(&mut self, frame: &MocapFrame, t: f64) {
-        let sc = &self.scenario;
-        let n = sc.drones.len();
+        let n = self.scenario.drones.len();
         for (j, sample) in frame.samples.iter().enumerate() {
             if let Some(pose) = sample.pose {
                 let v = self.estimators[j].update(frame.capture_time_s, pose.position_m);
                 self.heights[j] = (pose.position_m.z, v.z);
             }
         }
-        let current: Vec<Broadcast> = (0..n)
-            .map(|j| Broadcast {
+        // The broadcast everyone sees: positions from mocap now, commands over the radio from
+        // the previous round.
+        let mut broadcast = std::mem::take(&mut self.scratch.broadcast);
+        broadcast.clear();
+        broadcast.extend((0..n).map(|j| {
+            Broadcast {
                 time_s: t,
                 state: PlanarState {
                     position_m: self.estimators[j].position_m().map_or_else(
@@ -302,126 +320,98 @@ impl Simulation {
                     ),
                     velocity_m_s: self.estimators[j].velocity_m_s().xy(),
                 },
-                command: self.onboard[j].command,
-            })
-            .collect();
-        for (k, fault) in sc.faults.iter().enumerate() {
+                command: self.history[j]
+                    .back()
+                    .map_or(Vector2::zeros(), |h| h.command),
+            }
+        }));
+        for (k, fault) in self.scenario.faults.iter().enumerate() {
             if let FaultKind::NeighbourLinkLoss { neighbour } = fault.kind {
-                if fault.is_active(t) && self.frozen_links[k].is_none() {
-                    self.frozen_links[k] = Some(current[neighbour]);
-                }
                 if !fault.is_active(t) {
                     self.frozen_links[k] = None;
+                } else if self.frozen_links[k].is_none() {
+                    self.frozen_links[k] = Some(broadcast[neighbour]);
                 }
             }
         }
+        let sc = &self.scenario;
         let reference = sc.reference.sample(t);
-        let offsets: Vec<_> = sc.drones.iter().map(|d| d.offset_m).collect();
-
-        // What each drone sees of every body (its own from its own mocap stream).
-        let seen: Vec<Vec<Broadcast>> = (0..n).map(|i| self.seen_by(i, t, &current)).collect();
-        let feedback: Vec<Vector2<f64>> = (0..n)
-            .map(|i| {
-                let states: Vec<PlanarState> = seen[i].iter().map(|b| b.state).collect();
-                let e = formation_error(&sc.graph, i, &states, &offsets, &reference);
-                Vector2::new(
-                    sc.controller.feedback(e.position_m.x, e.velocity_m_s.x),
-                    sc.controller.feedback(e.position_m.y, e.velocity_m_s.y),
-                )
-            })
-            .collect();
+        let Scratch {
+            states,
+            commands,
+            feedback,
+            neighbour_means,
+            ..
+        } = &mut self.scratch;
+        feedback.clear();
+        neighbour_means.clear();
+        for i in 0..n {
+            // What drone i knows: the broadcast, patched where its links are faulty.
+            states.clear();
+            states.extend(broadcast.iter().map(|b| b.state));
+            commands.clear();
+            commands.extend(broadcast.iter().map(|b| b.command));
+            for (j, seen) in link_overrides(sc, &self.history, &self.frozen_links, i, t) {
+                states[j] = seen.state;
+                commands[j] = seen.command;
+            }
+            let e = formation_error(&sc.graph, i, states, &self.offsets_m, &reference);
+            feedback.push(Vector2::new(
+                sc.controller.feedback(e.position_m.x, e.velocity_m_s.x),
+                sc.controller.feedback(e.position_m.y, e.velocity_m_s.y),
+            ));
+            neighbour_means.push(neighbour_command_mean(
+                &sc.graph,
+                i,
+                commands,
+                &reference.acceleration_m_s2,
+            ));
+        }
         let joint = self
             .joint
             .as_ref()
-            .map(|j| j.solve(&feedback, &reference.acceleration_m_s2));
+            .map(|j| j.solve(feedback, &reference.acceleration_m_s2));
         for i in 0..n {
+            let board = &mut self.onboard[i];
             let feed_forward = match sc.feed_forward {
                 FeedForward::Zero => Vector2::zeros(),
                 FeedForward::JointSolve => joint.as_ref().map_or_else(Vector2::zeros, |a| a[i]),
-                FeedForward::NeighbourCommands { lowpass_cutoff_hz } => {
-                    let commands: Vec<Vector2<f64>> = seen[i].iter().map(|b| b.command).collect();
-                    let mean = neighbour_command_mean(
-                        &sc.graph,
-                        i,
-                        &commands,
-                        &reference.acceleration_m_s2,
-                    );
-                    match lowpass_cutoff_hz {
-                        None => mean,
-                        Some(fc) => {
-                            let dt = self.onboard[i]
-                                .last_round_s
-                                .map_or(1.0 / sc.mocap.rate_hz, |t0| (t - t0).max(1e-6));
-                            let lp = &mut self.onboard[i].feed_forward_lowpass;
-                            let mut out = Vector2::zeros();
-                            for axis in 0..2 {
-                                let filter = lp[axis].get_or_insert_with(|| LowPass::new(fc, dt));
-                                out[axis] = filter.update_with_dt(mean[axis], dt, fc);
-                            }
-                            out
-                        }
+                FeedForward::NeighbourCommands {
+                    lowpass_cutoff_hz: None,
+                } => neighbour_means[i],
+                FeedForward::NeighbourCommands {
+                    lowpass_cutoff_hz: Some(fc),
+                } => {
+                    let dt = board
+                        .last_round_s
+                        .map_or(1.0 / sc.mocap.rate_hz, |t0| (t - t0).max(1e-6));
+                    let mut out = Vector2::zeros();
+                    for (axis, filter) in board.feed_forward_lowpass.iter_mut().enumerate() {
+                        let filter = filter.get_or_insert_with(|| LowPass::new(fc, dt));
+                        out[axis] = filter.update_with_dt(neighbour_means[i][axis], dt, fc);
                     }
+                    out
                 }
             };
             let u = feedback[i] + feed_forward;
-            let board = &mut self.onboard[i];
             board.command = u;
             board.desired_rpy = desired_attitude(&u, sc.vehicle.gravity_m_s2);
             let (z, z_rate) = self.heights[i];
             board.u_z = sc.altitude.command(z, z_rate);
             board.last_round_s = Some(t);
         }
-        for (j, b) in current.into_iter().enumerate() {
-            let mut entry = b;
-            entry.command = self.onboard[j].command;
+        for (j, b) in broadcast.iter().enumerate() {
             let hist = &mut self.history[j];
-            hist.push_back(entry);
-            while hist.len() > 1
-                && hist
-                    .front()
-                    .is_some_and(|h| h.time_s < t - self.history_span_s - 0.05)
-            {
+            hist.push_back(Broadcast {
+                command: self.onboard[j].command,
+                ..*b
+            });
+            let horizon = t - self.history_span_s - 0.05;
+            while hist.len() > 1 && hist.front().is_some_and(|h| h.time_s < horizon) {
                 hist.pop_front();
             }
         }
-    }
-
-    /// Body states as drone `i` knows them at `t`: the broadcast, except across faulty links.
-    fn seen_by(&self, i: usize, t: f64, current: &[Broadcast]) -> Vec<Broadcast> {
-        let mut seen: Vec<Broadcast> = current
-            .iter()
-            .enumerate()
-            .map(|(j, b)| {
-                // Commands come over the radio one round late; positions come from mocap now.
-                let command = self.history[j]
-                    .back()
-                    .map_or(Vector2::zeros(), |h| h.command);
-                Broadcast { command, ..*b }
-            })
-            .collect();
-        for (k, fault) in self.scenario.faults.iter().enumerate() {
-            if fault.drone != i || !fault.is_active(t) {
-                continue;
-            }
-            match fault.kind {
-                FaultKind::NeighbourLinkDelay { neighbour, delay_s } => {
-                    let old = self.history[neighbour]
-                        .iter()
-                        .rev()
-                        .find(|h| h.time_s <= t - delay_s);
-                    if let Some(h) = old.or_else(|| self.history[neighbour].front()) {
-                        seen[neighbour] = *h;
-                    }
-                }
-                FaultKind::NeighbourLinkLoss { neighbour } => {
-                    if let Some(frozen) = self.frozen_links[k] {
-                        seen[neighbour] = frozen;
-                    }
-                }
-                _ => {}
-            }
-        }
-        seen
+        self.scratch.broadcast = broadcast;
     }
 
     fn physics_step(&mut self, t: f64) {
@@ -475,6 +465,34 @@ impl Simulation {
             );
         }
     }
+}
+
+/// What drone `i` receives instead of the broadcast across its faulty links at `t`: a
+/// neighbour's older message (delay) or its last message before the loss.
+fn link_overrides<'a>(
+    scenario: &'a Scenario,
+    history: &'a [VecDeque<Broadcast>],
+    frozen_links: &'a [Option<Broadcast>],
+    i: usize,
+    t: f64,
+) -> impl Iterator<Item = (usize, Broadcast)> + 'a {
+    scenario
+        .faults
+        .iter()
+        .enumerate()
+        .filter(move |(_, f)| f.drone == i && f.is_active(t))
+        .filter_map(move |(k, fault)| match fault.kind {
+            FaultKind::NeighbourLinkDelay { neighbour, delay_s } => {
+                let old = history[neighbour]
+                    .iter()
+                    .rev()
+                    .find(|h| h.time_s <= t - delay_s);
+                old.or_else(|| history[neighbour].front())
+                    .map(|h| (neighbour, *h))
+            }
+            FaultKind::NeighbourLinkLoss { neighbour } => frozen_links[k].map(|b| (neighbour, b)),
+            _ => None,
+        })
 }
 
 fn planar_of(b: &BodyState) -> PlanarState {

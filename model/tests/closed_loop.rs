@@ -283,7 +283,7 @@ fn digest(frames: &[SimFrame]) -> String {
 /// model's arithmetic bit for bit: libm's transcendental functions may differ on another
 /// platform, where a mismatch is not a regression.
 const PAPER_CIRCLE_5S_DIGEST: &str =
-    "5975d3e05d1161379aad2e0972440e22326cbf55a5bd76c12e4b1457aa8013e8";
+    "e1f7bad4489c7a9db052b619410af5220e1766f1c9e3802ea583a851db4d7211";
 
 /// Determinism (rapier's snapshot habit): the same scenario and seed give the same frames bit
 /// for bit, run after run, and the same as when this constant was last recorded.

@@ -17,7 +17,7 @@
 //! ```text
 //! No.  rise [s]  overshoot [%]  settling [s]  pos. TV [m]  u TV [m/s²]  max|u| [m/s²]
 //!   1      3.00           56.1         25.23       0.0012       76.800           2.43
-//!   2      5.15           10.1         44.24       0.7786      404.736           4.00
+//!   2      5.15           10.1         35.73       0.7527      437.384           4.00
 //!   3     21.46            0.0         43.87       0.0117      113.765           0.37
 //!   4      4.16            9.4         14.30       0.1974      370.817           1.85
 //!   5      3.22           21.9         11.14       0.6221      375.684           3.76
@@ -116,8 +116,8 @@ fn high_gain_pd_2_rises_slower_than_pd_1() {
 }
 
 /// Claim (b), Fig. 3: PD 2 oscillates more in steady state. Holds, by far: position total
-/// variation 0.78 m vs 0.0012 m per 5 s (mocap noise through the rate gain M·k2 = 40 s⁻¹),
-/// command total variation 405 vs 77 m/s²; PD 2 settles at 44 s (or not at all for some seeds)
+/// variation 0.75 m vs 0.0012 m per 5 s (mocap noise through the rate gain M·k2 = 40 s⁻¹),
+/// command total variation 437 vs 77 m/s²; PD 2 settles at 36 s (44 s to never over seeds)
 /// against 25 s.
 #[test]
 fn high_gain_pd_2_oscillates_more_than_pd_1() {

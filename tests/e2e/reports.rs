@@ -33,10 +33,26 @@ fn every_bundled_scenario_validates() {
 #[test]
 fn paper_prints_one_row_per_table_i_controller() {
     let out = quadtwin_ok(&["paper"]);
-    for row in 1..=6 {
-        assert!(
-            out.contains(&format!("table1-{row}")),
-            "row {row} missing:\n{out}"
-        );
+    let families = [
+        "bounded PD",
+        "bounded PD, high gain",
+        "CNF",
+        "CNF",
+        "nested",
+        "added",
+    ];
+    for (row, family) in (1..=6).zip(families) {
+        let line = out
+            .lines()
+            .find(|l| l.starts_with(&format!("{row:>3}  {family} ")))
+            .unwrap_or_else(|| panic!("row {row} ({family}) missing:\n{out}"));
+        // rise, overshoot, settling, two variations, max |u|, Prop. 5: every number is printed.
+        let numbers = line
+            .split_whitespace()
+            .filter(|w| w.parse::<f64>().is_ok())
+            .count();
+        assert!(numbers >= 6, "{line}");
     }
+    // The CNF rows 3 and 4 violate Proposition 5's gain condition, and the table says so.
+    assert_eq!(out.matches("violated").count(), 2, "{out}");
 }
