@@ -46,7 +46,7 @@ pub fn thrust(
     )
 }
 
-/// [`thrust`] from cos θ cos φ directly.
+/// Thrust of eq. (9), [`thrust`], from the tilt factor cos θ cos φ directly.
 pub fn thrust_with_tilt(mass_kg: f64, gravity_m_s2: f64, u_z_m_s2: f64, tilt_cos: f64) -> f64 {
     // cos 80°: beyond that tilt the compensation is held.
     const MIN_TILT_COS: f64 = 0.173_648_177_666_930_4;

@@ -118,11 +118,6 @@ pub fn t_tilde(rpy: &Vector3<f64>) -> Matrix3<f64> {
     EulerTrig::from_rpy(rpy).t_tilde()
 }
 
-/// The skew map S(v) with S(v) w = v × w.
-pub fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
-    v.cross_matrix()
-}
-
 /// Desired attitude of eq. (12), exact (no small-angle approximation), from the formation
 /// commands u^X, u^Y (m/s²) and gravity g: θ^d = atan(u^X/g), φ^d = atan(−u^Y cos θ^d / g),
 /// ψ^d = 0. Returned as (φ^d, θ^d, ψ^d).

@@ -133,11 +133,6 @@ impl LowPass {
         self.alpha = dt_s / (tau + dt_s);
         self.update(x)
     }
-
-    /// The current output, if any sample was fed.
-    pub fn value(&self) -> Option<f64> {
-        self.state
-    }
 }
 
 #[cfg(test)]

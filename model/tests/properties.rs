@@ -192,6 +192,17 @@ fn lambda_min(spec: &GraphSpec) -> f64 {
 // Section II: the interaction matrix
 // ---------------------------------------------------------------------------------------------
 
+/// `spec` with one of its followers (chosen by `pick`) made a leader; `None` if all lead.
+fn with_one_more_leader(spec: &GraphSpec, pick: prop::sample::Index) -> Option<GraphSpec> {
+    let followers: Vec<_> = (0..spec.n).filter(|i| !spec.leaders.contains(i)).collect();
+    if followers.is_empty() {
+        return None;
+    }
+    let mut more = spec.clone();
+    more.leaders.push(followers[pick.index(followers.len())]);
+    Some(more)
+}
+
 proptest! {
     #![proptest_config(config())]
 
@@ -288,12 +299,9 @@ proptest! {
     /// graph (G gains the positive semi-definite term e_k e_kᵀ).
     #[test]
     fn making_a_leader_never_lowers_lambda_min(spec in arb_graph(), pick in any::<prop::sample::Index>()) {
-        let followers: Vec<_> = (0..spec.n).filter(|i| !spec.leaders.contains(i)).collect();
-        if followers.is_empty() {
+        let Some(more) = with_one_more_leader(&spec, pick) else {
             return Ok(()); // everyone leads already
-        }
-        let mut more = spec.clone();
-        more.leaders.push(followers[pick.index(followers.len())]);
+        };
         let (before, after) = (lambda_min(&spec), lambda_min(&more));
         prop_assert!(after >= before - 1e-12, "λmin {before} → {after} after adding a leader");
     }
@@ -306,12 +314,9 @@ proptest! {
         spec in arb_connected_graph(),
         pick in any::<prop::sample::Index>(),
     ) {
-        let followers: Vec<_> = (0..spec.n).filter(|i| !spec.leaders.contains(i)).collect();
-        if followers.is_empty() {
+        let Some(more) = with_one_more_leader(&spec, pick) else {
             return Ok(()); // everyone leads already
-        }
-        let mut more = spec.clone();
-        more.leaders.push(followers[pick.index(followers.len())]);
+        };
         let (before, after) = (lambda_min(&spec), lambda_min(&more));
         prop_assert!(after > before + 1e-6, "λmin {before} → {after} after adding a leader");
     }

@@ -17,5 +17,8 @@ mod bad_input;
 /// `quadtwin check` and `quadtwin paper`: the reports users read.
 mod reports;
 
+/// Dependencies point one way: model ← ingest ← twin; the model stays pure math.
+mod architecture;
+
 /// The committed sample recordings are what the simulator produces now.
 mod samples;

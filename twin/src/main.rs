@@ -105,28 +105,22 @@ fn run(cli: Cli) -> Result<(), Failure> {
             seed,
             truth_every,
         } => {
-            let mut loaded = scenario_file::load(&scenario).map_err(input)?;
-            let overrides = [
-                ("sim.duration_s", duration_s),
-                ("mocap.rate_hz", mocap_rate_hz),
-            ];
-            for (key, value) in overrides {
-                if let Some(v) = value {
-                    match key {
-                        "sim.duration_s" => loaded.config.sim.duration_s = v,
-                        _ => loaded.config.mocap.rate_hz = v,
-                    }
-                }
+            let mut config = scenario_file::load(&scenario).map_err(input)?.config;
+            if let Some(v) = duration_s {
+                config.sim.duration_s = v;
             }
-            if let Some(seed) = seed {
-                loaded.config.sim.seed = seed;
+            if let Some(v) = mocap_rate_hz {
+                config.mocap.rate_hz = v;
             }
-            let scenario_model = loaded
-                .config
+            if let Some(v) = seed {
+                config.sim.seed = v;
+            }
+            let scenario_model = config
                 .validate()
                 .with_context(|| format!("{} with command-line overrides", scenario.display()))
                 .map_err(input)?;
-            let merged = toml::to_string(&loaded.config).unwrap_or(loaded.merged_toml);
+            // What was simulated, overrides included, goes into the recording's metadata.
+            let scenario_toml = toml::to_string(&config).map_err(runtime)?;
             if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
                 std::fs::create_dir_all(parent)
                     .with_context(|| format!("creating {}", parent.display()))
@@ -138,7 +132,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             let started = std::time::Instant::now();
             let (summary, writer) = record::record_simulation(
                 scenario_model,
-                &merged,
+                &scenario_toml,
                 BufWriter::new(file),
                 record::RecordOptions {
                     truth_every_frames: truth_every,

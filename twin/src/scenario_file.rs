@@ -52,12 +52,10 @@ pub enum ScenarioFileError {
 
 const MAX_EXTENDS_DEPTH: usize = 8;
 
-/// A loaded scenario: the file's merged text form and its validated model.
+/// A loaded scenario: its configuration and its validated model.
 #[derive(Debug, Clone)]
 pub struct LoadedScenario {
-    /// The merged configuration (what the simulator runs), as TOML text for metadata.
-    pub merged_toml: String,
-    /// The configuration with names.
+    /// The merged configuration, with names.
     pub config: ScenarioConfig,
     /// The validated, index-based scenario.
     pub scenario: Scenario,
@@ -66,18 +64,13 @@ pub struct LoadedScenario {
 /// Loads and validates the scenario at `path`.
 pub fn load(path: &Path) -> Result<LoadedScenario, ScenarioFileError> {
     let table = load_table(path, 0)?;
-    let merged_toml = toml::to_string(&table).unwrap_or_default();
     let invalid = |error| ScenarioFileError::Invalid {
         path: path.to_owned(),
         error,
     };
     let config = ScenarioConfig::from_table(table).map_err(invalid)?;
     let scenario = config.validate().map_err(invalid)?;
-    Ok(LoadedScenario {
-        merged_toml,
-        config,
-        scenario,
-    })
+    Ok(LoadedScenario { config, scenario })
 }
 
 fn load_table(path: &Path, depth: usize) -> Result<toml::Table, ScenarioFileError> {
