@@ -14,6 +14,7 @@
 //! - [`integrate`]: the fixed-step RK4 integrator.
 //! - [`reference`]: r(t) with analytic derivatives.
 //! - [`estimator`]: velocity from mocap positions.
+//! - [`onboard`]: the drones' outer loops, shared by the simulator and the twin.
 //! - [`mocap`], [`faults`], [`scenario`], [`sim`]: the flight simulator.
 //! - [`paper`]: the Section IV-A comparison of Table I.
 //!
@@ -37,6 +38,7 @@ pub mod formation;
 pub mod graph;
 pub mod integrate;
 pub mod mocap;
+pub mod onboard;
 pub mod paper;
 pub mod reference;
 pub mod scenario;

@@ -13,21 +13,16 @@
 
 use std::collections::VecDeque;
 
-use nalgebra::{Vector2, Vector3};
-
-use nalgebra::Matrix3;
+use nalgebra::{Matrix3, Vector2, Vector3};
 
 use crate::altitude::thrust_with_tilt;
-use crate::attitude::{
-    DesiredAttitudeFilter, EulerTrig, desired_attitude, euler_zyx, torque_with, virtual_input,
-};
+use crate::attitude::{DesiredAttitudeFilter, EulerTrig, euler_zyx, torque_with, virtual_input};
 use crate::dynamics::{BodyState, Wrench, motor_loss_disturbance, step_with_inverse};
 use crate::error::ModelError;
-use crate::estimator::VelocityEstimator;
 use crate::faults::FaultKind;
-use crate::feedforward::{FeedForward, JointFeedForward, LowPass, neighbour_command_mean};
 use crate::formation::{PlanarState, formation_error, tracking_error};
 use crate::mocap::{MocapEmulator, MocapSample, Pose};
+use crate::onboard::OuterLoops;
 use crate::scenario::Scenario;
 
 /// One mocap frame as captured, with when it reaches the drones.
@@ -81,27 +76,6 @@ struct Broadcast {
     command: Vector2<f64>,
 }
 
-/// Buffers reused by every control round, so that a round allocates nothing.
-#[derive(Debug, Clone, Default)]
-struct Scratch {
-    broadcast: Vec<Broadcast>,
-    states: Vec<PlanarState>,
-    commands: Vec<Vector2<f64>>,
-    feedback: Vec<Vector2<f64>>,
-    neighbour_means: Vec<Vector2<f64>>,
-}
-
-/// Onboard state of one drone's controllers.
-#[derive(Debug, Clone)]
-struct Onboard {
-    desired_rpy: Vector3<f64>,
-    command: Vector2<f64>,
-    u_z: f64,
-    filter: DesiredAttitudeFilter,
-    feed_forward_lowpass: [Option<LowPass>; 2],
-    last_round_s: Option<f64>,
-}
-
 /// A running simulation. Call [`Simulation::next_frame`] until it returns `None`.
 #[derive(Debug)]
 pub struct Simulation {
@@ -113,15 +87,12 @@ pub struct Simulation {
     bodies: Vec<BodyState>,
     /// The bodies at the start of the current step (for interpolating captures).
     before: Vec<BodyState>,
-    onboard: Vec<Onboard>,
-    estimators: Vec<VelocityEstimator>,
-    heights: Vec<(f64, f64)>,
+    outer: OuterLoops,
+    attitude_filters: Vec<DesiredAttitudeFilter>,
     history: Vec<VecDeque<Broadcast>>,
     history_span_s: f64,
     frozen_links: Vec<Option<Broadcast>>,
-    joint: Option<JointFeedForward>,
     offsets_m: Vec<Vector2<f64>>,
-    scratch: Scratch,
     mocap: MocapEmulator,
     pending: VecDeque<MocapFrame>,
     next_frame_number: u64,
@@ -138,20 +109,8 @@ impl Simulation {
             .iter()
             .map(|d| BodyState::hovering(d.initial_position_m, &scenario.vehicle))
             .collect();
-        let onboard = (0..n)
-            .map(|_| Onboard {
-                desired_rpy: Vector3::zeros(),
-                command: Vector2::zeros(),
-                u_z: 0.0,
-                filter: DesiredAttitudeFilter::new(scenario.desired_derivatives),
-                feed_forward_lowpass: [None, None],
-                last_round_s: None,
-            })
-            .collect();
-        let joint = match scenario.feed_forward {
-            FeedForward::JointSolve => Some(JointFeedForward::new(&scenario.graph)?),
-            _ => None,
-        };
+        let outer = OuterLoops::new(&scenario)?;
+        let attitude_filters = vec![DesiredAttitudeFilter::new(scenario.desired_derivatives); n];
         let history_span_s = scenario
             .faults
             .iter()
@@ -160,10 +119,6 @@ impl Simulation {
                 _ => None,
             })
             .fold(0.0, f64::max);
-        let estimators = (0..n)
-            .map(|_| VelocityEstimator::new(scenario.velocity_cutoff_hz))
-            .collect();
-        let heights = bodies.iter().map(|b| (b.position_m.z, 0.0)).collect();
         let history = (0..n).map(|_| VecDeque::new()).collect();
         let frozen_links = vec![None; scenario.faults.len()];
         let mocap = MocapEmulator::new(scenario.mocap.clone(), scenario.seed);
@@ -177,15 +132,12 @@ impl Simulation {
             inertia_inverse,
             before: bodies.clone(),
             bodies,
-            onboard,
-            estimators,
-            heights,
+            outer,
+            attitude_filters,
             history,
             history_span_s,
             frozen_links,
-            joint,
             offsets_m,
-            scratch: Scratch::default(),
             mocap,
             pending: VecDeque::new(),
             next_frame_number: 0,
@@ -282,8 +234,8 @@ impl Simulation {
                 position_m: b.position_m,
                 velocity_m_s: b.velocity_m_s,
                 attitude_rpy_rad: euler_zyx(&b.world_from_body),
-                desired_rpy_rad: self.onboard[i].desired_rpy,
-                command_u_m_s2: self.onboard[i].command,
+                desired_rpy_rad: self.outer.output(i).desired_rpy_rad,
+                command_u_m_s2: self.outer.output(i).command_u_m_s2,
                 formation_error_m: formation_error(&sc.graph, i, &planar, offsets, &reference)
                     .position_m,
                 tracking_error_m: tracking_error(&planar[i], &offsets[i], &reference).position_m,
@@ -299,126 +251,59 @@ impl Simulation {
 
     /// Delivery of one frame: estimators, then every drone's outer loops in a fixed order.
     fn control_round(&mut self, frame: &MocapFrame, t: f64) {
-        let n = self.scenario.drones.len();
         for (j, sample) in frame.samples.iter().enumerate() {
             if let Some(pose) = sample.pose {
-                let v = self.estimators[j].update(frame.capture_time_s, pose.position_m);
-                self.heights[j] = (pose.position_m.z, v.z);
+                self.outer.measure(j, frame.capture_time_s, pose.position_m);
             }
         }
-        // The broadcast everyone sees: positions from mocap now, commands over the radio from
-        // the previous round.
-        let mut broadcast = std::mem::take(&mut self.scratch.broadcast);
-        broadcast.clear();
-        broadcast.extend((0..n).map(|j| {
-            Broadcast {
+        let now: Vec<Broadcast> = (0..self.outer.len())
+            .map(|j| Broadcast {
                 time_s: t,
-                state: PlanarState {
-                    position_m: self.estimators[j].position_m().map_or_else(
-                        || self.scenario.drones[j].initial_position_m.xy(),
-                        |p| p.xy(),
-                    ),
-                    velocity_m_s: self.estimators[j].velocity_m_s().xy(),
-                },
-                command: self.history[j]
-                    .back()
-                    .map_or(Vector2::zeros(), |h| h.command),
-            }
-        }));
+                state: self.outer.broadcast_state(j),
+                command: self.outer.broadcast_command(j),
+            })
+            .collect();
         for (k, fault) in self.scenario.faults.iter().enumerate() {
             if let FaultKind::NeighbourLinkLoss { neighbour } = fault.kind {
                 if !fault.is_active(t) {
                     self.frozen_links[k] = None;
                 } else if self.frozen_links[k].is_none() {
-                    self.frozen_links[k] = Some(broadcast[neighbour]);
+                    self.frozen_links[k] = Some(now[neighbour]);
                 }
             }
         }
-        let sc = &self.scenario;
-        let reference = sc.reference.sample(t);
-        let Scratch {
-            states,
-            commands,
-            feedback,
-            neighbour_means,
+        let Self {
+            scenario,
+            history,
+            frozen_links,
+            outer,
             ..
-        } = &mut self.scratch;
-        feedback.clear();
-        neighbour_means.clear();
-        for i in 0..n {
-            // What drone i knows: the broadcast, patched where its links are faulty.
-            states.clear();
-            states.extend(broadcast.iter().map(|b| b.state));
-            commands.clear();
-            commands.extend(broadcast.iter().map(|b| b.command));
-            for (j, seen) in link_overrides(sc, &self.history, &self.frozen_links, i, t) {
+        } = self;
+        let mut patch = |i: usize, states: &mut [PlanarState], commands: &mut [Vector2<f64>]| {
+            for (j, seen) in link_overrides(scenario, history, frozen_links, i, t) {
                 states[j] = seen.state;
                 commands[j] = seen.command;
             }
-            let e = formation_error(&sc.graph, i, states, &self.offsets_m, &reference);
-            feedback.push(Vector2::new(
-                sc.controller.feedback(e.position_m.x, e.velocity_m_s.x),
-                sc.controller.feedback(e.position_m.y, e.velocity_m_s.y),
-            ));
-            neighbour_means.push(neighbour_command_mean(
-                &sc.graph,
-                i,
-                commands,
-                &reference.acceleration_m_s2,
-            ));
-        }
-        let joint = self
-            .joint
-            .as_ref()
-            .map(|j| j.solve(feedback, &reference.acceleration_m_s2));
-        for i in 0..n {
-            let board = &mut self.onboard[i];
-            let feed_forward = match sc.feed_forward {
-                FeedForward::Zero => Vector2::zeros(),
-                FeedForward::JointSolve => joint.as_ref().map_or_else(Vector2::zeros, |a| a[i]),
-                FeedForward::NeighbourCommands {
-                    lowpass_cutoff_hz: None,
-                } => neighbour_means[i],
-                FeedForward::NeighbourCommands {
-                    lowpass_cutoff_hz: Some(fc),
-                } => {
-                    let dt = board
-                        .last_round_s
-                        .map_or(1.0 / sc.mocap.rate_hz, |t0| (t - t0).max(1e-6));
-                    let mut out = Vector2::zeros();
-                    for (axis, filter) in board.feed_forward_lowpass.iter_mut().enumerate() {
-                        let filter = filter.get_or_insert_with(|| LowPass::new(fc, dt));
-                        out[axis] = filter.update_with_dt(neighbour_means[i][axis], dt, fc);
-                    }
-                    out
-                }
-            };
-            let u = feedback[i] + feed_forward;
-            board.command = u;
-            board.desired_rpy = desired_attitude(&u, sc.vehicle.gravity_m_s2);
-            let (z, z_rate) = self.heights[i];
-            board.u_z = sc.altitude.command(z, z_rate);
-            board.last_round_s = Some(t);
-        }
-        for (j, b) in broadcast.iter().enumerate() {
+        };
+        outer.round(t, &mut patch);
+        for (j, b) in now.into_iter().enumerate() {
             let hist = &mut self.history[j];
             hist.push_back(Broadcast {
-                command: self.onboard[j].command,
-                ..*b
+                command: self.outer.output(j).command_u_m_s2,
+                ..b
             });
             let horizon = t - self.history_span_s - 0.05;
             while hist.len() > 1 && hist.front().is_some_and(|h| h.time_s < horizon) {
                 hist.pop_front();
             }
         }
-        self.scratch.broadcast = broadcast;
     }
 
     fn physics_step(&mut self, t: f64) {
         let sc = &self.scenario;
         for i in 0..self.bodies.len() {
             let body = self.bodies[i];
-            let board = &mut self.onboard[i];
+            let outer = self.outer.output(i);
             let mut gains = sc.attitude;
             let mut wrench = Wrench::default();
             for fault in sc.faults.iter().filter(|f| f.drone == i && f.is_active(t)) {
@@ -445,14 +330,14 @@ impl Simulation {
             }
             let trig = EulerTrig::from_attitude(&body.world_from_body);
             let rpy_rate = trig.t_inverse() * body.rate_in_body_rad_s;
-            let desired = board.filter.update(&board.desired_rpy, self.dt_s);
+            let desired = self.attitude_filters[i].update(&outer.desired_rpy_rad, self.dt_s);
             let tau_bar = virtual_input(&gains, &trig.rpy, &rpy_rate, &desired);
             wrench.torque_command_in_body_nm =
                 torque_with(&sc.vehicle.inertia_kg_m2, &trig, &rpy_rate, &tau_bar);
             wrench.thrust_command_n = thrust_with_tilt(
                 sc.vehicle.mass_kg,
                 sc.vehicle.gravity_m_s2,
-                board.u_z,
+                outer.u_z_m_s2,
                 trig.tilt_cos(),
             );
             self.bodies[i] = step_with_inverse(
