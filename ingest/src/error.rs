@@ -115,4 +115,123 @@ pub enum IngestError {
         /// Nanoseconds field.
         nanosec: u32,
     },
+
+    /// A protobuf message could not be decoded.
+    #[error("protobuf {message_type}: {source}")]
+    Protobuf {
+        /// Protobuf type being decoded, e.g. `foxglove.PoseInFrame`.
+        message_type: &'static str,
+        /// The underlying prost error.
+        source: prost::DecodeError,
+    },
+
+    /// A message decoded but lacks a field the pose needs.
+    #[error("{message_type}: field {field} is missing")]
+    MissingField {
+        /// Message type, e.g. `foxglove.PoseInFrame`.
+        message_type: &'static str,
+        /// The missing field, e.g. `pose`.
+        field: &'static str,
+    },
+
+    /// A CDR sequence claims more elements than the remaining bytes could hold.
+    #[error(
+        "CDR sequence at offset {offset} claims {count} elements of at least {min_element_len} bytes, but only {remaining} bytes remain"
+    )]
+    SequenceTooLong {
+        /// Byte offset (from the start of the message) of the sequence's length field.
+        offset: usize,
+        /// The element count as read.
+        count: u32,
+        /// Smallest encoded size of one element.
+        min_element_len: usize,
+        /// Bytes left after the length field.
+        remaining: usize,
+    },
+
+    /// A CDR message has bytes after its last field (beyond alignment padding).
+    #[error("CDR message has {extra} bytes after its last field at offset {offset}")]
+    TrailingBytes {
+        /// Where the last field ends.
+        offset: usize,
+        /// How many bytes follow it.
+        extra: usize,
+    },
+
+    /// A `ros2msg` schema defines a message layout this reader does not decode.
+    #[error("schema {schema}: unsupported layout of {message_type}: {detail}")]
+    UnsupportedLayout {
+        /// The schema name.
+        schema: String,
+        /// The embedded type whose fields differ, e.g. `NamedPose`.
+        message_type: &'static str,
+        /// What was found.
+        detail: String,
+    },
+
+    /// A chunk's records do not match its stored CRC-32.
+    #[error(
+        "chunk at byte {offset}: CRC mismatch (saved {saved:08x}, calculated {calculated:08x})"
+    )]
+    ChunkCrc {
+        /// File offset of the chunk record.
+        offset: u64,
+        /// CRC stored in the chunk header.
+        saved: u32,
+        /// CRC of the decompressed records.
+        calculated: u32,
+    },
+
+    /// A chunk could not be decompressed, or decompressed to the wrong size.
+    #[error("chunk at byte {offset} ({compression}): {detail}")]
+    ChunkDecompression {
+        /// File offset of the chunk record.
+        offset: u64,
+        /// The chunk's compression, e.g. `zstd`.
+        compression: String,
+        /// What went wrong, with the sizes involved.
+        detail: String,
+    },
+
+    /// A chunk declares an uncompressed size above the reader's record limit.
+    #[error(
+        "chunk at byte {offset}: uncompressed size {uncompressed} bytes exceeds the limit of {limit} bytes"
+    )]
+    ChunkTooLarge {
+        /// File offset of the chunk record.
+        offset: u64,
+        /// Uncompressed size from the chunk header.
+        uncompressed: u64,
+        /// The reader's `max_record_bytes`.
+        limit: usize,
+    },
+
+    /// An MCAP record's length fields disagree with its size.
+    #[error("MCAP record (opcode {opcode:#04x}) at byte {offset}: {detail}")]
+    BadRecord {
+        /// The record's opcode.
+        opcode: u8,
+        /// File offset of the record (for a record inside a chunk, the chunk's offset).
+        offset: u64,
+        /// Which field is out of bounds.
+        detail: String,
+    },
+
+    /// The input ended or broke before a single message could be read.
+    #[error("no message could be read: the input stops at byte {offset}: {reason}")]
+    NothingReadable {
+        /// File offset where reading stopped.
+        offset: u64,
+        /// Why, e.g. `file truncated` or the MCAP error.
+        reason: String,
+    },
+
+    /// A recording file could not be opened.
+    #[error("cannot open {path}: {source}")]
+    Open {
+        /// The path as given.
+        path: std::path::PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
 }

@@ -11,10 +11,17 @@
 //! - [`truth`]: the ground-truth record and its JSON Schema.
 //! - [`recording`]: [`RecordingWriter`], the MCAP writer used by `quadtwin sim`.
 //! - [`read`]: [`summarize`], a small reader for checks and tests.
+//! - [`pose_reader`]: [`PoseReader`], the streaming pose reader behind `quadtwin replay`: poses
+//!   of any supported schema out of any MCAP byte stream, time-ordered, in the Z-up world
+//!   frame, with an [`IngestReport`] of everything skipped.
+//! - [`decode`]: the sans-IO pose decoders (ROS 2 CDR, Foxglove JSON and protobuf).
+//! - [`discovery`]: which drone a pose belongs to.
+//! - [`frame_convention`]: [`UpAxis`] and [`y_up_to_z_up`] for Motive's Y-up world.
+//! - [`report`]: [`IngestReport`], [`Skip`] and their counters.
 //!
 //! ```
 //! use nalgebra::{Point3, UnitQuaternion};
-//! use quadtwin_ingest::{Nanos, RecordingOptions, RecordingWriter, summarize};
+//! use quadtwin_ingest::{Nanos, PoseReader, ReaderOptions, RecordingOptions, RecordingWriter, summarize};
 //!
 //! # fn main() -> Result<(), quadtwin_ingest::IngestError> {
 //! let mut writer = RecordingWriter::new(std::io::Cursor::new(Vec::new()), RecordingOptions::default())?;
@@ -26,20 +33,39 @@
 //!
 //! let summary = summarize(&bytes)?;
 //! assert_eq!(summary.channel("/cf1/pose").map(|c| c.message_count), Some(1));
+//!
+//! // Stream the poses back, from any `std::io::Read`.
+//! let mut reader = PoseReader::new(bytes.as_slice(), ReaderOptions::default());
+//! let pose = reader.next_pose()?.expect("one pose");
+//! assert_eq!((pose.body.as_str(), pose.log_time), ("cf1", t));
+//! assert!(reader.next_pose()?.is_none());
+//! assert_eq!(reader.report().poses_emitted, 1);
 //! # Ok(())
 //! # }
 //! ```
 
+pub mod decode;
+pub mod discovery;
 pub mod error;
+pub mod frame_convention;
+pub mod pose_reader;
 pub mod read;
 pub mod recording;
+mod reorder;
+pub mod report;
 pub mod ros2;
 pub mod time;
 pub mod truth;
 
+pub use decode::{DecodedPose, PoseSchema};
 pub use error::{IngestError, Result};
+pub use frame_convention::{UpAxis, y_up_to_z_up};
+pub use pose_reader::{
+    PoseMessage, PoseReader, ReaderOptions, TimeSource, read_all_poses, read_all_poses_with,
+};
 pub use read::{ChannelSummary, RecordingSummary, summarize};
 pub use recording::{ChunkCompression, RecordingOptions, RecordingWriter};
+pub use report::{ClockJump, IngestReport, Skip, SkipReason};
 pub use ros2::{PoseStamped, decode_pose_stamped, encode_pose_stamped};
 pub use time::Nanos;
 pub use truth::GroundTruthRecord;

@@ -1,0 +1,927 @@
+//! The streaming pose reader behind `quadtwin replay`: poses out of any MCAP byte stream, in
+//! time order, in quadtwin's world frame, with a report of everything it skipped.
+//!
+//! # How it reads
+//!
+//! [`PoseReader`] drives the `mcap` crate's sans-IO [`LinearReader`] from any [`Read`], in
+//! reads of at most [`READ_SIZE`] bytes, and asks it for whole top-level records (chunks are
+//! not opened by it). It then opens each chunk itself — checks the declared sizes against
+//! [`ReaderOptions::max_record_bytes`], decompresses (zstd, lz4 or none), verifies the CRC —
+//! and walks the chunk's records one message at a time. So a chunk that fails its CRC or does
+//! not decompress is skipped whole and counted ([`SkipReason::CorruptChunk`]) and reading goes
+//! on with the next record; damage to the record framing itself (a length that is a lie) stops
+//! the reader with everything before it salvaged ([`IngestReport::stopped`]).
+//!
+//! A file that ends early (a recorder killed mid-write) is not an error: the poses of every
+//! complete record before the cut come out, then `None`, and
+//! [`IngestReport::truncated_at_offset`] gives where the cut record starts. `next_pose` returns
+//! an `Err` only when not a single message could be read (not MCAP, or cut before the first
+//! message).
+//!
+//! # Memory
+//!
+//! Bounded independently of the file's length: the input buffer and the open chunk hold at
+//! most one record each (at most `max_record_bytes`, compressed and decompressed), the reorder
+//! buffer at most one window of poses (capped at `max_buffered_poses`), and the per-channel and
+//! per-body tables at most 65 536 channels and [`MAX_BODIES`] bodies.
+//!
+//! # Time order
+//!
+//! Poses come out in non-decreasing order of the chosen [`TimeSource`]. Each is held until a pose
+//! `reorder_window_ns` newer has been read; one that arrives later than that is dropped
+//! ([`SkipReason::OutOfOrder`]), and so is a second pose of a body at a time it already has
+//! ([`SkipReason::DuplicateTimestamp`]). A body's own time going back by more than the window,
+//! or forward by more than [`CLOCK_GAP_NS`], is a clock jump ([`IngestReport::clock_jumps`]).
+//! The pose after a backward jump is dropped ([`SkipReason::ClockJump`]), and so are the ones
+//! after it until the clock is back within the window of the newest pose (counted as out of
+//! order or duplicate): the output order is never broken, at the price of the poses between. A
+//! recording whose clock restarts (Motive restarted, an NTP step) reads better with the other
+//! [`TimeSource`].
+
+use std::collections::{BTreeMap, HashMap};
+use std::io::Read;
+use std::path::Path;
+
+use mcap::McapError;
+use mcap::records::{MessageHeader, Record, op};
+use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
+use nalgebra::{Point3, UnitQuaternion};
+
+use crate::decode::{PoseSchema, SchemaMatch};
+use crate::discovery::{PoseOrigin, body_name};
+use crate::error::{IngestError, Result};
+use crate::frame_convention::{UpAxis, to_z_up};
+use crate::reorder::{Admit, Reorder};
+use crate::report::{ClockJump, IgnoredChannel, IngestReport, Skip, SkipReason, Stop, TopicReport};
+use crate::time::Nanos;
+
+/// Default reorder window: 100 ms.
+pub const DEFAULT_REORDER_WINDOW_NS: u64 = 100_000_000;
+/// A body's time moving forward by more than this (10 s) is reported as a clock jump.
+pub const CLOCK_GAP_NS: u64 = 10_000_000_000;
+/// Most bytes asked of the input in one `read`.
+pub const READ_SIZE: usize = 64 * 1024;
+/// Default limit on one record (a chunk, compressed or decompressed): 64 MiB.
+pub const DEFAULT_MAX_RECORD_BYTES: usize = 64 << 20;
+/// Default cap on the reorder buffer.
+pub const DEFAULT_MAX_BUFFERED_POSES: usize = 100_000;
+/// Most distinct bodies tracked; poses of further bodies are skipped.
+pub const MAX_BODIES: usize = 4096;
+/// A quaternion whose norm is within this of 1 is normalised; farther, the pose is skipped.
+pub const QUATERNION_NORM_TOLERANCE: f64 = 1e-3;
+/// Norm deviations up to this are round-off, not counted as renormalisations.
+const NORM_ROUND_OFF: f64 = 1e-9;
+/// MCAP magic length: the first record starts after it.
+const MAGIC_LEN: u64 = 8;
+/// Opcode and length prefix of every record.
+const RECORD_PREFIX_LEN: u64 = 9;
+
+/// One pose read from a recording, already in the quadtwin world frame (Z up).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PoseMessage {
+    /// The channel's topic.
+    pub topic: String,
+    /// The drone/body the pose belongs to (see [`crate::discovery`]).
+    pub body: String,
+    /// MCAP log time.
+    pub log_time: Nanos,
+    /// Header stamp / message timestamp, when the schema has one and it is set.
+    pub stamp: Option<Nanos>,
+    /// The frame the pose was expressed in (header `frame_id`, parent frame).
+    pub frame_id: String,
+    /// Body origin in the world, metres.
+    pub position_m: Point3<f64>,
+    /// Rotation from body to world.
+    pub world_from_body: UnitQuaternion<f64>,
+}
+
+/// Which time orders the poses.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum TimeSource {
+    /// The MCAP log time (when the recorder received the message): always present.
+    #[default]
+    LogTime,
+    /// The header stamp / message timestamp (when the pose was captured); a pose without one
+    /// uses its log time, counted in [`IngestReport::stamp_fallbacks`].
+    HeaderStamp,
+}
+
+/// Options for [`PoseReader::new`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ReaderOptions {
+    /// Which time orders the poses.
+    pub time_source: TimeSource,
+    /// The recording's up axis; [`UpAxis::Y`] converts Motive's Y-up poses.
+    pub up_axis: UpAxis,
+    /// Explicit body names: key = topic, the schema's body name or a frame id; value = the
+    /// drone name to use (see [`crate::discovery`] for the lookup order).
+    pub bodies: Option<BTreeMap<String, String>>,
+    /// How late a pose may arrive and still be put in order, nanoseconds.
+    pub reorder_window_ns: u64,
+    /// Largest record (chunk, compressed or decompressed) the reader accepts, bytes.
+    pub max_record_bytes: usize,
+    /// Cap on the reorder buffer, poses.
+    pub max_buffered_poses: usize,
+}
+
+impl Default for ReaderOptions {
+    fn default() -> Self {
+        Self {
+            time_source: TimeSource::default(),
+            up_axis: UpAxis::default(),
+            bodies: None,
+            reorder_window_ns: DEFAULT_REORDER_WINDOW_NS,
+            max_record_bytes: DEFAULT_MAX_RECORD_BYTES,
+            max_buffered_poses: DEFAULT_MAX_BUFFERED_POSES,
+        }
+    }
+}
+
+/// Reads every pose of the MCAP file at `path` with default options.
+pub fn read_all_poses(path: impl AsRef<Path>) -> Result<(Vec<PoseMessage>, IngestReport)> {
+    read_all_poses_with(path, ReaderOptions::default())
+}
+
+/// Reads every pose of the MCAP file at `path`.
+pub fn read_all_poses_with(
+    path: impl AsRef<Path>,
+    options: ReaderOptions,
+) -> Result<(Vec<PoseMessage>, IngestReport)> {
+    let path = path.as_ref();
+    let file = std::fs::File::open(path).map_err(|source| IngestError::Open {
+        path: path.to_owned(),
+        source,
+    })?;
+    let mut reader = PoseReader::new(file, options);
+    let poses = reader.by_ref().collect::<Result<Vec<_>>>()?;
+    Ok((poses, reader.into_report()))
+}
+
+/// Streams poses out of an MCAP byte stream; see the [module docs](self).
+pub struct PoseReader<R: Read> {
+    input: Input<R>,
+    core: Core,
+    input_done: bool,
+}
+
+impl<R: Read> PoseReader<R> {
+    /// A reader of `reader`'s bytes (nothing is read until the first [`Self::next_pose`]).
+    pub fn new(reader: R, options: ReaderOptions) -> Self {
+        let linear = LinearReader::new_with_options(
+            LinearReaderOptions::default()
+                .with_emit_chunks(true)
+                .with_record_length_limit(options.max_record_bytes),
+        );
+        Self {
+            input: Input {
+                reader,
+                linear,
+                record: Vec::new(),
+                next_offset: MAGIC_LEN,
+                bytes_fed: 0,
+            },
+            core: Core::new(options),
+            input_done: false,
+        }
+    }
+
+    /// The next pose in time order; `Ok(None)` at the end (also after truncation or damage,
+    /// see [`IngestReport`]). `Err` only if not a single message could be read.
+    pub fn next_pose(&mut self) -> Result<Option<PoseMessage>> {
+        loop {
+            if let Some((_, pose)) = self.core.reorder.pop_ready() {
+                return Ok(Some(self.core.emitted(pose)));
+            }
+            if self.input_done {
+                return Ok(self
+                    .core
+                    .reorder
+                    .pop()
+                    .map(|(_, pose)| self.core.emitted(pose)));
+            }
+            self.pump()?;
+        }
+    }
+
+    /// What has been read, emitted and skipped so far.
+    pub fn report(&self) -> &IngestReport {
+        &self.core.report
+    }
+
+    /// The report, giving up the reader.
+    pub fn into_report(self) -> IngestReport {
+        self.core.report
+    }
+
+    /// Poses held in the reorder buffer now.
+    pub fn buffered_len(&self) -> usize {
+        self.core.reorder.len()
+    }
+
+    /// Reads one record (or one record of the open chunk) and admits its poses.
+    fn pump(&mut self) -> Result<()> {
+        if let Some(mut chunk) = self.core.chunk.take() {
+            self.core.next_in_chunk(&mut chunk);
+            if chunk.pos < chunk.data.len() {
+                self.core.chunk = Some(chunk);
+            }
+            return Ok(());
+        }
+        let event = self.input.next_event();
+        self.core.report.bytes_read = self.input.bytes_fed;
+        match event {
+            InputEvent::Record { opcode, offset } => {
+                self.core.top_record(opcode, &self.input.record, offset);
+                Ok(())
+            }
+            InputEvent::End => {
+                self.input_done = true;
+                Ok(())
+            }
+            InputEvent::Truncated { offset } => {
+                self.input_done = true;
+                self.core.report.truncated_at_offset = Some(offset);
+                self.nothing_read(offset, "the file is truncated")
+            }
+            InputEvent::Failed { offset, error } => {
+                self.input_done = true;
+                let error = error.to_string();
+                self.core.report.stopped = Some(Stop {
+                    file_offset: offset,
+                    error: error.clone(),
+                });
+                self.nothing_read(offset, &error)
+            }
+        }
+    }
+
+    fn nothing_read(&self, offset: u64, reason: &str) -> Result<()> {
+        if self.core.report.messages_read == 0 {
+            return Err(IngestError::NothingReadable {
+                offset,
+                reason: reason.to_owned(),
+            });
+        }
+        Ok(())
+    }
+}
+
+impl<R: Read> Iterator for PoseReader<R> {
+    type Item = Result<PoseMessage>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        self.next_pose().transpose()
+    }
+}
+
+// ---- Input: bytes to top-level records ----
+
+struct Input<R> {
+    reader: R,
+    linear: LinearReader,
+    /// Body of the last record (copied out of the reader's buffer).
+    record: Vec<u8>,
+    /// File offset of the next top-level record.
+    next_offset: u64,
+    bytes_fed: u64,
+}
+
+enum InputEvent {
+    Record { opcode: u8, offset: u64 },
+    End,
+    Truncated { offset: u64 },
+    Failed { offset: u64, error: IngestError },
+}
+
+enum Step {
+    Read(usize),
+    Record(u8, usize),
+    End,
+    Error(McapError),
+}
+
+impl<R: Read> Input<R> {
+    fn next_event(&mut self) -> InputEvent {
+        loop {
+            let step = match self.linear.next_event() {
+                None => Step::End,
+                Some(Ok(LinearReadEvent::ReadRequest(n))) => Step::Read(n),
+                Some(Ok(LinearReadEvent::Record { opcode, data })) => {
+                    self.record.clear();
+                    self.record.extend_from_slice(data);
+                    Step::Record(opcode, data.len())
+                }
+                Some(Err(error)) => Step::Error(error),
+            };
+            match step {
+                Step::Read(n) => {
+                    let buf = self.linear.insert(n.clamp(1, READ_SIZE));
+                    let read = loop {
+                        match self.reader.read(buf) {
+                            Ok(read) => break read,
+                            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                            Err(e) => {
+                                return InputEvent::Failed {
+                                    offset: self.damage_offset(),
+                                    error: e.into(),
+                                };
+                            }
+                        }
+                    };
+                    self.linear.notify_read(read);
+                    self.bytes_fed += read as u64;
+                }
+                Step::Record(opcode, len) => {
+                    let offset = self.next_offset;
+                    self.next_offset += RECORD_PREFIX_LEN + len as u64;
+                    return InputEvent::Record { opcode, offset };
+                }
+                Step::End => return InputEvent::End,
+                Step::Error(McapError::UnexpectedEof) => {
+                    return InputEvent::Truncated {
+                        offset: self.damage_offset(),
+                    };
+                }
+                Step::Error(McapError::BadMagic) if self.next_offset == MAGIC_LEN => {
+                    return InputEvent::Failed {
+                        offset: 0,
+                        error: McapError::BadMagic.into(),
+                    };
+                }
+                Step::Error(error) => {
+                    return InputEvent::Failed {
+                        offset: self.damage_offset(),
+                        error: error.into(),
+                    };
+                }
+            }
+        }
+    }
+
+    /// Where the damage starts: the record being read, or 0 inside the magic.
+    fn damage_offset(&self) -> u64 {
+        if self.bytes_fed < MAGIC_LEN {
+            0
+        } else {
+            self.next_offset
+        }
+    }
+}
+
+// ---- Core: records to poses ----
+
+struct SchemaInfo {
+    name: String,
+    encoding: String,
+    /// Kept only where decoding needs it (`NamedPoseArray`'s layout).
+    data: Vec<u8>,
+}
+
+struct ChannelState {
+    topic: String,
+    schema_name: String,
+    decoder: Option<PoseSchema>,
+}
+
+struct OpenChunk {
+    data: Vec<u8>,
+    pos: usize,
+    offset: u64,
+}
+
+struct Core {
+    options: ReaderOptions,
+    schemas: HashMap<u16, SchemaInfo>,
+    channels: HashMap<u16, ChannelState>,
+    bodies: HashMap<String, u32>,
+    /// Time of each body's last pose (by body id), for clock-jump checks.
+    body_clocks: Vec<u64>,
+    reorder: Reorder<PoseMessage>,
+    chunk: Option<OpenChunk>,
+    report: IngestReport,
+}
+
+impl Core {
+    fn new(options: ReaderOptions) -> Self {
+        Self {
+            reorder: Reorder::new(options.reorder_window_ns, options.max_buffered_poses),
+            options,
+            schemas: HashMap::new(),
+            channels: HashMap::new(),
+            bodies: HashMap::new(),
+            body_clocks: Vec::new(),
+            chunk: None,
+            report: IngestReport::default(),
+        }
+    }
+
+    fn emitted(&mut self, pose: PoseMessage) -> PoseMessage {
+        self.report.poses_emitted += 1;
+        if let Some(topic) = self.report.topics.get_mut(&pose.topic) {
+            topic.poses_emitted += 1;
+        }
+        match self.report.bodies.get_mut(&pose.body) {
+            Some(count) => *count += 1,
+            None => {
+                self.report.bodies.insert(pose.body.clone(), 1);
+            }
+        }
+        pose
+    }
+
+    fn skip(
+        &mut self,
+        reason: SkipReason,
+        topic: &str,
+        log_time: Option<Nanos>,
+        offset: u64,
+        detail: String,
+    ) {
+        self.report.skip(Skip {
+            reason,
+            topic: topic.to_owned(),
+            log_time,
+            file_offset: Some(offset),
+            detail,
+        });
+    }
+
+    fn top_record(&mut self, opcode: u8, body: &[u8], offset: u64) {
+        match opcode {
+            op::CHUNK => self.open_chunk(body, offset),
+            op::SCHEMA | op::CHANNEL | op::MESSAGE => {
+                if let Err(detail) = self.record(opcode, body, offset) {
+                    self.skip(SkipReason::CorruptRecord, "", None, offset, detail);
+                }
+            }
+            // Header, footer, indexes, statistics, metadata, attachments: nothing for poses.
+            _ => {}
+        }
+    }
+
+    /// Handles a schema, channel or message record; `Err` if it does not parse.
+    fn record(&mut self, opcode: u8, body: &[u8], offset: u64) -> std::result::Result<(), String> {
+        check_record_strings(opcode, body)?;
+        let record = mcap::parse_record(opcode, body)
+            .map_err(|e| format!("opcode {opcode:#04x}, {} bytes: {e}", body.len()))?;
+        match record {
+            // Schema id 0 is reserved for "no schema".
+            Record::Schema { header, data } if header.id != 0 => {
+                let keep = header.name.contains("NamedPoseArray");
+                self.schemas.insert(
+                    header.id,
+                    SchemaInfo {
+                        name: header.name,
+                        encoding: header.encoding,
+                        data: if keep { data.into_owned() } else { Vec::new() },
+                    },
+                );
+            }
+            Record::Channel(channel) => self.add_channel(channel, offset),
+            Record::Message { header, data } => self.message(&header, &data, offset),
+            _ => {}
+        }
+        Ok(())
+    }
+
+    fn add_channel(&mut self, channel: mcap::records::Channel, offset: u64) {
+        if self.channels.contains_key(&channel.id) {
+            return; // the summary section repeats channels; the first declaration stands
+        }
+        let (schema_name, schema_encoding, found) = match channel.schema_id {
+            0 => (
+                String::new(),
+                String::new(),
+                SchemaMatch::Unknown("no schema".to_owned()),
+            ),
+            id => match self.schemas.get(&id) {
+                Some(s) => (
+                    s.name.clone(),
+                    s.encoding.clone(),
+                    PoseSchema::identify(&s.name, &s.encoding, &channel.message_encoding, &s.data),
+                ),
+                None => (
+                    String::new(),
+                    String::new(),
+                    SchemaMatch::Unknown(format!("schema id {id} was never declared")),
+                ),
+            },
+        };
+        let decoder = match found {
+            SchemaMatch::Pose(schema) => Some(schema),
+            SchemaMatch::NotPose | SchemaMatch::Unknown(_) => {
+                let reason = match &found {
+                    SchemaMatch::Unknown(reason) => reason.clone(),
+                    _ => String::new(),
+                };
+                if !reason.is_empty() {
+                    *self
+                        .report
+                        .unknown_schemas
+                        .entry(schema_name.clone())
+                        .or_insert(0) += 1;
+                    self.skip(
+                        SkipReason::UnknownSchema,
+                        &channel.topic,
+                        None,
+                        offset,
+                        format!("channel {} on {}: {reason}", channel.id, channel.topic),
+                    );
+                }
+                self.report
+                    .ignored_channels
+                    .entry(channel.topic.clone())
+                    .or_insert_with(|| IgnoredChannel {
+                        schema_name: schema_name.clone(),
+                        schema_encoding,
+                        message_encoding: channel.message_encoding.clone(),
+                        reason,
+                        messages: 0,
+                    });
+                None
+            }
+        };
+        self.channels.insert(
+            channel.id,
+            ChannelState {
+                topic: channel.topic,
+                schema_name,
+                decoder,
+            },
+        );
+    }
+
+    fn open_chunk(&mut self, body: &[u8], offset: u64) {
+        match self.decompress_chunk(body, offset) {
+            Ok(data) if !data.is_empty() => {
+                self.chunk = Some(OpenChunk {
+                    data,
+                    pos: 0,
+                    offset,
+                });
+            }
+            Ok(_) => {}
+            Err(error) => {
+                self.skip(
+                    SkipReason::CorruptChunk,
+                    "",
+                    None,
+                    offset,
+                    error.to_string(),
+                );
+            }
+        }
+    }
+
+    fn decompress_chunk(&self, body: &[u8], offset: u64) -> Result<Vec<u8>> {
+        let bad = |detail: String| IngestError::BadRecord {
+            opcode: op::CHUNK,
+            offset,
+            detail,
+        };
+        check_record_strings(op::CHUNK, body).map_err(bad)?;
+        let Record::Chunk { header, data } =
+            mcap::parse_record(op::CHUNK, body).map_err(|e| bad(e.to_string()))?
+        else {
+            return Err(bad("not a chunk".to_owned()));
+        };
+        let limit = self.options.max_record_bytes;
+        let size = usize::try_from(header.uncompressed_size)
+            .ok()
+            .filter(|s| *s <= limit)
+            .ok_or(IngestError::ChunkTooLarge {
+                offset,
+                uncompressed: header.uncompressed_size,
+                limit,
+            })?;
+        let failed = |detail: String| IngestError::ChunkDecompression {
+            offset,
+            compression: header.compression.clone(),
+            detail,
+        };
+        let records = match header.compression.as_str() {
+            "" => data.into_owned(),
+            "zstd" => zstd::bulk::decompress(&data, size)
+                .map_err(|e| failed(format!("{e} (declared {size} bytes)")))?,
+            "lz4" => {
+                let mut decoder =
+                    lz4::Decoder::new(&data[..]).map_err(|e| failed(e.to_string()))?;
+                let mut out = Vec::with_capacity(size);
+                (&mut decoder)
+                    .take(size as u64 + 1)
+                    .read_to_end(&mut out)
+                    .map_err(|e| failed(e.to_string()))?;
+                out
+            }
+            other => return Err(failed(format!("unsupported compression {other:?}"))),
+        };
+        if records.len() != size {
+            return Err(failed(format!(
+                "decompressed to {} bytes, the header declares {size}",
+                records.len()
+            )));
+        }
+        let saved = header.uncompressed_crc;
+        if saved != 0 {
+            let calculated = crc32fast::hash(&records);
+            if calculated != saved {
+                return Err(IngestError::ChunkCrc {
+                    offset,
+                    saved,
+                    calculated,
+                });
+            }
+        }
+        Ok(records)
+    }
+
+    /// Handles the open chunk's next record; on malformed framing skips the rest of the chunk.
+    fn next_in_chunk(&mut self, chunk: &mut OpenChunk) {
+        let rest = &chunk.data[chunk.pos..];
+        let framing = match rest {
+            [opcode, l0, l1, l2, l3, l4, l5, l6, l7, body @ ..] => {
+                let len = u64::from_le_bytes([*l0, *l1, *l2, *l3, *l4, *l5, *l6, *l7]);
+                usize::try_from(len)
+                    .ok()
+                    .filter(|len| *len <= body.len())
+                    .map(|len| (*opcode, len))
+                    .ok_or(format!(
+                        "record at chunk byte {} claims {len} bytes, {} remain",
+                        chunk.pos,
+                        body.len()
+                    ))
+            }
+            _ => Err(format!(
+                "{} bytes left at chunk byte {}, a record needs at least 9",
+                rest.len(),
+                chunk.pos
+            )),
+        };
+        let (opcode, len) = match framing {
+            Ok(framing) => framing,
+            Err(detail) => {
+                chunk.pos = chunk.data.len();
+                self.skip(SkipReason::CorruptChunk, "", None, chunk.offset, detail);
+                return;
+            }
+        };
+        let start = chunk.pos + RECORD_PREFIX_LEN as usize;
+        let body = &chunk.data[start..start + len];
+        chunk.pos = start + len;
+        if matches!(opcode, op::SCHEMA | op::CHANNEL | op::MESSAGE)
+            && let Err(detail) = self.record(opcode, body, chunk.offset)
+        {
+            chunk.pos = chunk.data.len();
+            self.skip(SkipReason::CorruptChunk, "", None, chunk.offset, detail);
+        }
+    }
+
+    fn message(&mut self, header: &MessageHeader, data: &[u8], offset: u64) {
+        self.report.messages_read += 1;
+        let log_time = Nanos(header.log_time);
+        let Some(channel) = self.channels.get(&header.channel_id) else {
+            let detail = format!("channel id {} was never declared", header.channel_id);
+            self.skip(
+                SkipReason::UnknownChannel,
+                "",
+                Some(log_time),
+                offset,
+                detail,
+            );
+            return;
+        };
+        let topic = channel.topic.clone();
+        let decoder = channel.decoder;
+        let topic_report = self
+            .report
+            .topics
+            .entry(topic.clone())
+            .or_insert_with(|| TopicReport {
+                schema_name: channel.schema_name.clone(),
+                ..TopicReport::default()
+            });
+        topic_report.messages += 1;
+        let Some(decoder) = decoder else {
+            if let Some(ignored) = self.report.ignored_channels.get_mut(&topic) {
+                ignored.messages += 1;
+            }
+            return;
+        };
+        match decoder.decode(data) {
+            Ok(poses) => {
+                for pose in poses {
+                    self.admit(&topic, log_time, pose, offset);
+                }
+            }
+            Err(error) => {
+                let detail = format!("{} of {} bytes: {error}", decoder.schema_name(), data.len());
+                self.skip(
+                    SkipReason::DecodeError,
+                    &topic,
+                    Some(log_time),
+                    offset,
+                    detail,
+                );
+            }
+        }
+    }
+
+    /// Validates, converts, names and time-checks one decoded pose, then buffers it.
+    fn admit(
+        &mut self,
+        topic: &str,
+        log_time: Nanos,
+        pose: crate::decode::DecodedPose,
+        offset: u64,
+    ) {
+        self.report.poses_decoded += 1;
+        if let Some(t) = self.report.topics.get_mut(topic) {
+            t.poses_decoded += 1;
+        }
+        let skip = |core: &mut Self, reason, detail| {
+            core.skip(reason, topic, Some(log_time), offset, detail);
+        };
+
+        let p = pose.position_m;
+        let q = pose.orientation;
+        let finite = p.iter().chain(q.coords.iter()).all(|c| c.is_finite());
+        if !finite {
+            let detail = format!(
+                "position ({}, {}, {}), quaternion (w {}, x {}, y {}, z {})",
+                p.x, p.y, p.z, q.w, q.i, q.j, q.k
+            );
+            return skip(self, SkipReason::NanPose, detail);
+        }
+        let norm = q.norm();
+        if norm == 0.0 || (norm - 1.0).abs() > QUATERNION_NORM_TOLERANCE {
+            let detail = format!(
+                "|q| = {norm} (w {}, x {}, y {}, z {}); accepted within {QUATERNION_NORM_TOLERANCE} of 1",
+                q.w, q.i, q.j, q.k
+            );
+            return skip(self, SkipReason::NonUnitQuaternion, detail);
+        }
+        if (norm - 1.0).abs() > NORM_ROUND_OFF {
+            self.report.renormalized_quaternions += 1;
+        }
+        let (position_m, world_from_body) =
+            to_z_up(self.options.up_axis, p, UnitQuaternion::new_normalize(q));
+
+        let body = body_name(
+            self.options.bodies.as_ref(),
+            PoseOrigin {
+                topic,
+                pose_name: pose.name.as_deref(),
+                array_index: pose.array_index,
+                frame_id: &pose.frame_id,
+            },
+        );
+        let time = match (self.options.time_source, pose.stamp) {
+            (TimeSource::LogTime, _) => log_time,
+            (TimeSource::HeaderStamp, Some(stamp)) => stamp,
+            (TimeSource::HeaderStamp, None) => {
+                self.report.stamp_fallbacks += 1;
+                log_time
+            }
+        };
+
+        let body_id = match self.bodies.get(&body) {
+            Some(id) => *id,
+            None if self.bodies.len() >= MAX_BODIES => {
+                let detail = format!("body {body:?} after {MAX_BODIES} bodies");
+                return skip(self, SkipReason::TooManyBodies, detail);
+            }
+            None => {
+                let id = self.bodies.len() as u32; // < MAX_BODIES
+                self.bodies.insert(body.clone(), id);
+                self.body_clocks.push(time.0);
+                id
+            }
+        };
+
+        // The body's own clock.
+        let window = self.options.reorder_window_ns;
+        let before = std::mem::replace(&mut self.body_clocks[body_id as usize], time.0);
+        let backward = time.0.saturating_add(window) < before;
+        let forward = time.0 > before.saturating_add(CLOCK_GAP_NS);
+        if backward || forward {
+            self.report.clock_jump(ClockJump {
+                topic: topic.to_owned(),
+                body: body.clone(),
+                file_offset: Some(offset),
+                log_time,
+                before: Nanos(before),
+                after: time,
+            });
+        }
+        if backward {
+            let detail = format!(
+                "{body}: time went back from {before} ns to {} ns ({} ns, window {window} ns)",
+                time.0,
+                before - time.0
+            );
+            return skip(self, SkipReason::ClockJump, detail);
+        }
+
+        match self.reorder.admit(time.0, body_id) {
+            Admit::Accepted => {}
+            Admit::Late { floor } => {
+                let detail = format!(
+                    "{body} at {} ns arrived after poses up to {floor} ns were placed (window {window} ns)",
+                    time.0
+                );
+                return skip(self, SkipReason::OutOfOrder, detail);
+            }
+            Admit::Duplicate => {
+                let detail = format!("{body} already has a pose at {} ns", time.0);
+                return skip(self, SkipReason::DuplicateTimestamp, detail);
+            }
+        }
+        let message = PoseMessage {
+            topic: topic.to_owned(),
+            body,
+            log_time,
+            stamp: pose.stamp,
+            frame_id: pose.frame_id,
+            position_m,
+            world_from_body,
+        };
+        self.reorder.push(time.0, body_id, message);
+        self.report.max_buffered_poses = self.report.max_buffered_poses.max(self.reorder.len());
+    }
+}
+
+/// Checks the length-prefixed strings of schema, channel and chunk records against the
+/// record's size before `mcap` parses them (its parser reserves whatever a length claims).
+fn check_record_strings(opcode: u8, body: &[u8]) -> std::result::Result<(), String> {
+    let (start, strings) = match opcode {
+        op::SCHEMA => (2, 2),  // id: u16; name, encoding
+        op::CHANNEL => (4, 2), // id, schema_id: u16; topic, message_encoding
+        op::CHUNK => (28, 1),  // start, end, uncompressed size: u64; crc: u32; compression
+        _ => return Ok(()),
+    };
+    let mut pos = start;
+    let field = |pos: usize| -> std::result::Result<usize, String> {
+        let len_bytes = body.get(pos..pos + 4).ok_or(format!(
+            "record of {} bytes ends before byte {}",
+            body.len(),
+            pos + 4
+        ))?;
+        let len = u32::from_le_bytes([len_bytes[0], len_bytes[1], len_bytes[2], len_bytes[3]]);
+        let end = (pos + 4).saturating_add(usize::try_from(len).unwrap_or(usize::MAX));
+        if end > body.len() {
+            return Err(format!(
+                "length {len} at byte {pos} runs past the record's {} bytes",
+                body.len()
+            ));
+        }
+        Ok(end)
+    };
+    for _ in 0..strings {
+        pos = field(pos)?;
+    }
+    if opcode == op::CHANNEL {
+        // Metadata: a byte length, then key and value strings filling it exactly.
+        let map_end = field(pos)?;
+        pos += 4;
+        while pos < map_end {
+            pos = field(pos)?;
+            pos = field(pos)?;
+        }
+        if pos != map_end {
+            return Err(format!(
+                "channel metadata strings end at byte {pos}, the map at {map_end}"
+            ));
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn record_string_checks_catch_lying_lengths() {
+        // A channel: id 1, schema 1, topic "/a", encoding "cdr", empty metadata.
+        let mut channel = vec![1, 0, 1, 0];
+        channel.extend_from_slice(&2u32.to_le_bytes());
+        channel.extend_from_slice(b"/a");
+        channel.extend_from_slice(&3u32.to_le_bytes());
+        channel.extend_from_slice(b"cdr");
+        channel.extend_from_slice(&0u32.to_le_bytes());
+        assert_eq!(check_record_strings(op::CHANNEL, &channel), Ok(()));
+
+        let mut huge_topic = channel.clone();
+        huge_topic[4..8].copy_from_slice(&u32::MAX.to_le_bytes());
+        assert!(check_record_strings(op::CHANNEL, &huge_topic).is_err());
+
+        let mut bad_map = channel.clone();
+        let n = bad_map.len();
+        bad_map[n - 4..].copy_from_slice(&8u32.to_le_bytes());
+        bad_map.extend_from_slice(&[1, 0, 0, 0, b'k', 9, 0, 0]);
+        assert!(check_record_strings(op::CHANNEL, &bad_map).is_err());
+
+        assert!(check_record_strings(op::SCHEMA, &[1, 0, 5, 0]).is_err());
+        assert_eq!(check_record_strings(op::MESSAGE, &[]), Ok(()));
+    }
+}
