@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
-# Installs the tools that the ingest tests use as an independent MCAP reader:
-# a Python venv with the official `mcap` reader and its ROS 2 decoder.
+# Installs the tools that the tests use as independent readers, in a Python venv: the official
+# `mcap` reader and its ROS 2 decoder (ingest tests), and the Rerun SDK and CLI `rerun`
+# (rerun-sdk, the same version as the `rerun` crate; twin/tests/rerun_output.rs decodes and
+# verifies the .rrd/.rbl files with it).
 # Idempotent and quiet: it prints only when something fails.
 #
 #   QUADTWIN_VENV  where to put the venv (default: <repo>/.venv)
@@ -10,7 +12,9 @@ repo_root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 venv="${QUADTWIN_VENV:-$repo_root/.venv}"
 
 # Pinned so that the reader we check against does not change under us.
-requirements=("mcap==1.6.0" "mcap-ros2-support==0.6.0")
+requirements=("mcap==1.6.0" "mcap-ros2-support==0.6.0" "rerun-sdk==0.36.3")
+# The independent protobuf writer of the Foxglove fixtures (scripts/pytools/write_foxglove_fixture.py).
+requirements+=("mcap-protobuf-support==0.6.0" "foxglove-schemas-protobuf==0.4.0" "protobuf==7.37.0")
 
 log="$(mktemp)"
 trap 'rm -f "$log"' EXIT

@@ -28,7 +28,9 @@ use quadtwin_model::reference::Reference;
 use quadtwin_model::scenario::{DroneSpec, Scenario, ScenarioConfig};
 use quadtwin_model::sim::Simulation;
 
-const PAPER_CIRCLE: &str = include_str!("../../data/scenarios/paper-circle.toml");
+/// The paper's circle: the formation file with the default simulator settings (30 s, 1 kHz,
+/// seed 1, mocap 240 Hz), which are exactly those of data/scenarios/paper-circle.toml.
+const PAPER_CIRCLE: &str = include_str!("../../data/formation/paper-circle.toml");
 
 fn main() {
     divan::main();

@@ -12,8 +12,9 @@ pub enum FaultKind {
         /// Fraction of the rotor's thrust lost, in (0, 1].
         loss_fraction: f64,
     },
-    /// The attitude loop's gains k1Θ and k2Θ are multiplied by `factor` (e.g. a soft mount,
-    /// worn propellers, a firmware fault).
+    /// The attitude loop's gain drops: the rotors produce `factor` × the torque the attitude
+    /// controller commands (worn or mismatched propellers, a weak ESC, a mis-scaled firmware
+    /// gain). Eq. (7)'s feed-forward terms are scaled too, so the drone no longer tracks Θ^d.
     AttitudeGainDegradation {
         /// Gain factor in (0, 1].
         factor: f64,

@@ -99,6 +99,7 @@ pub fn aggregation_scenario(controller: AxisController) -> Result<Scenario, Mode
                 START_CENTRE_M[1] + START_SCALE * d[1],
                 altitude.target_m,
             ]),
+            source: None,
         })
         .collect();
     let edge = |a: usize, b: usize| [names[a].to_owned(), names[b].to_owned()];
@@ -149,6 +150,7 @@ pub fn aggregation_scenario(controller: AxisController) -> Result<Scenario, Mode
             ..MocapConfig::default()
         },
         faults: Vec::new(),
+        twin: Default::default(),
     };
     let mut scenario = config.validate()?;
     scenario.controller = controller;

@@ -56,6 +56,70 @@ pub struct ScenarioConfig {
     /// Injected faults.
     #[serde(default)]
     pub faults: Vec<FaultConfig>,
+    /// How the twin reads the recording and when it flags deviations (ignored by the
+    /// simulator).
+    #[serde(default)]
+    pub twin: TwinSection,
+}
+
+/// The `[twin]` section: how the twin reads the recording and its detector thresholds.
+/// Validated by the twin (`quadtwin replay`); the simulator ignores it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TwinSection {
+    /// `header-stamp` (capture time, default) or `log-time`.
+    pub time_source: String,
+    /// `z` (default) or `y` for Motive's Y-up stream.
+    pub up_axis: String,
+    /// Delay from mocap capture to the drones acting on it, s.
+    pub latency_s: f64,
+    /// Substep rate of the twin's attitude model, Hz.
+    pub model_rate_hz: f64,
+    /// Pitch/roll deviation threshold, degrees.
+    pub threshold_deg: f64,
+    /// A deviation ends when |residual| falls under this fraction of the threshold (hysteresis).
+    pub release_fraction: f64,
+    /// How long |residual| must stay over the threshold to raise a deviation, s.
+    pub persistence_s: f64,
+    /// After the start and after a tracking gap, residuals are not judged for this long while
+    /// the attitude model settles from its measured initial state, s.
+    pub warmup_s: f64,
+    /// An implied speed above this between accepted samples is a mocap glitch, m/s.
+    pub glitch_speed_m_s: f64,
+    /// ...and only if the jump is larger than this, m.
+    pub glitch_min_jump_m: f64,
+    /// A gap of at least this many missing frames is a dropout event.
+    pub dropout_min_frames: u32,
+    /// A gap of at least this long is a tracking loss, s.
+    pub tracking_loss_s: f64,
+    /// Lateral external force that raises a disturbance event, N.
+    pub disturbance_threshold_n: f64,
+    /// How long the force must stay over the threshold, s.
+    pub disturbance_persistence_s: f64,
+    /// Window over which measured and modelled velocity changes are compared, s.
+    pub disturbance_window_s: f64,
+}
+
+impl Default for TwinSection {
+    fn default() -> Self {
+        Self {
+            time_source: "header-stamp".into(),
+            up_axis: "z".into(),
+            latency_s: 0.005,
+            model_rate_hz: 1000.0,
+            threshold_deg: 1.5,
+            release_fraction: 0.6,
+            persistence_s: 0.2,
+            warmup_s: 0.5,
+            glitch_speed_m_s: 10.0,
+            glitch_min_jump_m: 0.05,
+            dropout_min_frames: 1,
+            tracking_loss_s: 0.1,
+            disturbance_threshold_n: 0.12,
+            disturbance_persistence_s: 0.3,
+            disturbance_window_s: 0.25,
+        }
+    }
 }
 
 /// One drone.
@@ -69,6 +133,10 @@ pub struct DroneConfig {
     /// Start position, m; default: its slot r(0) + d_i0 at the target altitude.
     #[serde(default)]
     pub initial_position_m: Option<[f64; 3]>,
+    /// For the twin: the topic, body or frame name of this drone in recordings
+    /// (default: discovered, e.g. `/<name>/pose`).
+    #[serde(default)]
+    pub source: Option<String>,
 }
 
 /// Topology and leaders.

@@ -304,11 +304,11 @@ impl Simulation {
         for i in 0..self.bodies.len() {
             let body = self.bodies[i];
             let outer = self.outer.output(i);
-            let mut gains = sc.attitude;
+            let mut torque_effectiveness = 1.0;
             let mut wrench = Wrench::default();
             for fault in sc.faults.iter().filter(|f| f.drone == i && f.is_active(t)) {
                 match fault.kind {
-                    FaultKind::AttitudeGainDegradation { factor } => gains = gains.scaled(factor),
+                    FaultKind::AttitudeGainDegradation { factor } => torque_effectiveness *= factor,
                     FaultKind::MotorThrustLoss {
                         motor,
                         loss_fraction,
@@ -331,9 +331,9 @@ impl Simulation {
             let trig = EulerTrig::from_attitude(&body.world_from_body);
             let rpy_rate = trig.t_inverse() * body.rate_in_body_rad_s;
             let desired = self.attitude_filters[i].update(&outer.desired_rpy_rad, self.dt_s);
-            let tau_bar = virtual_input(&gains, &trig.rpy, &rpy_rate, &desired);
-            wrench.torque_command_in_body_nm =
-                torque_with(&sc.vehicle.inertia_kg_m2, &trig, &rpy_rate, &tau_bar);
+            let tau_bar = virtual_input(&sc.attitude, &trig.rpy, &rpy_rate, &desired);
+            wrench.torque_command_in_body_nm = torque_effectiveness
+                * torque_with(&sc.vehicle.inertia_kg_m2, &trig, &rpy_rate, &tau_bar);
             wrench.thrust_command_n = thrust_with_tilt(
                 sc.vehicle.mass_kg,
                 sc.vehicle.gravity_m_s2,

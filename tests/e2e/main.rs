@@ -11,6 +11,9 @@ mod support;
 /// `quadtwin sim`: recordings read back by an independent MCAP reader.
 mod sim;
 
+/// `quadtwin replay`: deviations, mocap and disturbance events on simulated flights.
+mod replay;
+
 /// Bad scenario files: clear errors naming key and value, exit code 3, never a panic.
 mod bad_input;
 

@@ -4,7 +4,17 @@
 //! - [`scenario_file`]: reads a scenario TOML file, resolving `extends = "base.toml"`.
 //! - [`record`]: runs a simulation and writes what a lab would record to MCAP.
 //! - [`check`]: the formation report of `quadtwin check` (G, eigenvalues, Proposition 5).
+//! - [`twin_config`]: the twin's formation config (`--config`, default the paper's circle).
+//! - [`engine`]: the lockstep twin, its detectors and its output types.
+//! - [`replay`]: a recording through the twin into the sinks.
+//! - [`report`]: the summary table, JSON report and JUnit file.
+//! - [`rerun_sink`]: the Rerun output (entity tree, columnar batches, blueprint).
 
 pub mod check;
+pub mod engine;
 pub mod record;
+pub mod replay;
+pub mod report;
+pub mod rerun_sink;
 pub mod scenario_file;
+pub mod twin_config;

@@ -15,6 +15,8 @@ const EXIT_USAGE: u8 = 2;
 const EXIT_INPUT: u8 = 3;
 /// Exit code for a failure while producing output (e.g. disk full).
 const EXIT_RUNTIME: u8 = 1;
+/// Exit code of `replay --fail-on-deviation` when a deviation event occurred.
+const EXIT_DEVIATION: u8 = 4;
 
 #[derive(Parser)]
 #[command(
@@ -56,6 +58,43 @@ enum Command {
     },
     /// Reproduce the paper's Section IV-A comparison of the Table I controllers.
     Paper,
+    /// Replay a recorded flight through the lockstep twin: predicted vs measured pitch/roll,
+    /// deviation, mocap and disturbance events, a summary, and Rerun output.
+    Replay {
+        /// The recording (MCAP).
+        flight: PathBuf,
+        /// Formation config (TOML, as in data/formation/); default: the paper's circle set-up.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Override the pitch/roll deviation threshold, degrees.
+        #[arg(long)]
+        threshold_deg: Option<f64>,
+        /// Write the summary as JSON.
+        #[arg(long)]
+        report: Option<PathBuf>,
+        /// Write a JUnit XML file (one test case per drone and angle) for CI.
+        #[arg(long)]
+        junit: Option<PathBuf>,
+        /// Exit with code 4 when a deviation event occurred.
+        #[arg(long)]
+        fail_on_deviation: bool,
+        #[command(flatten)]
+        rerun: RerunArgs,
+    },
+}
+
+/// Where the Rerun output goes; several at once are fine.
+#[derive(clap::Args, Debug, Clone, Default)]
+struct RerunArgs {
+    /// Save the Rerun recording to this .rrd file.
+    #[arg(long)]
+    save: Option<PathBuf>,
+    /// Spawn a local Rerun viewer (the `rerun` binary from `pip install rerun-sdk==0.36.3`).
+    #[arg(long)]
+    spawn: bool,
+    /// Stream to a running viewer over gRPC, e.g. rerun+http://127.0.0.1:9876/proxy.
+    #[arg(long, num_args = 0..=1, default_missing_value = "rerun+http://127.0.0.1:9876/proxy")]
+    connect: Option<String>,
 }
 
 /// An error with the exit code it maps to.
@@ -153,12 +192,112 @@ fn run(cli: Cli) -> Result<(), Failure> {
             print!("{}", check::formation_report(&loaded.scenario));
             Ok(())
         }
+        Command::Replay {
+            flight,
+            config,
+            threshold_deg,
+            report,
+            junit,
+            fail_on_deviation,
+            rerun,
+        } => replay_command(
+            &flight,
+            config.as_deref(),
+            threshold_deg,
+            report.as_deref(),
+            junit.as_deref(),
+            fail_on_deviation,
+            &rerun,
+        ),
         Command::Paper => {
             let rows = quadtwin_model::paper::reproduce_table_i().map_err(runtime)?;
             print!("{}", quadtwin_model::paper::format_table(&rows));
             Ok(())
         }
     }
+}
+
+fn replay_command(
+    flight: &std::path::Path,
+    config: Option<&std::path::Path>,
+    threshold_deg: Option<f64>,
+    report_path: Option<&std::path::Path>,
+    junit_path: Option<&std::path::Path>,
+    fail_on_deviation: bool,
+    rerun_args: &RerunArgs,
+) -> Result<(), Failure> {
+    use quadtwin_twin::{replay, report, twin_config};
+    let mut config = twin_config::load(config).map_err(input)?;
+    if let Some(deg) = threshold_deg {
+        if !(deg.is_finite() && deg > 0.0) {
+            return Err(input(anyhow::anyhow!("--threshold-deg {deg}: must be > 0")));
+        }
+        config.params.threshold_rad = deg.to_radians();
+    }
+    let mut report_sink = report::ReportSink::new(flight.display().to_string());
+    let mut rerun_sink = rerun_sink(flight, rerun_args).map_err(runtime)?;
+    let mut sinks: Vec<&mut dyn quadtwin_twin::engine::TwinSink> = vec![&mut report_sink];
+    if let Some(s) = rerun_sink.as_mut() {
+        sinks.push(s);
+    }
+    let mut fanout = replay::Fanout(sinks);
+    let stats = replay::replay(flight, &config, &mut fanout, true).map_err(input)?;
+    drop(fanout);
+    let mut summary = report_sink.report();
+    summary.input_skips = stats.skips.clone();
+    if let Some(offset) = stats.truncated_at_offset {
+        summary.input_skips.insert(
+            format!("truncated file: the last record, at byte {offset}, is cut off"),
+            1,
+        );
+    }
+    print!("{}", report::terminal_table(&summary));
+    if let Some(path) = report_path {
+        let json = serde_json::to_string_pretty(&summary).map_err(runtime)?;
+        std::fs::write(path, json)
+            .with_context(|| format!("writing {}", path.display()))
+            .map_err(runtime)?;
+        println!("wrote {}", path.display());
+    }
+    if let Some(path) = junit_path {
+        std::fs::write(path, report::junit_xml(&summary))
+            .with_context(|| format!("writing {}", path.display()))
+            .map_err(runtime)?;
+        println!("wrote {}", path.display());
+    }
+    if let Some(path) = &rerun_args.save {
+        println!(
+            "wrote {} — open it with: rerun {} (pip install rerun-sdk==0.36.3)",
+            path.display(),
+            path.display()
+        );
+    }
+    if fail_on_deviation && summary.deviation_count() > 0 {
+        return Err(Failure {
+            code: EXIT_DEVIATION,
+            error: anyhow::anyhow!("{} deviation event(s)", summary.deviation_count()),
+        });
+    }
+    Ok(())
+}
+
+/// The Rerun sink for the requested outputs, if any.
+fn rerun_sink(
+    flight: &std::path::Path,
+    args: &RerunArgs,
+) -> anyhow::Result<Option<quadtwin_twin::rerun_sink::RerunSink>> {
+    let sinks = quadtwin_twin::rerun_sink::RerunSinks {
+        save: args.save.clone(),
+        spawn: args.spawn,
+        connect: args.connect.clone(),
+    };
+    if sinks.is_empty() {
+        return Ok(None);
+    }
+    let name = flight
+        .file_stem()
+        .map_or_else(|| "flight".to_owned(), |s| s.to_string_lossy().into_owned());
+    quadtwin_twin::rerun_sink::RerunSink::new(&sinks, &name).map(Some)
 }
 
 fn print_sim_summary(summary: &record::RecordSummary, out: &std::path::Path, wall_s: f64) {

@@ -1,0 +1,204 @@
+use std::path::{Path, PathBuf};
+
+use serde_json::Value;
+
+use crate::support::{quadtwin, quadtwin_ok, root, scenario};
+
+/// Exit code of `replay --fail-on-deviation` when a deviation occurred.
+const EXIT_DEVIATION: i32 = 4;
+
+fn recording(name: &str) -> PathBuf {
+    root().join("data/recordings").join(name)
+}
+
+/// Replays `flight` with a JSON report and returns (stdout, report).
+fn replay_report(flight: &Path, extra: &[&str]) -> (String, Value) {
+    let dir = tempfile::tempdir().unwrap();
+    let report = dir.path().join("report.json");
+    let mut args = vec![
+        "replay",
+        flight.to_str().unwrap(),
+        "--report",
+        report.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    let stdout = quadtwin_ok(&args);
+    let json: Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+    (stdout, json)
+}
+
+fn events<'a>(report: &'a Value, kind: &str, drone: &str) -> Vec<&'a Value> {
+    report["events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|e| e["kind"] == kind && e["drone"] == drone)
+        .collect()
+}
+
+fn drone<'a>(report: &'a Value, name: &str) -> &'a Value {
+    report["drones"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|d| d["name"] == name)
+        .unwrap()
+}
+
+#[test]
+fn nominal_circle_has_no_deviation_and_a_small_residual() {
+    let (stdout, report) = replay_report(&recording("paper-circle.mcap"), &[]);
+    assert!(stdout.contains("uav4"), "{stdout}");
+    assert_eq!(report["frames"], 7201);
+    assert!(
+        report["events"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|e| e["kind"] != "deviation"),
+        "{report:#}"
+    );
+    assert!(
+        report["events"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|e| e["kind"] != "disturbance"),
+        "{report:#}"
+    );
+    for name in ["uav1", "uav2", "uav3", "uav4"] {
+        let d = drone(&report, name);
+        for axis in ["roll", "pitch"] {
+            let rms = d[axis]["rms_deg"].as_f64().unwrap();
+            let max = d[axis]["max_deg"].as_f64().unwrap();
+            // Measured here: RMS ≈ 0.1°, max < 0.5° (mocap orientation noise is 0.05°).
+            assert!(
+                rms < 0.3 && max < 1.0,
+                "{name} {axis}: rms {rms}°, max {max}°"
+            );
+        }
+        assert!(d["formation_error_rms_m"].as_f64().unwrap() < 0.05, "{d}");
+    }
+}
+
+#[test]
+fn faults_are_flagged_on_the_right_drone_and_mocap_issues_are_not_deviations() {
+    let (_, report) = replay_report(&recording("paper-circle-faults.mcap"), &[]);
+    // Rotor 1 (front left) of uav2 loses half its thrust at 14 s: roll and pitch both deviate.
+    for axis in ["roll", "pitch"] {
+        let dev: Vec<_> = events(&report, "deviation", "uav2")
+            .into_iter()
+            .filter(|e| e["detail"] == axis)
+            .collect();
+        assert!(
+            dev.iter()
+                .any(|e| (14.0..14.5).contains(&e["start_s"].as_f64().unwrap())),
+            "uav2 {axis}: {dev:#?}"
+        );
+    }
+    // uav4's attitude gains drop to 30 % at 19 s.
+    let dev4 = events(&report, "deviation", "uav4");
+    assert!(
+        dev4.iter()
+            .any(|e| (19.0..20.0).contains(&e["start_s"].as_f64().unwrap())),
+        "uav4: {dev4:#?}"
+    );
+    // Deviations only where the faults are.
+    for e in report["events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|e| e["kind"] == "deviation")
+    {
+        let start = e["start_s"].as_f64().unwrap();
+        let ok = (e["drone"] == "uav2" && (14.0..17.5).contains(&start))
+            || (e["drone"] == "uav4" && (19.0..22.5).contains(&start));
+        assert!(ok, "unexpected deviation: {e}");
+    }
+    // The gust on uav3 (23–25 s) is an external force, not a pitch/roll deviation.
+    let gust = events(&report, "disturbance", "uav3");
+    assert!(
+        gust.iter()
+            .any(|e| (23.0..24.5).contains(&e["start_s"].as_f64().unwrap())),
+        "uav3: {gust:#?}"
+    );
+    // The paper's glitch on uav3 at 10 s and uav2's tracking loss at 27 s are mocap events.
+    let mocap3 = events(&report, "mocap", "uav3");
+    assert!(
+        mocap3.iter().any(
+            |e| e["detail"] == "glitch" && (e["start_s"].as_f64().unwrap() - 10.0).abs() < 0.01
+        ),
+        "{mocap3:#?}"
+    );
+    let mocap2 = events(&report, "mocap", "uav2");
+    assert!(
+        mocap2.iter().any(|e| e["detail"] == "tracking-loss"
+            && (e["start_s"].as_f64().unwrap() - 27.0).abs() < 0.01),
+        "{mocap2:#?}"
+    );
+    assert!(
+        mocap2.iter().any(|e| e["detail"] == "dropout"),
+        "random dropouts: {mocap2:#?}"
+    );
+}
+
+#[test]
+fn fail_on_deviation_exits_4_and_writes_junit() {
+    let dir = tempfile::tempdir().unwrap();
+    let junit = dir.path().join("junit.xml");
+    let flight = recording("paper-circle-faults.mcap");
+    let out = quadtwin(&[
+        "replay",
+        flight.to_str().unwrap(),
+        "--junit",
+        junit.to_str().unwrap(),
+        "--fail-on-deviation",
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(EXIT_DEVIATION),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let xml = std::fs::read_to_string(&junit).unwrap();
+    assert!(
+        xml.contains(
+            "<testcase classname=\"quadtwin.deviation\" name=\"uav2 roll follows the twin\""
+        ),
+        "{xml}"
+    );
+    assert!(xml.contains("<failure"), "{xml}");
+    assert!(
+        xml.contains("tests=\"12\""),
+        "4 drones × (roll, pitch, disturbance): {xml}"
+    );
+    // The nominal flight passes with the same flag.
+    let nominal = recording("paper-circle.mcap");
+    quadtwin_ok(&["replay", nominal.to_str().unwrap(), "--fail-on-deviation"]);
+}
+
+#[test]
+fn replaying_a_fresh_simulation_at_360_hz_works_too() {
+    let dir = tempfile::tempdir().unwrap();
+    let flight = dir.path().join("c360.mcap");
+    quadtwin_ok(&[
+        "sim",
+        scenario("paper-circle.toml").to_str().unwrap(),
+        "--out",
+        flight.to_str().unwrap(),
+        "--duration-s",
+        "12",
+        "--mocap-rate-hz",
+        "360",
+    ]);
+    let (_, report) = replay_report(&flight, &[]);
+    assert_eq!(report["frames"], 12 * 360 + 1);
+    assert!(
+        report["events"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|e| e["kind"] != "deviation"),
+        "{report:#}"
+    );
+}

@@ -1,0 +1,119 @@
+//! The twin's model of one drone's attitude: the attitude loop (eqs. 7–8) with the nominal
+//! gains and inertia, driving the rigid body, fed with the set-points the twin's outer loops
+//! compute from the measurements.
+//!
+//! Anchoring: the model is initialized from the measured attitude (at the first measurement
+//! and after a tracking gap) and then driven only by the commanded Θ^d. The closed attitude
+//! loop is exponentially stable (ω_n = √k1Θ/ε, 20 rad/s by default), so the prediction forgets
+//! its initial state within a few tenths of a second and cannot drift; it is never pulled
+//! towards the measurement, since any such correction would absorb exactly the persistent
+//! deviations the twin is there to flag.
+
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+use quadtwin_model::altitude::thrust_with_tilt;
+use quadtwin_model::attitude::{DesiredAttitudeFilter, EulerTrig, torque_with, virtual_input};
+use quadtwin_model::dynamics::{BodyState, Wrench, step_with_inverse};
+use quadtwin_model::scenario::Scenario;
+
+/// One drone's attitude model.
+#[derive(Debug, Clone)]
+pub struct AttitudeModel {
+    body: BodyState,
+    filter: DesiredAttitudeFilter,
+    desired_rpy_rad: Vector3<f64>,
+    u_z_m_s2: f64,
+}
+
+/// The parameters all attitude models share.
+#[derive(Debug, Clone)]
+pub struct AttitudeModelParams {
+    scenario: Scenario,
+    inertia_inverse: Matrix3<f64>,
+    max_substep_s: f64,
+}
+
+impl AttitudeModelParams {
+    /// From the formation config and the substep rate.
+    pub fn new(scenario: &Scenario, model_rate_hz: f64) -> Self {
+        Self {
+            inertia_inverse: scenario.vehicle.inertia_inverse(),
+            scenario: scenario.clone(),
+            max_substep_s: 1.0 / model_rate_hz,
+        }
+    }
+}
+
+impl AttitudeModel {
+    /// A model at rest in `world_from_body`, hovering.
+    pub fn new(params: &AttitudeModelParams, world_from_body: UnitQuaternion<f64>) -> Self {
+        let mut body = BodyState::hovering(Vector3::zeros(), &params.scenario.vehicle);
+        body.world_from_body = world_from_body;
+        Self {
+            body,
+            filter: DesiredAttitudeFilter::new(params.scenario.desired_derivatives),
+            desired_rpy_rad: Vector3::zeros(),
+            u_z_m_s2: 0.0,
+        }
+    }
+
+    /// Restarts from a measured attitude, at rest, keeping the current set-point.
+    pub fn reset(&mut self, params: &AttitudeModelParams, world_from_body: UnitQuaternion<f64>) {
+        let (desired, u_z) = (self.desired_rpy_rad, self.u_z_m_s2);
+        *self = Self::new(params, world_from_body);
+        self.desired_rpy_rad = desired;
+        self.u_z_m_s2 = u_z;
+    }
+
+    /// New set-points from the outer loops, applied from now on.
+    pub fn command(&mut self, desired_rpy_rad: Vector3<f64>, u_z_m_s2: f64) {
+        self.desired_rpy_rad = desired_rpy_rad;
+        self.u_z_m_s2 = u_z_m_s2;
+    }
+
+    /// Advances the model by `dt_s` in substeps no longer than the model rate's period.
+    pub fn advance(&mut self, params: &AttitudeModelParams, dt_s: f64) {
+        if dt_s <= 0.0 {
+            return;
+        }
+        let steps = (dt_s / params.max_substep_s).ceil().max(1.0);
+        let h = dt_s / steps;
+        let sc = &params.scenario;
+        for _ in 0..steps as u64 {
+            let trig = EulerTrig::from_attitude(&self.body.world_from_body);
+            let rpy_rate = trig.t_inverse() * self.body.rate_in_body_rad_s;
+            let desired = self.filter.update(&self.desired_rpy_rad, h);
+            let tau_bar = virtual_input(&sc.attitude, &trig.rpy, &rpy_rate, &desired);
+            let wrench = Wrench {
+                torque_command_in_body_nm: torque_with(
+                    &sc.vehicle.inertia_kg_m2,
+                    &trig,
+                    &rpy_rate,
+                    &tau_bar,
+                ),
+                thrust_command_n: thrust_with_tilt(
+                    sc.vehicle.mass_kg,
+                    sc.vehicle.gravity_m_s2,
+                    self.u_z_m_s2,
+                    trig.tilt_cos(),
+                ),
+                ..Default::default()
+            };
+            // Only the rotation matters here; translation is integrated but never read.
+            self.body.position_m = Vector3::zeros();
+            self.body.velocity_m_s = Vector3::zeros();
+            self.body = step_with_inverse(
+                &self.body,
+                &sc.vehicle,
+                &params.inertia_inverse,
+                &sc.plant,
+                &wrench,
+                h,
+            );
+        }
+    }
+
+    /// The predicted attitude.
+    pub fn attitude(&self) -> UnitQuaternion<f64> {
+        self.body.world_from_body
+    }
+}

@@ -1,0 +1,85 @@
+//! The formation config of the twin (`--config`): the drones, their controllers and vehicle as
+//! the lab configured them, and the `[twin]` section. Same format as scenario files, without
+//! the simulator's sections: a twin must not know the faults it is there to find.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use anyhow::Context as _;
+use quadtwin_ingest::{ReaderOptions, TimeSource, UpAxis};
+use quadtwin_model::scenario::{Scenario, ScenarioConfig};
+
+use crate::engine::TwinParams;
+use crate::scenario_file;
+
+/// The default formation config: the paper's circle set-up.
+pub const DEFAULT_CONFIG: &str = include_str!("../../data/formation/paper-circle.toml");
+
+/// A loaded, validated twin config.
+#[derive(Debug, Clone)]
+pub struct TwinConfig {
+    /// Where it came from (a path, or `built-in paper-circle`).
+    pub origin: String,
+    /// The configuration, as TOML text (sent to the viewer).
+    pub toml: String,
+    /// The formation, controllers and vehicle.
+    pub scenario: Scenario,
+    /// Detector settings.
+    pub params: TwinParams,
+    /// How to read recordings.
+    pub reader: ReaderOptions,
+}
+
+/// Loads `path`, or the built-in paper-circle config when `None`.
+pub fn load(path: Option<&Path>) -> anyhow::Result<TwinConfig> {
+    let (origin, config) = match path {
+        Some(p) => (p.display().to_string(), scenario_file::load(p)?.config),
+        None => (
+            "built-in paper-circle".to_owned(),
+            ScenarioConfig::from_toml(DEFAULT_CONFIG)?,
+        ),
+    };
+    from_config(origin, config)
+}
+
+fn from_config(origin: String, config: ScenarioConfig) -> anyhow::Result<TwinConfig> {
+    if !config.faults.is_empty() {
+        anyhow::bail!(
+            "{origin}: faults: a twin config must not contain the simulator's faults (they are the \
+             ground truth the twin has to find); use the formation file, e.g. data/formation/"
+        );
+    }
+    let scenario = config.validate().with_context(|| origin.clone())?;
+    let params = TwinParams::from_section(&config.twin).with_context(|| origin.clone())?;
+    let time_source = match config.twin.time_source.as_str() {
+        "header-stamp" => TimeSource::HeaderStamp,
+        "log-time" => TimeSource::LogTime,
+        other => anyhow::bail!(
+            "{origin}: twin.time_source = {other:?}: expected \"header-stamp\" or \"log-time\""
+        ),
+    };
+    let up_axis = match config.twin.up_axis.as_str() {
+        "z" => UpAxis::Z,
+        "y" => UpAxis::Y,
+        other => anyhow::bail!("{origin}: twin.up_axis = {other:?}: expected \"z\" or \"y\""),
+    };
+    let bodies: BTreeMap<String, String> = config
+        .drones
+        .iter()
+        .filter_map(|d| d.source.clone().map(|s| (s, d.name.clone())))
+        .collect();
+    let reader = ReaderOptions {
+        time_source,
+        up_axis,
+        bodies: (!bodies.is_empty()).then_some(bodies),
+        ..ReaderOptions::default()
+    };
+    let toml = toml::to_string(&config).unwrap_or_default();
+    Ok(TwinConfig {
+        origin,
+        toml,
+        scenario,
+        params,
+        reader,
+    })
+}
