@@ -202,3 +202,139 @@ fn replaying_a_fresh_simulation_at_360_hz_works_too() {
         "{report:#}"
     );
 }
+
+/// The `rerun` CLI of the test-tools venv (next to its Python).
+fn rerun_cli() -> PathBuf {
+    crate::support::python().parent().unwrap().join("rerun")
+}
+
+#[test]
+fn replay_rrd_decodes_with_rerun_and_passes_rrd_verify() {
+    let dir = tempfile::tempdir().unwrap();
+    let rrd = dir.path().join("faults.rrd");
+    let (stdout, report) = replay_report(
+        &recording("paper-circle-faults.mcap"),
+        &["--save", rrd.to_str().unwrap()],
+    );
+    assert!(stdout.contains("rerun "), "prints how to open it: {stdout}");
+    let verify = std::process::Command::new(rerun_cli())
+        .args(["rrd", "verify", rrd.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(
+        verify.status.success(),
+        "rerun rrd verify: {}",
+        String::from_utf8_lossy(&verify.stderr)
+    );
+
+    let out = std::process::Command::new(crate::support::python())
+        .arg(root().join("scripts/pytools/rrd_summary.py"))
+        .arg(&rrd)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let summary: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let recording = &summary["recordings"][0];
+    assert_eq!(recording["application_id"], "quadtwin");
+    let entities = &recording["entities"];
+    let rows = |path: &str| {
+        entities[path]["rows"]
+            .as_u64()
+            .unwrap_or_else(|| panic!("{path} missing"))
+    };
+    // One row per frame for per-frame series; measured series skip the frames without a pose.
+    assert_eq!(rows("/world/drones/uav1"), 7201);
+    assert_eq!(rows("/plots/uav2/pitch/predicted"), 7201);
+    assert_eq!(rows("/plots/formation/distance/uav1_uav2"), 7201);
+    let measured_uav2 = drone(&report, "uav2")["measured_frames"].as_u64().unwrap();
+    assert_eq!(rows("/plots/uav2/residual/roll"), measured_uav2);
+    assert!(measured_uav2 < 7201 - 60, "uav2 lost tracking for 0.25 s");
+    // Every event of the report is a text-log entry.
+    assert_eq!(
+        rows("/events"),
+        report["events"].as_array().unwrap().len() as u64
+    );
+    assert_eq!(entities["/config"]["static_rows"], 1);
+    // The blueprint travels with the recording.
+    let views = summary["blueprints"][0]["views"].as_array().unwrap();
+    assert!(
+        views
+            .iter()
+            .any(|v| v["class"] == "3D" && v["origin"] == "/world"),
+        "{views:?}"
+    );
+    assert!(
+        views.iter().any(|v| v["name"] == "uav4 residual"),
+        "{views:?}"
+    );
+}
+
+#[test]
+fn a_recording_rewritten_by_the_official_ros2_writer_replays_to_the_same_events() {
+    let dir = tempfile::tempdir().unwrap();
+    let rewritten = dir.path().join("ros2-writer.mcap");
+    let out = std::process::Command::new(crate::support::python())
+        .arg(root().join("scripts/pytools/rewrite_poses_ros2.py"))
+        .arg(recording("paper-circle-faults.mcap"))
+        .arg(&rewritten)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let (_, ours) = replay_report(&recording("paper-circle-faults.mcap"), &[]);
+    let (_, theirs) = replay_report(&rewritten, &[]);
+    assert_eq!(ours["frames"], theirs["frames"]);
+    assert_eq!(
+        ours["events"], theirs["events"],
+        "same poses, same twin, same events"
+    );
+}
+
+#[test]
+fn a_truncated_recording_replays_what_came_before_the_damage() {
+    let dir = tempfile::tempdir().unwrap();
+    let whole = std::fs::read(recording("paper-circle.mcap")).unwrap();
+    let cut = dir.path().join("cut.mcap");
+    std::fs::write(&cut, &whole[..whole.len() * 6 / 10]).unwrap();
+    let (stdout, report) = replay_report(&cut, &[]);
+    let frames = report["frames"].as_u64().unwrap();
+    assert!(frames > 3000 && frames < 7201, "{frames} frames salvaged");
+    assert!(stdout.contains("truncated file"), "{stdout}");
+    assert!(
+        report["input_skips"]
+            .as_object()
+            .unwrap()
+            .keys()
+            .any(|k| k.contains("truncated")),
+        "{report:#}"
+    );
+}
+
+#[test]
+fn a_recording_of_other_drones_is_a_clear_input_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("other.toml");
+    let base = root().join("data/formation/paper-circle.toml");
+    let text = std::fs::read_to_string(&base).unwrap().replace("uav", "cf");
+    std::fs::write(&config, text).unwrap();
+    let flight = recording("paper-circle.mcap");
+    let out = quadtwin(&[
+        "replay",
+        flight.to_str().unwrap(),
+        "--config",
+        config.to_str().unwrap(),
+    ]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(3), "{stderr}");
+    assert!(
+        stderr.contains("no pose of a configured drone") && stderr.contains("uav1"),
+        "{stderr}"
+    );
+}

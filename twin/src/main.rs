@@ -58,6 +58,16 @@ enum Command {
     },
     /// Reproduce the paper's Section IV-A comparison of the Table I controllers.
     Paper,
+    /// Write the quadtwin viewer layout as a Rerun blueprint file (.rbl), for people who open
+    /// .rrd files in a stock viewer.
+    Blueprint {
+        /// Output .rbl file.
+        #[arg(long)]
+        out: PathBuf,
+        /// Drone names, comma separated.
+        #[arg(long, value_delimiter = ',', default_value = "uav1,uav2,uav3,uav4")]
+        drones: Vec<String>,
+    },
     /// Replay a recorded flight through the lockstep twin: predicted vs measured pitch/roll,
     /// deviation, mocap and disturbance events, a summary, and Rerun output.
     Replay {
@@ -209,6 +219,17 @@ fn run(cli: Cli) -> Result<(), Failure> {
             fail_on_deviation,
             &rerun,
         ),
+        Command::Blueprint { out, drones } => {
+            create_parent(&out).map_err(runtime)?;
+            quadtwin_blueprints::write_rbl(&out, &drones)
+                .with_context(|| format!("writing {}", out.display()))
+                .map_err(runtime)?;
+            println!(
+                "wrote {} (open it in the viewer next to a quadtwin .rrd)",
+                out.display()
+            );
+            Ok(())
+        }
         Command::Paper => {
             let rows = quadtwin_model::paper::reproduce_table_i().map_err(runtime)?;
             print!("{}", quadtwin_model::paper::format_table(&rows));
@@ -233,6 +254,12 @@ fn replay_command(
             return Err(input(anyhow::anyhow!("--threshold-deg {deg}: must be > 0")));
         }
         config.params.threshold_rad = deg.to_radians();
+    }
+    for path in [report_path, junit_path, rerun_args.save.as_deref()]
+        .into_iter()
+        .flatten()
+    {
+        create_parent(path).map_err(runtime)?;
     }
     let mut report_sink = report::ReportSink::new(flight.display().to_string());
     let mut rerun_sink = rerun_sink(flight, rerun_args).map_err(runtime)?;
@@ -277,6 +304,15 @@ fn replay_command(
             code: EXIT_DEVIATION,
             error: anyhow::anyhow!("{} deviation event(s)", summary.deviation_count()),
         });
+    }
+    Ok(())
+}
+
+/// Creates the folder an output file goes into.
+fn create_parent(path: &std::path::Path) -> anyhow::Result<()> {
+    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("creating {}", parent.display()))?;
     }
     Ok(())
 }

@@ -31,7 +31,32 @@ fn version_and_help_succeed() {
     assert!(String::from_utf8_lossy(&v.stdout).contains(env!("CARGO_PKG_VERSION")));
     let h = quadtwin(&["--help"]);
     assert!(h.status.success());
-    for cmd in ["sim", "check", "paper"] {
+    for cmd in ["sim", "check", "paper", "replay", "blueprint"] {
         assert!(String::from_utf8_lossy(&h.stdout).contains(cmd));
     }
+}
+
+#[test]
+fn blueprint_writes_an_rbl_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("sub/layout.rbl");
+    let status = quadtwin(&[
+        "blueprint",
+        "--out",
+        out.to_str().unwrap(),
+        "--drones",
+        "cf1,cf2",
+    ]);
+    assert!(
+        status.status.success(),
+        "{}",
+        String::from_utf8_lossy(&status.stderr)
+    );
+    let bytes = std::fs::read(&out).unwrap();
+    // An .rbl is an RRD stream: it starts with Rerun's file magic.
+    assert!(
+        bytes.starts_with(b"RRF2"),
+        "{:?}",
+        &bytes[..8.min(bytes.len())]
+    );
 }
