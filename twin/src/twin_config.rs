@@ -74,7 +74,16 @@ fn from_config(origin: String, config: ScenarioConfig) -> anyhow::Result<TwinCon
         bodies: (!bodies.is_empty()).then_some(bodies),
         ..ReaderOptions::default()
     };
-    let toml = toml::to_string(&config).unwrap_or_default();
+    // The simulator's sections mean nothing to the twin: keep them out of what it shows.
+    let toml = match toml::Table::try_from(&config) {
+        Ok(mut table) => {
+            for key in ["sim", "mocap", "faults"] {
+                table.remove(key);
+            }
+            toml::to_string(&table).unwrap_or_default()
+        }
+        Err(_) => String::new(),
+    };
     Ok(TwinConfig {
         origin,
         toml,
