@@ -362,8 +362,30 @@ pub fn terminal_table(report: &Report) -> String {
             d.disturbances
         );
     }
-    let mut events: Vec<&EventReport> = report.events.iter().collect();
+    // Dropouts can be many short gaps: counted per drone, the rest listed in time order.
+    let mut events: Vec<&EventReport> = report
+        .events
+        .iter()
+        .filter(|e| e.detail.as_deref() != Some("dropout"))
+        .collect();
     events.sort_by(|a, b| a.start_s.total_cmp(&b.start_s));
+    for d in &report.drones {
+        let dropouts: Vec<&EventReport> = report
+            .events
+            .iter()
+            .filter(|e| e.drone == d.name && e.detail.as_deref() == Some("dropout"))
+            .collect();
+        if let (Some(first), Some(last)) = (dropouts.first(), dropouts.last()) {
+            let _ = writeln!(
+                out,
+                "  [mocap] {}: {} dropout(s) between {:.2} s and {:.2} s (all in --report)",
+                d.name,
+                dropouts.len(),
+                first.start_s,
+                last.end_s
+            );
+        }
+    }
     for e in events {
         let level = match e.kind.as_str() {
             "deviation" => "DEVIATION",
