@@ -4,11 +4,12 @@
 //! Needs the venv from `scripts/setup-test-tools.sh`; without it the test fails, on purpose.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // a test: panics are the failure report
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
 use nalgebra::{Point3, UnitQuaternion};
 use quadtwin_ingest::{GroundTruthRecord, Nanos, RecordingOptions, RecordingWriter};
+use quadtwin_test_support::{python, workspace_root};
 use serde_json::Value;
 
 const POSES_PER_DRONE: u64 = 200;
@@ -91,32 +92,6 @@ fn write_recording(path: &Path) {
         }
     }
     writer.finish().unwrap().sync_all().unwrap();
-}
-
-fn workspace_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap()
-        .to_path_buf()
-}
-
-/// `QUADTWIN_PYTHON`, else `$QUADTWIN_VENV/bin/python`, else `<workspace>/.venv/bin/python`.
-fn python() -> PathBuf {
-    let python = match (
-        std::env::var_os("QUADTWIN_PYTHON"),
-        std::env::var_os("QUADTWIN_VENV"),
-    ) {
-        (Some(python), _) => PathBuf::from(python),
-        (None, Some(venv)) => PathBuf::from(venv).join("bin/python"),
-        (None, None) => workspace_root().join(".venv/bin/python"),
-    };
-    assert!(
-        python.exists(),
-        "no Python for the independent MCAP reader at {}: run scripts/setup-test-tools.sh \
-         (or set QUADTWIN_PYTHON to a Python with mcap==1.6.0 and mcap-ros2-support==0.6.0)",
-        python.display()
-    );
-    python
 }
 
 fn python_summary(recording: &Path) -> Value {

@@ -205,7 +205,7 @@ fn replaying_a_fresh_simulation_at_360_hz_works_too() {
 
 /// The `rerun` CLI of the test-tools venv (next to its Python).
 fn rerun_cli() -> PathBuf {
-    crate::support::python().parent().unwrap().join("rerun")
+    quadtwin_test_support::venv_tool("rerun")
 }
 
 #[test]

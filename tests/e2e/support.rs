@@ -3,10 +3,7 @@ use std::process::{Command, Output};
 
 use serde_json::Value;
 
-/// The workspace root (where `data/` and `scripts/` are).
-pub fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
+pub use quadtwin_test_support::workspace_root as root;
 
 /// A bundled scenario file.
 pub fn scenario(name: &str) -> PathBuf {
@@ -55,29 +52,9 @@ pub fn quadtwin_ok(args: &[&str]) -> String {
     String::from_utf8(out.stdout).unwrap()
 }
 
-/// The Python interpreter of the test-tools venv; fails (never skips) when it is missing.
-pub fn python() -> PathBuf {
-    let candidates = [
-        std::env::var_os("QUADTWIN_PYTHON").map(PathBuf::from),
-        std::env::var_os("QUADTWIN_VENV").map(|v| PathBuf::from(v).join("bin/python")),
-        Some(root().join(".venv/bin/python")),
-    ];
-    candidates.into_iter().flatten().find(|p| p.exists()).unwrap_or_else(|| {
-        panic!("the Python test tools are missing: run `bash scripts/setup-test-tools.sh` (scripts/test.sh does)")
-    })
-}
+pub use quadtwin_test_support::python;
 
 /// The official Python reader's summary of an MCAP file (scripts/pytools/mcap_summary.py).
 pub fn mcap_summary(path: &Path) -> Value {
-    let out = Command::new(python())
-        .arg(root().join("scripts/pytools/mcap_summary.py"))
-        .arg(path)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "mcap_summary.py failed:\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).unwrap()
+    quadtwin_test_support::pytool_json("mcap_summary.py", &[path.as_os_str()])
 }

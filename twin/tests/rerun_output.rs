@@ -12,6 +12,7 @@ use std::process::Command;
 use std::time::Instant;
 
 use nalgebra::{UnitQuaternion, Vector2, Vector3};
+use quadtwin_test_support::{python, venv_tool, workspace_root};
 use quadtwin_twin::engine::output::{
     Axis, DroneFrame, MocapIssue, TwinEvent, TwinFrame, TwinSetup, TwinSink,
 };
@@ -24,41 +25,9 @@ const DRONES: [&str; 4] = ["uav1", "uav2", "uav3", "uav4"];
 const DROPOUT_FRAMES: std::ops::Range<usize> = 2400..2412;
 const EPOCH_NS: u64 = 1_767_225_600_000_000_000; // 2026-01-01T00:00:00Z
 
-fn workspace_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap()
-        .to_path_buf()
-}
-
-/// `QUADTWIN_PYTHON`, else `$QUADTWIN_VENV/bin/python`, else `<workspace>/.venv/bin/python`.
-fn python() -> PathBuf {
-    let python = match (
-        std::env::var_os("QUADTWIN_PYTHON"),
-        std::env::var_os("QUADTWIN_VENV"),
-    ) {
-        (Some(python), _) => PathBuf::from(python),
-        (None, Some(venv)) => PathBuf::from(venv).join("bin/python"),
-        (None, None) => workspace_root().join(".venv/bin/python"),
-    };
-    assert!(
-        python.exists(),
-        "no Python with the Rerun SDK at {}: run scripts/setup-test-tools.sh \
-         (or set QUADTWIN_PYTHON to a Python with rerun-sdk==0.36.3)",
-        python.display()
-    );
-    python
-}
-
-/// The `rerun` CLI installed next to that Python (rerun-sdk puts it in the venv's bin/).
+/// The `rerun` CLI installed next to the test tools' Python (rerun-sdk puts it in the venv).
 fn rerun_cli() -> PathBuf {
-    let cli = python().parent().unwrap().join("rerun");
-    assert!(
-        cli.exists(),
-        "no rerun CLI at {}: run scripts/setup-test-tools.sh (it installs rerun-sdk==0.36.3)",
-        cli.display()
-    );
-    cli
+    venv_tool("rerun")
 }
 
 fn rrd_summary(file: &Path) -> Value {

@@ -9,35 +9,10 @@ use std::process::Command;
 
 use nalgebra::{Quaternion, UnitQuaternion};
 use quadtwin_ingest::{Nanos, PoseMessage, ReaderOptions, TimeSource, read_all_poses_with};
+use quadtwin_test_support::{python, workspace_root};
 use serde_json::Value;
 
 use crate::common::assert_sorted;
-
-fn workspace_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap()
-        .to_path_buf()
-}
-
-/// `QUADTWIN_PYTHON`, else `$QUADTWIN_VENV/bin/python`, else `<workspace>/.venv/bin/python`.
-fn python() -> PathBuf {
-    let python = match (
-        std::env::var_os("QUADTWIN_PYTHON"),
-        std::env::var_os("QUADTWIN_VENV"),
-    ) {
-        (Some(python), _) => PathBuf::from(python),
-        (None, Some(venv)) => PathBuf::from(venv).join("bin/python"),
-        (None, None) => workspace_root().join(".venv/bin/python"),
-    };
-    assert!(
-        python.exists(),
-        "no Python for the independent fixture writers at {}: run scripts/setup-test-tools.sh \
-         (or set QUADTWIN_PYTHON to a Python with the packages it pins)",
-        python.display()
-    );
-    python
-}
 
 /// Runs `scripts/pytools/<script> OUT.mcap`; returns the file and the manifest it printed.
 fn fixture(script: &str, dir: &Path) -> (PathBuf, Vec<Value>) {
