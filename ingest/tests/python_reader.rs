@@ -5,11 +5,10 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // a test: panics are the failure report
 
 use std::path::Path;
-use std::process::Command;
 
 use nalgebra::{Point3, UnitQuaternion};
 use quadtwin_ingest::{GroundTruthRecord, Nanos, RecordingOptions, RecordingWriter};
-use quadtwin_test_support::{python, workspace_root};
+use quadtwin_test_support::pytool_json;
 use serde_json::Value;
 
 const POSES_PER_DRONE: u64 = 200;
@@ -95,20 +94,7 @@ fn write_recording(path: &Path) {
 }
 
 fn python_summary(recording: &Path) -> Value {
-    let script = workspace_root().join("scripts/pytools/mcap_summary.py");
-    let output = Command::new(python())
-        .arg(&script)
-        .arg(recording)
-        .output()
-        .unwrap();
-    assert!(
-        output.status.success(),
-        "{} failed ({}); stderr:\n{}",
-        script.display(),
-        output.status,
-        String::from_utf8_lossy(&output.stderr)
-    );
-    serde_json::from_slice(&output.stdout).unwrap()
+    pytool_json("mcap_summary.py", &[recording.as_os_str()])
 }
 
 fn assert_close(what: &str, found: &Value, expected: f64, tolerance: f64) {

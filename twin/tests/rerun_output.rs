@@ -12,7 +12,7 @@ use std::process::Command;
 use std::time::Instant;
 
 use nalgebra::{UnitQuaternion, Vector2, Vector3};
-use quadtwin_test_support::{python, venv_tool, workspace_root};
+use quadtwin_test_support::{pytool_json, venv_tool, workspace_root};
 use quadtwin_twin::engine::output::{
     Axis, DroneFrame, MocapIssue, TwinEvent, TwinFrame, TwinSetup, TwinSink,
 };
@@ -31,20 +31,7 @@ fn rerun_cli() -> PathBuf {
 }
 
 fn rrd_summary(file: &Path) -> Value {
-    let script = workspace_root().join("scripts/pytools/rrd_summary.py");
-    let output = Command::new(python())
-        .arg(&script)
-        .arg(file)
-        .output()
-        .unwrap();
-    assert!(
-        output.status.success(),
-        "{} failed ({}); stderr:\n{}",
-        script.display(),
-        output.status,
-        String::from_utf8_lossy(&output.stderr)
-    );
-    serde_json::from_slice(&output.stdout).unwrap()
+    pytool_json("rrd_summary.py", &[file.as_os_str()])
 }
 
 fn rerun_rrd(command: &str, file: &Path) -> String {
