@@ -138,17 +138,6 @@ pub struct AttitudeGains {
     pub epsilon: f64,
 }
 
-impl AttitudeGains {
-    /// The same gains with k1Θ and k2Θ multiplied by `factor` (a degraded attitude loop).
-    pub fn scaled(&self, factor: f64) -> Self {
-        Self {
-            k1: self.k1 * factor,
-            k2: self.k2 * factor,
-            epsilon: self.epsilon,
-        }
-    }
-}
-
 /// A desired attitude with the derivatives eq. (8) needs.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct DesiredAttitude {

@@ -227,17 +227,7 @@ fn replay_rrd_decodes_with_rerun_and_passes_rrd_verify() {
         String::from_utf8_lossy(&verify.stderr)
     );
 
-    let out = std::process::Command::new(crate::support::python())
-        .arg(root().join("scripts/pytools/rrd_summary.py"))
-        .arg(&rrd)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let summary: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let summary = quadtwin_test_support::pytool_json("rrd_summary.py", &[rrd.as_os_str()]);
     let recording = &summary["recordings"][0];
     assert_eq!(recording["application_id"], "quadtwin");
     let entities = &recording["entities"];

@@ -148,7 +148,6 @@ struct DroneState {
     warmup_until_s: f64,
     detectors: [ThresholdDetector; 2],
     disturbance: DisturbanceEstimator,
-    last_residual: Vector2<f64>,
 }
 
 /// The lockstep twin of a formation.
@@ -165,7 +164,9 @@ pub struct Engine {
     last_frame_s: Option<f64>,
     period_s: Option<f64>,
     last_time_s: f64,
-    events_seen: u64,
+    /// Formation edges and their desired lengths |d_ij|, computed once.
+    edges: Vec<(usize, usize)>,
+    edge_desired_distances_m: Vec<f64>,
 }
 
 impl Engine {
@@ -203,8 +204,12 @@ impl Engine {
             warmup_until_s: 0.0,
             detectors: [detector.clone(), detector],
             disturbance,
-            last_residual: Vector2::zeros(),
         };
+        let edges = scenario.graph.edges();
+        let edge_desired_distances_m = edges
+            .iter()
+            .map(|&(a, b)| (scenario.drones[a].offset_m - scenario.drones[b].offset_m).norm())
+            .collect();
         Ok(Self {
             outer,
             model_params,
@@ -217,7 +222,8 @@ impl Engine {
             last_frame_s: None,
             period_s: None,
             last_time_s: 0.0,
-            events_seen: 0,
+            edges,
+            edge_desired_distances_m,
         })
     }
 
@@ -231,18 +237,13 @@ impl Engine {
                 .iter()
                 .map(|d| d.name.clone())
                 .collect(),
-            edges: graph.edges(),
+            edges: self.edges.clone(),
             leaders: (0..graph.len()).filter(|&i| graph.is_leader(i)).collect(),
             threshold_rad: self.params.threshold_rad,
             config_toml,
             formation_report,
             epoch_ns,
         }
-    }
-
-    /// Number of events emitted so far.
-    pub fn events_emitted(&self) -> u64 {
-        self.events_seen
     }
 
     /// Processes one frame at recording time `time_ns`: `poses[i]` is drone i's measurement,
@@ -299,16 +300,10 @@ impl Engine {
             let slot = reference.position_m + self.scenario.drones[i].offset_m;
             frame.slot_m = Vector3::new(slot.x, slot.y, z_ref);
         }
-        let edges = self.scenario.graph.edges();
-        let edge_distances_m = edges
+        let edge_distances_m = self
+            .edges
             .iter()
             .map(|&(a, b)| (frames[a].position_m - frames[b].position_m).norm())
-            .collect();
-        let edge_desired_distances_m = edges
-            .iter()
-            .map(|&(a, b)| {
-                (self.scenario.drones[a].offset_m - self.scenario.drones[b].offset_m).norm()
-            })
             .collect();
         let frame = TwinFrame {
             time_s: t,
@@ -316,13 +311,12 @@ impl Engine {
             reference_m: Vector3::new(reference.position_m.x, reference.position_m.y, z_ref),
             drones: frames,
             edge_distances_m,
-            edge_desired_distances_m,
+            edge_desired_distances_m: self.edge_desired_distances_m.clone(),
         };
         sink.frame(&frame)?;
         for e in &events {
             sink.event(e)?;
         }
-        self.events_seen += events.len() as u64;
         self.last_frame_s = Some(t);
         self.last_time_s = t;
         Ok(true)
@@ -367,7 +361,6 @@ impl Engine {
         for e in &events {
             sink.event(e)?;
         }
-        self.events_seen += events.len() as u64;
         sink.finish()
     }
 
@@ -501,14 +494,9 @@ impl Engine {
             wrap_angle(measured_rpy.x - predicted_rpy.x),
             wrap_angle(measured_rpy.y - predicted_rpy.y),
         );
-        d.last_residual = residual;
-        if t < d.warmup_until_s || glitch {
-            if t < d.warmup_until_s {
-                for det in &mut d.detectors {
-                    det.reset();
-                }
-            }
-        } else {
+        if t < d.warmup_until_s {
+            d.detectors.iter_mut().for_each(ThresholdDetector::reset);
+        } else if !glitch {
             for (axis_index, axis) in [Axis::Roll, Axis::Pitch].into_iter().enumerate() {
                 if let Some(span) = d.detectors[axis_index].update(t, residual[axis_index]) {
                     events.push(TwinEvent::Deviation {
@@ -542,22 +530,8 @@ impl Engine {
                 });
             }
         }
-        let d = &mut self.drones[i];
-        d.last_pose = Some(pose);
-        DroneFrame {
-            measured: !glitch,
-            position_m: pose.position_m,
-            world_from_body: pose.world_from_body,
-            velocity_m_s: self.outer.velocity_m_s(i),
-            measured_rpy_rad: measured_rpy,
-            predicted_rpy_rad: predicted_rpy,
-            desired_rpy_rad: Vector3::zeros(),
-            residual_rad: residual,
-            formation_error_m: Vector2::zeros(),
-            command_u_m_s2: Vector2::zeros(),
-            slot_m: Vector3::zeros(),
-            disturbance_force_n: d.disturbance.force_n,
-        }
+        self.drones[i].last_pose = Some(pose);
+        self.drone_frame(i, pose, !glitch, measured_rpy, predicted_rpy, residual)
     }
 
     /// The frame of a drone without a measurement: its last pose, the model's prediction.
@@ -571,19 +545,34 @@ impl Engine {
             .model
             .as_ref()
             .map_or(Vector3::zeros(), |m| euler_zyx(&m.attitude()));
+        let measured = euler_zyx(&pose.world_from_body);
+        self.drone_frame(i, pose, false, measured, predicted, Vector2::zeros())
+    }
+
+    /// A drone's frame from its pose and prediction; the outer loops' outputs and the slot are
+    /// filled in once the round has run.
+    fn drone_frame(
+        &self,
+        i: usize,
+        pose: MeasuredPose,
+        measured: bool,
+        measured_rpy_rad: Vector3<f64>,
+        predicted_rpy_rad: Vector3<f64>,
+        residual_rad: Vector2<f64>,
+    ) -> DroneFrame {
         DroneFrame {
-            measured: false,
+            measured,
             position_m: pose.position_m,
             world_from_body: pose.world_from_body,
             velocity_m_s: self.outer.velocity_m_s(i),
-            measured_rpy_rad: euler_zyx(&pose.world_from_body),
-            predicted_rpy_rad: predicted,
+            measured_rpy_rad,
+            predicted_rpy_rad,
             desired_rpy_rad: Vector3::zeros(),
-            residual_rad: Vector2::zeros(),
+            residual_rad,
             formation_error_m: Vector2::zeros(),
             command_u_m_s2: Vector2::zeros(),
             slot_m: Vector3::zeros(),
-            disturbance_force_n: d.disturbance.force_n,
+            disturbance_force_n: self.drones[i].disturbance.force_n,
         }
     }
 }
