@@ -2,7 +2,8 @@
 # Installs the tools that the tests use as independent readers, in a Python venv: the official
 # `mcap` reader and its ROS 2 decoder (ingest tests), and the Rerun SDK and CLI `rerun`
 # (rerun-sdk, the same version as the `rerun` crate; twin/tests/rerun_output.rs decodes and
-# verifies the .rrd/.rbl files with it).
+# verifies the .rrd/.rbl files with it), and OptiTrack's Python NatNet SDK (natnetsdk, the
+# reference depacketizer the NatNet codec is cross-checked against).
 # Idempotent and quiet: it prints only when something fails.
 #
 #   QUADTWIN_VENV  where to put the venv (default: <repo>/.venv)
@@ -15,6 +16,8 @@ venv="${QUADTWIN_VENV:-$repo_root/.venv}"
 requirements=("mcap==1.6.0" "mcap-ros2-support==0.6.0" "rerun-sdk==0.36.3")
 # The independent protobuf writer of the Foxglove fixtures (scripts/pytools/write_foxglove_fixture.py).
 requirements+=("mcap-protobuf-support==0.6.0" "foxglove-schemas-protobuf==0.4.0" "protobuf==7.37.0")
+# OptiTrack's own NatNet depacketizer (scripts/pytools/natnet_decode.py; ingest/tests/natnet).
+requirements+=("natnetsdk==4.1.1")
 
 log="$(mktemp)"
 trap 'rm -f "$log"' EXIT

@@ -226,6 +226,14 @@ pub enum IngestError {
         reason: String,
     },
 
+    /// A NatNet datagram could not be decoded or a message could not be encoded.
+    #[error("NatNet: {0}")]
+    NatNet(#[from] NatNetError),
+
+    /// The NatNet emulator was given a configuration it cannot run with.
+    #[error("NatNet configuration: {0}")]
+    NatNetConfig(String),
+
     /// A recording file could not be opened.
     #[error("cannot open {path}: {source}")]
     Open {
@@ -233,5 +241,133 @@ pub enum IngestError {
         path: std::path::PathBuf,
         /// The I/O error.
         source: std::io::Error,
+    },
+}
+
+/// Why a NatNet datagram could not be decoded (or a message not encoded). Offsets count bytes
+/// from the start of the datagram (the 4-byte header included).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum NatNetError {
+    /// The datagram is shorter than the 4-byte message header.
+    #[error("datagram of {len} bytes is shorter than the 4-byte NatNet header")]
+    TooShort {
+        /// Length of the datagram.
+        len: usize,
+    },
+
+    /// The datagram length is not `4 + payload_length`.
+    #[error(
+        "message {message_id}: header says {declared} payload bytes, the datagram carries {actual}"
+    )]
+    LengthMismatch {
+        /// Message id from the header.
+        message_id: u16,
+        /// `payload_length` from the header.
+        declared: usize,
+        /// Bytes after the header.
+        actual: usize,
+    },
+
+    /// A field runs past the end of its message or section.
+    #[error("{section}: {needed} bytes needed at offset {offset}, only {remaining} remain")]
+    Truncated {
+        /// Section or field being read, e.g. `rigid bodies`.
+        section: &'static str,
+        /// Offset of the field.
+        offset: usize,
+        /// Bytes the field needs.
+        needed: usize,
+        /// Bytes left in the message (or in the section, for 4.1 byte-counted sections).
+        remaining: usize,
+    },
+
+    /// A count is negative or claims more items than the remaining bytes can hold.
+    #[error(
+        "{section}: count {count} at offset {offset} is negative or needs at least {min_item_bytes} bytes per item, only {remaining} bytes remain"
+    )]
+    BadCount {
+        /// Section whose count it is.
+        section: &'static str,
+        /// Offset of the count field.
+        offset: usize,
+        /// The count as read.
+        count: i32,
+        /// Smallest encoded size of one item.
+        min_item_bytes: usize,
+        /// Bytes left after the count.
+        remaining: usize,
+    },
+
+    /// A 4.1 byte count is negative, runs past the end, or differs from the bytes its items use.
+    #[error(
+        "{section}: byte count {declared} at offset {offset} does not match: {detail}"
+    )]
+    ByteCountMismatch {
+        /// Section whose byte count it is.
+        section: &'static str,
+        /// Offset of the byte-count field.
+        offset: usize,
+        /// The byte count as read.
+        declared: i32,
+        /// What was found instead (bytes used, or bytes remaining).
+        detail: String,
+    },
+
+    /// A NUL-terminated string has no terminator before the end of its message or section.
+    #[error("{section}: string at offset {offset} has no NUL terminator")]
+    UnterminatedString {
+        /// Field being read.
+        section: &'static str,
+        /// Offset of the string.
+        offset: usize,
+    },
+
+    /// A frame's end-of-data tag is not 0.
+    #[error("end-of-data tag at offset {offset} is {found}, expected 0")]
+    BadEndTag {
+        /// Offset of the tag.
+        offset: usize,
+        /// The value found.
+        found: i32,
+    },
+
+    /// Bytes follow the last field of a message.
+    #[error("message {message_id}: {extra} bytes after the last field at offset {offset}")]
+    TrailingBytes {
+        /// Message id from the header.
+        message_id: u16,
+        /// Where the last field ends.
+        offset: usize,
+        /// How many bytes follow.
+        extra: usize,
+    },
+
+    /// A model definition below 4.1 has a dataset type this decoder does not know; without a
+    /// byte count the rest cannot be found.
+    #[error("model definitions: unknown dataset type {kind} at offset {offset} (no byte count below 4.1)")]
+    UnknownDatasetType {
+        /// The type as read.
+        kind: i32,
+        /// Offset of the type field.
+        offset: usize,
+    },
+
+    /// The bitstream version is outside the supported 3.0 – 4.1.
+    #[error("NatNet bitstream {major}.{minor} is not supported (3.0 – 4.1)")]
+    UnsupportedVersion {
+        /// Major version.
+        major: u8,
+        /// Minor version.
+        minor: u8,
+    },
+
+    /// An encoded message would exceed the 65 535-byte payload limit of the header.
+    #[error("message {message_id}: payload of {len} bytes exceeds the 65535-byte limit")]
+    PayloadTooLarge {
+        /// Message id.
+        message_id: u16,
+        /// Payload length that was produced.
+        len: usize,
     },
 }

@@ -49,6 +49,34 @@ pub fn y_up_to_z_up(
     )
 }
 
+/// The inverse of [`y_up_to_z_up`]: from quadtwin's Z-up world back to Motive's Y-up world
+/// (position `(x, y, z)` → `(x, z, −y)`, quaternion `(w, x, y, z)` → `(w, x, z, −y)`), as the
+/// Motive emulator streams it.
+pub fn z_up_to_y_up(
+    position: Point3<f64>,
+    world_from_body: UnitQuaternion<f64>,
+) -> (Point3<f64>, UnitQuaternion<f64>) {
+    let q = world_from_body.quaternion();
+    let converted = Quaternion::new(q.w, q.i, q.k, -q.j);
+    (
+        Point3::new(position.x, position.z, -position.y),
+        UnitQuaternion::new_unchecked(converted),
+    )
+}
+
+/// Converts a Z-up pose to the world `up_axis` names (none for [`UpAxis::Z`]); the inverse of
+/// [`to_z_up`].
+pub fn from_z_up(
+    up_axis: UpAxis,
+    position: Point3<f64>,
+    world_from_body: UnitQuaternion<f64>,
+) -> (Point3<f64>, UnitQuaternion<f64>) {
+    match up_axis {
+        UpAxis::Z => (position, world_from_body),
+        UpAxis::Y => z_up_to_y_up(position, world_from_body),
+    }
+}
+
 /// Applies the conversion `up_axis` calls for (none for [`UpAxis::Z`]).
 pub fn to_z_up(
     up_axis: UpAxis,
@@ -116,6 +144,28 @@ mod tests {
         let (roll, pitch, yaw) = q.euler_angles();
         assert!(roll.abs() < 1e-12 && yaw.abs() < 1e-12);
         assert!((pitch - 30f64.to_radians()).abs() < 1e-12, "{pitch}");
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn z_up_to_y_up_inverts_y_up_to_z_up(
+            x in -100.0..100.0f64, y in -100.0..100.0f64, z in -100.0..100.0f64,
+            roll in -3.1..3.1f64, pitch in -1.5..1.5f64, yaw in -3.1..3.1f64,
+        ) {
+            let p = Point3::new(x, y, z);
+            let q = UnitQuaternion::from_euler_angles(roll, pitch, yaw);
+            let (p1, q1) = z_up_to_y_up(p, q);
+            let (p2, q2) = y_up_to_z_up(p1, q1);
+            proptest::prop_assert_eq!(p2, p);
+            proptest::prop_assert!(q2.angle_to(&q) < 1e-12);
+            let (p3, q3) = z_up_to_y_up(y_up_to_z_up(p, q).0, y_up_to_z_up(p, q).1);
+            proptest::prop_assert_eq!(p3, p);
+            proptest::prop_assert!(q3.angle_to(&q) < 1e-12);
+            // And it is the rotation R⁻¹ it stands for.
+            let r = z_up_from_y_up();
+            proptest::prop_assert!((p1 - r.inverse() * p).norm() < 1e-9);
+            proptest::prop_assert!(q1.angle_to(&(r.inverse() * q * r)) < 1e-9);
+        }
     }
 
     #[test]

@@ -17,6 +17,8 @@
 //! - [`decode`]: the sans-IO pose decoders (ROS 2 CDR, Foxglove JSON and protobuf).
 //! - [`discovery`]: which drone a pose belongs to.
 //! - [`frame_convention`]: [`UpAxis`] and [`y_up_to_z_up`] for Motive's Y-up world.
+//! - [`natnet`]: OptiTrack NatNet: the sans-IO codec and session, the tokio client and the
+//!   Motive emulator's network side.
 //! - [`report`]: [`IngestReport`], [`Skip`] and their counters.
 //!
 //! ```
@@ -48,6 +50,7 @@ pub mod decode;
 pub mod discovery;
 pub mod error;
 pub mod frame_convention;
+pub mod natnet;
 pub mod pose_reader;
 pub mod read;
 pub mod recording;
@@ -58,8 +61,8 @@ pub mod time;
 pub mod truth;
 
 pub use decode::{DecodedPose, PoseSchema};
-pub use error::{IngestError, Result};
-pub use frame_convention::{UpAxis, y_up_to_z_up};
+pub use error::{IngestError, NatNetError, Result};
+pub use frame_convention::{UpAxis, y_up_to_z_up, z_up_to_y_up};
 pub use pose_reader::{
     PoseMessage, PoseReader, ReaderOptions, TimeSource, read_all_poses, read_all_poses_with,
 };
