@@ -64,7 +64,8 @@ struct ChannelState {
 #[derive(Debug)]
 struct DroneChannels {
     pose: ChannelState,
-    truth: ChannelState,
+    /// `None` for a pose-only source ([`RecordingWriter::add_pose_source`]).
+    truth: Option<ChannelState>,
 }
 
 /// Writes a recording: per drone, `/<name>/pose` (`geometry_msgs/msg/PoseStamped`, CDR) and
@@ -116,6 +117,23 @@ impl<W: Write + Seek> RecordingWriter<W> {
     ///
     /// `name` must be a ROS topic token (`[A-Za-z][A-Za-z0-9_]*`) not registered before.
     pub fn add_drone(&mut self, name: &str) -> Result<()> {
+        self.add_source(name, true)
+    }
+
+    /// Registers only the pose channel `/<name>/pose` of a body, as a live recording of
+    /// motion capture does (there is no ground truth in a lab).
+    ///
+    /// `name` must be a ROS topic token not registered before.
+    pub fn add_pose_source(&mut self, name: &str) -> Result<()> {
+        self.add_source(name, false)
+    }
+
+    /// Whether `name` has been registered.
+    pub fn has_source(&self, name: &str) -> bool {
+        self.drones.contains_key(name)
+    }
+
+    fn add_source(&mut self, name: &str, with_truth: bool) -> Result<()> {
         if !is_topic_token(name) {
             return Err(IngestError::InvalidDroneName {
                 name: name.to_owned(),
@@ -131,11 +149,15 @@ impl<W: Write + Seek> RecordingWriter<W> {
             self.pose_schema_id,
             CDR_MESSAGE_ENCODING,
         )?;
-        let truth = self.add_channel(
-            format!("/{name}/truth"),
-            self.truth_schema_id,
-            JSON_MESSAGE_ENCODING,
-        )?;
+        let truth = if with_truth {
+            Some(self.add_channel(
+                format!("/{name}/truth"),
+                self.truth_schema_id,
+                JSON_MESSAGE_ENCODING,
+            )?)
+        } else {
+            None
+        };
         self.drones
             .insert(name.to_owned(), DroneChannels { pose, truth });
         Ok(())
@@ -176,7 +198,12 @@ impl<W: Write + Seek> RecordingWriter<W> {
         log_time: Nanos,
         record: &GroundTruthRecord,
     ) -> Result<()> {
-        let channel = &mut drone_channels(&mut self.drones, drone)?.truth;
+        let channel = drone_channels(&mut self.drones, drone)?
+            .truth
+            .as_mut()
+            .ok_or_else(|| IngestError::UnknownDrone {
+                name: format!("{drone} (registered without a truth channel)"),
+            })?;
         let data = record.to_json()?;
         write_message(&mut self.mcap, channel, log_time, &data)
     }
@@ -194,9 +221,17 @@ impl<W: Write + Seek> RecordingWriter<W> {
     pub fn counts(&self) -> BTreeMap<String, u64> {
         self.drones
             .values()
-            .flat_map(|d| [&d.pose, &d.truth])
+            .flat_map(|d| std::iter::once(&d.pose).chain(d.truth.as_ref()))
             .map(|c| (c.topic.clone(), c.count))
             .collect()
+    }
+
+    /// Ends the current chunk and flushes the underlying writer, so that everything written so
+    /// far is readable from the file even if the process dies before [`Self::finish`] (the
+    /// reader salvages a file without a summary).
+    pub fn flush(&mut self) -> Result<()> {
+        self.mcap.flush()?;
+        Ok(())
     }
 
     /// Writes the summary section and footer, and hands back the underlying writer.

@@ -25,3 +25,6 @@ mod architecture;
 
 /// The committed sample recordings are what the simulator produces now.
 mod samples;
+
+/// `quadtwin live` against the Motive emulator over NatNet on loopback.
+mod live;

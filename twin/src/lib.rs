@@ -9,9 +9,13 @@
 //! - [`replay`]: a recording through the twin into the sinks.
 //! - [`report`]: the summary table, JSON report and JUnit file.
 //! - [`rerun_sink`]: the Rerun output (entity tree, columnar batches, blueprint).
+//! - [`live`]: `quadtwin live`, the twin fed frame by frame from Motive over NatNet.
+//! - [`emulator`]: `quadtwin sim --natnet-serve`, a simulated flight streamed as Motive would.
 
 pub mod check;
+pub mod emulator;
 pub mod engine;
+pub mod live;
 pub mod record;
 pub mod replay;
 pub mod report;

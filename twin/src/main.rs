@@ -5,8 +5,12 @@ use std::io::BufWriter;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use std::net::Ipv4Addr;
+
 use anyhow::Context as _;
 use clap::{Parser, Subcommand};
+use quadtwin_ingest::UpAxis;
+use quadtwin_ingest::natnet;
 use quadtwin_twin::{check, record, scenario_file};
 
 /// Exit code for bad command-line usage (clap's own).
@@ -35,9 +39,9 @@ enum Command {
     Sim {
         /// Scenario file (TOML), e.g. data/scenarios/paper-circle.toml.
         scenario: PathBuf,
-        /// Output MCAP file.
-        #[arg(long)]
-        out: PathBuf,
+        /// Output MCAP file (required unless --natnet-serve).
+        #[arg(long, required_unless_present = "natnet_serve")]
+        out: Option<PathBuf>,
         /// Override the flight length, s.
         #[arg(long)]
         duration_s: Option<f64>,
@@ -50,6 +54,37 @@ enum Command {
         /// Write ground truth every N frames (frames with mocap events or fault changes always).
         #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
         truth_every: u32,
+        /// Instead of writing a file, stream the flight as an OptiTrack Motive NatNet server
+        /// (an emulator for trying `quadtwin live` without drones).
+        #[arg(long)]
+        natnet_serve: bool,
+        #[command(flatten)]
+        natnet: NatNetServeArgs,
+    },
+    /// Monitor a flight live from OptiTrack Motive (NatNet): the replay's twin, fed frame by
+    /// frame, with alerts as they happen. Ends on Ctrl-C (every file is finalized).
+    Live {
+        /// Formation config (TOML, as in data/formation/); default: the paper's circle set-up.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[command(flatten)]
+        natnet: NatNetClientArgs,
+        /// Stop after this long, s (default: run until Ctrl-C).
+        #[arg(long)]
+        duration_s: Option<f64>,
+        /// Write every received pose to this MCAP file (replayable with `quadtwin replay`).
+        #[arg(long)]
+        record: Option<PathBuf>,
+        /// Frames queued between the network and the twin before new ones are dropped.
+        #[arg(long, default_value_t = quadtwin_twin::live::DEFAULT_QUEUE_FRAMES)]
+        queue_frames: usize,
+        /// Override the pitch/roll deviation threshold, degrees.
+        #[arg(long)]
+        threshold_deg: Option<f64>,
+        #[command(flatten)]
+        report: ReportArgs,
+        #[command(flatten)]
+        rerun: RerunArgs,
     },
     /// Validate a scenario and print its formation analysis (G, eigenvalues, Prop. 5).
     Check {
@@ -79,18 +114,125 @@ enum Command {
         /// Override the pitch/roll deviation threshold, degrees.
         #[arg(long)]
         threshold_deg: Option<f64>,
-        /// Write the summary as JSON.
-        #[arg(long)]
-        report: Option<PathBuf>,
-        /// Write a JUnit XML file (one test case per drone and angle) for CI.
-        #[arg(long)]
-        junit: Option<PathBuf>,
-        /// Exit with code 4 when a deviation event occurred.
-        #[arg(long)]
-        fail_on_deviation: bool,
+        #[command(flatten)]
+        report: ReportArgs,
         #[command(flatten)]
         rerun: RerunArgs,
     },
+}
+
+/// The summary files and the exit code on deviations.
+#[derive(clap::Args, Debug, Clone, Default)]
+struct ReportArgs {
+    /// Write the summary as JSON.
+    #[arg(long)]
+    report: Option<PathBuf>,
+    /// Write a JUnit XML file (one test case per drone and angle) for CI.
+    #[arg(long)]
+    junit: Option<PathBuf>,
+    /// Exit with code 4 when a deviation event occurred.
+    #[arg(long)]
+    fail_on_deviation: bool,
+}
+
+/// The emulated Motive server of `sim --natnet-serve`.
+#[derive(clap::Args, Debug, Clone)]
+struct NatNetServeArgs {
+    /// NatNet bitstream version to stream: 3.0, 3.1, 4.0 or 4.1.
+    #[arg(long, default_value = "4.1", value_parser = parse_version)]
+    natnet_version: natnet::Version,
+    /// Address the server binds (loopback unless you mean to serve a network).
+    #[arg(long, default_value = "127.0.0.1")]
+    bind: Ipv4Addr,
+    /// Command port (0: any free port, printed at start).
+    #[arg(long, default_value_t = 1510)]
+    command_port: u16,
+    /// Stream frames to a multicast group instead of to each connected client.
+    #[arg(long)]
+    multicast: bool,
+    /// Multicast group.
+    #[arg(long, default_value = "239.255.42.99")]
+    group: Ipv4Addr,
+    /// Multicast data port.
+    #[arg(long, default_value_t = 1511)]
+    data_port: u16,
+    /// Wall-clock speed-up of the stream (1: real time).
+    #[arg(long, default_value_t = 1.0)]
+    speed: f64,
+    /// Up axis of the stream: y (Motive's default) or z.
+    #[arg(long, default_value = "y", value_parser = parse_up_axis)]
+    up_axis: UpAxis,
+    /// Wait this long for a client to connect before the flight starts, s (0: start at once).
+    #[arg(long, default_value_t = 30.0)]
+    wait_for_client_s: f64,
+    /// Packet faults: probability that a frame datagram is lost.
+    #[arg(long, default_value_t = 0.0)]
+    loss: f64,
+    /// ... sent twice.
+    #[arg(long, default_value_t = 0.0)]
+    duplicate: f64,
+    /// ... held back and sent after the next one.
+    #[arg(long, default_value_t = 0.0)]
+    reorder: f64,
+    /// ... cut short.
+    #[arg(long, default_value_t = 0.0)]
+    truncate: f64,
+    /// ... replaced by random bytes.
+    #[arg(long, default_value_t = 0.0)]
+    garbage: f64,
+    /// Seed of the packet faults.
+    #[arg(long, default_value_t = 1)]
+    fault_seed: u64,
+}
+
+/// Where `quadtwin live` finds Motive.
+#[derive(clap::Args, Debug, Clone)]
+struct NatNetClientArgs {
+    /// The Motive host.
+    #[arg(long, default_value = "127.0.0.1")]
+    server: Ipv4Addr,
+    /// Its command port.
+    #[arg(long, default_value_t = 1510)]
+    command_port: u16,
+    /// This machine's address on the interface that faces the server.
+    #[arg(long, default_value = "127.0.0.1")]
+    local: Ipv4Addr,
+    /// Receive frames from a multicast group (Motive's default) instead of unicast.
+    #[arg(long)]
+    multicast: bool,
+    /// Multicast group.
+    #[arg(long, default_value = "239.255.42.99")]
+    group: Ipv4Addr,
+    /// Multicast data port.
+    #[arg(long, default_value_t = 1511)]
+    data_port: u16,
+    /// Up axis Motive streams: y (its default) or z.
+    #[arg(long, default_value = "y", value_parser = parse_up_axis)]
+    up_axis: UpAxis,
+    /// Ask the server for this bitstream version (unicast, servers ≥ 4.0).
+    #[arg(long, value_parser = parse_version)]
+    bitstream: Option<natnet::Version>,
+}
+
+fn parse_version(text: &str) -> Result<natnet::Version, String> {
+    let (major, minor) = text
+        .split_once('.')
+        .ok_or_else(|| format!("{text:?}: expected MAJOR.MINOR, e.g. 4.1"))?;
+    let part = |p: &str| p.parse::<u8>().map_err(|e| format!("{text:?}: {e}"));
+    let version = natnet::Version::new(part(major)?, part(minor)?);
+    if version.is_supported() {
+        Ok(version)
+    } else {
+        Err(format!("{text}: supported are 3.0, 3.1, 4.0 and 4.1"))
+    }
+}
+
+fn parse_up_axis(text: &str) -> Result<UpAxis, String> {
+    match text {
+        "y" | "Y" => Ok(UpAxis::Y),
+        "z" | "Z" => Ok(UpAxis::Z),
+        _ => Err(format!("{text:?}: expected y or z")),
+    }
 }
 
 /// Where the Rerun output goes; several at once are fine.
@@ -153,6 +295,8 @@ fn run(cli: Cli) -> Result<(), Failure> {
             mocap_rate_hz,
             seed,
             truth_every,
+            natnet_serve,
+            natnet,
         } => {
             let mut config = scenario_file::load(&scenario).map_err(input)?.config;
             if let Some(v) = duration_s {
@@ -168,35 +312,34 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 .validate()
                 .with_context(|| format!("{} with command-line overrides", scenario.display()))
                 .map_err(input)?;
-            // What was simulated, overrides included, goes into the recording's metadata.
-            let scenario_toml = toml::to_string(&config).map_err(runtime)?;
-            if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
-                std::fs::create_dir_all(parent)
-                    .with_context(|| format!("creating {}", parent.display()))
-                    .map_err(runtime)?;
+            match out {
+                Some(out) if !natnet_serve => {
+                    // What was simulated, overrides included, goes into the recording's metadata.
+                    let scenario_toml = toml::to_string(&config).map_err(runtime)?;
+                    sim_to_file(scenario_model, &scenario_toml, &out, truth_every)
+                }
+                _ => serve_natnet(scenario_model, &natnet),
             }
-            let file = File::create(&out)
-                .with_context(|| format!("creating {}", out.display()))
-                .map_err(runtime)?;
-            let started = std::time::Instant::now();
-            let (summary, writer) = record::record_simulation(
-                scenario_model,
-                &scenario_toml,
-                BufWriter::new(file),
-                record::RecordOptions {
-                    truth_every_frames: truth_every,
-                    ..Default::default()
-                },
-            )
-            .map_err(runtime)?;
-            writer
-                .into_inner()
-                .map_err(|e| runtime(e.into_error()))?
-                .sync_all()
-                .map_err(runtime)?;
-            print_sim_summary(&summary, &out, started.elapsed().as_secs_f64());
-            Ok(())
         }
+        Command::Live {
+            config,
+            natnet,
+            duration_s,
+            record,
+            queue_frames,
+            threshold_deg,
+            report,
+            rerun,
+        } => live_command(
+            config.as_deref(),
+            &natnet,
+            duration_s,
+            record,
+            queue_frames,
+            threshold_deg,
+            &report,
+            &rerun,
+        ),
         Command::Check { scenario } => {
             let loaded = scenario_file::load(&scenario).map_err(input)?;
             print!("{}", check::formation_report(&loaded.scenario));
@@ -207,18 +350,8 @@ fn run(cli: Cli) -> Result<(), Failure> {
             config,
             threshold_deg,
             report,
-            junit,
-            fail_on_deviation,
             rerun,
-        } => replay_command(
-            &flight,
-            config.as_deref(),
-            threshold_deg,
-            report.as_deref(),
-            junit.as_deref(),
-            fail_on_deviation,
-            &rerun,
-        ),
+        } => replay_command(&flight, config.as_deref(), threshold_deg, &report, &rerun),
         Command::Blueprint { out, drones } => {
             create_parent(&out).map_err(runtime)?;
             quadtwin_blueprints::write_rbl(&out, &drones)
@@ -238,31 +371,53 @@ fn run(cli: Cli) -> Result<(), Failure> {
     }
 }
 
-fn replay_command(
-    flight: &std::path::Path,
+/// The twin config of `--config` (default built in), with `--threshold-deg` applied.
+fn twin_config(
     config: Option<&std::path::Path>,
     threshold_deg: Option<f64>,
-    report_path: Option<&std::path::Path>,
-    junit_path: Option<&std::path::Path>,
-    fail_on_deviation: bool,
-    rerun_args: &RerunArgs,
-) -> Result<(), Failure> {
-    use quadtwin_twin::{replay, report, twin_config};
-    let mut config = twin_config::load(config).map_err(input)?;
+) -> Result<quadtwin_twin::twin_config::TwinConfig, Failure> {
+    let mut config = quadtwin_twin::twin_config::load(config).map_err(input)?;
     if let Some(deg) = threshold_deg {
         if !(deg.is_finite() && deg > 0.0) {
             return Err(input(anyhow::anyhow!("--threshold-deg {deg}: must be > 0")));
         }
         config.params.threshold_rad = deg.to_radians();
     }
-    for path in [report_path, junit_path, rerun_args.save.as_deref()]
-        .into_iter()
-        .flatten()
+    Ok(config)
+}
+
+/// Creates the folders of every output file.
+fn create_output_parents(
+    report: &ReportArgs,
+    rerun_args: &RerunArgs,
+    more: Option<&std::path::Path>,
+) -> Result<(), Failure> {
+    for path in [
+        report.report.as_deref(),
+        report.junit.as_deref(),
+        rerun_args.save.as_deref(),
+        more,
+    ]
+    .into_iter()
+    .flatten()
     {
         create_parent(path).map_err(runtime)?;
     }
+    Ok(())
+}
+
+fn replay_command(
+    flight: &std::path::Path,
+    config: Option<&std::path::Path>,
+    threshold_deg: Option<f64>,
+    report_args: &ReportArgs,
+    rerun_args: &RerunArgs,
+) -> Result<(), Failure> {
+    use quadtwin_twin::{replay, report};
+    let config = twin_config(config, threshold_deg)?;
+    create_output_parents(report_args, rerun_args, None)?;
     let mut report_sink = report::ReportSink::new(flight.display().to_string());
-    let mut rerun_sink = rerun_sink(flight, rerun_args).map_err(runtime)?;
+    let mut rerun_sink = rerun_sink(&recording_name(flight), rerun_args).map_err(runtime)?;
     let mut sinks: Vec<&mut dyn quadtwin_twin::engine::TwinSink> = vec![&mut report_sink];
     if let Some(s) = rerun_sink.as_mut() {
         sinks.push(s);
@@ -278,16 +433,26 @@ fn replay_command(
             1,
         );
     }
-    print!("{}", report::terminal_table(&summary));
-    if let Some(path) = report_path {
-        let json = serde_json::to_string_pretty(&summary).map_err(runtime)?;
+    write_summary(&summary, report_args, rerun_args)
+}
+
+/// Prints the summary table, writes the report files, and maps deviations to the exit code.
+fn write_summary(
+    summary: &quadtwin_twin::report::Report,
+    report_args: &ReportArgs,
+    rerun_args: &RerunArgs,
+) -> Result<(), Failure> {
+    use quadtwin_twin::report;
+    print!("{}", report::terminal_table(summary));
+    if let Some(path) = &report_args.report {
+        let json = serde_json::to_string_pretty(summary).map_err(runtime)?;
         std::fs::write(path, json)
             .with_context(|| format!("writing {}", path.display()))
             .map_err(runtime)?;
         println!("wrote {}", path.display());
     }
-    if let Some(path) = junit_path {
-        std::fs::write(path, report::junit_xml(&summary))
+    if let Some(path) = &report_args.junit {
+        std::fs::write(path, report::junit_xml(summary))
             .with_context(|| format!("writing {}", path.display()))
             .map_err(runtime)?;
         println!("wrote {}", path.display());
@@ -299,13 +464,204 @@ fn replay_command(
             path.display()
         );
     }
-    if fail_on_deviation && summary.deviation_count() > 0 {
+    if report_args.fail_on_deviation && summary.deviation_count() > 0 {
         return Err(Failure {
             code: EXIT_DEVIATION,
             error: anyhow::anyhow!("{} deviation event(s)", summary.deviation_count()),
         });
     }
     Ok(())
+}
+
+#[allow(clippy::too_many_arguments)] // one per command-line option group
+fn live_command(
+    config: Option<&std::path::Path>,
+    natnet_args: &NatNetClientArgs,
+    duration_s: Option<f64>,
+    record: Option<PathBuf>,
+    queue_frames: usize,
+    threshold_deg: Option<f64>,
+    report_args: &ReportArgs,
+    rerun_args: &RerunArgs,
+) -> Result<(), Failure> {
+    use quadtwin_twin::{live, replay, report};
+    if let Some(d) = duration_s.filter(|d| !(d.is_finite() && *d > 0.0)) {
+        return Err(input(anyhow::anyhow!("--duration-s {d}: must be > 0")));
+    }
+    let config = twin_config(config, threshold_deg)?;
+    create_output_parents(report_args, rerun_args, record.as_deref())?;
+    let client = natnet::ClientConfig {
+        server_ip: natnet_args.server,
+        command_port: natnet_args.command_port,
+        local_ip: natnet_args.local,
+        transport: if natnet_args.multicast {
+            natnet::Transport::Multicast {
+                group: natnet_args.group,
+                data_port: natnet_args.data_port,
+            }
+        } else {
+            natnet::Transport::Unicast
+        },
+        up_axis: natnet_args.up_axis,
+        requested_bitstream: natnet_args.bitstream,
+        ..natnet::ClientConfig::new(natnet_args.server)
+    };
+    let options = live::LiveOptions {
+        client,
+        duration_s,
+        queue_frames,
+        record: record.clone(),
+        status_line: true,
+    };
+    let source = format!(
+        "NatNet {}:{}",
+        natnet_args.server, natnet_args.command_port
+    );
+    let mut report_sink = report::ReportSink::new(source);
+    let mut rerun_sink = rerun_sink("live", rerun_args).map_err(runtime)?;
+    let mut sinks: Vec<&mut dyn quadtwin_twin::engine::TwinSink> = vec![&mut report_sink];
+    if let Some(s) = rerun_sink.as_mut() {
+        sinks.push(s);
+    }
+    let mut fanout = replay::Fanout(sinks);
+    let mut stdout = std::io::stdout();
+    let session = live::run(&config, &options, &mut fanout, &mut stdout).map_err(runtime)?;
+    drop(fanout);
+    let mut summary = report_sink.report();
+    print!("{}", live::session_table(&session));
+    if let Some(path) = &record {
+        println!(
+            "wrote {} ({} poses) — replay it with: quadtwin replay {}",
+            path.display(),
+            session.poses_recorded,
+            path.display()
+        );
+    }
+    summary.live = Some(session);
+    write_summary(&summary, report_args, rerun_args)
+}
+
+fn serve_natnet(
+    scenario: quadtwin_model::scenario::Scenario,
+    args: &NatNetServeArgs,
+) -> Result<(), Failure> {
+    use quadtwin_twin::emulator;
+    let faults = natnet::PacketFaults {
+        loss: args.loss,
+        duplicate: args.duplicate,
+        reorder: args.reorder,
+        truncate: args.truncate,
+        garbage: args.garbage,
+        seed: args.fault_seed,
+    };
+    for (name, p) in [
+        ("--loss", faults.loss),
+        ("--duplicate", faults.duplicate),
+        ("--reorder", faults.reorder),
+        ("--truncate", faults.truncate),
+        ("--garbage", faults.garbage),
+    ] {
+        if !(0.0..=1.0).contains(&p) {
+            return Err(input(anyhow::anyhow!("{name} {p}: must be a probability in [0, 1]")));
+        }
+    }
+    let server = natnet::ServerConfig {
+        bind_ip: args.bind,
+        command_port: args.command_port,
+        version: args.natnet_version,
+        transport: if args.multicast {
+            natnet::ServerTransport::Multicast {
+                group: args.group,
+                data_port: args.data_port,
+                interface: args.bind,
+            }
+        } else {
+            natnet::ServerTransport::Unicast
+        },
+        faults,
+        ..natnet::ServerConfig::default()
+    };
+    let options = emulator::EmulatorOptions {
+        server,
+        speed: args.speed,
+        up_axis: args.up_axis,
+        wait_for_client_s: (args.wait_for_client_s > 0.0).then_some(args.wait_for_client_s),
+    };
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .map_err(runtime)?;
+    let version = args.natnet_version;
+    let mode = if args.multicast {
+        format!("multicast {}:{}", args.group, args.data_port)
+    } else {
+        "unicast".to_owned()
+    };
+    let summary = rt
+        .block_on(emulator::serve(scenario, options, |addr| {
+            println!(
+                "NatNet server (emulated Motive) on {addr}, NatNet {}.{}, {mode}; waiting for a client",
+                version.major, version.minor
+            );
+            let _ = std::io::Write::flush(&mut std::io::stdout());
+        }))
+        .map_err(runtime)?;
+    let s = &summary.server;
+    let json = serde_json::json!({
+        "frames": summary.frames,
+        "duration_s": summary.duration_s,
+        "datagrams_sent": s.frame_datagrams_sent,
+        "dropped": s.dropped,
+        "duplicated": s.duplicated,
+        "reordered": s.reordered,
+        "truncated": s.truncated,
+        "garbage": s.garbage,
+        "connects": s.connects,
+        "modeldefs_sent": s.modeldefs_sent,
+    });
+    println!(
+        "streamed {:.1} s of flight, {} frames",
+        summary.duration_s, summary.frames
+    );
+    println!("emulator summary: {json}");
+    Ok(())
+}
+
+fn sim_to_file(
+    scenario: quadtwin_model::scenario::Scenario,
+    scenario_toml: &str,
+    out: &std::path::Path,
+    truth_every: u32,
+) -> Result<(), Failure> {
+    create_parent(out).map_err(runtime)?;
+    let file = File::create(out)
+        .with_context(|| format!("creating {}", out.display()))
+        .map_err(runtime)?;
+    let started = std::time::Instant::now();
+    let (summary, writer) = record::record_simulation(
+        scenario,
+        scenario_toml,
+        BufWriter::new(file),
+        record::RecordOptions {
+            truth_every_frames: truth_every,
+            ..Default::default()
+        },
+    )
+    .map_err(runtime)?;
+    writer
+        .into_inner()
+        .map_err(|e| runtime(e.into_error()))?
+        .sync_all()
+        .map_err(runtime)?;
+    print_sim_summary(&summary, out, started.elapsed().as_secs_f64());
+    Ok(())
+}
+
+/// A recording's name in the viewer: the file's stem.
+fn recording_name(flight: &std::path::Path) -> String {
+    flight
+        .file_stem()
+        .map_or_else(|| "flight".to_owned(), |s| s.to_string_lossy().into_owned())
 }
 
 /// Creates the folder an output file goes into.
@@ -317,9 +673,9 @@ fn create_parent(path: &std::path::Path) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The Rerun sink for the requested outputs, if any.
+/// The Rerun sink for the requested outputs, if any; `name` names the recording.
 fn rerun_sink(
-    flight: &std::path::Path,
+    name: &str,
     args: &RerunArgs,
 ) -> anyhow::Result<Option<quadtwin_twin::rerun_sink::RerunSink>> {
     let sinks = quadtwin_twin::rerun_sink::RerunSinks {
@@ -330,10 +686,7 @@ fn rerun_sink(
     if sinks.is_empty() {
         return Ok(None);
     }
-    let name = flight
-        .file_stem()
-        .map_or_else(|| "flight".to_owned(), |s| s.to_string_lossy().into_owned());
-    quadtwin_twin::rerun_sink::RerunSink::new(&sinks, &name).map(Some)
+    quadtwin_twin::rerun_sink::RerunSink::new(&sinks, name).map(Some)
 }
 
 fn print_sim_summary(summary: &record::RecordSummary, out: &std::path::Path, wall_s: f64) {

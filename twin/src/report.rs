@@ -152,6 +152,9 @@ pub struct Report {
     pub events: Vec<EventReport>,
     /// Counted skips of the input (reason → count).
     pub input_skips: std::collections::BTreeMap<String, u64>,
+    /// For `quadtwin live`: what the session received, dropped and measured.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub live: Option<crate::live::LiveSessionReport>,
 }
 
 impl Report {
@@ -287,6 +290,7 @@ impl ReportSink {
             drones,
             events,
             input_skips: Default::default(),
+            live: None,
         }
     }
 }

@@ -21,7 +21,9 @@ use quadtwin_model::scenario::{Scenario, TwinSection};
 
 use self::attitude_model::{AttitudeModel, AttitudeModelParams};
 use self::detect::{MissingRun, ThresholdDetector};
-pub use self::output::{Axis, DroneFrame, MocapIssue, TwinEvent, TwinFrame, TwinSetup, TwinSink};
+pub use self::output::{
+    ActiveAlert, Axis, DroneFrame, MocapIssue, TwinEvent, TwinFrame, TwinSetup, TwinSink,
+};
 
 /// A measured pose, world frame (Z up).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -320,6 +322,31 @@ impl Engine {
         self.last_frame_s = Some(t);
         self.last_time_s = t;
         Ok(true)
+    }
+
+    /// The events under way after the last frame, in a stable order (for a live monitor).
+    pub fn active_alerts(&self) -> Vec<ActiveAlert> {
+        let mut alerts = Vec::new();
+        for (drone, d) in self.drones.iter().enumerate() {
+            for (axis_index, axis) in [Axis::Roll, Axis::Pitch].into_iter().enumerate() {
+                if d.detectors[axis_index].is_active() {
+                    alerts.push(ActiveAlert::Deviation { drone, axis });
+                }
+            }
+            if d.disturbance.detector.is_active() {
+                alerts.push(ActiveAlert::Disturbance { drone });
+            }
+            // Short dropouts are reported as events when they end; only a gap as long as a
+            // tracking loss, or a glitch, is worth an alert while it lasts.
+            let lost = d.missing.is_some_and(|run| {
+                self.last_frame_s
+                    .is_some_and(|t| t - run.start_s >= self.params.tracking_loss_s)
+            });
+            if lost || d.glitch.is_some() {
+                alerts.push(ActiveAlert::Mocap { drone });
+            }
+        }
+        alerts
     }
 
     /// Closes every open event at the last frame's time and tells the sink the flight is over.

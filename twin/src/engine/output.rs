@@ -224,6 +224,42 @@ impl TwinEvent {
     }
 }
 
+/// An event under way: past its persistence time (or, for mocap, a gap or glitch still
+/// running), not ended yet. What a live monitor shows as an active alert; the [`TwinEvent`]
+/// with its full span follows when it ends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum ActiveAlert {
+    /// A pitch or roll deviation.
+    Deviation {
+        /// Drone index.
+        drone: usize,
+        /// Which angle.
+        axis: Axis,
+    },
+    /// An external force.
+    Disturbance {
+        /// Drone index.
+        drone: usize,
+    },
+    /// Measurements missing for at least the tracking-loss time, or glitched.
+    Mocap {
+        /// Drone index.
+        drone: usize,
+    },
+}
+
+impl ActiveAlert {
+    /// One line for the terminal.
+    pub fn describe(&self, drones: &[String]) -> String {
+        let name = |i: usize| drones.get(i).map_or("?", String::as_str);
+        match self {
+            Self::Deviation { drone, axis } => format!("{} {} deviation", name(*drone), axis.name()),
+            Self::Disturbance { drone } => format!("{} external force", name(*drone)),
+            Self::Mocap { drone } => format!("{} mocap (tracking lost or glitch)", name(*drone)),
+        }
+    }
+}
+
 /// Where the twin's output goes. Called in order: `setup`, then `frame` and `event` as the
 /// flight is replayed (events when they end, so with their full span), then `finish`.
 pub trait TwinSink {

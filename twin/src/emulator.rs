@@ -1,0 +1,159 @@
+//! `quadtwin sim SCENARIO --natnet-serve`: a simulated flight streamed as OptiTrack Motive
+//! streams one, so that the live workflow can be tried, and tested, without drones.
+//!
+//! The simulator's mocap frames (noise, latency, dropouts, glitches and tracking loss included)
+//! become NatNet frames of data, one rigid body per drone (streaming ids 1, 2, … in scenario
+//! order, named after the drones), sent at the wall-clock time the frame is delivered, scaled
+//! by `speed`. A lost sample is sent as Motive sends one: the last pose again, with the
+//! tracking-valid flag clear and a mean error of 0. Poses are converted to the up axis the
+//! emulated Motive streams (Y up unless told otherwise, as Motive).
+//! The network side (handshake, model definitions, packet faults) is
+//! [`quadtwin_ingest::natnet::server`], which answers commands on its own task.
+
+use std::net::SocketAddr;
+use std::time::Duration;
+
+use anyhow::Context as _;
+use nalgebra::{Point3, UnitQuaternion};
+use quadtwin_ingest::UpAxis;
+use quadtwin_ingest::frame_convention::z_up_to_y_up;
+use quadtwin_ingest::natnet::{
+    EmulatorServer, FrameOfData, RigidBody, RigidBodyDescription, ServerConfig, ServerStats,
+};
+use quadtwin_model::scenario::Scenario;
+use quadtwin_model::sim::{MocapFrame, Simulation};
+
+/// Mean marker error reported for a tracked body, m (a well-calibrated volume).
+const TRACKED_MEAN_ERROR_M: f32 = 0.000_3;
+
+/// How the emulator streams.
+#[derive(Debug, Clone)]
+pub struct EmulatorOptions {
+    /// The NatNet server: address, bitstream version, transport, packet faults.
+    pub server: ServerConfig,
+    /// Wall-clock speed-up: 1 streams in real time, 2 twice as fast.
+    pub speed: f64,
+    /// The up axis of the emulated Motive's stream (Motive's default is Y).
+    pub up_axis: UpAxis,
+    /// Wait this long for a client before the flight starts (`None`: start at once).
+    pub wait_for_client_s: Option<f64>,
+}
+
+/// What the emulator sent.
+#[derive(Debug, Clone, Default)]
+pub struct EmulatorSummary {
+    /// Frames of data handed to the server (before packet faults).
+    pub frames: u64,
+    /// Flight time streamed, s.
+    pub duration_s: f64,
+    /// The server's counters (clients, requests, packets dropped or damaged on purpose).
+    pub server: ServerStats,
+}
+
+/// The rigid-body descriptions of a scenario's drones: ids 1, 2, … in scenario order.
+pub fn rigid_bodies(scenario: &Scenario) -> Vec<RigidBodyDescription> {
+    scenario
+        .drones
+        .iter()
+        .enumerate()
+        .map(|(i, d)| RigidBodyDescription::new(d.name.clone(), streaming_id(i)))
+        .collect()
+}
+
+fn streaming_id(drone: usize) -> i32 {
+    i32::try_from(drone + 1).unwrap_or(i32::MAX)
+}
+
+/// Converts one simulated mocap frame to a NatNet frame of data. `last` holds each drone's
+/// last tracked pose (updated here), repeated with the tracking flag clear when a sample is
+/// lost; `clock_hz` is the server's tick rate for the camera and transmit stamps.
+pub fn natnet_frame(
+    frame: &MocapFrame,
+    last: &mut [Option<(Point3<f64>, UnitQuaternion<f64>)>],
+    up_axis: UpAxis,
+    clock_hz: u64,
+) -> FrameOfData {
+    let ticks = |t_s: f64| (t_s.max(0.0) * clock_hz as f64).round() as u64;
+    let rigid_bodies = frame
+        .samples
+        .iter()
+        .enumerate()
+        .filter_map(|(i, sample)| {
+            let tracked = sample
+                .pose
+                .as_ref()
+                .map(|p| (Point3::from(p.position_m), p.world_from_body));
+            if let (Some(pose), Some(slot)) = (tracked, last.get_mut(i)) {
+                *slot = Some(pose);
+            }
+            // Before a body is first seen there is nothing to repeat: it is left out.
+            let (position, attitude) = tracked.or_else(|| last.get(i).copied().flatten())?;
+            let (position, attitude) = match up_axis {
+                UpAxis::Z => (position, attitude),
+                UpAxis::Y => z_up_to_y_up(position, attitude),
+            };
+            let q = attitude.quaternion();
+            Some(RigidBody {
+                id: streaming_id(i),
+                position: [position.x as f32, position.y as f32, position.z as f32],
+                orientation_xyzw: [q.i as f32, q.j as f32, q.k as f32, q.w as f32],
+                mean_error_m: if tracked.is_some() {
+                    TRACKED_MEAN_ERROR_M
+                } else {
+                    0.0
+                },
+                tracking_valid: tracked.is_some(),
+            })
+        })
+        .collect();
+    FrameOfData {
+        frame_number: i32::try_from(frame.frame_number).unwrap_or(i32::MAX),
+        rigid_bodies,
+        timestamp_s: frame.capture_time_s,
+        camera_mid_exposure_ticks: ticks(frame.capture_time_s),
+        camera_data_received_ticks: ticks(0.5 * (frame.capture_time_s + frame.delivery_time_s)),
+        transmit_ticks: ticks(frame.delivery_time_s),
+        ..Default::default()
+    }
+}
+
+/// Streams the simulated flight of `scenario` over NatNet until it ends. `ready` is called
+/// with the command address once the server listens (before waiting for a client).
+pub async fn serve(
+    scenario: Scenario,
+    options: EmulatorOptions,
+    ready: impl FnOnce(SocketAddr),
+) -> anyhow::Result<EmulatorSummary> {
+    anyhow::ensure!(
+        options.speed.is_finite() && options.speed > 0.0,
+        "--speed {}: must be > 0",
+        options.speed
+    );
+    let clock_hz = options.server.clock_hz;
+    let mut server = EmulatorServer::bind(options.server.clone(), rigid_bodies(&scenario))
+        .await
+        .context("starting the NatNet server")?;
+    ready(server.local_command_addr()?);
+    if let Some(wait_s) = options.wait_for_client_s {
+        let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(wait_s.max(0.0));
+        // Until a client has the model definitions, it could not name the bodies of a frame.
+        while server.stats().modeldefs_sent == 0 && tokio::time::Instant::now() < deadline {
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+    }
+    let mut sim = Simulation::new(scenario.clone())?;
+    let mut last = vec![None; scenario.drones.len()];
+    let mut summary = EmulatorSummary::default();
+    let started = tokio::time::Instant::now();
+    while let Some(frame) = sim.next_frame() {
+        let due = started + Duration::from_secs_f64(frame.mocap.delivery_time_s / options.speed);
+        // The server answers commands on its own task meanwhile.
+        tokio::time::sleep_until(due).await;
+        let natnet = natnet_frame(&frame.mocap, &mut last, options.up_axis, clock_hz);
+        server.send_frame(natnet).await?;
+        summary.frames += 1;
+        summary.duration_s = frame.mocap.capture_time_s;
+    }
+    summary.server = server.stats();
+    Ok(summary)
+}

@@ -1,0 +1,289 @@
+//! From NatNet frames to twin frames: drones by name, the stream's clock mapped onto wall-clock
+//! nanoseconds, late and duplicate frames dropped, gaps and clock jumps counted.
+//!
+//! Time: a frame's time is Motive's frame timestamp (its camera clock, free of network jitter),
+//! anchored once to the wall clock at the first frame: `time_ns = wall_ns(first) +
+//! (timestamp − timestamp(first))`. The same `time_ns` is the header stamp of the raw
+//! recording, so a replay of it sees exactly the frames the live run saw.
+//!
+//! The stream's clock may jump: Motive restarted (frame numbers and timestamps start again),
+//! playback looped in Edit mode, or the timestamp is simply wrong. A frame that goes back in time
+//! with a higher frame number, back more than [`RESTART_BACKWARD_S`], or forward more than
+//! [`MAX_FORWARD_JUMP_S`] in one frame is a clock jump: the mapping is re-based so that twin
+//! time goes on one frame period after the last frame, and the jump is counted. Otherwise a
+//! frame that does not advance time is late (a duplicate or reordered datagram) and dropped.
+
+use std::collections::{BTreeMap, HashMap};
+
+use quadtwin_ingest::natnet::LiveFrame;
+use serde::Serialize;
+
+use crate::engine::MeasuredPose;
+
+/// A backward step of the stream's clock larger than this is a restart, not a late frame, s.
+pub const RESTART_BACKWARD_S: f64 = 1.0;
+/// A forward step larger than this between consecutive frame numbers is a clock jump, s.
+pub const MAX_FORWARD_JUMP_S: f64 = 5.0;
+
+/// One frame ready for the twin.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AssembledFrame {
+    /// Twin time: wall-clock ns, following the stream's clock.
+    pub time_ns: u64,
+    /// NatNet frame number.
+    pub frame_number: i32,
+    /// Per drone, in config order; `None` when missing or not tracked.
+    pub poses: Vec<Option<MeasuredPose>>,
+}
+
+/// What the assembler counted.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct AssemblyCounts {
+    /// Frames offered.
+    pub frames_in: u64,
+    /// Frames passed on to the twin.
+    pub frames_accepted: u64,
+    /// Frames dropped because they did not advance time (duplicates, reordered datagrams).
+    pub late_frames: u64,
+    /// Frame numbers skipped between consecutive accepted frames (lost datagrams).
+    pub frame_number_gaps: u64,
+    /// Re-basings of the clock mapping (restart, playback loop, timestamp jump).
+    pub clock_jumps: u64,
+    /// Frames dropped because their timestamp was not a finite number.
+    pub bad_timestamps: u64,
+    /// Poses with the tracking-valid flag clear (treated as missing).
+    pub untracked_poses: u64,
+    /// A second pose of one drone in a frame (ignored).
+    pub duplicate_poses: u64,
+    /// Poses of rigid bodies that are no configured drone, by name.
+    pub unknown_bodies: BTreeMap<String, u64>,
+}
+
+/// Turns [`LiveFrame`]s into [`AssembledFrame`]s.
+#[derive(Debug, Clone)]
+pub struct FrameAssembler {
+    drone_of_body: HashMap<String, usize>,
+    drones: usize,
+    /// (stream timestamp, wall ns) of the first accepted frame.
+    epoch: Option<(f64, u64)>,
+    /// Added to the stream's clock after clock jumps, s.
+    offset_s: f64,
+    /// Frame number and mapped time of the last accepted frame.
+    last: Option<(i32, f64)>,
+    period_s: Option<f64>,
+    counts: AssemblyCounts,
+}
+
+impl FrameAssembler {
+    /// An assembler for `drones` (config order); `mapping` renames rigid bodies to drones
+    /// (Motive name → drone name), other bodies are matched by the drone's own name.
+    pub fn new(drones: &[String], mapping: Option<&BTreeMap<String, String>>) -> Self {
+        let mut drone_of_body: HashMap<String, usize> = drones
+            .iter()
+            .enumerate()
+            .map(|(i, n)| (n.clone(), i))
+            .collect();
+        for (body, drone) in mapping.into_iter().flatten() {
+            if let Some(i) = drones.iter().position(|d| d == drone) {
+                drone_of_body.insert(body.clone(), i);
+            }
+        }
+        Self {
+            drone_of_body,
+            drones: drones.len(),
+            epoch: None,
+            offset_s: 0.0,
+            last: None,
+            period_s: None,
+            counts: AssemblyCounts::default(),
+        }
+    }
+
+    /// The counters so far.
+    pub fn counts(&self) -> &AssemblyCounts {
+        &self.counts
+    }
+
+    /// Maps `frame`, received at wall-clock `wall_ns`, or drops it (counted).
+    pub fn accept(&mut self, frame: &LiveFrame, wall_ns: u64) -> Option<AssembledFrame> {
+        self.counts.frames_in += 1;
+        let ts = frame.server_timestamp_s;
+        if !ts.is_finite() {
+            self.counts.bad_timestamps += 1;
+            return None;
+        }
+        let (epoch_ts, epoch_wall_ns) = *self.epoch.get_or_insert((ts, wall_ns));
+        let mut mapped_s = ts - epoch_ts + self.offset_s;
+        if let Some((last_number, last_s)) = self.last {
+            let dt = mapped_s - last_s;
+            let next_number = frame.frame_number == last_number.wrapping_add(1);
+            let jump = (dt <= 0.0 && (frame.frame_number > last_number || dt < -RESTART_BACKWARD_S))
+                || (dt > MAX_FORWARD_JUMP_S && next_number);
+            if jump {
+                let period = self.period_s.unwrap_or(0.01);
+                self.offset_s += last_s + period - mapped_s;
+                mapped_s = last_s + period;
+                self.counts.clock_jumps += 1;
+            } else if dt <= 0.0 {
+                self.counts.late_frames += 1;
+                return None;
+            } else {
+                if next_number {
+                    self.period_s = Some(self.period_s.map_or(dt, |p| 0.95 * p + 0.05 * dt));
+                }
+                if frame.frame_number > last_number {
+                    let skipped = i64::from(frame.frame_number) - i64::from(last_number) - 1;
+                    self.counts.frame_number_gaps += u64::try_from(skipped).unwrap_or(0);
+                }
+            }
+        }
+        self.last = Some((frame.frame_number, mapped_s));
+        self.counts.frames_accepted += 1;
+
+        let mut poses = vec![None; self.drones];
+        for body in &frame.bodies {
+            let Some(&i) = self.drone_of_body.get(&body.name) else {
+                *self
+                    .counts
+                    .unknown_bodies
+                    .entry(body.name.clone())
+                    .or_default() += 1;
+                continue;
+            };
+            if !body.tracking_valid {
+                self.counts.untracked_poses += 1;
+                continue;
+            }
+            if poses[i].is_some() {
+                self.counts.duplicate_poses += 1;
+                continue;
+            }
+            poses[i] = Some(MeasuredPose {
+                position_m: body.position_m.coords,
+                world_from_body: body.world_from_body,
+            });
+        }
+        let offset_ns = (mapped_s.max(0.0) * 1e9).round() as u64;
+        Some(AssembledFrame {
+            time_ns: epoch_wall_ns.saturating_add(offset_ns),
+            frame_number: frame.frame_number,
+            poses,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::{Point3, UnitQuaternion};
+    use quadtwin_ingest::natnet::LivePose;
+
+    use super::*;
+
+    const WALL_NS: u64 = 1_800_000_000_000_000_000;
+
+    fn pose(name: &str, tracked: bool) -> LivePose {
+        LivePose {
+            name: name.to_owned(),
+            id: 1,
+            position_m: Point3::new(1.0, 2.0, 1.0),
+            world_from_body: UnitQuaternion::identity(),
+            mean_error_m: 0.0003,
+            tracking_valid: tracked,
+        }
+    }
+
+    fn frame(number: i32, timestamp_s: f64, bodies: Vec<LivePose>) -> LiveFrame {
+        LiveFrame {
+            frame_number: number,
+            received_ns: WALL_NS,
+            server_timestamp_s: timestamp_s,
+            latency_s: None,
+            bodies,
+        }
+    }
+
+    fn assembler() -> FrameAssembler {
+        let drones = vec!["uav1".to_owned(), "uav2".to_owned()];
+        let mapping = BTreeMap::from([("Rigid Body 2".to_owned(), "uav2".to_owned())]);
+        FrameAssembler::new(&drones, Some(&mapping))
+    }
+
+    #[test]
+    fn time_follows_the_stream_clock_from_the_wall_time_of_the_first_frame() {
+        let mut a = assembler();
+        let first = a.accept(&frame(100, 50.0, vec![]), WALL_NS).unwrap();
+        assert_eq!(first.time_ns, WALL_NS);
+        // Received late (network jitter): the stream clock decides, not the wall clock.
+        let second = a.accept(&frame(101, 50.004, vec![]), WALL_NS + 9_000_000).unwrap();
+        assert_eq!(second.time_ns, WALL_NS + 4_000_000);
+    }
+
+    #[test]
+    fn drones_by_name_or_mapping_untracked_unknown_and_duplicates_counted() {
+        let mut a = assembler();
+        let f = a
+            .accept(
+                &frame(
+                    1,
+                    0.0,
+                    vec![
+                        pose("uav1", true),
+                        pose("Rigid Body 2", false),
+                        pose("wand", true),
+                        pose("uav1", true),
+                    ],
+                ),
+                WALL_NS,
+            )
+            .unwrap();
+        assert!(f.poses[0].is_some());
+        assert!(f.poses[1].is_none(), "untracked is missing");
+        let c = a.counts();
+        assert_eq!(c.untracked_poses, 1);
+        assert_eq!(c.duplicate_poses, 1);
+        assert_eq!(c.unknown_bodies.get("wand"), Some(&1));
+        let g = a
+            .accept(&frame(2, 0.004, vec![pose("Rigid Body 2", true)]), WALL_NS)
+            .unwrap();
+        assert!(g.poses[1].is_some(), "mapped Motive name");
+    }
+
+    #[test]
+    fn late_frames_dropped_gaps_counted() {
+        let mut a = assembler();
+        assert!(a.accept(&frame(10, 1.0, vec![]), WALL_NS).is_some());
+        assert!(a.accept(&frame(13, 1.012, vec![]), WALL_NS).is_some());
+        assert_eq!(a.counts().frame_number_gaps, 2);
+        // A duplicate and a reordered datagram do not advance time.
+        assert!(a.accept(&frame(13, 1.012, vec![]), WALL_NS).is_none());
+        assert!(a.accept(&frame(12, 1.008, vec![]), WALL_NS).is_none());
+        assert_eq!(a.counts().late_frames, 2);
+        assert!(a.accept(&frame(14, f64::NAN, vec![]), WALL_NS).is_none());
+        assert_eq!(a.counts().bad_timestamps, 1);
+        assert_eq!(a.counts().frames_accepted, 2);
+    }
+
+    #[test]
+    fn a_restarted_server_or_a_jumping_clock_rebases_time_so_it_keeps_advancing() {
+        let mut a = assembler();
+        let mut last = 0;
+        for k in 0..10 {
+            last = a
+                .accept(&frame(500 + k, 20.0 + f64::from(k) * 0.004, vec![]), WALL_NS)
+                .unwrap()
+                .time_ns;
+        }
+        // Motive restarted: frame numbers and timestamps start over.
+        let restarted = a.accept(&frame(0, 0.0, vec![]), WALL_NS).unwrap();
+        assert_eq!(a.counts().clock_jumps, 1);
+        assert!(restarted.time_ns > last);
+        assert!(restarted.time_ns - last < 5_000_000, "one period later");
+        let next = a.accept(&frame(1, 0.004, vec![]), WALL_NS).unwrap();
+        assert_eq!(next.time_ns - restarted.time_ns, 4_000_000);
+        // A timestamp leaping an hour ahead between consecutive frames.
+        let leap = a.accept(&frame(2, 3600.0, vec![]), WALL_NS).unwrap();
+        assert_eq!(a.counts().clock_jumps, 2);
+        assert!(leap.time_ns - next.time_ns < 5_000_000);
+        assert_eq!(a.counts().late_frames, 0);
+    }
+}
