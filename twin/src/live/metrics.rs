@@ -12,6 +12,7 @@ use serde::Serialize;
 pub struct Meter {
     latency_ns: Histogram<u64>,
     interval_ns: Histogram<u64>,
+    system_latency_ns: Histogram<u64>,
     last_receipt_ns: Option<u64>,
     frames: u64,
 }
@@ -31,6 +32,11 @@ pub struct MeterSummary {
     pub rate_hz: f64,
     /// Inter-arrival jitter: p99 − p1 of the inter-arrival time, ms.
     pub jitter_ms: f64,
+    /// Median of Motive's own latency (camera mid-exposure → transmit), ms; `None` when the
+    /// server sends no such stamps.
+    pub system_latency_p50_ms: Option<f64>,
+    /// 99th percentile of it, ms.
+    pub system_latency_p99_ms: Option<f64>,
 }
 
 impl Default for Meter {
@@ -48,14 +54,19 @@ impl Meter {
         Self {
             latency_ns: histogram(),
             interval_ns: histogram(),
+            system_latency_ns: histogram(),
             last_receipt_ns: None,
             frames: 0,
         }
     }
 
     /// Records a frame received at `receipt_ns` (monotonic) that took `latency` to reach the
-    /// sinks.
-    pub fn record(&mut self, receipt_ns: u64, latency: Duration) {
+    /// sinks; `system_latency_s` is the server's own latency for the frame, if it gave one.
+    pub fn record(&mut self, receipt_ns: u64, latency: Duration, system_latency_s: Option<f64>) {
+        if let Some(s) = system_latency_s.filter(|s| s.is_finite() && *s >= 0.0) {
+            self.system_latency_ns
+                .saturating_record(((s * 1e9) as u64).max(1));
+        }
         let ns = u64::try_from(latency.as_nanos()).unwrap_or(u64::MAX);
         self.latency_ns.saturating_record(ns.max(1));
         if let Some(last) = self.last_receipt_ns.filter(|&last| receipt_ns > last) {
@@ -79,6 +90,10 @@ impl Meter {
             } else {
                 0.0
             },
+            system_latency_p50_ms: (!self.system_latency_ns.is_empty())
+                .then(|| ms(self.system_latency_ns.value_at_quantile(0.5))),
+            system_latency_p99_ms: (!self.system_latency_ns.is_empty())
+                .then(|| ms(self.system_latency_ns.value_at_quantile(0.99))),
             jitter_ms: ms(self
                 .interval_ns
                 .value_at_quantile(0.99)
@@ -90,6 +105,7 @@ impl Meter {
     pub fn reset(&mut self) {
         self.latency_ns.reset();
         self.interval_ns.reset();
+        self.system_latency_ns.reset();
         self.frames = 0;
     }
 }
@@ -105,7 +121,7 @@ mod tests {
         let period_ns = 1_000_000_000 / 240;
         for k in 0..1000u64 {
             let latency = if k % 100 == 7 { 2_000_000 } else { 100_000 };
-            m.record(k * period_ns, Duration::from_nanos(latency));
+            m.record(k * period_ns, Duration::from_nanos(latency), Some(0.004));
         }
         let s = m.summary();
         assert_eq!(s.frames, 1000);
@@ -113,6 +129,7 @@ mod tests {
         assert!((s.latency_max_ms - 2.0).abs() < 0.01, "{s:?}");
         assert!((s.rate_hz - 240.0).abs() < 0.5, "{s:?}");
         assert!(s.jitter_ms < 0.01, "{s:?}");
+        assert!((s.system_latency_p50_ms.unwrap() - 4.0).abs() < 0.01, "{s:?}");
         m.reset();
         assert_eq!(m.summary().frames, 0);
     }

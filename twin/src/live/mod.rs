@@ -145,6 +145,7 @@ enum Inbound {
     Frame {
         frame: AssembledFrame,
         received: Instant,
+        system_latency_s: Option<f64>,
     },
     Note(String),
 }
@@ -229,7 +230,11 @@ pub fn run(
     let started = Instant::now();
     loop {
         match rx.recv_timeout(Duration::from_millis(100)) {
-            Ok(Inbound::Frame { frame, received }) => {
+            Ok(Inbound::Frame {
+                frame,
+                received,
+                system_latency_s,
+            }) => {
                 if !set_up {
                     sink.setup(&engine.setup(
                         config.toml.clone(),
@@ -243,8 +248,8 @@ pub fn run(
                     frames_processed += 1;
                     let latency = received.elapsed();
                     let receipt_ns = nanos_since(started, received);
-                    session.record(receipt_ns, latency);
-                    period.record(receipt_ns, latency);
+                    session.record(receipt_ns, latency, system_latency_s);
+                    period.record(receipt_ns, latency, system_latency_s);
                     let now_active = engine.active_alerts();
                     for a in now_active.iter().filter(|a| !alerts.contains(a)) {
                         status.println(&mut printer.out, &format!("ALERT {}", a.describe(&names)));
@@ -338,7 +343,12 @@ fn network_thread(
                             if let Some(r) = recorder.as_mut() {
                                 r.write(&frame, assembled.time_ns, wall)?;
                             }
-                            match tx.try_send(Inbound::Frame { frame: assembled, received }) {
+                            let inbound = Inbound::Frame {
+                                frame: assembled,
+                                received,
+                                system_latency_s: frame.latency_s,
+                            };
+                            match tx.try_send(inbound) {
                                 Ok(()) => {}
                                 Err(TrySendError::Full(_)) => summary.dropped += 1,
                                 Err(TrySendError::Disconnected(_)) => break,
@@ -564,6 +574,11 @@ pub fn session_table(report: &LiveSessionReport) -> String {
         "latency receipt → sinks: p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms\n",
         m.latency_p50_ms, m.latency_p99_ms, m.latency_max_ms
     ));
+    if let (Some(p50), Some(p99)) = (m.system_latency_p50_ms, m.system_latency_p99_ms) {
+        out.push_str(&format!(
+            "Motive latency (mid-exposure → transmit): p50 {p50:.3} ms, p99 {p99:.3} ms\n"
+        ));
+    }
     out.push_str(&format!(
         "dropped (queue full) {}, late {}, frame-number gaps {}, clock jumps {}, bad timestamps {}, untracked poses {}, duplicate poses {}\n",
         report.frames_dropped_queue_full,
