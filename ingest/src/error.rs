@@ -300,9 +300,7 @@ pub enum NatNetError {
     },
 
     /// A 4.1 byte count is negative, runs past the end, or differs from the bytes its items use.
-    #[error(
-        "{section}: byte count {declared} at offset {offset} does not match: {detail}"
-    )]
+    #[error("{section}: byte count {declared} at offset {offset} does not match: {detail}")]
     ByteCountMismatch {
         /// Section whose byte count it is.
         section: &'static str,
@@ -345,7 +343,9 @@ pub enum NatNetError {
 
     /// A model definition below 4.1 has a dataset type this decoder does not know; without a
     /// byte count the rest cannot be found.
-    #[error("model definitions: unknown dataset type {kind} at offset {offset} (no byte count below 4.1)")]
+    #[error(
+        "model definitions: unknown dataset type {kind} at offset {offset} (no byte count below 4.1)"
+    )]
     UnknownDatasetType {
         /// The type as read.
         kind: i32,

@@ -234,7 +234,11 @@ impl NatNetClient {
             let now = self.now_ns();
             match received {
                 Some((Ok((n, from)), on_command)) => {
-                    let buf = if on_command { &self.command_buf } else { &self.data_buf };
+                    let buf = if on_command {
+                        &self.command_buf
+                    } else {
+                        &self.data_buf
+                    };
                     self.session.handle_datagram(from, &buf[..n], now);
                 }
                 Some((Err(_), _)) => self.session.note_io_error(),

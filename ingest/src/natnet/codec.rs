@@ -679,7 +679,11 @@ impl<'a> Reader<'a> {
     }
 
     /// An `i32` count, checked to be ≥ 0 and to fit `min_item_bytes` per item in what remains.
-    fn count(&mut self, section: &'static str, min_item_bytes: usize) -> Result<usize, NatNetError> {
+    fn count(
+        &mut self,
+        section: &'static str,
+        min_item_bytes: usize,
+    ) -> Result<usize, NatNetError> {
         let offset = self.offset();
         let count = self.i32(section)?;
         let remaining = self.remaining();
@@ -887,11 +891,13 @@ fn parse_rigid_body_description(
         .into_iter()
         .zip(labels)
         .zip(names)
-        .map(|((position_m, active_label), name)| RigidBodyMarkerDescription {
-            position_m,
-            active_label,
-            name,
-        })
+        .map(
+            |((position_m, active_label), name)| RigidBodyMarkerDescription {
+                position_m,
+                active_label,
+                name,
+            },
+        )
         .collect();
     Ok(RigidBodyDescription {
         name,

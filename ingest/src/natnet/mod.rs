@@ -16,11 +16,11 @@ pub mod session;
 pub use crate::error::NatNetError;
 pub use client::{ClientConfig, NatNetClient, Transport};
 pub use codec::{
-    AnalogData, Asset, AssetDescription, AssetMarkerDescription, CameraDescription,
-    ConnectRequest, DataDescription, DeviceDescription, ForcePlateDescription, FrameOfData,
-    FrameParams, LabeledMarker, MarkerSet, MarkerSetDescription, Message, ModelDefinitions,
-    RigidBody, RigidBodyDescription, RigidBodyMarkerDescription, Response, ServerInfo, Skeleton,
-    SkeletonDescription, Version, encode, parse, try_encode,
+    AnalogData, Asset, AssetDescription, AssetMarkerDescription, CameraDescription, ConnectRequest,
+    DataDescription, DeviceDescription, ForcePlateDescription, FrameOfData, FrameParams,
+    LabeledMarker, MarkerSet, MarkerSetDescription, Message, ModelDefinitions, Response, RigidBody,
+    RigidBodyDescription, RigidBodyMarkerDescription, ServerInfo, Skeleton, SkeletonDescription,
+    Version, encode, parse, try_encode,
 };
 pub use server::{EmulatorServer, PacketFaults, ServerConfig, ServerStats, ServerTransport};
 pub use session::{

@@ -185,7 +185,9 @@ struct Shared {
 fn lock(shared: &Mutex<Shared>) -> MutexGuard<'_, Shared> {
     // A panic while holding the lock cannot leave the counters inconsistent in a way that
     // matters; keep serving.
-    shared.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+    shared
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
 /// The emulator's network side. Dropping it stops the command task.
@@ -436,7 +438,10 @@ fn answer(shared: &mut Shared, from: SocketAddr, datagram: &[u8]) -> Option<Mess
                     last_heard: now,
                 });
             }
-            Some(Message::ServerInfo(server_info(&shared.config, client_version)))
+            Some(Message::ServerInfo(server_info(
+                &shared.config,
+                client_version,
+            )))
         }
         Message::RequestModelDef => {
             shared.stats.modeldefs_sent += 1;

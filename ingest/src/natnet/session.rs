@@ -24,8 +24,8 @@ use std::net::{Ipv4Addr, SocketAddr};
 use nalgebra::{Point3, Quaternion, UnitQuaternion};
 
 use super::codec::{
-    ConnectRequest, FrameOfData, Message, ModelDefinitions, Response, ServerInfo, Version,
-    encode, parse,
+    ConnectRequest, FrameOfData, Message, ModelDefinitions, Response, ServerInfo, Version, encode,
+    parse,
 };
 use crate::error::NatNetError;
 use crate::frame_convention::{UpAxis, to_z_up};
@@ -318,7 +318,9 @@ impl Session {
                 Some(t) => t.saturating_add(self.config.connect_retry_ns),
             },
             State::Connected { .. } => {
-                let mut next = self.last_rx_ns.saturating_add(self.config.reconnect_timeout_ns);
+                let mut next = self
+                    .last_rx_ns
+                    .saturating_add(self.config.reconnect_timeout_ns);
                 if self.config.unicast {
                     next = next.min(
                         self.last_keepalive_ns
@@ -374,7 +376,11 @@ impl Session {
                 }
             }
             State::Connected { .. } => {
-                if now_ns >= self.last_rx_ns.saturating_add(self.config.reconnect_timeout_ns) {
+                if now_ns
+                    >= self
+                        .last_rx_ns
+                        .saturating_add(self.config.reconnect_timeout_ns)
+                {
                     self.stats.disconnects += 1;
                     self.events.push_back(ClientEvent::Disconnected);
                     self.modeldef_pending_since_ns = None;
@@ -449,9 +455,12 @@ impl Session {
         self.state = State::Connected { version };
         self.last_keepalive_ns = now_ns;
         self.modeldef_pending_since_ns = None;
-        self.events.push_back(ClientEvent::Connected { server_info: info });
+        self.events
+            .push_back(ClientEvent::Connected { server_info: info });
         match self.config.requested_bitstream {
-            Some(wanted) if self.config.unicast && version >= Version::V4_0 && wanted != version => {
+            Some(wanted)
+                if self.config.unicast && version >= Version::V4_0 && wanted != version =>
+            {
                 self.send(&Message::Request(format!(
                     "Bitstream,{}.{}",
                     wanted.major, wanted.minor
@@ -558,5 +567,4 @@ impl Session {
             bodies,
         }));
     }
-
 }

@@ -137,8 +137,14 @@ fn length_must_equal_header_plus_payload() {
             actual: 199
         })
     );
-    assert_eq!(parse(&[7, 0, 0], Version::V4_1), Err(NatNetError::TooShort { len: 3 }));
-    assert_eq!(parse(&[], Version::V4_1), Err(NatNetError::TooShort { len: 0 }));
+    assert_eq!(
+        parse(&[7, 0, 0], Version::V4_1),
+        Err(NatNetError::TooShort { len: 3 })
+    );
+    assert_eq!(
+        parse(&[], Version::V4_1),
+        Err(NatNetError::TooShort { len: 0 })
+    );
 }
 
 /// Rewrites the payload length after editing a datagram.
@@ -153,13 +159,24 @@ fn a_huge_or_negative_count_is_bad_count_before_allocating() {
     bytes[0x18..0x1c].copy_from_slice(&i32::MAX.to_le_bytes());
     let err = parse(&bytes, Version::V4_1).unwrap_err();
     assert!(
-        matches!(err, NatNetError::BadCount { section: "rigid bodies", offset: 0x18, count: i32::MAX, .. }),
+        matches!(
+            err,
+            NatNetError::BadCount {
+                section: "rigid bodies",
+                offset: 0x18,
+                count: i32::MAX,
+                ..
+            }
+        ),
         "{err}"
     );
     let mut bytes = worked_example_3_1();
     bytes[0x10..0x14].copy_from_slice(&(-1i32).to_le_bytes());
     let err = parse(&bytes, Version::V3_1).unwrap_err();
-    assert!(matches!(err, NatNetError::BadCount { count: -1, .. }), "{err}");
+    assert!(
+        matches!(err, NatNetError::BadCount { count: -1, .. }),
+        "{err}"
+    );
     assert!(err.to_string().contains("rigid bodies"), "{err}");
 }
 
@@ -170,7 +187,15 @@ fn a_4_1_byte_count_must_match_its_items() {
     bytes[0x1c] = 75;
     let err = parse(&bytes, Version::V4_1).unwrap_err();
     assert!(
-        matches!(err, NatNetError::BadCount { section: "rigid bodies", count: 2, remaining: 75, .. }),
+        matches!(
+            err,
+            NatNetError::BadCount {
+                section: "rigid bodies",
+                count: 2,
+                remaining: 75,
+                ..
+            }
+        ),
         "{err}"
     );
     // Marker sets: count 0 but byte count 4 (and 4 bytes of junk inserted).
@@ -180,14 +205,31 @@ fn a_4_1_byte_count_must_match_its_items() {
     fix_length(&mut bytes);
     let err = parse(&bytes, Version::V4_1).unwrap_err();
     assert!(
-        matches!(err, NatNetError::ByteCountMismatch { section: "marker sets", offset: 0x0c, declared: 4, .. }),
+        matches!(
+            err,
+            NatNetError::ByteCountMismatch {
+                section: "marker sets",
+                offset: 0x0c,
+                declared: 4,
+                ..
+            }
+        ),
         "{err}"
     );
     // A byte count past the end.
     let mut bytes = hex(WORKED_EXAMPLE_4_1);
     bytes[0x0c..0x10].copy_from_slice(&10_000i32.to_le_bytes());
     let err = parse(&bytes, Version::V4_1).unwrap_err();
-    assert!(matches!(err, NatNetError::ByteCountMismatch { declared: 10_000, .. }), "{err}");
+    assert!(
+        matches!(
+            err,
+            NatNetError::ByteCountMismatch {
+                declared: 10_000,
+                ..
+            }
+        ),
+        "{err}"
+    );
 }
 
 #[test]
@@ -196,14 +238,21 @@ fn the_end_of_data_tag_must_be_zero_and_nothing_may_follow() {
     bytes[0xc6] = 1;
     assert_eq!(
         parse(&bytes, Version::V4_1),
-        Err(NatNetError::BadEndTag { offset: 0xc6, found: 1 })
+        Err(NatNetError::BadEndTag {
+            offset: 0xc6,
+            found: 1
+        })
     );
     let mut bytes = hex(WORKED_EXAMPLE_4_1);
     bytes.extend_from_slice(&[0, 0]);
     fix_length(&mut bytes);
     assert_eq!(
         parse(&bytes, Version::V4_1),
-        Err(NatNetError::TrailingBytes { message_id: 7, offset: 202, extra: 2 })
+        Err(NatNetError::TrailingBytes {
+            message_id: 7,
+            offset: 202,
+            extra: 2
+        })
     );
 }
 
@@ -216,13 +265,25 @@ fn a_4_0_frame_with_a_precision_timestamp_is_rejected() {
     bytes.splice(suffix_end..suffix_end, [9, 0, 0, 0, 9, 0, 0, 0]);
     fix_length(&mut bytes);
     let err = parse(&bytes, Version::V4_0).unwrap_err();
-    assert!(matches!(err, NatNetError::BadEndTag { .. } | NatNetError::TrailingBytes { .. }), "{err}");
+    assert!(
+        matches!(
+            err,
+            NatNetError::BadEndTag { .. } | NatNetError::TrailingBytes { .. }
+        ),
+        "{err}"
+    );
 }
 
 #[test]
 fn unknown_ids_are_not_errors() {
-    assert_eq!(parse(&[42, 0, 0, 0], Version::V4_1), Ok(Message::Unknown { id: 42 }));
-    assert_eq!(parse(&[200, 1, 2, 0, 9, 9], Version::V3_0), Ok(Message::Unknown { id: 456 }));
+    assert_eq!(
+        parse(&[42, 0, 0, 0], Version::V4_1),
+        Ok(Message::Unknown { id: 42 })
+    );
+    assert_eq!(
+        parse(&[200, 1, 2, 0, 9, 9], Version::V3_0),
+        Ok(Message::Unknown { id: 456 })
+    );
 }
 
 #[test]
@@ -233,7 +294,10 @@ fn unsupported_versions_are_refused_for_frames_only() {
         Err(NatNetError::UnsupportedVersion { major: 2, minor: 9 })
     );
     let keepalive = encode(&Message::KeepAlive, Version::V4_1);
-    assert_eq!(parse(&keepalive, Version::new(2, 9)), Ok(Message::KeepAlive));
+    assert_eq!(
+        parse(&keepalive, Version::new(2, 9)),
+        Ok(Message::KeepAlive)
+    );
 }
 
 #[test]
@@ -246,7 +310,10 @@ fn connect_requests_of_every_sample_length_are_accepted() {
         let mut bytes = vec![0, 0];
         bytes.extend_from_slice(&u16::try_from(payload.len()).unwrap().to_le_bytes());
         bytes.extend_from_slice(&payload);
-        assert!(matches!(parse(&bytes, Version::V4_1), Ok(Message::Connect(_))));
+        assert!(matches!(
+            parse(&bytes, Version::V4_1),
+            Ok(Message::Connect(_))
+        ));
     }
     let Ok(Message::Connect(c)) = parse(&[0, 0, 5, 0, b'P', b'i', b'n', b'g', 0], Version::V3_0)
     else {
@@ -284,10 +351,15 @@ fn server_info_is_279_bytes_or_264_without_the_3_0_fields() {
 #[test]
 fn responses_four_bytes_are_numbers_otherwise_text() {
     let value = encode(&Message::Response(Response::Value(240.0)), Version::V4_1);
-    let Ok(Message::Response(r)) = parse(&value, Version::V4_1) else { panic!() };
+    let Ok(Message::Response(r)) = parse(&value, Version::V4_1) else {
+        panic!()
+    };
     assert_eq!(r.value_f32(), Some(240.0));
     for text in ["", "ab", "abc", "Bitstream,4.1"] {
-        let bytes = encode(&Message::Response(Response::Text(text.into())), Version::V4_1);
+        let bytes = encode(
+            &Message::Response(Response::Text(text.into())),
+            Version::V4_1,
+        );
         assert_eq!(
             parse(&bytes, Version::V4_1),
             Ok(Message::Response(Response::Text(text.into()))),
@@ -308,7 +380,10 @@ fn below_4_1_an_unknown_dataset_type_is_an_error_at_4_1_it_is_skipped() {
     assert_eq!(
         parse(&at_41, Version::V4_1),
         Ok(Message::ModelDef(ModelDefinitions {
-            datasets: vec![DataDescription::Unknown { kind: 9, body: vec![1, 2, 3] }]
+            datasets: vec![DataDescription::Unknown {
+                kind: 9,
+                body: vec![1, 2, 3]
+            }]
         }))
     );
     let mut at_31 = vec![5, 0, 0, 0];
@@ -329,7 +404,18 @@ fn a_4_1_dataset_byte_count_is_verified() {
     let n = i32::from_le_bytes(bytes[12..16].try_into().unwrap());
     bytes[12..16].copy_from_slice(&(n + 1).to_le_bytes());
     let err = parse(&bytes, Version::V4_1).unwrap_err();
-    assert!(matches!(err, NatNetError::ByteCountMismatch { section: "dataset", .. } | NatNetError::UnknownDatasetType { .. } | NatNetError::Truncated { .. } | NatNetError::BadCount { .. }), "{err}");
+    assert!(
+        matches!(
+            err,
+            NatNetError::ByteCountMismatch {
+                section: "dataset",
+                ..
+            } | NatNetError::UnknownDatasetType { .. }
+                | NatNetError::Truncated { .. }
+                | NatNetError::BadCount { .. }
+        ),
+        "{err}"
+    );
 }
 
 #[test]
@@ -337,7 +423,9 @@ fn rigid_body_description_marker_names_only_from_4_0() {
     let defs = full_model_definitions(Version::V4_0);
     let b40 = encode(&Message::ModelDef(defs.clone()), Version::V4_0);
     let b31 = encode(&Message::ModelDef(defs), Version::V3_1);
-    let Ok(Message::ModelDef(back)) = parse(&b31, Version::V3_1) else { panic!() };
+    let Ok(Message::ModelDef(back)) = parse(&b31, Version::V3_1) else {
+        panic!()
+    };
     let rb = back.rigid_bodies().next().unwrap();
     assert_eq!(rb.name, "uav1");
     assert!(rb.markers.iter().all(|m| m.name.is_empty()));

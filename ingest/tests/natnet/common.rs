@@ -57,7 +57,11 @@ pub fn frame(version: Version) -> impl Strategy<Value = FrameOfData> {
         vec(rigid_body(), 0..5),
         vec((any::<i32>(), vec(rigid_body(), 0..3)), 0..3),
         vec(
-            (any::<i32>(), vec(rigid_body(), 0..3), vec(labeled_marker(), 0..3)),
+            (
+                any::<i32>(),
+                vec(rigid_body(), 0..3),
+                vec(labeled_marker(), 0..3),
+            ),
             0..3,
         ),
         vec(labeled_marker(), 0..4),
@@ -81,7 +85,11 @@ pub fn frame(version: Version) -> impl Strategy<Value = FrameOfData> {
             .collect(),
         legacy_markers: s.2,
         rigid_bodies: s.3,
-        skeletons: s.4.into_iter().map(|(id, bones)| Skeleton { id, bones }).collect(),
+        skeletons: s
+            .4
+            .into_iter()
+            .map(|(id, bones)| Skeleton { id, bones })
+            .collect(),
         assets: if v41 {
             s.5.into_iter()
                 .map(|(id, rigid_bodies, markers)| Asset {
@@ -117,20 +125,24 @@ pub fn rigid_body_description(version: Version) -> impl Strategy<Value = RigidBo
         v3(),
         vec((v3(), any::<i32>(), name()), 0..4),
     )
-        .prop_map(move |(name, id, parent_id, offset_m, markers)| RigidBodyDescription {
-            name,
-            id,
-            parent_id,
-            offset_m,
-            markers: markers
-                .into_iter()
-                .map(|(position_m, active_label, name)| RigidBodyMarkerDescription {
-                    position_m,
-                    active_label,
-                    name: if named { name } else { String::new() },
-                })
-                .collect(),
-        })
+        .prop_map(
+            move |(name, id, parent_id, offset_m, markers)| RigidBodyDescription {
+                name,
+                id,
+                parent_id,
+                offset_m,
+                markers: markers
+                    .into_iter()
+                    .map(
+                        |(position_m, active_label, name)| RigidBodyMarkerDescription {
+                            position_m,
+                            active_label,
+                            name: if named { name } else { String::new() },
+                        },
+                    )
+                    .collect(),
+            },
+        )
 }
 
 pub fn data_description(version: Version) -> impl Strategy<Value = DataDescription> {
@@ -143,29 +155,47 @@ pub fn data_description(version: Version) -> impl Strategy<Value = DataDescripti
         (name(), any::<i32>(), vec(rb(), 0..3)).prop_map(|(name, id, bones)| {
             DataDescription::Skeleton(SkeletonDescription { name, id, bones })
         }),
-        (any::<i32>(), name(), f(), f(), v3(), f(), v3(), any::<[i32; 2]>(), vec(name(), 0..4))
-            .prop_map(|(id, serial, w, l, origin_m, c, corner, t, channel_names)| {
-                let mut calibration_matrix = [[0f32; 12]; 12];
-                for (i, row) in calibration_matrix.iter_mut().enumerate() {
-                    for (j, v) in row.iter_mut().enumerate() {
-                        *v = c + (i * 12 + j) as f32;
+        (
+            any::<i32>(),
+            name(),
+            f(),
+            f(),
+            v3(),
+            f(),
+            v3(),
+            any::<[i32; 2]>(),
+            vec(name(), 0..4)
+        )
+            .prop_map(
+                |(id, serial, w, l, origin_m, c, corner, t, channel_names)| {
+                    let mut calibration_matrix = [[0f32; 12]; 12];
+                    for (i, row) in calibration_matrix.iter_mut().enumerate() {
+                        for (j, v) in row.iter_mut().enumerate() {
+                            *v = c + (i * 12 + j) as f32;
+                        }
                     }
+                    DataDescription::ForcePlate(Box::new(ForcePlateDescription {
+                        id,
+                        serial,
+                        width_m: w,
+                        length_m: l,
+                        origin_m,
+                        calibration_matrix,
+                        corners_m: [corner, [corner[0], 0.0, 1.0], [0.0; 3], [-1.0, 2.0, 3.0]],
+                        plate_type: t[0],
+                        channel_data_type: t[1],
+                        channel_names,
+                    }))
                 }
-                DataDescription::ForcePlate(Box::new(ForcePlateDescription {
-                    id,
-                    serial,
-                    width_m: w,
-                    length_m: l,
-                    origin_m,
-                    calibration_matrix,
-                    corners_m: [corner, [corner[0], 0.0, 1.0], [0.0; 3], [-1.0, 2.0, 3.0]],
-                    plate_type: t[0],
-                    channel_data_type: t[1],
-                    channel_names,
-                }))
-            }),
-        (any::<i32>(), name(), name(), any::<[i32; 2]>(), vec(name(), 0..4)).prop_map(
-            |(id, name, serial, t, channel_names)| {
+            ),
+        (
+            any::<i32>(),
+            name(),
+            name(),
+            any::<[i32; 2]>(),
+            vec(name(), 0..4)
+        )
+            .prop_map(|(id, name, serial, t, channel_names)| {
                 DataDescription::Device(DeviceDescription {
                     id,
                     name,
@@ -174,8 +204,7 @@ pub fn data_description(version: Version) -> impl Strategy<Value = DataDescripti
                     channel_data_type: t[1],
                     channel_names,
                 })
-            }
-        ),
+            }),
         (name(), v3(), v4()).prop_map(|(name, position_m, orientation_xyzw)| {
             DataDescription::Camera(CameraDescription {
                 name,
@@ -197,13 +226,15 @@ pub fn data_description(version: Version) -> impl Strategy<Value = DataDescripti
                     rigid_bodies,
                     markers: markers
                         .into_iter()
-                        .map(|(name, id, position_m, size_m, params)| AssetMarkerDescription {
-                            name,
-                            id,
-                            position_m,
-                            size_m,
-                            params,
-                        })
+                        .map(
+                            |(name, id, position_m, size_m, params)| AssetMarkerDescription {
+                                name,
+                                id,
+                                position_m,
+                                size_m,
+                                params,
+                            },
+                        )
                         .collect(),
                 })
             }),
@@ -232,40 +263,49 @@ pub fn server_info() -> impl Strategy<Value = ServerInfo> {
         any::<[u8; 4]>(),
         proptest::option::of((any::<u64>(), any::<u16>(), any::<bool>(), any::<[u8; 4]>())),
     )
-        .prop_map(|(app_name, app_version, natnet_version, extra)| match extra {
-            Some((hz, port, multicast, group)) => ServerInfo {
-                app_name,
-                app_version,
-                natnet_version,
-                clock_hz: Some(hz),
-                data_port: port,
-                multicast,
-                multicast_group: Ipv4Addr::from(group),
+        .prop_map(
+            |(app_name, app_version, natnet_version, extra)| match extra {
+                Some((hz, port, multicast, group)) => ServerInfo {
+                    app_name,
+                    app_version,
+                    natnet_version,
+                    clock_hz: Some(hz),
+                    data_port: port,
+                    multicast,
+                    multicast_group: Ipv4Addr::from(group),
+                },
+                None => ServerInfo {
+                    app_name,
+                    app_version,
+                    natnet_version,
+                    clock_hz: None,
+                    data_port: 0,
+                    multicast: false,
+                    multicast_group: Ipv4Addr::UNSPECIFIED,
+                },
             },
-            None => ServerInfo {
-                app_name,
-                app_version,
-                natnet_version,
-                clock_hz: None,
-                data_port: 0,
-                multicast: false,
-                multicast_group: Ipv4Addr::UNSPECIFIED,
-            },
-        })
+        )
 }
 
 /// Every message kind; frames and model definitions for `version`.
 pub fn message(version: Version) -> impl Strategy<Value = Message> {
     prop_oneof![
-        (name(), any::<[u8; 4]>(), any::<[u8; 4]>(), any::<bool>(), any::<[u8; 4]>()).prop_map(
-            |(client_name, a, b, s, r)| Message::Connect(ConnectRequest {
-                client_name,
-                client_version: a,
-                client_natnet_version: b,
-                subscribed_data_only: s,
-                requested_bitstream: r,
-            })
-        ),
+        (
+            name(),
+            any::<[u8; 4]>(),
+            any::<[u8; 4]>(),
+            any::<bool>(),
+            any::<[u8; 4]>()
+        )
+            .prop_map(
+                |(client_name, a, b, s, r)| Message::Connect(ConnectRequest {
+                    client_name,
+                    client_version: a,
+                    client_natnet_version: b,
+                    subscribed_data_only: s,
+                    requested_bitstream: r,
+                })
+            ),
         server_info().prop_map(Message::ServerInfo),
         name().prop_map(Message::Request),
         any::<i32>().prop_map(|s| Message::Response(Response::Status(s))),
@@ -373,7 +413,11 @@ pub fn full_frame(version: Version, frame_number: i32) -> FrameOfData {
         camera_mid_exposure_ticks: 125_000_000,
         camera_data_received_ticks: 125_020_000,
         transmit_ticks: 125_050_000,
-        precision_timestamp_s: if version >= Version::V4_1 { 1_700_000_000 } else { 0 },
+        precision_timestamp_s: if version >= Version::V4_1 {
+            1_700_000_000
+        } else {
+            0
+        },
         precision_timestamp_fraction: if version >= Version::V4_1 { 123_456 } else { 0 },
         params: FrameParams(FrameParams::RECORDING),
     }
@@ -386,12 +430,20 @@ pub fn full_model_definitions(version: Version) -> ModelDefinitions {
             RigidBodyMarkerDescription {
                 position_m: [0.05, 0.0, 0.0],
                 active_label: 0,
-                name: if version >= Version::V4_0 { format!("{name}_m1") } else { String::new() },
+                name: if version >= Version::V4_0 {
+                    format!("{name}_m1")
+                } else {
+                    String::new()
+                },
             },
             RigidBodyMarkerDescription {
                 position_m: [0.0, 0.0, 0.05],
                 active_label: 3,
-                name: if version >= Version::V4_0 { format!("{name}_m2") } else { String::new() },
+                name: if version >= Version::V4_0 {
+                    format!("{name}_m2")
+                } else {
+                    String::new()
+                },
             },
         ],
         offset_m: [0.0, 0.01, 0.0],
@@ -417,7 +469,12 @@ pub fn full_model_definitions(version: Version) -> ModelDefinitions {
             length_m: 0.4,
             origin_m: [0.0, -0.04, 0.0],
             calibration_matrix: [[0.5; 12]; 12],
-            corners_m: [[0.3, 0.0, 0.2], [-0.3, 0.0, 0.2], [-0.3, 0.0, -0.2], [0.3, 0.0, -0.2]],
+            corners_m: [
+                [0.3, 0.0, 0.2],
+                [-0.3, 0.0, 0.2],
+                [-0.3, 0.0, -0.2],
+                [0.3, 0.0, -0.2],
+            ],
             plate_type: 1,
             channel_data_type: 2,
             channel_names: vec!["Fx".into(), "Fy".into(), "Fz".into()],

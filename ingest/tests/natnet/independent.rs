@@ -67,18 +67,28 @@ fn assert_rigid_body(py: &Value, rb: &RigidBody, error_key: &str) {
 }
 
 fn assert_frame(py: &Value, ours: &FrameOfData, version: Version) {
-    assert!(py["error"].is_null(), "natnetsdk at {version}: {}", py["error"]);
+    assert!(
+        py["error"].is_null(),
+        "natnetsdk at {version}: {}",
+        py["error"]
+    );
     // natnetsdk stops before the end-of-data tag.
     assert_eq!(i(&py["consumed"]), i(&py["payload_len"]) - 4);
     let d = &py["decoded"];
-    assert_eq!(i(&d["prefix_data"]["frame_number"]), i64::from(ours.frame_number));
+    assert_eq!(
+        i(&d["prefix_data"]["frame_number"]),
+        i64::from(ours.frame_number)
+    );
 
     let sets = list(&d["marker_set_data"]["marker_data_list"]);
     assert_eq!(sets.len(), ours.marker_sets.len());
     for (p, o) in sets.iter().zip(&ours.marker_sets) {
         assert_eq!(p["model_name"], o.name.as_str());
         let flat: Vec<f32> = o.positions_m.iter().flatten().copied().collect();
-        let py_flat: Vec<Value> = list(&p["marker_pos_list"]).iter().flat_map(|x| list(x).clone()).collect();
+        let py_flat: Vec<Value> = list(&p["marker_pos_list"])
+            .iter()
+            .flat_map(|x| list(x).clone())
+            .collect();
         assert_floats(&Value::Array(py_flat), &flat, "marker set positions");
     }
     let legacy = list(&d["legacy_other_markers"]["marker_pos_list"]);
@@ -150,7 +160,10 @@ fn assert_frame(py: &Value, ours: &FrameOfData, version: Version) {
             let channels = list(&p["channel_data_list"]);
             assert_eq!(channels.len(), o.channels.len());
             for (pc, oc) in channels.iter().zip(&o.channels) {
-                let samples: Vec<Value> = list(&pc["frame_list"]).iter().flat_map(|x| list(x).clone()).collect();
+                let samples: Vec<Value> = list(&pc["frame_list"])
+                    .iter()
+                    .flat_map(|x| list(x).clone())
+                    .collect();
                 assert_floats(&Value::Array(samples), oc, key);
             }
         }
@@ -160,12 +173,24 @@ fn assert_frame(py: &Value, ours: &FrameOfData, version: Version) {
     assert_eq!(i(&s["timecode"]), i64::from(ours.timecode));
     assert_eq!(i(&s["timecode_sub"]), i64::from(ours.timecode_subframe));
     assert!((f(&s["timestamp"]) - ours.timestamp_s).abs() < 1e-12);
-    assert_eq!(s["stamp_camera_mid_exposure"].as_u64(), Some(ours.camera_mid_exposure_ticks));
-    assert_eq!(s["stamp_data_received"].as_u64(), Some(ours.camera_data_received_ticks));
+    assert_eq!(
+        s["stamp_camera_mid_exposure"].as_u64(),
+        Some(ours.camera_mid_exposure_ticks)
+    );
+    assert_eq!(
+        s["stamp_data_received"].as_u64(),
+        Some(ours.camera_data_received_ticks)
+    );
     assert_eq!(s["stamp_transmit"].as_u64(), Some(ours.transmit_ticks));
     if version >= Version::V4_1 {
-        assert_eq!(i(&s["prec_timestamp_secs"]), i64::from(ours.precision_timestamp_s));
-        assert_eq!(i(&s["prec_timestamp_frac_secs"]), i64::from(ours.precision_timestamp_fraction));
+        assert_eq!(
+            i(&s["prec_timestamp_secs"]),
+            i64::from(ours.precision_timestamp_s)
+        );
+        assert_eq!(
+            i(&s["prec_timestamp_frac_secs"]),
+            i64::from(ours.precision_timestamp_fraction)
+        );
     }
     assert_eq!(i(&s["param"]), i64::from(ours.params.0));
     assert_eq!(s["is_recording"], ours.params.recording());
@@ -189,7 +214,11 @@ fn assert_rb_description(p: &Value, o: &RigidBodyDescription, version: Version) 
 }
 
 fn assert_model_definitions(py: &Value, ours: &ModelDefinitions, version: Version) {
-    assert!(py["error"].is_null(), "natnetsdk at {version}: {}", py["error"]);
+    assert!(
+        py["error"].is_null(),
+        "natnetsdk at {version}: {}",
+        py["error"]
+    );
     assert_eq!(py["consumed"], py["payload_len"]);
     let d = &py["decoded"];
     let mut n = 0;
@@ -199,7 +228,10 @@ fn assert_model_definitions(py: &Value, ours: &ModelDefinitions, version: Versio
             DataDescription::MarkerSet(o) => {
                 let p = &d["marker_set_list"][0];
                 assert_eq!(p["marker_set_name"], o.name.as_str());
-                let names: Vec<&str> = list(&p["marker_names_list"]).iter().map(|x| x.as_str().unwrap()).collect();
+                let names: Vec<&str> = list(&p["marker_names_list"])
+                    .iter()
+                    .map(|x| x.as_str().unwrap())
+                    .collect();
                 assert_eq!(names, o.marker_names);
             }
             DataDescription::RigidBody(_) => {}
@@ -279,20 +311,40 @@ fn natnetsdk_decodes_our_frames_and_model_definitions_for_every_version() {
         datagrams.push((v, encode(&Message::ModelDef(full_model_definitions(v)), v)));
     }
     // The 4.0 frame once more, decoded by natnetsdk as 3.1 (same wire format, see the module docs).
-    let frame_4_0 = encode(&Message::FrameOfData(full_frame(Version::V4_0, 77)), Version::V4_0);
-    assert_eq!(frame_4_0, encode(&Message::FrameOfData(full_frame(Version::V3_1, 77)), Version::V3_1));
+    let frame_4_0 = encode(
+        &Message::FrameOfData(full_frame(Version::V4_0, 77)),
+        Version::V4_0,
+    );
+    assert_eq!(
+        frame_4_0,
+        encode(
+            &Message::FrameOfData(full_frame(Version::V3_1, 77)),
+            Version::V3_1
+        )
+    );
     datagrams.push((Version::V3_1, frame_4_0));
     // The §9 worked example.
-    datagrams.push((Version::V4_1, encode(&Message::FrameOfData(worked_example_frame()), Version::V4_1)));
+    datagrams.push((
+        Version::V4_1,
+        encode(&Message::FrameOfData(worked_example_frame()), Version::V4_1),
+    ));
 
     let py = natnetsdk(&datagrams);
     assert_eq!(py.len(), datagrams.len());
-    assert_eq!(py[6]["decoded"]["asset_data"]["asset_list"].as_array().map(Vec::len), Some(1));
+    assert_eq!(
+        py[6]["decoded"]["asset_data"]["asset_list"]
+            .as_array()
+            .map(Vec::len),
+        Some(1)
+    );
     for (k, v) in Version::SUPPORTED.into_iter().enumerate() {
         let (frame, defs) = (&py[2 * k], &py[2 * k + 1]);
         if v == Version::V4_0 {
             // §11.1: natnetsdk wants a precision timestamp at 4.0 and runs out of bytes.
-            assert!(frame["error"].is_string(), "natnetsdk now decodes 4.0 frames without the precision stamp: {frame}");
+            assert!(
+                frame["error"].is_string(),
+                "natnetsdk now decodes 4.0 frames without the precision stamp: {frame}"
+            );
         } else {
             assert_frame(frame, &full_frame(v, 77), v);
         }
@@ -313,7 +365,10 @@ fn natnetsdk_reads_our_server_info() {
         multicast: true,
         multicast_group: DEFAULT_MULTICAST_GROUP,
     };
-    let py = natnetsdk(&[(Version::V4_1, encode(&Message::ServerInfo(info), Version::V4_1))]);
+    let py = natnetsdk(&[(
+        Version::V4_1,
+        encode(&Message::ServerInfo(info), Version::V4_1),
+    )]);
     let d = &py[0]["decoded"];
     assert!(py[0]["error"].is_null(), "{}", py[0]["error"]);
     assert_eq!(d["application_name"], "quadtwin Motive emulator");

@@ -18,12 +18,19 @@ const GROUP: Ipv4Addr = DEFAULT_MULTICAST_GROUP;
 const BODIES: [(&str, i32); 3] = [("uav1", 1), ("uav2", 2), ("uav3", 3)];
 
 fn bodies() -> Vec<RigidBodyDescription> {
-    BODIES.iter().map(|(n, id)| RigidBodyDescription::new(*n, *id)).collect()
+    BODIES
+        .iter()
+        .map(|(n, id)| RigidBodyDescription::new(*n, *id))
+        .collect()
 }
 
 /// A UDP port that was free a moment ago (for multicast data ports, which the client binds).
 fn free_port() -> u16 {
-    StdUdpSocket::bind("0.0.0.0:0").unwrap().local_addr().unwrap().port()
+    StdUdpSocket::bind("0.0.0.0:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
 }
 
 /// The Z-up truth of body `id` in frame `n`.
@@ -67,25 +74,32 @@ fn motive_frame(n: i32) -> FrameOfData {
 fn multicast_available() -> Result<(), String> {
     use socket2::{Domain, Protocol, Socket, Type};
     let port = free_port();
-    let rx = Socket::new(Domain::IPV4, Type::DGRAM, Some(Protocol::UDP)).map_err(|e| e.to_string())?;
+    let rx =
+        Socket::new(Domain::IPV4, Type::DGRAM, Some(Protocol::UDP)).map_err(|e| e.to_string())?;
     rx.set_reuse_address(true).map_err(|e| e.to_string())?;
     rx.bind(&SocketAddrV4::new(Ipv4Addr::UNSPECIFIED, port).into())
         .map_err(|e| format!("bind 0.0.0.0:{port}: {e}"))?;
     rx.join_multicast_v4(&GROUP, &Ipv4Addr::LOCALHOST)
         .map_err(|e| format!("IP_ADD_MEMBERSHIP {GROUP} on 127.0.0.1: {e}"))?;
-    rx.set_read_timeout(Some(Duration::from_millis(500))).map_err(|e| e.to_string())?;
-    let tx = Socket::new(Domain::IPV4, Type::DGRAM, Some(Protocol::UDP)).map_err(|e| e.to_string())?;
+    rx.set_read_timeout(Some(Duration::from_millis(500)))
+        .map_err(|e| e.to_string())?;
+    let tx =
+        Socket::new(Domain::IPV4, Type::DGRAM, Some(Protocol::UDP)).map_err(|e| e.to_string())?;
     tx.set_multicast_loop_v4(true).map_err(|e| e.to_string())?;
     tx.set_multicast_if_v4(&Ipv4Addr::LOCALHOST)
         .map_err(|e| format!("IP_MULTICAST_IF 127.0.0.1: {e}"))?;
     tx.send_to(b"probe", &SocketAddrV4::new(GROUP, port).into())
-        .map_err(|e| format!("send to {GROUP}:{port} via 127.0.0.1: {e} (no multicast route on lo?)"))?;
+        .map_err(|e| {
+            format!("send to {GROUP}:{port} via 127.0.0.1: {e} (no multicast route on lo?)")
+        })?;
     let rx: StdUdpSocket = rx.into();
     let mut buf = [0u8; 16];
     match rx.recv_from(&mut buf) {
         Ok((5, _)) => Ok(()),
         Ok((n, _)) => Err(format!("probe came back with {n} bytes")),
-        Err(e) => Err(format!("probe sent to {GROUP}:{port} via 127.0.0.1 never arrived: {e}")),
+        Err(e) => Err(format!(
+            "probe sent to {GROUP}:{port} via 127.0.0.1 never arrived: {e}"
+        )),
     }
 }
 
@@ -94,7 +108,9 @@ fn require_multicast() -> bool {
     match multicast_available() {
         Ok(()) => true,
         Err(reason) if std::env::var_os("QUADTWIN_SKIP_MULTICAST").is_some() => {
-            eprintln!("NOT RUN (QUADTWIN_SKIP_MULTICAST set): multicast on loopback unavailable: {reason}");
+            eprintln!(
+                "NOT RUN (QUADTWIN_SKIP_MULTICAST set): multicast on loopback unavailable: {reason}"
+            );
             false
         }
         Err(reason) => panic!(
@@ -132,12 +148,21 @@ async fn wait_ready(client: &mut NatNetClient) {
 async fn stream(version: Version, multicast: bool, faults: PacketFaults, n: i32) -> Run {
     let data_port = free_port();
     let server_transport = if multicast {
-        ServerTransport::Multicast { group: GROUP, data_port, interface: Ipv4Addr::LOCALHOST }
+        ServerTransport::Multicast {
+            group: GROUP,
+            data_port,
+            interface: Ipv4Addr::LOCALHOST,
+        }
     } else {
         ServerTransport::Unicast
     };
     let mut server = EmulatorServer::bind(
-        ServerConfig { version, transport: server_transport, faults, ..ServerConfig::default() },
+        ServerConfig {
+            version,
+            transport: server_transport,
+            faults,
+            ..ServerConfig::default()
+        },
         bodies(),
     )
     .await
@@ -146,7 +171,10 @@ async fn stream(version: Version, multicast: bool, faults: PacketFaults, n: i32)
     let config = ClientConfig {
         command_port: addr.port(),
         transport: if multicast {
-            Transport::Multicast { group: GROUP, data_port }
+            Transport::Multicast {
+                group: GROUP,
+                data_port,
+            }
         } else {
             Transport::Unicast
         },
@@ -161,7 +189,11 @@ async fn stream(version: Version, multicast: bool, faults: PacketFaults, n: i32)
         let mut frames = Vec::new();
         let mut sender_done = false;
         loop {
-            let wait = if sender_done { Duration::from_millis(300) } else { Duration::from_secs(10) };
+            let wait = if sender_done {
+                Duration::from_millis(300)
+            } else {
+                Duration::from_secs(10)
+            };
             tokio::select! {
                 r = timeout(wait, client.next_event()) => match r {
                     Ok(Ok(ClientEvent::Frame(f))) => frames.push(f),
@@ -181,8 +213,15 @@ async fn stream(version: Version, multicast: bool, faults: PacketFaults, n: i32)
     }
     server.flush().await.unwrap();
     done_tx.send(()).unwrap();
-    let (frames, client) = timeout(Duration::from_secs(30), receiver).await.unwrap().unwrap();
-    Run { frames, client, server: server.stats() }
+    let (frames, client) = timeout(Duration::from_secs(30), receiver)
+        .await
+        .unwrap()
+        .unwrap();
+    Run {
+        frames,
+        client,
+        server: server.stats(),
+    }
 }
 
 /// Every frame arrived, in order, once, with the poses converted back to the Z-up truth.
@@ -216,19 +255,36 @@ fn assert_counts_balance(run: &Run, n: i32) {
         "client {c:?}\nserver {s:?}"
     );
     assert_eq!(s.frame_datagrams_sent, s.frames - s.dropped + s.duplicated);
-    assert_eq!(c.frames_emitted + c.duplicate_frames + c.out_of_order_frames, c.frames_decoded);
-    assert_eq!(c.duplicate_frames, s.duplicated, "client {c:?}\nserver {s:?}");
+    assert_eq!(
+        c.frames_emitted + c.duplicate_frames + c.out_of_order_frames,
+        c.frames_decoded
+    );
+    assert_eq!(
+        c.duplicate_frames, s.duplicated,
+        "client {c:?}\nserver {s:?}"
+    );
     assert_eq!(
         c.frames_emitted + c.out_of_order_frames,
         s.frames - s.dropped - s.truncated - s.garbage,
         "client {c:?}\nserver {s:?}"
     );
     assert_eq!(c.frames_emitted, run.frames.len() as u64);
-    assert!(run.frames.windows(2).all(|w| w[0].frame_number < w[1].frame_number));
+    assert!(
+        run.frames
+            .windows(2)
+            .all(|w| w[0].frame_number < w[1].frame_number)
+    );
 }
 
 fn faults(seed: u64) -> PacketFaults {
-    PacketFaults { loss: 0.05, duplicate: 0.05, reorder: 0.05, truncate: 0.05, garbage: 0.05, seed }
+    PacketFaults {
+        loss: 0.05,
+        duplicate: 0.05,
+        reorder: 0.05,
+        truncate: 0.05,
+        garbage: 0.05,
+        seed,
+    }
 }
 
 #[tokio::test]
@@ -267,7 +323,10 @@ async fn multicast_4_1_streams_every_frame() {
 async fn unicast_4_1_with_packet_faults_counts_balance() {
     let run = stream(Version::V4_1, false, faults(7), 400).await;
     let s = &run.server;
-    assert!(s.dropped > 0 && s.duplicated > 0 && s.reordered > 0 && s.truncated > 0 && s.garbage > 0, "{s:?}");
+    assert!(
+        s.dropped > 0 && s.duplicated > 0 && s.reordered > 0 && s.truncated > 0 && s.garbage > 0,
+        "{s:?}"
+    );
     assert_counts_balance(&run, 400);
     assert!(run.client.out_of_order_frames > 0 && run.client.frame_gaps > 0);
 }
@@ -289,7 +348,9 @@ async fn multicast_4_1_with_packet_faults_counts_balance() {
 
 #[tokio::test]
 async fn client_reconnects_when_the_server_restarts_and_sees_new_models() {
-    let mut server = EmulatorServer::bind(ServerConfig::default(), bodies()).await.unwrap();
+    let mut server = EmulatorServer::bind(ServerConfig::default(), bodies())
+        .await
+        .unwrap();
     let addr = server.local_command_addr().unwrap();
     let config = ClientConfig {
         command_port: addr.port(),
@@ -300,16 +361,28 @@ async fn client_reconnects_when_the_server_restarts_and_sees_new_models() {
     let mut client = NatNetClient::start(config).await.unwrap();
     wait_ready(&mut client).await;
     server.send_frame(motive_frame(1)).await.unwrap();
-    let ev = timeout(Duration::from_secs(5), client.next_event()).await.unwrap().unwrap();
-    assert!(matches!(ev, ClientEvent::Frame(ref f) if f.frame_number == 1), "{ev:?}");
+    let ev = timeout(Duration::from_secs(5), client.next_event())
+        .await
+        .unwrap()
+        .unwrap();
+    assert!(
+        matches!(ev, ClientEvent::Frame(ref f) if f.frame_number == 1),
+        "{ev:?}"
+    );
 
     drop(server);
-    let ev = timeout(Duration::from_secs(5), client.next_event()).await.unwrap().unwrap();
+    let ev = timeout(Duration::from_secs(5), client.next_event())
+        .await
+        .unwrap()
+        .unwrap();
     assert_eq!(ev, ClientEvent::Disconnected);
 
     // A new server on the same port, with one more body.
     let mut server = loop {
-        let config = ServerConfig { command_port: addr.port(), ..ServerConfig::default() };
+        let config = ServerConfig {
+            command_port: addr.port(),
+            ..ServerConfig::default()
+        };
         let mut more = bodies();
         more.push(RigidBodyDescription::new("uav4", 4));
         match EmulatorServer::bind(config, more).await {
@@ -319,7 +392,11 @@ async fn client_reconnects_when_the_server_restarts_and_sees_new_models() {
     };
     let mut names = None;
     while names.is_none() {
-        match timeout(Duration::from_secs(5), client.next_event()).await.unwrap().unwrap() {
+        match timeout(Duration::from_secs(5), client.next_event())
+            .await
+            .unwrap()
+            .unwrap()
+        {
             ClientEvent::Connected { .. } => {}
             ClientEvent::ModelsUpdated { names: n } => names = Some(n),
             other => panic!("{other:?}"),
@@ -327,8 +404,14 @@ async fn client_reconnects_when_the_server_restarts_and_sees_new_models() {
     }
     assert_eq!(names.unwrap(), ["uav1", "uav2", "uav3", "uav4"]);
     server.send_frame(motive_frame(1)).await.unwrap();
-    let ev = timeout(Duration::from_secs(5), client.next_event()).await.unwrap().unwrap();
-    assert!(matches!(ev, ClientEvent::Frame(ref f) if f.frame_number == 1), "{ev:?}");
+    let ev = timeout(Duration::from_secs(5), client.next_event())
+        .await
+        .unwrap()
+        .unwrap();
+    assert!(
+        matches!(ev, ClientEvent::Frame(ref f) if f.frame_number == 1),
+        "{ev:?}"
+    );
     let stats = client.stats();
     assert_eq!((stats.connects, stats.disconnects), (2, 1));
     assert!(stats.keepalives_sent > 0);
@@ -336,16 +419,25 @@ async fn client_reconnects_when_the_server_restarts_and_sees_new_models() {
 
 #[tokio::test]
 async fn changing_the_model_list_sets_the_bit_and_the_client_learns_the_new_names() {
-    let mut server = EmulatorServer::bind(ServerConfig::default(), bodies()).await.unwrap();
+    let mut server = EmulatorServer::bind(ServerConfig::default(), bodies())
+        .await
+        .unwrap();
     let addr = server.local_command_addr().unwrap();
-    let config = ClientConfig { command_port: addr.port(), ..ClientConfig::new(Ipv4Addr::LOCALHOST) };
+    let config = ClientConfig {
+        command_port: addr.port(),
+        ..ClientConfig::new(Ipv4Addr::LOCALHOST)
+    };
     let mut client = NatNetClient::start(config).await.unwrap();
     wait_ready(&mut client).await;
     server.set_bodies(vec![RigidBodyDescription::new("leader", 1)]);
     server.send_frame(motive_frame(1)).await.unwrap();
     let mut saw_frame = false;
     loop {
-        match timeout(Duration::from_secs(5), client.next_event()).await.unwrap().unwrap() {
+        match timeout(Duration::from_secs(5), client.next_event())
+            .await
+            .unwrap()
+            .unwrap()
+        {
             ClientEvent::Frame(f) => {
                 saw_frame = true;
                 assert_eq!(f.bodies[0].name, "uav1"); // decoded before the new definitions
@@ -359,7 +451,11 @@ async fn changing_the_model_list_sets_the_bit_and_the_client_learns_the_new_name
     }
     assert!(saw_frame);
     server.send_frame(motive_frame(2)).await.unwrap();
-    let ClientEvent::Frame(f) = timeout(Duration::from_secs(5), client.next_event()).await.unwrap().unwrap() else {
+    let ClientEvent::Frame(f) = timeout(Duration::from_secs(5), client.next_event())
+        .await
+        .unwrap()
+        .unwrap()
+    else {
         panic!()
     };
     assert_eq!(f.bodies.len(), 1);
@@ -369,38 +465,77 @@ async fn changing_the_model_list_sets_the_bit_and_the_client_learns_the_new_name
 
 #[tokio::test]
 async fn the_emulator_answers_requests() {
-    let server = EmulatorServer::bind(ServerConfig::default(), bodies()).await.unwrap();
+    let server = EmulatorServer::bind(ServerConfig::default(), bodies())
+        .await
+        .unwrap();
     let addr = server.local_command_addr().unwrap();
     let socket = tokio::net::UdpSocket::bind("127.0.0.1:0").await.unwrap();
     let mut buf = vec![0u8; 65_536];
     let mut ask = async |m: Message| {
-        socket.send_to(&encode(&m, Version::V4_1), addr).await.unwrap();
-        let (n, _) = timeout(Duration::from_secs(5), socket.recv_from(&mut buf)).await.unwrap().unwrap();
+        socket
+            .send_to(&encode(&m, Version::V4_1), addr)
+            .await
+            .unwrap();
+        let (n, _) = timeout(Duration::from_secs(5), socket.recv_from(&mut buf))
+            .await
+            .unwrap()
+            .unwrap();
         parse(&buf[..n], Version::V4_1).unwrap()
     };
-    let Message::ServerInfo(info) = ask(Message::Connect(ConnectRequest::default())).await else { panic!() };
+    let Message::ServerInfo(info) = ask(Message::Connect(ConnectRequest::default())).await else {
+        panic!()
+    };
     assert_eq!(info.bitstream(), Version::V4_1);
     assert_eq!(info.clock_hz, Some(10_000_000));
-    let Message::Response(r) = ask(Message::Request("FrameRate".into())).await else { panic!() };
+    let Message::Response(r) = ask(Message::Request("FrameRate".into())).await else {
+        panic!()
+    };
     assert_eq!(r.value_f32(), Some(240.0));
-    let Message::Response(r) = ask(Message::Request("UnitsToMillimeters".into())).await else { panic!() };
+    let Message::Response(r) = ask(Message::Request("UnitsToMillimeters".into())).await else {
+        panic!()
+    };
     assert_eq!(r.value_f32(), Some(1000.0));
-    assert_eq!(ask(Message::Request("Bitstream".into())).await, Message::Response(Response::Text("Bitstream,4.1".into())));
-    assert_eq!(ask(Message::Request("Bitstream,3.1".into())).await, Message::Response(Response::Status(0)));
-    assert_eq!(ask(Message::Request("Bitstream".into())).await, Message::Response(Response::Text("Bitstream,3.1".into())));
-    assert_eq!(ask(Message::Request("Bitstream,2.5".into())).await, Message::Response(Response::Status(1)));
-    assert_eq!(ask(Message::Request("Fly".into())).await, Message::UnrecognizedRequest);
+    assert_eq!(
+        ask(Message::Request("Bitstream".into())).await,
+        Message::Response(Response::Text("Bitstream,4.1".into()))
+    );
+    assert_eq!(
+        ask(Message::Request("Bitstream,3.1".into())).await,
+        Message::Response(Response::Status(0))
+    );
+    assert_eq!(
+        ask(Message::Request("Bitstream".into())).await,
+        Message::Response(Response::Text("Bitstream,3.1".into()))
+    );
+    assert_eq!(
+        ask(Message::Request("Bitstream,2.5".into())).await,
+        Message::Response(Response::Status(1))
+    );
+    assert_eq!(
+        ask(Message::Request("Fly".into())).await,
+        Message::UnrecognizedRequest
+    );
     // Model definitions now come as 3.1 to this client.
-    socket.send_to(&encode(&Message::RequestModelDef, Version::V4_1), addr).await.unwrap();
-    let (n, _) = timeout(Duration::from_secs(5), socket.recv_from(&mut buf)).await.unwrap().unwrap();
-    let Message::ModelDef(defs) = parse(&buf[..n], Version::V3_1).unwrap() else { panic!() };
+    socket
+        .send_to(&encode(&Message::RequestModelDef, Version::V4_1), addr)
+        .await
+        .unwrap();
+    let (n, _) = timeout(Duration::from_secs(5), socket.recv_from(&mut buf))
+        .await
+        .unwrap()
+        .unwrap();
+    let Message::ModelDef(defs) = parse(&buf[..n], Version::V3_1).unwrap() else {
+        panic!()
+    };
     assert_eq!(defs.rigid_bodies().count(), 3);
     assert_eq!(server.client_count(), 1);
 }
 
 #[tokio::test]
 async fn client_asks_for_another_bitstream_and_decodes_it() {
-    let mut server = EmulatorServer::bind(ServerConfig::default(), bodies()).await.unwrap();
+    let mut server = EmulatorServer::bind(ServerConfig::default(), bodies())
+        .await
+        .unwrap();
     let addr = server.local_command_addr().unwrap();
     let config = ClientConfig {
         command_port: addr.port(),
@@ -411,14 +546,24 @@ async fn client_asks_for_another_bitstream_and_decodes_it() {
     wait_ready(&mut client).await;
     assert_eq!(client.stats().version, Some(Version::V3_1));
     server.send_frame(motive_frame(9)).await.unwrap();
-    let ev = timeout(Duration::from_secs(5), client.next_event()).await.unwrap().unwrap();
-    assert!(matches!(ev, ClientEvent::Frame(ref f) if f.frame_number == 9 && f.bodies.len() == 3), "{ev:?}");
+    let ev = timeout(Duration::from_secs(5), client.next_event())
+        .await
+        .unwrap()
+        .unwrap();
+    assert!(
+        matches!(ev, ClientEvent::Frame(ref f) if f.frame_number == 9 && f.bodies.len() == 3),
+        "{ev:?}"
+    );
 }
 
 #[tokio::test]
 async fn bad_fault_probabilities_are_refused() {
     let config = ServerConfig {
-        faults: PacketFaults { loss: 0.7, garbage: 0.5, ..PacketFaults::default() },
+        faults: PacketFaults {
+            loss: 0.7,
+            garbage: 0.5,
+            ..PacketFaults::default()
+        },
         ..ServerConfig::default()
     };
     assert!(EmulatorServer::bind(config, bodies()).await.is_err());

@@ -49,7 +49,11 @@ fn feed(bytes: &[u8]) {
 /// A datagram with a correct header around `payload`.
 fn with_header(id: u16, payload: &[u8]) -> Vec<u8> {
     let mut out = id.to_le_bytes().to_vec();
-    out.extend_from_slice(&u16::try_from(payload.len().min(65_535)).unwrap().to_le_bytes());
+    out.extend_from_slice(
+        &u16::try_from(payload.len().min(65_535))
+            .unwrap()
+            .to_le_bytes(),
+    );
     out.extend_from_slice(&payload[..payload.len().min(65_535)]);
     out
 }
@@ -115,7 +119,10 @@ fn every_truncation_of_valid_datagrams_is_an_error() {
                 feed(cut);
                 if len >= 4 {
                     let relabelled = with_header(u16::from_le_bytes([cut[0], cut[1]]), &cut[4..]);
-                    assert!(parse(&relabelled, v).is_err(), "{v} relabelled prefix {len}");
+                    assert!(
+                        parse(&relabelled, v).is_err(),
+                        "{v} relabelled prefix {len}"
+                    );
                     feed(&relabelled);
                 }
             }

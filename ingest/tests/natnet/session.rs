@@ -31,7 +31,9 @@ fn info(version: Version) -> Vec<u8> {
 
 fn modeldef(names: &[(&str, i32)], version: Version) -> Vec<u8> {
     let defs = ModelDefinitions::from_rigid_bodies(
-        names.iter().map(|(n, id)| RigidBodyDescription::new(*n, *id)),
+        names
+            .iter()
+            .map(|(n, id)| RigidBodyDescription::new(*n, *id)),
     );
     encode(&Message::ModelDef(defs), version)
 }
@@ -41,7 +43,10 @@ fn frame_bytes(number: i32, ids: &[i32], params: i16, version: Version) -> Vec<u
     f.frame_number = number;
     f.rigid_bodies = ids
         .iter()
-        .map(|&id| RigidBody { id, ..f.rigid_bodies[0] })
+        .map(|&id| RigidBody {
+            id,
+            ..f.rigid_bodies[0]
+        })
         .collect();
     f.params = FrameParams(params);
     encode(&Message::FrameOfData(f), version)
@@ -67,11 +72,23 @@ fn connected(config: SessionConfig, version: Version) -> Session {
     let mut s = Session::new(config, 0);
     assert!(matches!(sent(&mut s, 0)[..], [Message::Connect(_)]));
     s.handle_datagram(server(), &info(version), 10 * MS);
-    assert!(matches!(sent(&mut s, 10 * MS)[..], [Message::RequestModelDef]));
-    s.handle_datagram(server(), &modeldef(&[("uav1", 1), ("uav2", 2)], version), 20 * MS);
+    assert!(matches!(
+        sent(&mut s, 10 * MS)[..],
+        [Message::RequestModelDef]
+    ));
+    s.handle_datagram(
+        server(),
+        &modeldef(&[("uav1", 1), ("uav2", 2)], version),
+        20 * MS,
+    );
     let ev = events(&mut s);
     assert!(matches!(ev[0], ClientEvent::Connected { .. }), "{ev:?}");
-    assert_eq!(ev[1], ClientEvent::ModelsUpdated { names: vec!["uav1".into(), "uav2".into()] });
+    assert_eq!(
+        ev[1],
+        ClientEvent::ModelsUpdated {
+            names: vec!["uav1".into(), "uav2".into()]
+        }
+    );
     s
 }
 
@@ -82,24 +99,49 @@ fn handshake_resends_connect_every_second_until_server_info() {
     assert!(sent(&mut s, 999 * MS).is_empty());
     assert_eq!(s.poll_timeout(), S);
     assert!(matches!(sent(&mut s, S)[..], [Message::Connect(_)]));
-    assert!(matches!(sent(&mut s, 2 * S + MS)[..], [Message::Connect(_)]));
+    assert!(matches!(
+        sent(&mut s, 2 * S + MS)[..],
+        [Message::Connect(_)]
+    ));
     assert_eq!(s.stats().connect_requests, 3);
     assert!(!s.is_connected());
     s.handle_datagram(server(), &info(Version::V3_1), 2 * S + 2 * MS);
     assert!(s.is_connected());
     assert_eq!(s.stats().version, Some(Version::V3_1));
     let ev = events(&mut s);
-    let [ClientEvent::Connected { server_info }] = &ev[..] else { panic!("{ev:?}") };
+    let [ClientEvent::Connected { server_info }] = &ev[..] else {
+        panic!("{ev:?}")
+    };
     assert_eq!(server_info.bitstream(), Version::V3_1);
     // Model definitions are requested, and re-requested each second until they come.
-    assert!(matches!(sent(&mut s, 2 * S + 2 * MS)[..], [Message::RequestModelDef]));
+    assert!(matches!(
+        sent(&mut s, 2 * S + 2 * MS)[..],
+        [Message::RequestModelDef]
+    ));
     let later = sent(&mut s, 3 * S + 3 * MS);
-    assert_eq!(count(&later, |m| matches!(m, Message::RequestModelDef)), 1, "{later:?}");
+    assert_eq!(
+        count(&later, |m| matches!(m, Message::RequestModelDef)),
+        1,
+        "{later:?}"
+    );
     assert_eq!(count(&later, |m| matches!(m, Message::Connect(_))), 0);
-    s.handle_datagram(server(), &modeldef(&[("uav1", 1)], Version::V3_1), 3 * S + 4 * MS);
-    assert_eq!(events(&mut s), vec![ClientEvent::ModelsUpdated { names: vec!["uav1".into()] }]);
+    s.handle_datagram(
+        server(),
+        &modeldef(&[("uav1", 1)], Version::V3_1),
+        3 * S + 4 * MS,
+    );
+    assert_eq!(
+        events(&mut s),
+        vec![ClientEvent::ModelsUpdated {
+            names: vec!["uav1".into()]
+        }]
+    );
     let quiet = sent(&mut s, 4 * S + 5 * MS);
-    assert_eq!(count(&quiet, |m| matches!(m, Message::RequestModelDef)), 0, "{quiet:?}");
+    assert_eq!(
+        count(&quiet, |m| matches!(m, Message::RequestModelDef)),
+        0,
+        "{quiet:?}"
+    );
 }
 
 #[test]
@@ -109,7 +151,11 @@ fn keepalive_every_interval_in_unicast_and_never_in_multicast() {
     // Frames keep the server alive; keep-alives go out every 1 s regardless.
     for step in 1..=50u64 {
         let now = step * 100 * MS;
-        s.handle_datagram(server(), &frame_bytes(step as i32, &[1], 0, Version::V4_1), now);
+        s.handle_datagram(
+            server(),
+            &frame_bytes(step as i32, &[1], 0, Version::V4_1),
+            now,
+        );
         for m in sent(&mut s, now) {
             assert_eq!(m, Message::KeepAlive);
             keepalives.push(now);
@@ -120,11 +166,18 @@ fn keepalive_every_interval_in_unicast_and_never_in_multicast() {
     assert_eq!(s.stats().keepalives_sent, 4);
     assert_eq!(s.poll_timeout(), 5100 * MS);
 
-    let config = SessionConfig { unicast: false, ..SessionConfig::new(Ipv4Addr::LOCALHOST) };
+    let config = SessionConfig {
+        unicast: false,
+        ..SessionConfig::new(Ipv4Addr::LOCALHOST)
+    };
     let mut s = connected(config, Version::V4_1);
     for step in 1..=50u64 {
         let now = step * 100 * MS;
-        s.handle_datagram(server(), &frame_bytes(step as i32, &[1], 0, Version::V4_1), now);
+        s.handle_datagram(
+            server(),
+            &frame_bytes(step as i32, &[1], 0, Version::V4_1),
+            now,
+        );
         assert!(sent(&mut s, now).is_empty());
     }
 }
@@ -136,7 +189,10 @@ fn reconnects_after_the_timeout_and_requests_model_definitions_again() {
     events(&mut s);
     // Silence: keep-alives only, until 2 s after the last datagram.
     let before = sent(&mut s, 2 * S + 99 * MS);
-    assert!(before.iter().all(|m| *m == Message::KeepAlive), "{before:?}");
+    assert!(
+        before.iter().all(|m| *m == Message::KeepAlive),
+        "{before:?}"
+    );
     assert!(events(&mut s).is_empty());
     let at = sent(&mut s, 2 * S + 100 * MS);
     assert!(matches!(at[..], [Message::Connect(_)]), "{at:?}");
@@ -144,16 +200,36 @@ fn reconnects_after_the_timeout_and_requests_model_definitions_again() {
     assert!(!s.is_connected());
     assert_eq!(s.stats().disconnects, 1);
     // Still silent: CONNECT every second, Disconnected only once.
-    assert!(matches!(sent(&mut s, 3 * S + 100 * MS)[..], [Message::Connect(_)]));
+    assert!(matches!(
+        sent(&mut s, 3 * S + 100 * MS)[..],
+        [Message::Connect(_)]
+    ));
     assert!(events(&mut s).is_empty());
     // The server is back (restarted: frame numbers start again).
     s.handle_datagram(server(), &info(Version::V4_1), 3 * S + 200 * MS);
-    assert!(matches!(events(&mut s)[..], [ClientEvent::Connected { .. }]));
-    assert!(matches!(sent(&mut s, 3 * S + 200 * MS)[..], [Message::RequestModelDef]));
-    s.handle_datagram(server(), &modeldef(&[("uav1", 1)], Version::V4_1), 3 * S + 210 * MS);
-    s.handle_datagram(server(), &frame_bytes(1, &[1], 0, Version::V4_1), 3 * S + 220 * MS);
+    assert!(matches!(
+        events(&mut s)[..],
+        [ClientEvent::Connected { .. }]
+    ));
+    assert!(matches!(
+        sent(&mut s, 3 * S + 200 * MS)[..],
+        [Message::RequestModelDef]
+    ));
+    s.handle_datagram(
+        server(),
+        &modeldef(&[("uav1", 1)], Version::V4_1),
+        3 * S + 210 * MS,
+    );
+    s.handle_datagram(
+        server(),
+        &frame_bytes(1, &[1], 0, Version::V4_1),
+        3 * S + 220 * MS,
+    );
     let ev = events(&mut s);
-    assert!(matches!(&ev[..], [ClientEvent::ModelsUpdated { .. }, ClientEvent::Frame(f)] if f.frame_number == 1), "{ev:?}");
+    assert!(
+        matches!(&ev[..], [ClientEvent::ModelsUpdated { .. }, ClientEvent::Frame(f)] if f.frame_number == 1),
+        "{ev:?}"
+    );
     assert_eq!(s.stats().out_of_order_frames, 0);
 }
 
@@ -171,7 +247,11 @@ fn datagrams_from_another_ip_are_dropped_and_counted_any_port_is_fine() {
     assert!(matches!(events(&mut s)[..], [ClientEvent::Frame(_)]));
     // Foreign datagrams do not keep the connection alive.
     for t in 1..=30u64 {
-        s.handle_datagram(foreign, &frame_bytes(3, &[1], 0, Version::V4_1), t * 100 * MS);
+        s.handle_datagram(
+            foreign,
+            &frame_bytes(3, &[1], 0, Version::V4_1),
+            t * 100 * MS,
+        );
     }
     let _ = sent(&mut s, 3 * S);
     assert!(events(&mut s).contains(&ClientEvent::Disconnected));
@@ -180,14 +260,35 @@ fn datagrams_from_another_ip_are_dropped_and_counted_any_port_is_fine() {
 #[test]
 fn models_changed_bit_requests_model_definitions_once() {
     let mut s = connected(SessionConfig::new(Ipv4Addr::LOCALHOST), Version::V4_1);
-    s.handle_datagram(server(), &frame_bytes(1, &[1], FrameParams::MODELS_CHANGED, Version::V4_1), MS);
-    s.handle_datagram(server(), &frame_bytes(2, &[1], FrameParams::MODELS_CHANGED, Version::V4_1), 2 * MS);
+    s.handle_datagram(
+        server(),
+        &frame_bytes(1, &[1], FrameParams::MODELS_CHANGED, Version::V4_1),
+        MS,
+    );
+    s.handle_datagram(
+        server(),
+        &frame_bytes(2, &[1], FrameParams::MODELS_CHANGED, Version::V4_1),
+        2 * MS,
+    );
     let out = sent(&mut s, 3 * MS);
-    assert_eq!(count(&out, |m| matches!(m, Message::RequestModelDef)), 1, "{out:?}");
-    s.handle_datagram(server(), &modeldef(&[("uav1", 1), ("uav3", 3)], Version::V4_1), 4 * MS);
+    assert_eq!(
+        count(&out, |m| matches!(m, Message::RequestModelDef)),
+        1,
+        "{out:?}"
+    );
+    s.handle_datagram(
+        server(),
+        &modeldef(&[("uav1", 1), ("uav3", 3)], Version::V4_1),
+        4 * MS,
+    );
     let ev = events(&mut s);
     assert_eq!(ev.len(), 3);
-    assert_eq!(ev[2], ClientEvent::ModelsUpdated { names: vec!["uav1".into(), "uav3".into()] });
+    assert_eq!(
+        ev[2],
+        ClientEvent::ModelsUpdated {
+            names: vec!["uav1".into(), "uav3".into()]
+        }
+    );
     assert_eq!(s.stats().modeldef_requests, 2);
 }
 
@@ -196,15 +297,30 @@ fn an_unknown_body_id_is_counted_omitted_and_requests_model_definitions() {
     let mut s = connected(SessionConfig::new(Ipv4Addr::LOCALHOST), Version::V4_1);
     s.handle_datagram(server(), &frame_bytes(1, &[1, 9, 2], 0, Version::V4_1), MS);
     let ev = events(&mut s);
-    let [ClientEvent::Frame(f)] = &ev[..] else { panic!("{ev:?}") };
+    let [ClientEvent::Frame(f)] = &ev[..] else {
+        panic!("{ev:?}")
+    };
     let names: Vec<&str> = f.bodies.iter().map(|b| b.name.as_str()).collect();
     assert_eq!(names, ["uav1", "uav2"]);
     assert_eq!(s.stats().unnamed_body_frames, 1);
-    assert!(matches!(sent(&mut s, 2 * MS)[..], [Message::RequestModelDef]));
-    s.handle_datagram(server(), &modeldef(&[("uav1", 1), ("uav2", 2), ("uav9", 9)], Version::V4_1), 3 * MS);
-    s.handle_datagram(server(), &frame_bytes(2, &[1, 9, 2], 0, Version::V4_1), 4 * MS);
+    assert!(matches!(
+        sent(&mut s, 2 * MS)[..],
+        [Message::RequestModelDef]
+    ));
+    s.handle_datagram(
+        server(),
+        &modeldef(&[("uav1", 1), ("uav2", 2), ("uav9", 9)], Version::V4_1),
+        3 * MS,
+    );
+    s.handle_datagram(
+        server(),
+        &frame_bytes(2, &[1, 9, 2], 0, Version::V4_1),
+        4 * MS,
+    );
     let ev = events(&mut s);
-    let Some(ClientEvent::Frame(f)) = ev.last() else { panic!("{ev:?}") };
+    let Some(ClientEvent::Frame(f)) = ev.last() else {
+        panic!("{ev:?}")
+    };
     assert_eq!(f.bodies.len(), 3);
     assert_eq!(s.stats().unnamed_body_frames, 1);
 }
@@ -213,7 +329,11 @@ fn an_unknown_body_id_is_counted_omitted_and_requests_model_definitions() {
 fn duplicates_stale_frames_and_gaps_are_counted() {
     let mut s = connected(SessionConfig::new(Ipv4Addr::LOCALHOST), Version::V3_1);
     for (i, n) in [10, 11, 11, 13, 12, 14, 20, 19, 21].into_iter().enumerate() {
-        s.handle_datagram(server(), &frame_bytes(n, &[1], 0, Version::V3_1), i as u64 * MS);
+        s.handle_datagram(
+            server(),
+            &frame_bytes(n, &[1], 0, Version::V3_1),
+            i as u64 * MS,
+        );
     }
     let emitted: Vec<i32> = events(&mut s)
         .into_iter()
@@ -232,10 +352,17 @@ fn duplicates_stale_frames_and_gaps_are_counted() {
     assert_eq!(st.frames_emitted, 6);
     // A jump far back is a restart (looping playback), not a stale frame.
     s.handle_datagram(server(), &frame_bytes(1, &[1], 0, Version::V3_1), 20 * MS);
-    s.handle_datagram(server(), &frame_bytes(21 - FRAME_NUMBER_RESTART_WINDOW - 5, &[1], 0, Version::V3_1), 21 * MS);
+    s.handle_datagram(
+        server(),
+        &frame_bytes(21 - FRAME_NUMBER_RESTART_WINDOW - 5, &[1], 0, Version::V3_1),
+        21 * MS,
+    );
     assert_eq!(s.stats().out_of_order_frames, 3); // 1 is 20 behind 21
     assert_eq!(s.stats().frame_number_restarts, 1); // −984 is 1005 behind
-    assert_eq!(s.stats().last_frame_number, Some(21 - FRAME_NUMBER_RESTART_WINDOW - 5));
+    assert_eq!(
+        s.stats().last_frame_number,
+        Some(21 - FRAME_NUMBER_RESTART_WINDOW - 5)
+    );
 }
 
 #[test]
@@ -243,9 +370,15 @@ fn poses_are_converted_to_z_up_and_latency_comes_from_the_ticks() {
     let mut s = connected(SessionConfig::new(Ipv4Addr::LOCALHOST), Version::V4_1);
     let mut f = worked_example_frame();
     f.rigid_bodies[1].id = 2;
-    s.handle_datagram(server(), &encode(&Message::FrameOfData(f), Version::V4_1), 123 * MS);
+    s.handle_datagram(
+        server(),
+        &encode(&Message::FrameOfData(f), Version::V4_1),
+        123 * MS,
+    );
     let ev = events(&mut s);
-    let [ClientEvent::Frame(frame)] = &ev[..] else { panic!("{ev:?}") };
+    let [ClientEvent::Frame(frame)] = &ev[..] else {
+        panic!("{ev:?}")
+    };
     assert_eq!(frame.frame_number, 1234);
     assert_eq!(frame.received_ns, 123 * MS);
     assert_eq!(frame.server_timestamp_s, 10.275);
@@ -262,11 +395,16 @@ fn poses_are_converted_to_z_up_and_latency_comes_from_the_ticks() {
     assert!((b.mean_error_m - 0.0002).abs() < 1e-9);
     assert!(b.tracking_valid && !frame.bodies[1].tracking_valid);
 
-    let z_up = SessionConfig { up_axis: UpAxis::Z, ..SessionConfig::new(Ipv4Addr::LOCALHOST) };
+    let z_up = SessionConfig {
+        up_axis: UpAxis::Z,
+        ..SessionConfig::new(Ipv4Addr::LOCALHOST)
+    };
     let mut s = connected(z_up, Version::V4_1);
     s.handle_datagram(server(), &frame_bytes(1, &[1], 0, Version::V4_1), MS);
     let ev = events(&mut s);
-    let [ClientEvent::Frame(frame)] = &ev[..] else { panic!("{ev:?}") };
+    let [ClientEvent::Frame(frame)] = &ev[..] else {
+        panic!("{ev:?}")
+    };
     assert_eq!(frame.bodies[0].position_m, Point3::new(0.5, 1.25, -0.75));
 }
 
@@ -275,9 +413,15 @@ fn a_zero_quaternion_omits_the_body_and_is_counted() {
     let mut s = connected(SessionConfig::new(Ipv4Addr::LOCALHOST), Version::V4_1);
     let mut f = worked_example_frame();
     f.rigid_bodies[0].orientation_xyzw = [0.0; 4];
-    s.handle_datagram(server(), &encode(&Message::FrameOfData(f), Version::V4_1), MS);
+    s.handle_datagram(
+        server(),
+        &encode(&Message::FrameOfData(f), Version::V4_1),
+        MS,
+    );
     let ev = events(&mut s);
-    let [ClientEvent::Frame(frame)] = &ev[..] else { panic!("{ev:?}") };
+    let [ClientEvent::Frame(frame)] = &ev[..] else {
+        panic!("{ev:?}")
+    };
     assert_eq!(frame.bodies.len(), 1);
     assert_eq!(s.stats().invalid_orientations, 1);
 }
@@ -321,9 +465,16 @@ fn a_requested_bitstream_is_asked_for_and_used_once_accepted() {
     s.handle_datagram(server(), &info(Version::V4_1), MS);
     let out = sent(&mut s, MS);
     assert_eq!(out, vec![Message::Request("Bitstream,3.1".into())]);
-    s.handle_datagram(server(), &encode(&Message::Response(Response::Status(0)), Version::V4_1), 2 * MS);
+    s.handle_datagram(
+        server(),
+        &encode(&Message::Response(Response::Status(0)), Version::V4_1),
+        2 * MS,
+    );
     assert_eq!(s.stats().version, Some(Version::V3_1));
-    assert!(matches!(sent(&mut s, 2 * MS)[..], [Message::RequestModelDef]));
+    assert!(matches!(
+        sent(&mut s, 2 * MS)[..],
+        [Message::RequestModelDef]
+    ));
     s.handle_datagram(server(), &modeldef(&[("uav1", 1)], Version::V3_1), 3 * MS);
     s.handle_datagram(server(), &frame_bytes(1, &[1], 0, Version::V3_1), 4 * MS);
     assert!(matches!(events(&mut s).last(), Some(ClientEvent::Frame(_))));
