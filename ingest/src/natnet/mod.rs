@@ -7,6 +7,52 @@
 //! - [`server`]: [`EmulatorServer`], the network side of a Motive emulator, with packet faults.
 //!
 //! The protocol reference is `shared/natnet-protocol.md`.
+//!
+//! The session is plain data in, data out, so it runs without sockets:
+//!
+//! ```
+//! use std::net::{Ipv4Addr, SocketAddr};
+//! use quadtwin_ingest::natnet::*;
+//!
+//! let server = SocketAddr::from((Ipv4Addr::LOCALHOST, DEFAULT_COMMAND_PORT));
+//! let mut session = Session::new(SessionConfig::new(Ipv4Addr::LOCALHOST), 0);
+//! // The session wants to send NAT_CONNECT.
+//! let connect = session.poll_transmit(0).unwrap();
+//! assert!(matches!(parse(&connect, Version::V4_1), Ok(Message::Connect(_))));
+//!
+//! // The server answers (these bytes would come from a socket).
+//! let info = ServerInfo {
+//!     app_name: "Motive".into(),
+//!     app_version: [3, 1, 0, 0],
+//!     natnet_version: [4, 1, 0, 0],
+//!     clock_hz: Some(10_000_000),
+//!     data_port: DEFAULT_DATA_PORT,
+//!     multicast: false,
+//!     multicast_group: Ipv4Addr::UNSPECIFIED,
+//! };
+//! session.handle_datagram(server, &encode(&Message::ServerInfo(info), Version::V4_1), 1_000);
+//! let defs = ModelDefinitions::from_rigid_bodies([RigidBodyDescription::new("uav1", 1)]);
+//! session.handle_datagram(server, &encode(&Message::ModelDef(defs), Version::V4_1), 2_000);
+//! let frame = FrameOfData {
+//!     frame_number: 7,
+//!     rigid_bodies: vec![RigidBody {
+//!         id: 1,
+//!         position: [1.0, 1.5, -2.0], // Motive: Y up
+//!         orientation_xyzw: [0.0, 0.0, 0.0, 1.0],
+//!         mean_error_m: 0.0002,
+//!         tracking_valid: true,
+//!     }],
+//!     ..FrameOfData::default()
+//! };
+//! session.handle_datagram(server, &encode(&Message::FrameOfData(frame), Version::V4_1), 3_000);
+//!
+//! let events: Vec<ClientEvent> = std::iter::from_fn(|| session.poll_event()).collect();
+//! assert!(matches!(events[0], ClientEvent::Connected { .. }));
+//! assert_eq!(events[1], ClientEvent::ModelsUpdated { names: vec!["uav1".into()] });
+//! let ClientEvent::Frame(live) = &events[2] else { panic!() };
+//! assert_eq!(live.bodies[0].name, "uav1");
+//! assert_eq!(live.bodies[0].position_m, nalgebra::Point3::new(1.0, 2.0, 1.5)); // Z up
+//! ```
 
 pub mod client;
 pub mod codec;

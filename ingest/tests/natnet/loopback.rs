@@ -568,3 +568,24 @@ async fn bad_fault_probabilities_are_refused() {
     };
     assert!(EmulatorServer::bind(config, bodies()).await.is_err());
 }
+
+/// The live engine spawns the client and the emulator on tokio tasks.
+#[test]
+fn client_server_and_their_futures_are_send() {
+    fn send<T: Send>(_: &T) {}
+    fn send_type<T: Send + 'static>() {}
+    send_type::<NatNetClient>();
+    send_type::<EmulatorServer>();
+    send_type::<ClientStats>();
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+    rt.block_on(async {
+        let mut server = EmulatorServer::bind(ServerConfig::default(), bodies()).await.unwrap();
+        let config = ClientConfig {
+            command_port: server.local_command_addr().unwrap().port(),
+            ..ClientConfig::new(Ipv4Addr::LOCALHOST)
+        };
+        let mut client = NatNetClient::start(config).await.unwrap();
+        send(&client.next_event());
+        send(&server.send_frame(FrameOfData::default()));
+    });
+}
