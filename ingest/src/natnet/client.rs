@@ -241,7 +241,11 @@ impl NatNetClient {
                     };
                     self.session.handle_datagram(from, &buf[..n], now);
                 }
-                Some((Err(_), _)) => self.session.note_io_error(),
+                Some((Err(_), _)) => {
+                    self.session.note_io_error();
+                    // A socket that keeps failing must not spin the loop.
+                    tokio::time::sleep(std::time::Duration::from_millis(1)).await;
+                }
                 None => {}
             }
         }

@@ -7,8 +7,9 @@
 //! end-of-data tag must be 0 and nothing may follow the last field. [`parse`] never panics.
 //!
 //! Where the sources disagree (§11) this codec follows the C++ reference: the 8-byte precision
-//! timestamp is read and written for ≥ 4.1 only (OptiTrack's Python client also reads it at
-//! 4.0).
+//! timestamp is written for ≥ 4.1 only. OptiTrack's Python client also reads it at 4.0; a 4.0
+//! frame that carries it (8 bytes longer) is still read, the datagram length telling which form
+//! it is.
 
 use std::net::Ipv4Addr;
 
@@ -477,7 +478,8 @@ pub struct FrameOfData {
     pub camera_data_received_ticks: u64,
     /// Transmit, host clock ticks.
     pub transmit_ticks: u64,
-    /// Precision (PTP/eSync) timestamp, whole seconds (≥ 4.1; 0 below).
+    /// Precision (PTP/eSync) timestamp, whole seconds (≥ 4.1; 0 below, except a 4.0 frame
+    /// that carries one, see the module docs; never encoded below 4.1).
     pub precision_timestamp_s: u32,
     /// Precision timestamp, fraction of a second (≥ 4.1; 0 below).
     pub precision_timestamp_fraction: u32,
@@ -1175,7 +1177,11 @@ fn parse_frame(r: &mut Reader<'_>, version: Version) -> Result<FrameOfData, NatN
     f.camera_mid_exposure_ticks = r.u64(S)?;
     f.camera_data_received_ticks = r.u64(S)?;
     f.transmit_ticks = r.u64(S)?;
-    if v.has_byte_counts() {
+    // 4.1 has the precision stamp. At 4.0 the C++ reference has none, OptiTrack's Python
+    // client expects one (§11.1): the suffix ends the datagram, so the length decides — the
+    // stamp is read at 4.0 only when exactly 8 + 2 + 4 bytes remain.
+    let stamp_at_4_0 = v == Version::V4_0 && r.remaining() == 8 + 2 + 4;
+    if v.has_byte_counts() || stamp_at_4_0 {
         f.precision_timestamp_s = r.u32(S)?;
         f.precision_timestamp_fraction = r.u32(S)?;
     }

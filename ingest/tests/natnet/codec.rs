@@ -256,21 +256,30 @@ fn the_end_of_data_tag_must_be_zero_and_nothing_may_follow() {
     );
 }
 
-/// §11.1: a 4.0 frame with the 8 precision-timestamp bytes (as the Python SDK would expect)
-/// is rejected at 4.0 by the end-tag/length cross-check rather than misread.
+/// §11.1: a 4.0 frame with the 8 precision-timestamp bytes (as OptiTrack's Python client
+/// expects them) is told apart by its length and read; at 3.1 the same bytes are an error.
 #[test]
-fn a_4_0_frame_with_a_precision_timestamp_is_rejected() {
+fn a_4_0_frame_with_a_precision_timestamp_is_read_by_its_length() {
     let mut bytes = worked_example_3_1();
     let suffix_end = bytes.len() - 6; // before params + end tag
-    bytes.splice(suffix_end..suffix_end, [9, 0, 0, 0, 9, 0, 0, 0]);
+    bytes.splice(suffix_end..suffix_end, [9, 0, 0, 0, 10, 0, 0, 0]);
     fix_length(&mut bytes);
-    let err = parse(&bytes, Version::V4_0).unwrap_err();
-    assert!(
-        matches!(
-            err,
-            NatNetError::BadEndTag { .. } | NatNetError::TrailingBytes { .. }
-        ),
-        "{err}"
+    let Ok(Message::FrameOfData(f)) = parse(&bytes, Version::V4_0) else {
+        panic!("{:?}", parse(&bytes, Version::V4_0))
+    };
+    assert_eq!(
+        (f.precision_timestamp_s, f.precision_timestamp_fraction),
+        (9, 10)
+    );
+    assert_eq!(f.rigid_bodies, worked_example_frame().rigid_bodies);
+    let err = parse(&bytes, Version::V3_1).unwrap_err();
+    assert!(matches!(err, NatNetError::BadEndTag { .. }), "{err}");
+    // Our encoder writes 4.0 as the C++ reference does: without the stamp.
+    let mut with_stamp = worked_example_frame();
+    with_stamp.precision_timestamp_s = 9;
+    assert_eq!(
+        encode(&Message::FrameOfData(with_stamp), Version::V4_0).len(),
+        158
     );
 }
 

@@ -577,9 +577,14 @@ fn client_server_and_their_futures_are_send() {
     send_type::<NatNetClient>();
     send_type::<EmulatorServer>();
     send_type::<ClientStats>();
-    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
     rt.block_on(async {
-        let mut server = EmulatorServer::bind(ServerConfig::default(), bodies()).await.unwrap();
+        let mut server = EmulatorServer::bind(ServerConfig::default(), bodies())
+            .await
+            .unwrap();
         let config = ClientConfig {
             command_port: server.local_command_addr().unwrap().port(),
             ..ClientConfig::new(Ipv4Addr::LOCALHOST)
