@@ -24,7 +24,19 @@ fn bodies() -> Vec<RigidBodyDescription> {
         .collect()
 }
 
-/// A UDP port that was free a moment ago (for multicast data ports, which the client binds).
+/// A multicast data port for one test, held (with `SO_REUSEADDR`, so the client can bind it
+/// too) until the returned socket is dropped: tests running at the same time cannot pick the
+/// same port and see each other's frames.
+fn reserve_data_port() -> (socket2::Socket, u16) {
+    use socket2::{Domain, Protocol, Socket, Type};
+    let socket = Socket::new(Domain::IPV4, Type::DGRAM, Some(Protocol::UDP)).unwrap();
+    socket.set_reuse_address(true).unwrap();
+    socket.bind(&SocketAddrV4::new(Ipv4Addr::UNSPECIFIED, 0).into()).unwrap();
+    let port = socket.local_addr().unwrap().as_socket().unwrap().port();
+    (socket, port)
+}
+
+/// A UDP port that was free a moment ago (for the multicast probe).
 fn free_port() -> u16 {
     StdUdpSocket::bind("0.0.0.0:0")
         .unwrap()
@@ -146,7 +158,7 @@ async fn wait_ready(client: &mut NatNetClient) {
 /// Streams `n` frames at ~1 kHz from a server of `version`/`transport` with `faults` to a
 /// client, then drains the client until 300 ms of quiet.
 async fn stream(version: Version, multicast: bool, faults: PacketFaults, n: i32) -> Run {
-    let data_port = free_port();
+    let (_reservation, data_port) = reserve_data_port();
     let server_transport = if multicast {
         ServerTransport::Multicast {
             group: GROUP,
