@@ -513,10 +513,7 @@ fn live_command(
         record: record.clone(),
         status_line: true,
     };
-    let source = format!(
-        "NatNet {}:{}",
-        natnet_args.server, natnet_args.command_port
-    );
+    let source = format!("NatNet {}:{}", natnet_args.server, natnet_args.command_port);
     let mut report_sink = report::ReportSink::new(source);
     let mut rerun_sink = rerun_sink("live", rerun_args).map_err(runtime)?;
     let mut sinks: Vec<&mut dyn quadtwin_twin::engine::TwinSink> = vec![&mut report_sink];
@@ -562,7 +559,9 @@ fn serve_natnet(
         ("--garbage", faults.garbage),
     ] {
         if !(0.0..=1.0).contains(&p) {
-            return Err(input(anyhow::anyhow!("{name} {p}: must be a probability in [0, 1]")));
+            return Err(input(anyhow::anyhow!(
+                "{name} {p}: must be a probability in [0, 1]"
+            )));
         }
     }
     let server = natnet::ServerConfig {

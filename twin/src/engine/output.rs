@@ -253,7 +253,9 @@ impl ActiveAlert {
     pub fn describe(&self, drones: &[String]) -> String {
         let name = |i: usize| drones.get(i).map_or("?", String::as_str);
         match self {
-            Self::Deviation { drone, axis } => format!("{} {} deviation", name(*drone), axis.name()),
+            Self::Deviation { drone, axis } => {
+                format!("{} {} deviation", name(*drone), axis.name())
+            }
             Self::Disturbance { drone } => format!("{} external force", name(*drone)),
             Self::Mocap { drone } => format!("{} mocap (tracking lost or glitch)", name(*drone)),
         }

@@ -117,7 +117,8 @@ impl FrameAssembler {
         if let Some((last_number, last_s)) = self.last {
             let dt = mapped_s - last_s;
             let next_number = frame.frame_number == last_number.wrapping_add(1);
-            let jump = (dt <= 0.0 && (frame.frame_number > last_number || dt < -RESTART_BACKWARD_S))
+            let jump = (dt <= 0.0
+                && (frame.frame_number > last_number || dt < -RESTART_BACKWARD_S))
                 || (dt > MAX_FORWARD_JUMP_S && next_number);
             if jump {
                 let period = self.period_s.unwrap_or(0.01);
@@ -214,7 +215,9 @@ mod tests {
         let first = a.accept(&frame(100, 50.0, vec![]), WALL_NS).unwrap();
         assert_eq!(first.time_ns, WALL_NS);
         // Received late (network jitter): the stream clock decides, not the wall clock.
-        let second = a.accept(&frame(101, 50.004, vec![]), WALL_NS + 9_000_000).unwrap();
+        let second = a
+            .accept(&frame(101, 50.004, vec![]), WALL_NS + 9_000_000)
+            .unwrap();
         assert_eq!(second.time_ns, WALL_NS + 4_000_000);
     }
 
@@ -269,7 +272,10 @@ mod tests {
         let mut last = 0;
         for k in 0..10 {
             last = a
-                .accept(&frame(500 + k, 20.0 + f64::from(k) * 0.004, vec![]), WALL_NS)
+                .accept(
+                    &frame(500 + k, 20.0 + f64::from(k) * 0.004, vec![]),
+                    WALL_NS,
+                )
                 .unwrap()
                 .time_ns;
         }

@@ -129,7 +129,10 @@ mod tests {
         assert!((s.latency_max_ms - 2.0).abs() < 0.01, "{s:?}");
         assert!((s.rate_hz - 240.0).abs() < 0.5, "{s:?}");
         assert!(s.jitter_ms < 0.01, "{s:?}");
-        assert!((s.system_latency_p50_ms.unwrap() - 4.0).abs() < 0.01, "{s:?}");
+        assert!(
+            (s.system_latency_p50_ms.unwrap() - 4.0).abs() < 0.01,
+            "{s:?}"
+        );
         m.reset();
         assert_eq!(m.summary().frames, 0);
     }

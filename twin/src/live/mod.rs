@@ -153,6 +153,8 @@ enum Inbound {
 /// Counters the network thread publishes for the status line.
 #[derive(Debug, Default)]
 struct SharedCounts {
+    /// Set by the twin thread when it stops (e.g. a sink failed).
+    stop: std::sync::atomic::AtomicBool,
     dropped: AtomicU64,
     late: AtomicU64,
     gaps: AtomicU64,
@@ -162,7 +164,8 @@ impl SharedCounts {
     fn publish(&self, dropped: u64, assembly: &AssemblyCounts) {
         self.dropped.store(dropped, Ordering::Relaxed);
         self.late.store(assembly.late_frames, Ordering::Relaxed);
-        self.gaps.store(assembly.frame_number_gaps, Ordering::Relaxed);
+        self.gaps
+            .store(assembly.frame_number_gaps, Ordering::Relaxed);
     }
 
     fn text(&self) -> String {
@@ -228,49 +231,62 @@ pub fn run(
     let mut set_up = false;
     let mut frames_processed = 0u64;
     let started = Instant::now();
-    loop {
-        match rx.recv_timeout(Duration::from_millis(100)) {
-            Ok(Inbound::Frame {
-                frame,
-                received,
-                system_latency_s,
-            }) => {
-                if !set_up {
-                    sink.setup(&engine.setup(
-                        config.toml.clone(),
-                        formation_report(&config.scenario),
-                        frame.time_ns,
-                    ))?;
-                    set_up = true;
-                }
-                let mut both = Both(sink, &mut printer);
-                if engine.process_frame(frame.time_ns, &frame.poses, &mut both)? {
-                    frames_processed += 1;
-                    let latency = received.elapsed();
-                    let receipt_ns = nanos_since(started, received);
-                    session.record(receipt_ns, latency, system_latency_s);
-                    period.record(receipt_ns, latency, system_latency_s);
-                    let now_active = engine.active_alerts();
-                    for a in now_active.iter().filter(|a| !alerts.contains(a)) {
-                        status.println(&mut printer.out, &format!("ALERT {}", a.describe(&names)));
+    // On an error here (a sink failed) the network thread is still stopped and joined below,
+    // so that the raw recording is finalized.
+    let mut twin_loop = || -> anyhow::Result<()> {
+        loop {
+            match rx.recv_timeout(Duration::from_millis(100)) {
+                Ok(Inbound::Frame {
+                    frame,
+                    received,
+                    system_latency_s,
+                }) => {
+                    if !set_up {
+                        sink.setup(&engine.setup(
+                            config.toml.clone(),
+                            formation_report(&config.scenario),
+                            frame.time_ns,
+                        ))?;
+                        set_up = true;
                     }
-                    alerts = now_active;
+                    let mut both = Both(sink, &mut printer);
+                    if engine.process_frame(frame.time_ns, &frame.poses, &mut both)? {
+                        frames_processed += 1;
+                        let latency = received.elapsed();
+                        let receipt_ns = nanos_since(started, received);
+                        session.record(receipt_ns, latency, system_latency_s);
+                        period.record(receipt_ns, latency, system_latency_s);
+                        let now_active = engine.active_alerts();
+                        for a in now_active.iter().filter(|a| !alerts.contains(a)) {
+                            status.println(
+                                &mut printer.out,
+                                &format!("ALERT {}", a.describe(&names)),
+                            );
+                        }
+                        alerts = now_active;
+                    }
                 }
+                Ok(Inbound::Note(text)) => status.println(&mut printer.out, &text),
+                Err(RecvTimeoutError::Timeout) => {}
+                Err(RecvTimeoutError::Disconnected) => break,
             }
-            Ok(Inbound::Note(text)) => status.println(&mut printer.out, &text),
-            Err(RecvTimeoutError::Timeout) => {}
-            Err(RecvTimeoutError::Disconnected) => break,
+            if last_status.elapsed() >= Duration::from_secs(1) {
+                status.update(&period.summary(), &counts.text(), &alerts, &names);
+                period.reset();
+                last_status = Instant::now();
+            }
         }
-        if last_status.elapsed() >= Duration::from_secs(1) {
-            status.update(&period.summary(), &counts.text(), &alerts, &names);
-            period.reset();
-            last_status = Instant::now();
-        }
-    }
+        Ok(())
+    };
+    let looped = twin_loop();
+    counts.stop.store(true, Ordering::Relaxed);
+    drop(rx);
     status.finish();
     let net = network
         .join()
-        .map_err(|_| anyhow::anyhow!("the network thread panicked"))??;
+        .map_err(|_| anyhow::anyhow!("the network thread panicked"))?;
+    looped?;
+    let net = net?;
     if set_up {
         let mut both = Both(sink, &mut printer);
         engine.finish(&mut both)?;
@@ -323,6 +339,9 @@ fn network_thread(
             tokio::select! {
                 () = &mut stop => break,
                 _ = flush.tick() => {
+                    if counts.stop.load(Ordering::Relaxed) {
+                        break;
+                    }
                     if let Some(r) = recorder.as_mut() {
                         r.flush_if_due()?;
                     }
@@ -525,7 +544,13 @@ impl StatusLine {
         }
     }
 
-    fn update(&self, period: &MeterSummary, counts: &str, alerts: &[ActiveAlert], drones: &[String]) {
+    fn update(
+        &self,
+        period: &MeterSummary,
+        counts: &str,
+        alerts: &[ActiveAlert],
+        drones: &[String],
+    ) {
         if let Some(bar) = &self.bar {
             bar.set_message(status_text(period, counts, alerts, drones));
             bar.tick();
@@ -590,7 +615,9 @@ pub fn session_table(report: &LiveSessionReport) -> String {
         a.duplicate_poses
     ));
     for (body, n) in &a.unknown_bodies {
-        out.push_str(&format!("rigid body {body:?} is no configured drone: {n} poses ignored\n"));
+        out.push_str(&format!(
+            "rigid body {body:?} is no configured drone: {n} poses ignored\n"
+        ));
     }
     let c = &report.client;
     out.push_str(&format!(
