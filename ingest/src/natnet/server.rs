@@ -134,7 +134,8 @@ impl Default for ServerConfig {
     }
 }
 
-/// The emulator's counters.
+/// The emulator's counters. Faults and datagrams count per destination (one per live client in
+/// unicast, the group in multicast); `frames` counts the calls of `send_frame`.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct ServerStats {
     /// Frames given to [`EmulatorServer::send_frame`].
