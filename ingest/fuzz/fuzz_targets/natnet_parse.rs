@@ -16,7 +16,10 @@ fuzz_target!(|data: &[u8]| {
             // Whatever decodes must survive a round trip (NaN-free content compares equal).
             if let Ok(bytes) = try_encode(&message, version) {
                 let again = parse(&bytes, version);
-                assert!(again.is_ok(), "re-encoded message does not parse: {again:?}");
+                assert!(
+                    again.is_ok(),
+                    "re-encoded message does not parse: {again:?}"
+                );
             }
         }
     }
