@@ -14,7 +14,10 @@
 //! - [`pose_reader`]: [`PoseReader`], the streaming pose reader behind `quadtwin replay`: poses
 //!   of any supported schema out of any MCAP byte stream, time-ordered, in the Z-up world
 //!   frame, with an [`IngestReport`] of everything skipped.
-//! - [`decode`]: the sans-IO pose decoders (ROS 2 CDR, Foxglove JSON and protobuf).
+//! - [`decode`]: the sans-IO pose decoders (ROS 2 CDR, Foxglove JSON and protobuf) and
+//!   onboard attitude decoders.
+//! - [`onboard`]: the optional onboard channels (attitude estimate and set-point per drone):
+//!   topic convention and [`OnboardMessage`].
 //! - [`discovery`]: which drone a pose belongs to.
 //! - [`frame_convention`]: [`UpAxis`] and [`y_up_to_z_up`] for Motive's Y-up world.
 //! - [`report`]: [`IngestReport`], [`Skip`] and their counters.
@@ -48,6 +51,7 @@ pub mod decode;
 pub mod discovery;
 pub mod error;
 pub mod frame_convention;
+pub mod onboard;
 pub mod pose_reader;
 pub mod read;
 pub mod recording;
@@ -61,11 +65,12 @@ pub use decode::{DecodedPose, PoseSchema};
 pub use error::{IngestError, Result};
 pub use frame_convention::{UpAxis, y_up_to_z_up};
 pub use pose_reader::{
-    PoseMessage, PoseReader, ReaderOptions, TimeSource, read_all_poses, read_all_poses_with,
+    PoseMessage, PoseReader, ReadItem, ReaderOptions, TimeSource, read_all_poses, read_all_poses_with,
 };
 pub use read::{ChannelSummary, RecordingSummary, summarize};
 pub use recording::{ChunkCompression, RecordingOptions, RecordingWriter};
-pub use report::{ClockJump, IngestReport, Skip, SkipReason};
+pub use onboard::{OnboardChannel, OnboardKind, OnboardMessage};
+pub use report::{ClockJump, IngestReport, OnboardChannelReport, Skip, SkipReason};
 pub use ros2::{PoseStamped, decode_pose_stamped, encode_pose_stamped};
 pub use time::Nanos;
 pub use truth::GroundTruthRecord;

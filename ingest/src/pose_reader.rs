@@ -18,6 +18,15 @@
 //! an `Err` only when not a single message could be read (not MCAP, or cut before the first
 //! message).
 //!
+//! # Onboard channels
+//!
+//! The optional onboard attitude channels ([`crate::onboard`]: estimate and set-point per
+//! drone) come out of the same pass, through the same reorder buffer and checks (decode errors,
+//! NaN, quaternion norm, out of order, duplicates are counted skips): [`PoseReader::next_item`]
+//! yields both as [`ReadItem`]s in time order; [`PoseReader::next_pose`] yields the poses only
+//! and drops the onboard samples. Onboard samples are not part of the clock-jump checks (those
+//! watch the mocap bodies).
+//!
 //! # Memory
 //!
 //! Bounded independently of the file's length: the input buffer and the open chunk hold at
@@ -47,12 +56,17 @@ use mcap::records::{MessageHeader, Record, op};
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use nalgebra::{Point3, UnitQuaternion};
 
+use crate::decode::attitude::{AttitudeSchema, AttitudeValue};
 use crate::decode::{PoseSchema, SchemaMatch};
 use crate::discovery::{PoseOrigin, body_name};
 use crate::error::{IngestError, Result};
 use crate::frame_convention::{UpAxis, to_z_up};
+use crate::onboard::{OnboardChannel, OnboardMessage, conventional_channel};
 use crate::reorder::{Admit, Reorder};
-use crate::report::{ClockJump, IgnoredChannel, IngestReport, Skip, SkipReason, Stop, TopicReport};
+use crate::report::{
+    ClockJump, IgnoredChannel, IngestReport, OnboardChannelReport, Skip, SkipReason, Stop,
+    TopicReport,
+};
 use crate::time::Nanos;
 
 /// Default reorder window: 100 ms.
@@ -95,6 +109,15 @@ pub struct PoseMessage {
     pub world_from_body: UnitQuaternion<f64>,
 }
 
+/// What [`PoseReader::next_item`] yields.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ReadItem {
+    /// A mocap pose.
+    Pose(PoseMessage),
+    /// An onboard attitude sample (estimate or set-point).
+    Onboard(OnboardMessage),
+}
+
 /// Which time orders the poses.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub enum TimeSource {
@@ -122,6 +145,8 @@ pub struct ReaderOptions {
     pub max_record_bytes: usize,
     /// Cap on the reorder buffer, poses.
     pub max_buffered_poses: usize,
+    /// Explicit onboard channels by topic (besides the [`crate::onboard`] topic convention).
+    pub onboard: BTreeMap<String, OnboardChannel>,
 }
 
 impl Default for ReaderOptions {
@@ -133,6 +158,7 @@ impl Default for ReaderOptions {
             reorder_window_ns: DEFAULT_REORDER_WINDOW_NS,
             max_record_bytes: DEFAULT_MAX_RECORD_BYTES,
             max_buffered_poses: DEFAULT_MAX_BUFFERED_POSES,
+            onboard: BTreeMap::new(),
         }
     }
 }
@@ -186,18 +212,31 @@ impl<R: Read> PoseReader<R> {
     }
 
     /// The next pose in time order; `Ok(None)` at the end (also after truncation or damage,
-    /// see [`IngestReport`]). `Err` only if not a single message could be read.
+    /// see [`IngestReport`]). `Err` only if not a single message could be read. Onboard
+    /// samples are read and dropped (use [`Self::next_item`] for them).
     pub fn next_pose(&mut self) -> Result<Option<PoseMessage>> {
         loop {
-            if let Some((_, pose)) = self.core.reorder.pop_ready() {
-                return Ok(Some(self.core.emitted(pose)));
+            match self.next_item()? {
+                Some(ReadItem::Pose(pose)) => return Ok(Some(pose)),
+                Some(ReadItem::Onboard(_)) => {}
+                None => return Ok(None),
+            }
+        }
+    }
+
+    /// The next pose or onboard sample in time order; `Ok(None)` at the end, `Err` as for
+    /// [`Self::next_pose`].
+    pub fn next_item(&mut self) -> Result<Option<ReadItem>> {
+        loop {
+            if let Some((_, item)) = self.core.reorder.pop_ready() {
+                return Ok(Some(self.core.emitted(item)));
             }
             if self.input_done {
                 return Ok(self
                     .core
                     .reorder
                     .pop()
-                    .map(|(_, pose)| self.core.emitted(pose)));
+                    .map(|(_, item)| self.core.emitted(item)));
             }
             self.pump()?;
         }
@@ -381,6 +420,15 @@ struct ChannelState {
     topic: String,
     schema_name: String,
     decoder: Option<PoseSchema>,
+    onboard: Option<(AttitudeSchema, OnboardChannel)>,
+}
+
+/// What [`Core::identify`] found a channel to carry.
+enum Found {
+    /// Onboard attitude samples of a drone.
+    Onboard(AttitudeSchema, OnboardChannel),
+    /// Poses, or nothing the reader decodes.
+    Other(SchemaMatch),
 }
 
 struct OpenChunk {
@@ -396,7 +444,9 @@ struct Core {
     bodies: HashMap<String, u32>,
     /// Time of each body's last pose (by body id), for clock-jump checks.
     body_clocks: Vec<u64>,
-    reorder: Reorder<PoseMessage>,
+    /// Reorder-buffer stream ids of the onboard channels (from [`MAX_BODIES`] on).
+    onboard_streams: HashMap<OnboardChannel, u32>,
+    reorder: Reorder<ReadItem>,
     chunk: Option<OpenChunk>,
     report: IngestReport,
 }
@@ -410,12 +460,26 @@ impl Core {
             channels: HashMap::new(),
             bodies: HashMap::new(),
             body_clocks: Vec::new(),
+            onboard_streams: HashMap::new(),
             chunk: None,
             report: IngestReport::default(),
         }
     }
 
-    fn emitted(&mut self, pose: PoseMessage) -> PoseMessage {
+    fn emitted(&mut self, item: ReadItem) -> ReadItem {
+        match item {
+            ReadItem::Pose(pose) => ReadItem::Pose(self.emitted_pose(pose)),
+            ReadItem::Onboard(sample) => {
+                self.report.onboard_emitted += 1;
+                if let Some(c) = self.report.onboard_channels.get_mut(&sample.topic) {
+                    c.samples_emitted += 1;
+                }
+                ReadItem::Onboard(sample)
+            }
+        }
+    }
+
+    fn emitted_pose(&mut self, pose: PoseMessage) -> PoseMessage {
         self.report.poses_emitted += 1;
         if let Some(topic) = self.report.topics.get_mut(&pose.topic) {
             topic.poses_emitted += 1;
@@ -488,26 +552,24 @@ impl Core {
         if self.channels.contains_key(&channel.id) {
             return; // the summary section repeats channels; the first declaration stands
         }
-        let (schema_name, schema_encoding, found) = match channel.schema_id {
-            0 => (
-                String::new(),
-                String::new(),
-                SchemaMatch::Unknown("no schema".to_owned()),
-            ),
-            id => match self.schemas.get(&id) {
-                Some(s) => (
-                    s.name.clone(),
-                    s.encoding.clone(),
-                    PoseSchema::identify(&s.name, &s.encoding, &channel.message_encoding, &s.data),
-                ),
-                None => (
-                    String::new(),
-                    String::new(),
-                    SchemaMatch::Unknown(format!("schema id {id} was never declared")),
-                ),
-            },
+        let (schema_name, schema_encoding, found) = self.identify(&channel);
+        let (found, onboard) = match found {
+            Found::Onboard(schema, onboard) => {
+                self.report.onboard_channels.insert(
+                    channel.topic.clone(),
+                    OnboardChannelReport {
+                        drone: onboard.drone.clone(),
+                        kind: onboard.kind,
+                        schema_name: schema.schema_name().to_owned(),
+                        ..OnboardChannelReport::default()
+                    },
+                );
+                (SchemaMatch::NotPose, Some((schema, onboard)))
+            }
+            Found::Other(found) => (found, None),
         };
         let decoder = match found {
+            _ if onboard.is_some() => None,
             SchemaMatch::Pose(schema) => Some(schema),
             SchemaMatch::NotPose | SchemaMatch::Unknown(_) => {
                 let reason = match &found {
@@ -547,8 +609,58 @@ impl Core {
                 topic: channel.topic,
                 schema_name,
                 decoder,
+                onboard,
             },
         );
+    }
+
+    /// What a channel carries: its schema's name and encoding, and poses, onboard samples or
+    /// neither (with why).
+    fn identify(&self, channel: &mcap::records::Channel) -> (String, String, Found) {
+        let (schema_name, schema_encoding, schema_data) = match channel.schema_id {
+            0 => {
+                let why = SchemaMatch::Unknown("no schema".to_owned());
+                return (String::new(), String::new(), Found::Other(why));
+            }
+            id => match self.schemas.get(&id) {
+                Some(s) => (s.name.clone(), s.encoding.clone(), s.data.as_slice()),
+                None => {
+                    let why = SchemaMatch::Unknown(format!("schema id {id} was never declared"));
+                    return (String::new(), String::new(), Found::Other(why));
+                }
+            },
+        };
+        let mapped = self.options.onboard.get(&channel.topic);
+        let onboard = mapped
+            .cloned()
+            .or_else(|| conventional_channel(&channel.topic));
+        if let Some(onboard) = onboard {
+            match AttitudeSchema::identify(&schema_name, &schema_encoding, &channel.message_encoding)
+            {
+                Some(Ok(schema)) => {
+                    return (schema_name, schema_encoding, Found::Onboard(schema, onboard));
+                }
+                Some(Err(why)) => {
+                    return (schema_name, schema_encoding, Found::Other(SchemaMatch::Unknown(why)));
+                }
+                None if mapped.is_some() => {
+                    let why = format!(
+                        "{schema_name:?} on the onboard {} channel of {} is not an attitude \
+                         schema (QuaternionStamped, Vector3Stamped, Imu)",
+                        onboard.kind, onboard.drone
+                    );
+                    return (schema_name, schema_encoding, Found::Other(SchemaMatch::Unknown(why)));
+                }
+                None => {}
+            }
+        }
+        let found = PoseSchema::identify(
+            &schema_name,
+            &schema_encoding,
+            &channel.message_encoding,
+            schema_data,
+        );
+        (schema_name, schema_encoding, Found::Other(found))
     }
 
     fn open_chunk(&mut self, body: &[u8], offset: u64) {
@@ -692,6 +804,7 @@ impl Core {
         };
         let topic = channel.topic.clone();
         let decoder = channel.decoder;
+        let onboard = channel.onboard.clone();
         let topic_report = self
             .report
             .topics
@@ -701,6 +814,22 @@ impl Core {
                 ..TopicReport::default()
             });
         topic_report.messages += 1;
+        if let Some((schema, onboard)) = onboard {
+            match schema.decode(data) {
+                Ok(sample) => self.admit_onboard(&topic, onboard, log_time, sample, offset),
+                Err(error) => {
+                    let detail = format!("{} of {} bytes: {error}", schema.schema_name(), data.len());
+                    self.skip(
+                        SkipReason::DecodeError,
+                        &topic,
+                        Some(log_time),
+                        offset,
+                        detail,
+                    );
+                }
+            }
+            return;
+        }
         let Some(decoder) = decoder else {
             if let Some(ignored) = self.report.ignored_channels.get_mut(&topic) {
                 ignored.messages += 1;
@@ -845,7 +974,98 @@ impl Core {
             position_m,
             world_from_body,
         };
-        self.reorder.push(time.0, body_id, message);
+        self.reorder.push(time.0, body_id, ReadItem::Pose(message));
+        self.report.max_buffered_poses = self.report.max_buffered_poses.max(self.reorder.len());
+    }
+
+    /// Validates one decoded onboard sample, converts it to Euler angles and buffers it.
+    fn admit_onboard(
+        &mut self,
+        topic: &str,
+        channel: OnboardChannel,
+        log_time: Nanos,
+        sample: crate::decode::attitude::DecodedAttitude,
+        offset: u64,
+    ) {
+        self.report.onboard_decoded += 1;
+        if let Some(c) = self.report.onboard_channels.get_mut(topic) {
+            c.samples_decoded += 1;
+        }
+        let skip = |core: &mut Self, reason, detail| {
+            core.skip(reason, topic, Some(log_time), offset, detail);
+        };
+        let rpy_rad = match sample.value {
+            AttitudeValue::RollPitchYaw(rpy) if rpy.iter().all(|c| c.is_finite()) => rpy,
+            AttitudeValue::RollPitchYaw(rpy) => {
+                let detail = format!("onboard roll, pitch, yaw ({}, {}, {})", rpy.x, rpy.y, rpy.z);
+                return skip(self, SkipReason::NanPose, detail);
+            }
+            AttitudeValue::Quaternion(q) => {
+                if !q.coords.iter().all(|c| c.is_finite()) {
+                    let detail =
+                        format!("onboard quaternion (w {}, x {}, y {}, z {})", q.w, q.i, q.j, q.k);
+                    return skip(self, SkipReason::NanPose, detail);
+                }
+                let norm = q.norm();
+                if norm == 0.0 || (norm - 1.0).abs() > QUATERNION_NORM_TOLERANCE {
+                    let detail = format!(
+                        "onboard |q| = {norm} (w {}, x {}, y {}, z {}); accepted within {QUATERNION_NORM_TOLERANCE} of 1",
+                        q.w, q.i, q.j, q.k
+                    );
+                    return skip(self, SkipReason::NonUnitQuaternion, detail);
+                }
+                let (roll, pitch, yaw) = UnitQuaternion::new_normalize(q).euler_angles();
+                nalgebra::Vector3::new(roll, pitch, yaw)
+            }
+        };
+        let time = match (self.options.time_source, sample.stamp) {
+            (TimeSource::LogTime, _) => log_time,
+            (TimeSource::HeaderStamp, Some(stamp)) => stamp,
+            (TimeSource::HeaderStamp, None) => {
+                self.report.stamp_fallbacks += 1;
+                log_time
+            }
+        };
+        let stream = match self.onboard_streams.get(&channel) {
+            Some(id) => *id,
+            None if self.onboard_streams.len() >= MAX_BODIES => {
+                let detail = format!("onboard channel {topic:?} after {MAX_BODIES} of them");
+                return skip(self, SkipReason::TooManyBodies, detail);
+            }
+            None => {
+                // Ids from MAX_BODIES on: never a body's (bodies are numbered below it).
+                let id = (MAX_BODIES + self.onboard_streams.len()) as u32;
+                self.onboard_streams.insert(channel.clone(), id);
+                id
+            }
+        };
+        let window = self.options.reorder_window_ns;
+        match self.reorder.admit(time.0, stream) {
+            Admit::Accepted => {}
+            Admit::Late { floor } => {
+                let detail = format!(
+                    "onboard {} of {} at {} ns arrived after samples up to {floor} ns were placed (window {window} ns)",
+                    channel.kind, channel.drone, time.0
+                );
+                return skip(self, SkipReason::OutOfOrder, detail);
+            }
+            Admit::Duplicate => {
+                let detail = format!(
+                    "onboard {} of {} already has a sample at {} ns",
+                    channel.kind, channel.drone, time.0
+                );
+                return skip(self, SkipReason::DuplicateTimestamp, detail);
+            }
+        }
+        let message = OnboardMessage {
+            topic: topic.to_owned(),
+            drone: channel.drone,
+            kind: channel.kind,
+            log_time,
+            stamp: sample.stamp,
+            rpy_rad,
+        };
+        self.reorder.push(time.0, stream, ReadItem::Onboard(message));
         self.report.max_buffered_poses = self.report.max_buffered_poses.max(self.reorder.len());
     }
 }

@@ -5,7 +5,13 @@ use std::io::{Seek, Write};
 
 use nalgebra::{Point3, UnitQuaternion};
 
+use crate::decode::attitude::{
+    QUATERNION_STAMPED_SCHEMA_NAME, VECTOR3_STAMPED_SCHEMA_NAME, quaternion_stamped_ros2msg,
+    vector3_stamped_ros2msg,
+};
+use crate::decode::ros2::{QuaternionStamped, Vector3, Vector3Stamped, encode_cdr};
 use crate::error::{IngestError, Result};
+use crate::onboard::OnboardKind;
 use crate::ros2::{
     self, CDR_MESSAGE_ENCODING, Header, POSE_STAMPED_ROS2MSG, POSE_STAMPED_SCHEMA_NAME, Pose,
     PoseStamped, ROS2MSG_SCHEMA_ENCODING,
@@ -65,6 +71,8 @@ struct ChannelState {
 struct DroneChannels {
     pose: ChannelState,
     truth: ChannelState,
+    /// `/<name>/onboard/attitude` and `/<name>/onboard/attitude_setpoint`, when added.
+    onboard: Option<[ChannelState; 2]>,
 }
 
 /// Writes a recording: per drone, `/<name>/pose` (`geometry_msgs/msg/PoseStamped`, CDR) and
@@ -73,6 +81,9 @@ pub struct RecordingWriter<W: Write + Seek> {
     mcap: mcap::Writer<W>,
     pose_schema_id: u16,
     truth_schema_id: u16,
+    /// QuaternionStamped and Vector3Stamped, added with the first onboard channels (so that a
+    /// recording without them keeps its bytes).
+    onboard_schema_ids: Option<[u16; 2]>,
     drones: BTreeMap<String, DroneChannels>,
 }
 
@@ -108,6 +119,7 @@ impl<W: Write + Seek> RecordingWriter<W> {
             mcap,
             pose_schema_id,
             truth_schema_id,
+            onboard_schema_ids: None,
             drones: BTreeMap::new(),
         })
     }
@@ -136,9 +148,100 @@ impl<W: Write + Seek> RecordingWriter<W> {
             self.truth_schema_id,
             JSON_MESSAGE_ENCODING,
         )?;
-        self.drones
-            .insert(name.to_owned(), DroneChannels { pose, truth });
+        self.drones.insert(
+            name.to_owned(),
+            DroneChannels {
+                pose,
+                truth,
+                onboard: None,
+            },
+        );
         Ok(())
+    }
+
+    /// Registers a drone's onboard channels (see [`crate::onboard`]):
+    /// `/<name>/onboard/attitude` (`geometry_msgs/msg/QuaternionStamped`, the estimate) and
+    /// `/<name>/onboard/attitude_setpoint` (`geometry_msgs/msg/Vector3Stamped`, roll, pitch,
+    /// yaw in rad). The drone must have been added; adding them twice is a no-op.
+    pub fn add_onboard_channels(&mut self, name: &str) -> Result<()> {
+        if drone_channels(&mut self.drones, name)?.onboard.is_some() {
+            return Ok(());
+        }
+        let [estimate_schema, setpoint_schema] = match self.onboard_schema_ids {
+            Some(ids) => ids,
+            None => {
+                let ids = [
+                    self.mcap.add_schema(
+                        QUATERNION_STAMPED_SCHEMA_NAME,
+                        ROS2MSG_SCHEMA_ENCODING,
+                        quaternion_stamped_ros2msg().as_bytes(),
+                    )?,
+                    self.mcap.add_schema(
+                        VECTOR3_STAMPED_SCHEMA_NAME,
+                        ROS2MSG_SCHEMA_ENCODING,
+                        vector3_stamped_ros2msg().as_bytes(),
+                    )?,
+                ];
+                self.onboard_schema_ids = Some(ids);
+                ids
+            }
+        };
+        let estimate = self.add_channel(
+            OnboardKind::Estimate.topic(name),
+            estimate_schema,
+            CDR_MESSAGE_ENCODING,
+        )?;
+        let setpoint = self.add_channel(
+            OnboardKind::Setpoint.topic(name),
+            setpoint_schema,
+            CDR_MESSAGE_ENCODING,
+        )?;
+        drone_channels(&mut self.drones, name)?.onboard = Some([estimate, setpoint]);
+        Ok(())
+    }
+
+    /// Writes the onboard attitude estimate of `drone` (world_from_body) at `stamp`.
+    pub fn write_onboard_estimate(
+        &mut self,
+        drone: &str,
+        log_time: Nanos,
+        stamp: Nanos,
+        world_from_body: UnitQuaternion<f64>,
+    ) -> Result<()> {
+        let [channel, _] = onboard_channels(&mut self.drones, drone)?;
+        let msg = QuaternionStamped {
+            header: Header {
+                stamp: stamp.to_ros_time()?,
+                frame_id: "world".to_owned(),
+            },
+            quaternion: world_from_body.into(),
+        };
+        let data = encode_cdr(&msg, QUATERNION_STAMPED_SCHEMA_NAME)?;
+        write_message(&mut self.mcap, channel, log_time, &data)
+    }
+
+    /// Writes the attitude set-point of `drone`, (roll, pitch, yaw) in rad, at `stamp`.
+    pub fn write_onboard_setpoint(
+        &mut self,
+        drone: &str,
+        log_time: Nanos,
+        stamp: Nanos,
+        rpy_rad: nalgebra::Vector3<f64>,
+    ) -> Result<()> {
+        let [_, channel] = onboard_channels(&mut self.drones, drone)?;
+        let msg = Vector3Stamped {
+            header: Header {
+                stamp: stamp.to_ros_time()?,
+                frame_id: "world".to_owned(),
+            },
+            vector: Vector3 {
+                x: rpy_rad.x,
+                y: rpy_rad.y,
+                z: rpy_rad.z,
+            },
+        };
+        let data = encode_cdr(&msg, VECTOR3_STAMPED_SCHEMA_NAME)?;
+        write_message(&mut self.mcap, channel, log_time, &data)
     }
 
     /// Writes one pose of `drone`: header stamp `stamp`, log and publish time `log_time`.
@@ -194,7 +297,7 @@ impl<W: Write + Seek> RecordingWriter<W> {
     pub fn counts(&self) -> BTreeMap<String, u64> {
         self.drones
             .values()
-            .flat_map(|d| [&d.pose, &d.truth])
+            .flat_map(|d| [&d.pose, &d.truth].into_iter().chain(d.onboard.iter().flatten()))
             .map(|c| (c.topic.clone(), c.count))
             .collect()
     }
@@ -231,6 +334,18 @@ fn drone_channels<'a>(
         .get_mut(name)
         .ok_or_else(|| IngestError::UnknownDrone {
             name: name.to_owned(),
+        })
+}
+
+fn onboard_channels<'a>(
+    drones: &'a mut BTreeMap<String, DroneChannels>,
+    name: &str,
+) -> Result<&'a mut [ChannelState; 2]> {
+    drone_channels(drones, name)?
+        .onboard
+        .as_mut()
+        .ok_or_else(|| IngestError::UnknownDrone {
+            name: format!("{name} (onboard channels not added)"),
         })
 }
 

@@ -18,9 +18,10 @@ pub enum SkipReason {
     UnknownChannel,
     /// A message on a pose channel that did not decode.
     DecodeError,
-    /// A pose with a NaN or infinite position or orientation component.
+    /// A pose (or onboard attitude) with a NaN or infinite position or orientation component.
     NanPose,
-    /// A quaternion of zero norm, or whose norm is more than 1e-3 away from 1.
+    /// A quaternion (of a pose or an onboard attitude) of zero norm, or whose norm is more
+    /// than 1e-3 away from 1.
     NonUnitQuaternion,
     /// A second pose of the same body at the same time: the later one is skipped.
     DuplicateTimestamp,
@@ -131,6 +132,21 @@ pub struct IgnoredChannel {
     pub messages: u64,
 }
 
+/// An onboard attitude channel ([`crate::onboard`]) and what came out of it.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct OnboardChannelReport {
+    /// The drone it belongs to.
+    pub drone: String,
+    /// Estimate or set-point.
+    pub kind: crate::onboard::OnboardKind,
+    /// Schema name.
+    pub schema_name: String,
+    /// Samples decoded.
+    pub samples_decoded: u64,
+    /// Samples emitted (by `next_item`).
+    pub samples_emitted: u64,
+}
+
 /// Why reading stopped before the end of the file, other than truncation.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Stop {
@@ -155,7 +171,13 @@ pub struct IngestReport {
     pub topics: BTreeMap<String, TopicReport>,
     /// Poses emitted per body (drone) name.
     pub bodies: BTreeMap<String, u64>,
-    /// Channels that are not decoded as poses, by topic.
+    /// Onboard attitude samples decoded.
+    pub onboard_decoded: u64,
+    /// Onboard attitude samples emitted (as [`crate::ReadItem::Onboard`]).
+    pub onboard_emitted: u64,
+    /// The onboard attitude channels, by topic.
+    pub onboard_channels: BTreeMap<String, OnboardChannelReport>,
+    /// Channels that are not decoded as poses (nor onboard samples), by topic.
     pub ignored_channels: BTreeMap<String, IgnoredChannel>,
     /// Unknown schemas by name, with how many channels use each.
     pub unknown_schemas: BTreeMap<String, u64>,
@@ -240,6 +262,13 @@ impl fmt::Display for IngestReport {
         }
         if self.clock_jump_count > 0 {
             writeln!(f, "  clock jumps: {}", self.clock_jump_count)?;
+        }
+        for (topic, channel) in &self.onboard_channels {
+            writeln!(
+                f,
+                "  onboard {} of {} on {topic} ({}): {} samples",
+                channel.kind, channel.drone, channel.schema_name, channel.samples_emitted
+            )?;
         }
         for (topic, channel) in &self.ignored_channels {
             writeln!(

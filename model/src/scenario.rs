@@ -4,6 +4,8 @@
 //! [`ScenarioConfig`] mirrors the file, with names; [`Scenario`] is the validated, index-based
 //! form the simulator runs. Every check names the key and the value it rejects.
 
+use std::collections::BTreeMap;
+
 use nalgebra::{Matrix3, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -98,6 +100,21 @@ pub struct TwinSection {
     pub disturbance_persistence_s: f64,
     /// Window over which measured and modelled velocity changes are compared, s.
     pub disturbance_window_s: f64,
+    /// Onboard attitude channels by topic, besides the `/<drone>/onboard/attitude` and
+    /// `/<drone>/onboard/attitude_setpoint` convention: `"/cf1/est" = { drone = "uav1", kind =
+    /// "estimate" }` (`kind` = `estimate` or `setpoint`).
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    pub onboard: BTreeMap<String, OnboardTopicConfig>,
+}
+
+/// One entry of `[twin.onboard]`: which drone's onboard signal a topic carries.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OnboardTopicConfig {
+    /// The drone, as named in `[[drones]]`.
+    pub drone: String,
+    /// `estimate` (the firmware's attitude estimate) or `setpoint` (the attitude it commands).
+    pub kind: String,
 }
 
 impl Default for TwinSection {
@@ -118,6 +135,7 @@ impl Default for TwinSection {
             disturbance_threshold_n: 0.12,
             disturbance_persistence_s: 0.3,
             disturbance_window_s: 0.25,
+            onboard: BTreeMap::new(),
         }
     }
 }

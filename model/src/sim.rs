@@ -68,6 +68,16 @@ pub struct SimFrame {
     pub truth: Vec<DroneTruth>,
 }
 
+/// One delivery of a mocap frame to the drones: the attitude set-points Θ^d (eq. 12) their
+/// outer loops computed from it — what a firmware would log as its attitude set-point.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ControlRound {
+    /// Flight time of the round (the physics step at which the frame was delivered), s.
+    pub time_s: f64,
+    /// Per drone, in scenario order: the commanded (roll, pitch, yaw), rad.
+    pub desired_rpy_rad: Vec<Vector3<f64>>,
+}
+
 /// What a drone knows of another body from the broadcast, at one delivery.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Broadcast {
@@ -96,6 +106,8 @@ pub struct Simulation {
     mocap: MocapEmulator,
     pending: VecDeque<MocapFrame>,
     next_frame_number: u64,
+    /// Control rounds since the last [`Simulation::take_control_rounds`], when recorded.
+    rounds: Option<Vec<ControlRound>>,
 }
 
 impl Simulation {
@@ -141,7 +153,19 @@ impl Simulation {
             mocap,
             pending: VecDeque::new(),
             next_frame_number: 0,
+            rounds: None,
         })
+    }
+
+    /// Starts keeping the control rounds (off by default), for
+    /// [`Simulation::take_control_rounds`].
+    pub fn record_control_rounds(&mut self) {
+        self.rounds.get_or_insert_with(Vec::new);
+    }
+
+    /// The control rounds run since the last call (empty unless recorded).
+    pub fn take_control_rounds(&mut self) -> Vec<ControlRound> {
+        self.rounds.as_mut().map(std::mem::take).unwrap_or_default()
     }
 
     /// The scenario being simulated.
@@ -286,6 +310,14 @@ impl Simulation {
             }
         };
         outer.round(t, &mut patch);
+        if let Some(rounds) = self.rounds.as_mut() {
+            rounds.push(ControlRound {
+                time_s: t,
+                desired_rpy_rad: (0..self.outer.len())
+                    .map(|i| self.outer.output(i).desired_rpy_rad)
+                    .collect(),
+            });
+        }
         for (j, b) in now.into_iter().enumerate() {
             let hist = &mut self.history[j];
             hist.push_back(Broadcast {

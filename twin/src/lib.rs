@@ -7,14 +7,18 @@
 //! - [`twin_config`]: the twin's formation config (`--config`, default the paper's circle).
 //! - [`engine`]: the lockstep twin, its detectors and its output types.
 //! - [`replay`]: a recording through the twin into the sinks.
+//! - [`onboard`]: the optional onboard attitude channels, paired with the twin's frames.
 //! - [`report`]: the summary table, JSON report and JUnit file.
-//! - [`rerun_sink`]: the Rerun output (entity tree, columnar batches, blueprint).
+//! - [`rerun_sink`]: the Rerun output (entity tree, columnar batches, blueprint);
+//!   [`rerun_onboard`] its onboard series.
 
 pub mod check;
 pub mod engine;
+pub mod onboard;
 pub mod record;
 pub mod replay;
 pub mod report;
+pub mod rerun_onboard;
 pub mod rerun_sink;
 pub mod scenario_file;
 pub mod twin_config;

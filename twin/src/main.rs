@@ -50,6 +50,10 @@ enum Command {
         /// Write ground truth every N frames (frames with mocap events or fault changes always).
         #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
         truth_every: u32,
+        /// Also record per drone the onboard attitude estimate and set-point
+        /// (/<name>/onboard/attitude, /<name>/onboard/attitude_setpoint).
+        #[arg(long)]
+        record_onboard: bool,
     },
     /// Validate a scenario and print its formation analysis (G, eigenvalues, Prop. 5).
     Check {
@@ -153,6 +157,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             mocap_rate_hz,
             seed,
             truth_every,
+            record_onboard,
         } => {
             let mut config = scenario_file::load(&scenario).map_err(input)?.config;
             if let Some(v) = duration_s {
@@ -185,6 +190,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 BufWriter::new(file),
                 record::RecordOptions {
                     truth_every_frames: truth_every,
+                    onboard: record_onboard,
                     ..Default::default()
                 },
             )

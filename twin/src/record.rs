@@ -2,12 +2,14 @@
 //!
 //! Per drone `/<name>/pose` (PoseStamped: header stamp = capture time, log time = delivery
 //! time) and `/<name>/truth` (the simulator's ground truth, never read by the twin). A sample
-//! the mocap system lost is simply not written, as in a real recording.
+//! the mocap system lost is simply not written, as in a real recording. With
+//! [`RecordOptions::onboard`], also the onboard attitude estimate and set-point per drone
+//! (`quadtwin_ingest::onboard`).
 
 use std::collections::BTreeMap;
 use std::io::{Seek, Write};
 
-use nalgebra::Point3;
+use nalgebra::{Point3, UnitQuaternion};
 use quadtwin_ingest::{GroundTruthRecord, IngestError, Nanos, RecordingOptions, RecordingWriter};
 use quadtwin_model::sim::{DroneTruth, Simulation};
 use quadtwin_model::{ModelError, scenario::Scenario};
@@ -72,6 +74,10 @@ pub struct RecordOptions {
     /// Write ground truth every this many frames (≥ 1); frames with a mocap event or a change
     /// of the active faults are always written.
     pub truth_every_frames: u32,
+    /// Also write the onboard channels of every drone (`quadtwin sim --record-onboard`): the
+    /// attitude estimate (the true attitude at each capture time: the simulated estimator is
+    /// exact) and the attitude set-point Θ^d of each control round.
+    pub onboard: bool,
 }
 
 impl Default for RecordOptions {
@@ -79,6 +85,7 @@ impl Default for RecordOptions {
         Self {
             epoch_ns: DEFAULT_EPOCH_NS,
             truth_every_frames: 1,
+            onboard: false,
         }
     }
 }
@@ -96,6 +103,9 @@ pub fn record_simulation<W: Write + Seek>(
     let mut writer = RecordingWriter::new(out, RecordingOptions::default())?;
     for name in &names {
         writer.add_drone(name)?;
+        if options.onboard {
+            writer.add_onboard_channels(name)?;
+        }
     }
     let mut metadata = BTreeMap::new();
     metadata.insert("name".to_owned(), scenario.name.clone());
@@ -122,9 +132,25 @@ pub fn record_simulation<W: Write + Seek>(
             .ok_or(RecordError::Time(t_s))
     };
     let mut sim = Simulation::new(scenario)?;
+    if options.onboard {
+        sim.record_control_rounds();
+    }
     while let Some(frame) = sim.next_frame() {
         let stamp = to_ns(frame.mocap.capture_time_s)?;
         let log_time = to_ns(frame.mocap.delivery_time_s)?;
+        if options.onboard {
+            for round in sim.take_control_rounds() {
+                let t = to_ns(round.time_s)?;
+                for (name, rpy) in names.iter().zip(&round.desired_rpy_rad) {
+                    writer.write_onboard_setpoint(name, t, t, *rpy)?;
+                }
+            }
+            for (name, truth) in names.iter().zip(&frame.truth) {
+                let a = truth.attitude_rpy_rad;
+                let attitude = UnitQuaternion::from_euler_angles(a.x, a.y, a.z);
+                writer.write_onboard_estimate(name, log_time, stamp, attitude)?;
+            }
+        }
         for (i, (sample, truth)) in frame.mocap.samples.iter().zip(&frame.truth).enumerate() {
             let stats = &mut summary.drones[i];
             match sample.pose {

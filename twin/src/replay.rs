@@ -9,10 +9,13 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use quadtwin_ingest::{PoseMessage, PoseReader, TimeSource};
+use quadtwin_ingest::{PoseMessage, PoseReader, ReadItem, TimeSource};
 
 use crate::check::formation_report;
-use crate::engine::{Engine, MeasuredPose, TwinEvent, TwinFrame, TwinSetup, TwinSink};
+use crate::engine::{
+    Engine, MeasuredPose, OnboardSample, TwinEvent, TwinFrame, TwinSetup, TwinSink,
+};
+use crate::onboard::{OnboardMatcher, RawOnboard};
 use crate::twin_config::TwinConfig;
 
 /// Poses closer in time than this belong to one frame, ns.
@@ -34,6 +37,9 @@ impl TwinSink for Fanout<'_> {
     fn finish(&mut self) -> anyhow::Result<()> {
         self.0.iter_mut().try_for_each(|s| s.finish())
     }
+    fn onboard(&mut self, sample: &OnboardSample) -> anyhow::Result<()> {
+        self.0.iter_mut().try_for_each(|s| s.onboard(sample))
+    }
 }
 
 /// What a replay read and skipped.
@@ -41,6 +47,8 @@ impl TwinSink for Fanout<'_> {
 pub struct ReplayStats {
     /// Frames processed by the twin.
     pub frames: u64,
+    /// Onboard samples handed to the sinks, per drone name and kind (`"uav1 setpoint"`).
+    pub onboard_samples: BTreeMap<String, u64>,
     /// Skips of the input, by reason (the reader's, plus bodies that are no configured drone).
     pub skips: BTreeMap<String, u64>,
     /// Set when the file ended in the middle of a record (what came before was replayed).
@@ -68,6 +76,7 @@ pub fn replay(
     sink: &mut dyn TwinSink,
     progress: bool,
 ) -> anyhow::Result<ReplayStats> {
+    let mut matcher = OnboardMatcher::new(sink, config.params.latency_s);
     let file = File::open(path).with_context(|| format!("opening {}", path.display()))?;
     let len = file.metadata().map(|m| m.len()).unwrap_or(0);
     // Hidden until the replay has taken a second; indicatif also stays silent off a terminal.
@@ -107,27 +116,58 @@ pub fn replay(
     let mut frame: Vec<Option<MeasuredPose>> = vec![None; names.len()];
     let mut frame_time: Option<u64> = None;
     let mut set_up = false;
+    let mut onboard_unknown: BTreeMap<String, u64> = BTreeMap::new();
+    let mut onboard_samples: BTreeMap<String, u64> = BTreeMap::new();
+    let mut onboard: Vec<RawOnboard> = Vec::new();
     loop {
-        let next = poses.next_pose()?;
+        let next = match poses.next_item()? {
+            Some(ReadItem::Pose(pose)) => Some(pose),
+            Some(ReadItem::Onboard(sample)) => {
+                let time_ns = match config.reader.time_source {
+                    TimeSource::HeaderStamp => sample.stamp.unwrap_or(sample.log_time).0,
+                    TimeSource::LogTime => sample.log_time.0,
+                };
+                match index.get(sample.drone.as_str()) {
+                    Some(&drone) => {
+                        *onboard_samples
+                            .entry(format!("{} {}", sample.drone, sample.kind))
+                            .or_default() += 1;
+                        // Handed over once the frames before it are out (below).
+                        onboard.push(RawOnboard {
+                            drone,
+                            kind: sample.kind,
+                            time_ns,
+                            rpy_rad: sample.rpy_rad,
+                        });
+                    }
+                    None => *onboard_unknown.entry(sample.drone).or_default() += 1,
+                }
+                continue;
+            }
+            None => None,
+        };
         let time = next.as_ref().map(time_of);
         // A pose beyond the tolerance (or the end of the file) closes the current frame.
         if let Some(t0) = frame_time {
             if time.is_none_or(|t| t > t0 + FRAME_TOLERANCE_NS) {
                 if !set_up {
                     let epoch_ns = t0;
-                    sink.setup(&engine.setup(
+                    matcher.setup(&engine.setup(
                         config.toml.clone(),
                         formation_report(&config.scenario),
                         epoch_ns,
                     ))?;
                     set_up = true;
                 }
-                if engine.process_frame(t0, &frame, sink)? {
+                if engine.process_frame(t0, &frame, &mut matcher)? {
                     stats.frames += 1;
                 }
                 frame.iter_mut().for_each(|f| *f = None);
                 frame_time = None;
             }
+        }
+        for raw in onboard.drain(..) {
+            matcher.sample(raw)?;
         }
         let Some(pose) = next else { break };
         let Some(&i) = index.get(pose.body.as_str()) else {
@@ -164,7 +204,7 @@ pub fn replay(
             }
         );
     }
-    engine.finish(sink)?;
+    engine.finish(&mut matcher)?;
     bar.finish_and_clear();
 
     let report = poses.report();
@@ -182,6 +222,19 @@ pub fn replay(
             .skips
             .insert("second pose of a drone in one frame".to_owned(), duplicates);
     }
+    if matcher.before_first_frame > 0 {
+        stats.skips.insert(
+            "onboard sample before the first frame".to_owned(),
+            matcher.before_first_frame,
+        );
+    }
+    for (drone, n) in onboard_unknown {
+        stats.skips.insert(
+            format!("onboard sample of unknown drone {drone:?} (not a configured drone)"),
+            n,
+        );
+    }
+    stats.onboard_samples = onboard_samples;
     stats.truncated_at_offset = report.truncated_at_offset;
     Ok(stats)
 }

@@ -8,7 +8,9 @@ use std::fmt::Write as _;
 
 use serde::Serialize;
 
-use crate::engine::{Axis, TwinEvent, TwinFrame, TwinSetup, TwinSink};
+use quadtwin_model::attitude::wrap_angle;
+
+use crate::engine::{Axis, OnboardSample, TwinEvent, TwinFrame, TwinSetup, TwinSink};
 
 /// Histogram bin width of |residual|, degrees.
 const BIN_DEG: f64 = 0.01;
@@ -76,6 +78,34 @@ struct DroneTotals {
     formation_max_m: f64,
     frames: u64,
     measured: u64,
+    setpoint: SetpointTotals,
+}
+
+/// Running sums of onboard set-point − twin desired.
+#[derive(Debug, Clone, Default)]
+struct SetpointTotals {
+    samples: u64,
+    unpaired: u64,
+    sum_sq_deg2: [f64; 2],
+    max_abs_deg: f64,
+}
+
+/// How the drone's own attitude set-point (its onboard channel) agrees with the twin's desired
+/// attitude (eq. 12) in force at the same time: a direct check that the twin re-runs the
+/// drone's controllers faithfully.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SetpointAgreement {
+    /// Set-point samples paired with a twin frame.
+    pub samples: u64,
+    /// Set-point samples without a twin frame in force (before the first set-point reached
+    /// the drone).
+    pub unpaired: u64,
+    /// RMS of onboard − twin, roll, degrees.
+    pub roll_rms_deg: f64,
+    /// RMS of onboard − twin, pitch, degrees.
+    pub pitch_rms_deg: f64,
+    /// Largest |onboard − twin| of roll or pitch, degrees.
+    pub max_deg: f64,
 }
 
 /// Statistics of one residual series, degrees.
@@ -112,6 +142,10 @@ pub struct DroneReport {
     pub mocap_events: u64,
     /// Disturbance events of this drone.
     pub disturbances: u64,
+    /// Onboard set-point against the twin's desired attitude, when the recording has the
+    /// drone's set-point channel.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub onboard_setpoint: Option<SetpointAgreement>,
 }
 
 /// An event in the report, degrees and newtons at the edge.
@@ -218,6 +252,7 @@ impl ReportSink {
                 deviations: count(i, "deviation"),
                 mocap_events: count(i, "mocap"),
                 disturbances: count(i, "disturbance"),
+                onboard_setpoint: d.setpoint.agreement(),
             })
             .collect();
         let events = self
@@ -323,6 +358,50 @@ impl TwinSink for ReportSink {
     fn finish(&mut self) -> anyhow::Result<()> {
         Ok(())
     }
+
+    fn onboard(&mut self, sample: &OnboardSample) -> anyhow::Result<()> {
+        if sample.kind != quadtwin_ingest::OnboardKind::Setpoint {
+            return Ok(());
+        }
+        let Some(totals) = self.drones.get_mut(sample.drone) else {
+            return Ok(());
+        };
+        let s = &mut totals.setpoint;
+        match sample.twin_desired_rpy_rad {
+            Some(twin) => {
+                let roll = wrap_angle(sample.rpy_rad.x - twin.x).to_degrees();
+                let pitch = wrap_angle(sample.rpy_rad.y - twin.y).to_degrees();
+                s.samples += 1;
+                s.sum_sq_deg2[0] += roll * roll;
+                s.sum_sq_deg2[1] += pitch * pitch;
+                s.max_abs_deg = s.max_abs_deg.max(roll.abs()).max(pitch.abs());
+            }
+            None => s.unpaired += 1,
+        }
+        Ok(())
+    }
+}
+
+impl SetpointTotals {
+    fn agreement(&self) -> Option<SetpointAgreement> {
+        if self.samples == 0 && self.unpaired == 0 {
+            return None;
+        }
+        let rms = |sum: f64| {
+            if self.samples == 0 {
+                0.0
+            } else {
+                (sum / self.samples as f64).sqrt()
+            }
+        };
+        Some(SetpointAgreement {
+            samples: self.samples,
+            unpaired: self.unpaired,
+            roll_rms_deg: rms(self.sum_sq_deg2[0]),
+            pitch_rms_deg: rms(self.sum_sq_deg2[1]),
+            max_deg: self.max_abs_deg,
+        })
+    }
 }
 
 /// The terminal summary: one line per drone, then the events.
@@ -361,6 +440,24 @@ pub fn terminal_table(report: &Report) -> String {
             d.mocap_events,
             d.disturbances
         );
+    }
+    for d in &report.drones {
+        if let Some(a) = &d.onboard_setpoint {
+            let _ = writeln!(
+                out,
+                "  onboard set-point − twin desired, {}: roll {:.3}° rms, pitch {:.3}° rms, max {:.3}° ({} samples{})",
+                d.name,
+                a.roll_rms_deg,
+                a.pitch_rms_deg,
+                a.max_deg,
+                a.samples,
+                if a.unpaired > 0 {
+                    format!(", {} before the first twin set-point", a.unpaired)
+                } else {
+                    String::new()
+                }
+            );
+        }
     }
     // Dropouts can be many short gaps: counted per drone, the rest listed in time order.
     let mut events: Vec<&EventReport> = report

@@ -28,6 +28,7 @@
 //! | `world/edges` | LineStrips3D | per frame | one segment per formation edge, green at the desired distance, yellow at 5 cm off, red from [`EDGE_ERROR_RED_M`] |
 //! | `plots/<drone>/pitch/{measured,predicted,desired}` | Scalars | per frame (`measured`: per measured frame) | pitch, ° |
 //! | `plots/<drone>/roll/{measured,predicted,desired}` | Scalars | likewise | roll, ° |
+//! | `plots/<drone>/{pitch,roll}/onboard_{estimate,setpoint}` | Scalars | per onboard sample, when the recording has them | see [`crate::rerun_onboard`], ° |
 //! | `plots/<drone>/residual/{pitch,roll}` | Scalars | per measured frame | measured − predicted, ° |
 //! | `plots/<drone>/residual/threshold_{pos,neg}` | Scalars | first and last frame of each batch | ± the deviation threshold, ° |
 //! | `plots/<drone>/formation_error/{x,y}` | Scalars | per frame | formation error e_i (eq. 5), m |
@@ -53,7 +54,7 @@ use rerun::{
     SeriesLines, TextDocument, TextLog, TimeColumn, Transform3D, ViewCoordinates,
 };
 
-use crate::engine::output::{TwinEvent, TwinFrame, TwinSetup, TwinSink};
+use crate::engine::output::{OnboardSample, TwinEvent, TwinFrame, TwinSetup, TwinSink};
 
 /// The viewer address of `--connect` without a URL (Rerun's default).
 pub const DEFAULT_CONNECT_URL: &str = "rerun+http://127.0.0.1:9876/proxy";
@@ -91,6 +92,8 @@ pub struct RerunSink {
     layout: Option<Layout>,
     batch: Batch,
     limits: BatchLimits,
+    /// The optional onboard series ([`crate::rerun_onboard`]).
+    onboard: crate::rerun_onboard::OnboardSeries,
 }
 
 /// When a batch of buffered frames is sent.
@@ -176,6 +179,7 @@ impl RerunSink {
             layout: None,
             batch: Batch::default(),
             limits: BatchLimits::default(),
+            onboard: Default::default(),
         }
     }
 
@@ -215,6 +219,7 @@ impl TwinSink for RerunSink {
         quadtwin_blueprints::send(rec, &setup.drones).context("sending the viewer layout")?;
         self.batch = Batch::for_layout(&layout);
         self.layout = Some(layout);
+        self.onboard.setup(setup);
         Ok(())
     }
 
@@ -276,8 +281,19 @@ impl TwinSink for RerunSink {
         Ok(())
     }
 
+    fn onboard(&mut self, sample: &OnboardSample) -> anyhow::Result<()> {
+        let rec = self
+            .rec
+            .as_ref()
+            .ok_or_else(|| anyhow!("the Rerun sink was already finished"))?;
+        self.onboard.push(rec, sample)
+    }
+
     fn finish(&mut self) -> anyhow::Result<()> {
         self.flush_batch()?;
+        if let Some(rec) = self.rec.as_ref() {
+            self.onboard.flush(rec)?;
+        }
         let rec = self
             .rec
             .take()
@@ -757,7 +773,7 @@ fn config_markdown(setup: &TwinSetup) -> String {
     )
 }
 
-fn series_style(name: String, color: Color) -> SeriesLines {
+pub(crate) fn series_style(name: String, color: Color) -> SeriesLines {
     SeriesLines::new()
         .with_names([name])
         .with_colors([color])
@@ -765,7 +781,7 @@ fn series_style(name: String, color: Color) -> SeriesLines {
 }
 
 /// A colour per drone (or edge), by index: Tableau 10.
-fn drone_color(index: usize) -> Color {
+pub(crate) fn drone_color(index: usize) -> Color {
     const PALETTE: [(u8, u8, u8); 10] = [
         (31, 119, 180),
         (255, 127, 14),
@@ -783,7 +799,7 @@ fn drone_color(index: usize) -> Color {
 }
 
 /// Lighter (factor > 1, towards white) or darker (factor < 1) version of a colour.
-fn shade(color: Color, factor: f32) -> Color {
+pub(crate) fn shade(color: Color, factor: f32) -> Color {
     let [r, g, b, _] = color.0.to_array();
     let f = |c: u8| -> u8 {
         let c = f32::from(c);
@@ -817,12 +833,12 @@ fn f32x3(v: &Vector3<f64>) -> [f32; 3] {
 }
 
 /// Rerun's timelines are i64 ns: saturate past year 2262.
-fn to_i64_ns(ns: u64) -> i64 {
+pub(crate) fn to_i64_ns(ns: u64) -> i64 {
     i64::try_from(ns).unwrap_or(i64::MAX)
 }
 
 #[allow(clippy::cast_possible_truncation)] // flight times are far below 292 years
-fn secs_to_ns(t_s: f64) -> i64 {
+pub(crate) fn secs_to_ns(t_s: f64) -> i64 {
     (t_s * 1e9).round() as i64
 }
 

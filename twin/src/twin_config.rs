@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use anyhow::Context as _;
-use quadtwin_ingest::{ReaderOptions, TimeSource, UpAxis};
+use quadtwin_ingest::{OnboardChannel, OnboardKind, ReaderOptions, TimeSource, UpAxis};
 use quadtwin_model::scenario::{Scenario, ScenarioConfig};
 
 use crate::engine::TwinParams;
@@ -68,10 +68,12 @@ fn from_config(origin: String, config: ScenarioConfig) -> anyhow::Result<TwinCon
         .iter()
         .filter_map(|d| d.source.clone().map(|s| (s, d.name.clone())))
         .collect();
+    let onboard = onboard_channels(&origin, &config)?;
     let reader = ReaderOptions {
         time_source,
         up_axis,
         bodies: (!bodies.is_empty()).then_some(bodies),
+        onboard,
         ..ReaderOptions::default()
     };
     // The simulator's sections mean nothing to the twin: keep them out of what it shows.
@@ -91,4 +93,40 @@ fn from_config(origin: String, config: ScenarioConfig) -> anyhow::Result<TwinCon
         params,
         reader,
     })
+}
+
+/// `[twin.onboard]`: topic → the drone and kind of onboard signal it carries.
+fn onboard_channels(
+    origin: &str,
+    config: &ScenarioConfig,
+) -> anyhow::Result<BTreeMap<String, OnboardChannel>> {
+    let names: Vec<&str> = config.drones.iter().map(|d| d.name.as_str()).collect();
+    config
+        .twin
+        .onboard
+        .iter()
+        .map(|(topic, entry)| {
+            let key = format!("twin.onboard.{topic:?}");
+            if !names.contains(&entry.drone.as_str()) {
+                anyhow::bail!(
+                    "{origin}: {key}.drone = {:?}: not a drone of this config ({})",
+                    entry.drone,
+                    names.join(", ")
+                );
+            }
+            let kind = OnboardKind::from_name(&entry.kind).ok_or_else(|| {
+                anyhow::anyhow!(
+                    "{origin}: {key}.kind = {:?}: expected \"estimate\" or \"setpoint\"",
+                    entry.kind
+                )
+            })?;
+            Ok((
+                topic.clone(),
+                OnboardChannel {
+                    drone: entry.drone.clone(),
+                    kind,
+                },
+            ))
+        })
+        .collect()
 }

@@ -16,6 +16,7 @@
 //! | `foxglove.PosesInFrame` | same | one per element | its index |
 //! | `foxglove.FrameTransform` | same | 1 | `child_frame_id` |
 
+pub mod attitude;
 pub mod foxglove;
 pub mod ros2;
 

@@ -23,6 +23,7 @@ use serde::ser::SerializeTuple;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 use super::DecodedPose;
+use super::attitude::{AttitudeValue, DecodedAttitude};
 use crate::error::{IngestError, Result};
 use crate::ros2::{self, Header, Pose, Quaternion, Time};
 use crate::time::Nanos;
@@ -368,6 +369,94 @@ fn transform_pose(msg: &TransformStamped) -> DecodedPose {
     }
 }
 
+// ---- Onboard attitude messages ----
+
+/// `geometry_msgs/QuaternionStamped`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct QuaternionStamped {
+    /// Time and frame.
+    pub header: Header,
+    /// The orientation.
+    pub quaternion: Quaternion,
+}
+
+/// `geometry_msgs/Vector3Stamped`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Vector3Stamped {
+    /// Time and frame.
+    pub header: Header,
+    /// The vector.
+    pub vector: Vector3,
+}
+
+/// `sensor_msgs/Imu`: orientation, angular velocity and linear acceleration with their
+/// row-major 3×3 covariances.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Imu {
+    /// Time and frame.
+    pub header: Header,
+    /// The onboard estimate of the attitude.
+    pub orientation: Quaternion,
+    /// Its covariance (ignored by the reader).
+    pub orientation_covariance: [f64; 9],
+    /// Body rate, rad/s (ignored by the reader).
+    pub angular_velocity: Vector3,
+    /// Its covariance.
+    pub angular_velocity_covariance: [f64; 9],
+    /// Specific force, m/s² (ignored by the reader).
+    pub linear_acceleration: Vector3,
+    /// Its covariance.
+    pub linear_acceleration_covariance: [f64; 9],
+}
+
+/// Decodes `geometry_msgs/msg/QuaternionStamped`.
+pub fn decode_quaternion_stamped(bytes: &[u8]) -> Result<DecodedAttitude> {
+    let msg: QuaternionStamped = decode_cdr(
+        bytes,
+        QUATERNION_STAMPED,
+        super::attitude::QUATERNION_STAMPED_SCHEMA_NAME,
+    )?;
+    Ok(attitude_in_header(
+        &msg.header,
+        AttitudeValue::Quaternion(to_quaternion(msg.quaternion)),
+    ))
+}
+
+/// Decodes `geometry_msgs/msg/Vector3Stamped` as (roll, pitch, yaw) in radians.
+pub fn decode_vector3_stamped(bytes: &[u8]) -> Result<DecodedAttitude> {
+    let msg: Vector3Stamped = decode_cdr(
+        bytes,
+        VECTOR3_STAMPED,
+        super::attitude::VECTOR3_STAMPED_SCHEMA_NAME,
+    )?;
+    let v = msg.vector;
+    Ok(attitude_in_header(
+        &msg.header,
+        AttitudeValue::RollPitchYaw(nalgebra::Vector3::new(v.x, v.y, v.z)),
+    ))
+}
+
+/// Decodes `sensor_msgs/msg/Imu`: its `orientation` (the rest is parsed past).
+pub fn decode_imu(bytes: &[u8]) -> Result<DecodedAttitude> {
+    let msg: Imu = decode_cdr(bytes, IMU, super::attitude::IMU_SCHEMA_NAME)?;
+    Ok(attitude_in_header(
+        &msg.header,
+        AttitudeValue::Quaternion(to_quaternion(msg.orientation)),
+    ))
+}
+
+fn to_quaternion(q: Quaternion) -> nalgebra::Quaternion<f64> {
+    nalgebra::Quaternion::new(q.w, q.x, q.y, q.z)
+}
+
+fn attitude_in_header(header: &Header, value: AttitudeValue) -> DecodedAttitude {
+    DecodedAttitude {
+        stamp: header_stamp(header.stamp),
+        frame_id: header.frame_id.clone(),
+        value,
+    }
+}
+
 // ---- Layout pre-validation ----
 
 /// One field of a CDR layout, as far as bounds checking needs to know it.
@@ -395,6 +484,14 @@ const NAMED_POSE: &[Field] = &[Str, F64s(POSE_F64S)];
 const NAMED_POSE_ARRAY: &[Field] = &[Field::Time, Str, Seq(NAMED_POSE)];
 const NAMED_POSE_V2: &[Field] = &[Str, F64s(POSE_F64S + 6)];
 const NAMED_POSE_ARRAY_V2: &[Field] = &[Field::Time, Str, Seq(NAMED_POSE_V2)];
+
+/// header, quaternion (4).
+const QUATERNION_STAMPED: &[Field] = &[Field::Time, Str, F64s(4)];
+/// header, vector (3).
+const VECTOR3_STAMPED: &[Field] = &[Field::Time, Str, F64s(3)];
+/// header, orientation (4) + covariance (9), angular velocity (3) + covariance (9), linear
+/// acceleration (3) + covariance (9).
+const IMU: &[Field] = &[Field::Time, Str, F64s(4 + 9 + 3 + 9 + 3 + 9)];
 
 const ENCAPSULATION_LEN: usize = 4;
 /// Bytes allowed after the last field: alignment and DDS payload padding.

@@ -21,7 +21,9 @@ use quadtwin_model::scenario::{Scenario, TwinSection};
 
 use self::attitude_model::{AttitudeModel, AttitudeModelParams};
 use self::detect::{MissingRun, ThresholdDetector};
-pub use self::output::{Axis, DroneFrame, MocapIssue, TwinEvent, TwinFrame, TwinSetup, TwinSink};
+pub use self::output::{
+    Axis, DroneFrame, MocapIssue, OnboardSample, TwinEvent, TwinFrame, TwinSetup, TwinSink,
+};
 
 /// A measured pose, world frame (Z up).
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -72,6 +72,23 @@ pub struct TwinFrame {
     pub edge_desired_distances_m: Vec<f64>,
 }
 
+/// One onboard attitude sample of a drone, as the recording carries it (optional channels,
+/// see `quadtwin_ingest::onboard`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OnboardSample {
+    /// Drone index.
+    pub drone: usize,
+    /// Estimate or set-point.
+    pub kind: quadtwin_ingest::OnboardKind,
+    /// Flight time of the sample (its stamp, on the replay's time source), s.
+    pub time_s: f64,
+    /// (roll, pitch, yaw), rad.
+    pub rpy_rad: Vector3<f64>,
+    /// For a set-point: the twin's desired attitude (eq. 12) in force at the drone at that time
+    /// — that of the last frame whose `capture + latency_s` is not later — if there is one.
+    pub twin_desired_rpy_rad: Option<Vector3<f64>>,
+}
+
 /// A pitch or roll axis.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Axis {
@@ -235,4 +252,10 @@ pub trait TwinSink {
     fn event(&mut self, event: &TwinEvent) -> anyhow::Result<()>;
     /// The end of the flight: flush and close.
     fn finish(&mut self) -> anyhow::Result<()>;
+    /// One onboard attitude sample, when the recording has onboard channels; between `setup`
+    /// and `finish`, in time order per drone and kind. Ignored unless a sink wants them.
+    fn onboard(&mut self, sample: &OnboardSample) -> anyhow::Result<()> {
+        let _ = sample;
+        Ok(())
+    }
 }
