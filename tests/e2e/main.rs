@@ -14,6 +14,10 @@ mod sim;
 /// `quadtwin replay`: deviations, mocap and disturbance events on simulated flights.
 mod replay;
 
+/// Optional onboard channels: recorded, read (also from the Python ROS 2 writer), plotted and
+/// compared with the twin's desired attitude.
+mod onboard;
+
 /// Bad scenario files: clear errors naming key and value, exit code 3, never a panic.
 mod bad_input;
 

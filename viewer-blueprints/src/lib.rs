@@ -201,7 +201,9 @@ pub struct Layout {
 /// │  └─ Tabs: TextLog "Events" (/events), TextDocument "Config" (/config)
 /// └─ Tabs
 ///    ├─ Vertical "<drone>" per drone: TimeSeries "<drone> pitch", "<drone> roll"
-///    │  (measured, predicted, desired) and "<drone> residual" (pitch, roll, ± threshold)
+///    │  (measured, predicted, desired, and the onboard estimate and set-point when the
+///    │  recording has them: all of `$origin/**`) and "<drone> residual" (pitch, roll,
+///    │  ± threshold)
 ///    └─ Vertical "Formation": TimeSeries "Edge distances", "Formation error",
 ///       "Formation commands u", "Disturbance force"
 /// ```

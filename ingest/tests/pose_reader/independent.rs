@@ -8,14 +8,23 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use nalgebra::{Quaternion, UnitQuaternion};
-use quadtwin_ingest::{Nanos, PoseMessage, ReaderOptions, TimeSource, read_all_poses_with};
+use quadtwin_ingest::{
+    Nanos, OnboardChannel, OnboardKind, PoseMessage, PoseReader, ReadItem, ReaderOptions,
+    SkipReason, TimeSource, read_all_poses_with,
+};
 use quadtwin_test_support::{python, workspace_root};
 use serde_json::Value;
 
 use crate::common::assert_sorted;
 
-/// Runs `scripts/pytools/<script> OUT.mcap`; returns the file and the manifest it printed.
+/// Runs `scripts/pytools/<script> OUT.mcap`; returns the file and the manifest's poses.
 fn fixture(script: &str, dir: &Path) -> (PathBuf, Vec<Value>) {
+    let (path, manifest) = fixture_manifest(script, dir);
+    (path, manifest["poses"].as_array().unwrap().clone())
+}
+
+/// Runs `scripts/pytools/<script> OUT.mcap`; returns the file and the manifest it printed.
+fn fixture_manifest(script: &str, dir: &Path) -> (PathBuf, Value) {
     let path = dir.join(script.replace(".py", ".mcap"));
     let script = workspace_root().join("scripts/pytools").join(script);
     let output = Command::new(python())
@@ -31,7 +40,7 @@ fn fixture(script: &str, dir: &Path) -> (PathBuf, Vec<Value>) {
         String::from_utf8_lossy(&output.stderr)
     );
     let manifest: Value = serde_json::from_slice(&output.stdout).unwrap();
-    (path, manifest["poses"].as_array().unwrap().clone())
+    (path, manifest)
 }
 
 fn f64_at(value: &Value, i: usize) -> f64 {
@@ -135,4 +144,72 @@ fn foxglove_protobuf_and_json_from_independent_encoders_decode_to_the_known_valu
         report.stamp_fallbacks, 1,
         "the one PoseInFrame written without a timestamp"
     );
+}
+
+#[test]
+fn onboard_channels_from_the_official_python_writer_decode_and_bad_ones_are_counted() {
+    let dir = tempfile::tempdir().unwrap();
+    let (path, manifest) = fixture_manifest("write_onboard_fixture.py", dir.path());
+    let expected = manifest["onboard"].as_array().unwrap();
+    let options = ReaderOptions {
+        time_source: TimeSource::HeaderStamp,
+        onboard: [(
+            "/cf9/est".to_owned(),
+            OnboardChannel {
+                drone: "uav3".to_owned(),
+                kind: OnboardKind::Setpoint,
+            },
+        )]
+        .into(),
+        ..ReaderOptions::default()
+    };
+    let mut reader = PoseReader::new(std::fs::File::open(&path).unwrap(), options);
+    let (mut poses, mut samples) = (0, Vec::new());
+    while let Some(item) = reader.next_item().unwrap() {
+        match item {
+            ReadItem::Pose(_) => poses += 1,
+            ReadItem::Onboard(sample) => samples.push(sample),
+        }
+    }
+    assert_eq!(poses, 5);
+    assert_eq!(samples.len(), expected.len());
+    for (sample, want) in samples.iter().zip(expected) {
+        let what = format!("{sample:?} vs {want}");
+        assert_eq!(sample.topic, want["topic"].as_str().unwrap(), "{what}");
+        assert_eq!(sample.drone, want["drone"].as_str().unwrap(), "{what}");
+        assert_eq!(sample.kind.name(), want["kind"].as_str().unwrap(), "{what}");
+        assert_eq!(sample.stamp, Some(Nanos(want["stamp_ns"].as_u64().unwrap())));
+        for axis in 0..3 {
+            let error = (sample.rpy_rad[axis] - f64_at(&want["rpy"], axis)).abs();
+            assert!(error < 1e-12, "{what}: axis {axis} off by {error}");
+        }
+    }
+    let report = reader.report();
+    let bad = &manifest["bad"];
+    assert_eq!(
+        report.skips(SkipReason::DecodeError),
+        bad["decode_error"].as_u64().unwrap()
+    );
+    assert_eq!(report.skips(SkipReason::NanPose), bad["nan"].as_u64().unwrap());
+    assert_eq!(
+        report.skips(SkipReason::NonUnitQuaternion),
+        bad["non_unit"].as_u64().unwrap()
+    );
+    assert_eq!(report.skip_counts.values().sum::<u64>(), 4, "{:?}", report.skipped);
+    assert_eq!(report.onboard_emitted, expected.len() as u64);
+    assert_eq!(report.onboard_channels["/uav2/onboard/attitude"].schema_name, "sensor_msgs/msg/Imu");
+    assert_eq!(report.onboard_channels["/cf9/est"].samples_emitted, 5);
+    assert!(report.ignored_channels.is_empty(), "{:?}", report.ignored_channels);
+
+    // Without the mapping /cf9/est is an unknown schema (counted once for the channel), and
+    // next_pose drops the onboard samples.
+    let mut reader = PoseReader::new(std::fs::File::open(&path).unwrap(), ReaderOptions::default());
+    let mut poses = 0;
+    while reader.next_pose().unwrap().is_some() {
+        poses += 1;
+    }
+    assert_eq!(poses, 5);
+    assert_eq!(reader.report().onboard_emitted, 15);
+    assert_eq!(reader.report().skips(SkipReason::UnknownSchema), 1);
+    assert!(reader.report().ignored_channels.contains_key("/cf9/est"));
 }
