@@ -61,15 +61,17 @@ pub mod ros2;
 pub mod time;
 pub mod truth;
 
+pub use decode::reference::DEFAULT_REFERENCE_TOPIC;
 pub use decode::{DecodedPose, PoseSchema};
 pub use error::{IngestError, Result};
 pub use frame_convention::{UpAxis, y_up_to_z_up};
+pub use onboard::{OnboardChannel, OnboardKind, OnboardMessage};
 pub use pose_reader::{
-    PoseMessage, PoseReader, ReadItem, ReaderOptions, TimeSource, read_all_poses, read_all_poses_with,
+    PoseMessage, PoseReader, ReadItem, ReaderOptions, ReferenceMessage, TimeSource, read_all_poses,
+    read_all_poses_with,
 };
 pub use read::{ChannelSummary, RecordingSummary, summarize};
 pub use recording::{ChunkCompression, RecordingOptions, RecordingWriter};
-pub use onboard::{OnboardChannel, OnboardKind, OnboardMessage};
 pub use report::{ClockJump, IngestReport, OnboardChannelReport, Skip, SkipReason};
 pub use ros2::{PoseStamped, decode_pose_stamped, encode_pose_stamped};
 pub use time::Nanos;

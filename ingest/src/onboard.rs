@@ -142,7 +142,10 @@ mod tests {
         ] {
             assert_eq!(conventional_channel(other), None, "{other}");
         }
-        assert_eq!(OnboardKind::from_name("setpoint"), Some(OnboardKind::Setpoint));
+        assert_eq!(
+            OnboardKind::from_name("setpoint"),
+            Some(OnboardKind::Setpoint)
+        );
         assert_eq!(OnboardKind::from_name("desired"), None);
     }
 }

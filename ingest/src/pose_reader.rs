@@ -57,6 +57,7 @@ use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use nalgebra::{Point3, UnitQuaternion};
 
 use crate::decode::attitude::{AttitudeSchema, AttitudeValue};
+use crate::decode::reference::ReferenceSchema;
 use crate::decode::{PoseSchema, SchemaMatch};
 use crate::discovery::{PoseOrigin, body_name};
 use crate::error::{IngestError, Result};
@@ -116,6 +117,21 @@ pub enum ReadItem {
     Pose(PoseMessage),
     /// An onboard attitude sample (estimate or set-point).
     Onboard(OnboardMessage),
+    /// A sample of the recorded formation reference ([`ReaderOptions::reference_topic`]).
+    Reference(ReferenceMessage),
+}
+
+/// One sample of the recorded formation reference r(t), checked (finite).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReferenceMessage {
+    /// The channel's topic.
+    pub topic: String,
+    /// MCAP log time.
+    pub log_time: Nanos,
+    /// Header stamp, when set.
+    pub stamp: Option<Nanos>,
+    /// The point, in quadtwin's world frame (Z up; not converted by `up_axis`), m.
+    pub position_m: Point3<f64>,
 }
 
 /// Which time orders the poses.
@@ -147,6 +163,9 @@ pub struct ReaderOptions {
     pub max_buffered_poses: usize,
     /// Explicit onboard channels by topic (besides the [`crate::onboard`] topic convention).
     pub onboard: BTreeMap<String, OnboardChannel>,
+    /// The topic of a recorded formation reference (`geometry_msgs/msg/PointStamped` or
+    /// `PoseStamped`), yielded as [`ReadItem::Reference`]; `None`: no such channel is read.
+    pub reference_topic: Option<String>,
 }
 
 impl Default for ReaderOptions {
@@ -159,6 +178,7 @@ impl Default for ReaderOptions {
             max_record_bytes: DEFAULT_MAX_RECORD_BYTES,
             max_buffered_poses: DEFAULT_MAX_BUFFERED_POSES,
             onboard: BTreeMap::new(),
+            reference_topic: None,
         }
     }
 }
@@ -218,7 +238,7 @@ impl<R: Read> PoseReader<R> {
         loop {
             match self.next_item()? {
                 Some(ReadItem::Pose(pose)) => return Ok(Some(pose)),
-                Some(ReadItem::Onboard(_)) => {}
+                Some(ReadItem::Onboard(_) | ReadItem::Reference(_)) => {}
                 None => return Ok(None),
             }
         }
@@ -421,12 +441,15 @@ struct ChannelState {
     schema_name: String,
     decoder: Option<PoseSchema>,
     onboard: Option<(AttitudeSchema, OnboardChannel)>,
+    reference: Option<ReferenceSchema>,
 }
 
 /// What [`Core::identify`] found a channel to carry.
 enum Found {
     /// Onboard attitude samples of a drone.
     Onboard(AttitudeSchema, OnboardChannel),
+    /// The recorded formation reference.
+    Reference(ReferenceSchema),
     /// Poses, or nothing the reader decodes.
     Other(SchemaMatch),
 }
@@ -475,6 +498,10 @@ impl Core {
                     c.samples_emitted += 1;
                 }
                 ReadItem::Onboard(sample)
+            }
+            ReadItem::Reference(sample) => {
+                self.report.reference_emitted += 1;
+                ReadItem::Reference(sample)
             }
         }
     }
@@ -553,7 +580,7 @@ impl Core {
             return; // the summary section repeats channels; the first declaration stands
         }
         let (schema_name, schema_encoding, found) = self.identify(&channel);
-        let (found, onboard) = match found {
+        let (found, onboard, reference) = match found {
             Found::Onboard(schema, onboard) => {
                 self.report.onboard_channels.insert(
                     channel.topic.clone(),
@@ -564,12 +591,13 @@ impl Core {
                         ..OnboardChannelReport::default()
                     },
                 );
-                (SchemaMatch::NotPose, Some((schema, onboard)))
+                (SchemaMatch::NotPose, Some((schema, onboard)), None)
             }
-            Found::Other(found) => (found, None),
+            Found::Reference(schema) => (SchemaMatch::NotPose, None, Some(schema)),
+            Found::Other(found) => (found, None, None),
         };
         let decoder = match found {
-            _ if onboard.is_some() => None,
+            _ if onboard.is_some() || reference.is_some() => None,
             SchemaMatch::Pose(schema) => Some(schema),
             SchemaMatch::NotPose | SchemaMatch::Unknown(_) => {
                 let reason = match &found {
@@ -610,6 +638,7 @@ impl Core {
                 schema_name,
                 decoder,
                 onboard,
+                reference,
             },
         );
     }
@@ -630,18 +659,42 @@ impl Core {
                 }
             },
         };
+        if self.options.reference_topic.as_deref() == Some(channel.topic.as_str()) {
+            let found = match ReferenceSchema::identify(
+                &schema_name,
+                &schema_encoding,
+                &channel.message_encoding,
+            ) {
+                Ok(schema) => Found::Reference(schema),
+                Err(why) => Found::Other(SchemaMatch::Unknown(format!(
+                    "the reference channel: {why}"
+                ))),
+            };
+            return (schema_name, schema_encoding, found);
+        }
         let mapped = self.options.onboard.get(&channel.topic);
         let onboard = mapped
             .cloned()
             .or_else(|| conventional_channel(&channel.topic));
         if let Some(onboard) = onboard {
-            match AttitudeSchema::identify(&schema_name, &schema_encoding, &channel.message_encoding)
-            {
+            match AttitudeSchema::identify(
+                &schema_name,
+                &schema_encoding,
+                &channel.message_encoding,
+            ) {
                 Some(Ok(schema)) => {
-                    return (schema_name, schema_encoding, Found::Onboard(schema, onboard));
+                    return (
+                        schema_name,
+                        schema_encoding,
+                        Found::Onboard(schema, onboard),
+                    );
                 }
                 Some(Err(why)) => {
-                    return (schema_name, schema_encoding, Found::Other(SchemaMatch::Unknown(why)));
+                    return (
+                        schema_name,
+                        schema_encoding,
+                        Found::Other(SchemaMatch::Unknown(why)),
+                    );
                 }
                 None if mapped.is_some() => {
                     let why = format!(
@@ -649,7 +702,11 @@ impl Core {
                          schema (QuaternionStamped, Vector3Stamped, Imu)",
                         onboard.kind, onboard.drone
                     );
-                    return (schema_name, schema_encoding, Found::Other(SchemaMatch::Unknown(why)));
+                    return (
+                        schema_name,
+                        schema_encoding,
+                        Found::Other(SchemaMatch::Unknown(why)),
+                    );
                 }
                 None => {}
             }
@@ -805,6 +862,7 @@ impl Core {
         let topic = channel.topic.clone();
         let decoder = channel.decoder;
         let onboard = channel.onboard.clone();
+        let reference = channel.reference;
         let topic_report = self
             .report
             .topics
@@ -814,11 +872,29 @@ impl Core {
                 ..TopicReport::default()
             });
         topic_report.messages += 1;
+        if let Some(schema) = reference {
+            match schema.decode(data) {
+                Ok(sample) => self.admit_reference(&topic, log_time, sample, offset),
+                Err(error) => {
+                    let detail =
+                        format!("{} of {} bytes: {error}", schema.schema_name(), data.len());
+                    self.skip(
+                        SkipReason::DecodeError,
+                        &topic,
+                        Some(log_time),
+                        offset,
+                        detail,
+                    );
+                }
+            }
+            return;
+        }
         if let Some((schema, onboard)) = onboard {
             match schema.decode(data) {
                 Ok(sample) => self.admit_onboard(&topic, onboard, log_time, sample, offset),
                 Err(error) => {
-                    let detail = format!("{} of {} bytes: {error}", schema.schema_name(), data.len());
+                    let detail =
+                        format!("{} of {} bytes: {error}", schema.schema_name(), data.len());
                     self.skip(
                         SkipReason::DecodeError,
                         &topic,
@@ -978,6 +1054,59 @@ impl Core {
         self.report.max_buffered_poses = self.report.max_buffered_poses.max(self.reorder.len());
     }
 
+    /// Validates one decoded reference sample and buffers it.
+    fn admit_reference(
+        &mut self,
+        topic: &str,
+        log_time: Nanos,
+        sample: crate::decode::reference::DecodedReference,
+        offset: u64,
+    ) {
+        self.report.reference_decoded += 1;
+        let skip = |core: &mut Self, reason, detail| {
+            core.skip(reason, topic, Some(log_time), offset, detail);
+        };
+        let p = sample.position_m;
+        if !p.iter().all(|c| c.is_finite()) {
+            let detail = format!("reference ({}, {}, {})", p.x, p.y, p.z);
+            return skip(self, SkipReason::NanPose, detail);
+        }
+        let time = match (self.options.time_source, sample.stamp) {
+            (TimeSource::LogTime, _) => log_time,
+            (TimeSource::HeaderStamp, Some(stamp)) => stamp,
+            (TimeSource::HeaderStamp, None) => {
+                self.report.stamp_fallbacks += 1;
+                log_time
+            }
+        };
+        // One stream id past every body's and onboard channel's.
+        let stream = (2 * MAX_BODIES) as u32;
+        let window = self.options.reorder_window_ns;
+        match self.reorder.admit(time.0, stream) {
+            Admit::Accepted => {}
+            Admit::Late { floor } => {
+                let detail = format!(
+                    "reference at {} ns arrived after samples up to {floor} ns were placed (window {window} ns)",
+                    time.0
+                );
+                return skip(self, SkipReason::OutOfOrder, detail);
+            }
+            Admit::Duplicate => {
+                let detail = format!("the reference already has a sample at {} ns", time.0);
+                return skip(self, SkipReason::DuplicateTimestamp, detail);
+            }
+        }
+        let message = ReferenceMessage {
+            topic: topic.to_owned(),
+            log_time,
+            stamp: sample.stamp,
+            position_m: p,
+        };
+        self.reorder
+            .push(time.0, stream, ReadItem::Reference(message));
+        self.report.max_buffered_poses = self.report.max_buffered_poses.max(self.reorder.len());
+    }
+
     /// Validates one decoded onboard sample, converts it to Euler angles and buffers it.
     fn admit_onboard(
         &mut self,
@@ -1002,8 +1131,10 @@ impl Core {
             }
             AttitudeValue::Quaternion(q) => {
                 if !q.coords.iter().all(|c| c.is_finite()) {
-                    let detail =
-                        format!("onboard quaternion (w {}, x {}, y {}, z {})", q.w, q.i, q.j, q.k);
+                    let detail = format!(
+                        "onboard quaternion (w {}, x {}, y {}, z {})",
+                        q.w, q.i, q.j, q.k
+                    );
                     return skip(self, SkipReason::NanPose, detail);
                 }
                 let norm = q.norm();
@@ -1065,7 +1196,8 @@ impl Core {
             stamp: sample.stamp,
             rpy_rad,
         };
-        self.reorder.push(time.0, stream, ReadItem::Onboard(message));
+        self.reorder
+            .push(time.0, stream, ReadItem::Onboard(message));
         self.report.max_buffered_poses = self.report.max_buffered_poses.max(self.reorder.len());
     }
 }

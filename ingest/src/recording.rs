@@ -9,7 +9,8 @@ use crate::decode::attitude::{
     QUATERNION_STAMPED_SCHEMA_NAME, VECTOR3_STAMPED_SCHEMA_NAME, quaternion_stamped_ros2msg,
     vector3_stamped_ros2msg,
 };
-use crate::decode::ros2::{QuaternionStamped, Vector3, Vector3Stamped, encode_cdr};
+use crate::decode::reference::{POINT_STAMPED_ROS2MSG, POINT_STAMPED_SCHEMA_NAME};
+use crate::decode::ros2::{PointStamped, QuaternionStamped, Vector3, Vector3Stamped, encode_cdr};
 use crate::error::{IngestError, Result};
 use crate::onboard::OnboardKind;
 use crate::ros2::{
@@ -85,6 +86,8 @@ pub struct RecordingWriter<W: Write + Seek> {
     /// recording without them keeps its bytes).
     onboard_schema_ids: Option<[u16; 2]>,
     drones: BTreeMap<String, DroneChannels>,
+    /// The formation reference channel (PointStamped), when added.
+    reference: Option<ChannelState>,
 }
 
 impl<W: Write + Seek> RecordingWriter<W> {
@@ -121,6 +124,7 @@ impl<W: Write + Seek> RecordingWriter<W> {
             truth_schema_id,
             onboard_schema_ids: None,
             drones: BTreeMap::new(),
+            reference: None,
         })
     }
 
@@ -198,6 +202,48 @@ impl<W: Write + Seek> RecordingWriter<W> {
         )?;
         drone_channels(&mut self.drones, name)?.onboard = Some([estimate, setpoint]);
         Ok(())
+    }
+
+    /// Registers the formation reference channel on `topic` (`geometry_msgs/msg/PointStamped`:
+    /// r(t) in x, y, the altitude set-point in z), for twins that read the reference from the
+    /// recording. Once per recording.
+    pub fn add_reference_channel(&mut self, topic: &str) -> Result<()> {
+        if self.reference.is_some() {
+            return Err(IngestError::DuplicateDrone {
+                name: format!("reference channel {topic}"),
+            });
+        }
+        let schema = self.mcap.add_schema(
+            POINT_STAMPED_SCHEMA_NAME,
+            ROS2MSG_SCHEMA_ENCODING,
+            POINT_STAMPED_ROS2MSG.as_bytes(),
+        )?;
+        self.reference = Some(self.add_channel(topic.to_owned(), schema, CDR_MESSAGE_ENCODING)?);
+        Ok(())
+    }
+
+    /// Writes one sample of the formation reference at `stamp`.
+    pub fn write_reference(
+        &mut self,
+        log_time: Nanos,
+        stamp: Nanos,
+        position_m: Point3<f64>,
+    ) -> Result<()> {
+        let channel = self
+            .reference
+            .as_mut()
+            .ok_or_else(|| IngestError::UnknownDrone {
+                name: "(the reference channel was not added)".to_owned(),
+            })?;
+        let msg = PointStamped {
+            header: Header {
+                stamp: stamp.to_ros_time()?,
+                frame_id: "world".to_owned(),
+            },
+            point: position_m.into(),
+        };
+        let data = encode_cdr(&msg, POINT_STAMPED_SCHEMA_NAME)?;
+        write_message(&mut self.mcap, channel, log_time, &data)
     }
 
     /// Writes the onboard attitude estimate of `drone` (world_from_body) at `stamp`.
@@ -297,7 +343,12 @@ impl<W: Write + Seek> RecordingWriter<W> {
     pub fn counts(&self) -> BTreeMap<String, u64> {
         self.drones
             .values()
-            .flat_map(|d| [&d.pose, &d.truth].into_iter().chain(d.onboard.iter().flatten()))
+            .flat_map(|d| {
+                [&d.pose, &d.truth]
+                    .into_iter()
+                    .chain(d.onboard.iter().flatten())
+            })
+            .chain(&self.reference)
             .map(|c| (c.topic.clone(), c.count))
             .collect()
     }

@@ -175,6 +175,10 @@ pub struct IngestReport {
     pub onboard_decoded: u64,
     /// Onboard attitude samples emitted (as [`crate::ReadItem::Onboard`]).
     pub onboard_emitted: u64,
+    /// Samples of the recorded reference decoded.
+    pub reference_decoded: u64,
+    /// Samples of the recorded reference emitted (as [`crate::ReadItem::Reference`]).
+    pub reference_emitted: u64,
     /// The onboard attitude channels, by topic.
     pub onboard_channels: BTreeMap<String, OnboardChannelReport>,
     /// Channels that are not decoded as poses (nor onboard samples), by topic.

@@ -14,10 +14,14 @@ use crate::control::AxisController;
 use crate::error::ModelError;
 use crate::estimator::VelocityEstimator;
 use crate::feedforward::{FeedForward, JointFeedForward, LowPass, neighbour_command_mean};
-use crate::formation::{PlanarState, formation_error};
+use crate::formation::{PlanarState, ReferenceSample, formation_error};
 use crate::graph::FormationGraph;
 use crate::reference::Reference;
 use crate::scenario::Scenario;
+
+/// What a round lets the caller change of what drone `i` sees: `patch(i, states, commands)`
+/// may replace other bodies' states and commands (faulty radio links in the simulator).
+pub type LinkPatch<'a> = dyn FnMut(usize, &mut [PlanarState], &mut [Vector2<f64>]) + 'a;
 
 /// What one drone's outer loops command after a round.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -154,13 +158,21 @@ impl OuterLoops {
     /// Runs every drone's outer loops at `t_s`. `patch(i, states, commands)` may replace what
     /// drone `i` sees of other bodies (faulty radio links in the simulator); the twin passes a
     /// no-op.
-    pub fn round(
+    pub fn round(&mut self, t_s: f64, patch: &mut LinkPatch<'_>) {
+        let reference = self.reference.sample(t_s);
+        self.round_with_reference(t_s, &reference, patch);
+    }
+
+    /// [`Self::round`] with r(t), ṙ, r̈ given instead of sampled from the scenario's reference
+    /// (the twin's recorded reference channel).
+    pub fn round_with_reference(
         &mut self,
         t_s: f64,
-        patch: &mut dyn FnMut(usize, &mut [PlanarState], &mut [Vector2<f64>]),
+        reference: &ReferenceSample,
+        patch: &mut LinkPatch<'_>,
     ) {
+        let reference = *reference;
         let n = self.len();
-        let reference = self.reference.sample(t_s);
         let mut scratch = std::mem::take(&mut self.scratch);
         scratch.broadcast_states.clear();
         scratch

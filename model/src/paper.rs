@@ -138,6 +138,8 @@ pub fn aggregation_scenario(controller: AxisController) -> Result<Scenario, Mode
             phase_deg: None,
             points_m: None,
             times_s: None,
+            topic: None,
+            window_s: None,
         },
         estimator: EstimatorConfig::default(),
         sim: SimConfig {

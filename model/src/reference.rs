@@ -106,6 +106,107 @@ impl Reference {
     }
 }
 
+/// A reference known only from recorded samples of r(t) (the twin's `reference.kind =
+/// "channel"`): r, ṙ and r̈ from a causal local polynomial fit.
+///
+/// At a query time t, a cubic is fitted by least squares to the samples of the last `window_s`
+/// (fewer than four samples: the highest degree they determine) and evaluated, with its first
+/// two derivatives, at t — extrapolated when t is after the last sample. No sample after the
+/// last [`SampledReference::push`] is used, so the estimate is causal. Its error on a smooth
+/// trajectory is of the order of r⁽⁴⁾·window² for r̈; measurement noise on the samples is
+/// passed to r̈ amplified by about 1/window²: a longer window for noisy channels.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SampledReference {
+    window_s: f64,
+    samples: std::collections::VecDeque<(f64, Vector2<f64>)>,
+}
+
+impl SampledReference {
+    /// Most samples kept (whatever the window and rate).
+    pub const MAX_SAMPLES: usize = 4096;
+
+    /// A fit over the last `window_s` of samples (at least 1 ms).
+    pub fn new(window_s: f64) -> Self {
+        Self {
+            window_s: window_s.max(1e-3),
+            samples: std::collections::VecDeque::new(),
+        }
+    }
+
+    /// Adds r(`t_s`) = `position_m`; a sample not after the last one is ignored.
+    pub fn push(&mut self, t_s: f64, position_m: Vector2<f64>) {
+        if self.samples.back().is_some_and(|(t, _)| t_s <= *t) {
+            return;
+        }
+        self.samples.push_back((t_s, position_m));
+        while self.samples.len() > Self::MAX_SAMPLES
+            || self
+                .samples
+                .front()
+                .is_some_and(|(t, _)| *t < t_s - self.window_s)
+        {
+            self.samples.pop_front();
+        }
+    }
+
+    /// Whether no sample has come yet.
+    pub fn is_empty(&self) -> bool {
+        self.samples.is_empty()
+    }
+
+    /// r, ṙ, r̈ at `t_s` from the samples so far; `None` before the first.
+    pub fn sample(&self, t_s: f64) -> Option<ReferenceSample> {
+        let &(t_last, p_last) = self.samples.back()?;
+        let degree = (self.samples.len() - 1).min(3);
+        let hold = ReferenceSample {
+            position_m: p_last,
+            ..Default::default()
+        };
+        if degree == 0 {
+            return Some(hold);
+        }
+        // Normalised time x = (t − t_last)/h keeps the normal equations well conditioned.
+        let h = self.window_s;
+        let m = degree + 1;
+        let mut normal = nalgebra::DMatrix::<f64>::zeros(m, m);
+        let mut rhs = nalgebra::DMatrix::<f64>::zeros(m, 2);
+        for &(t, p) in &self.samples {
+            let x = (t - t_last) / h;
+            let powers: Vec<f64> = (0..m).map(|j| x.powi(j as i32)).collect();
+            for a in 0..m {
+                for b in 0..m {
+                    normal[(a, b)] += powers[a] * powers[b];
+                }
+                rhs[(a, 0)] += powers[a] * p.x;
+                rhs[(a, 1)] += powers[a] * p.y;
+            }
+        }
+        let Some(coefficients) = normal.lu().solve(&rhs) else {
+            return Some(hold);
+        };
+        let x = (t_s - t_last) / h;
+        let mut out = ReferenceSample::default();
+        for j in 0..m {
+            let c = Vector2::new(coefficients[(j, 0)], coefficients[(j, 1)]);
+            let jf = j as f64;
+            out.position_m += c * x.powi(j as i32);
+            if j >= 1 {
+                out.velocity_m_s += c * (jf * x.powi(j as i32 - 1) / h);
+            }
+            if j >= 2 {
+                out.acceleration_m_s2 += c * (jf * (jf - 1.0) * x.powi(j as i32 - 2) / (h * h));
+            }
+        }
+        let finite = out
+            .position_m
+            .iter()
+            .chain(out.velocity_m_s.iter())
+            .chain(out.acceleration_m_s2.iter())
+            .all(|v| v.is_finite());
+        Some(if finite { out } else { hold })
+    }
+}
+
 fn waypoint_sample(points: &[Vector2<f64>], times: &[f64], t_s: f64) -> ReferenceSample {
     let (Some(first), Some(last)) = (points.first(), points.last()) else {
         return ReferenceSample::default();
@@ -180,6 +281,40 @@ mod tests {
         // v²/R = 3.645 m/s², the tilt atan(3.645/10) ≈ 20° of the paper's Fig. 14.
         assert!((s.acceleration_m_s2.norm() - 2.7 * 2.7 / 2.0).abs() < 1e-12);
         assert!(((s.position_m - Vector2::new(0.5, -0.5)).norm() - 2.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn sampled_reference_recovers_the_circle_causally() {
+        let r = circle();
+        let mut sampled = SampledReference::new(0.05);
+        assert!(sampled.sample(0.0).is_none());
+        let rate_hz = 240.0;
+        let mut worst = [0.0_f64; 3];
+        for k in 0..(12.0 * rate_hz) as usize {
+            let t = k as f64 / rate_hz;
+            sampled.push(t, r.sample(t).position_m);
+            if t < 8.0 {
+                continue; // past the speed ramp: the cruise
+            }
+            // 5 ms ahead of the last sample, as the twin asks it (capture + latency).
+            let (exact, fit) = (r.sample(t + 0.005), sampled.sample(t + 0.005).unwrap());
+            worst[0] = worst[0].max((exact.position_m - fit.position_m).norm());
+            worst[1] = worst[1].max((exact.velocity_m_s - fit.velocity_m_s).norm());
+            worst[2] = worst[2].max((exact.acceleration_m_s2 - fit.acceleration_m_s2).norm());
+        }
+        assert!(
+            worst[0] < 1e-6 && worst[1] < 1e-4 && worst[2] < 0.02,
+            "{worst:?}"
+        );
+        // Fewer than four samples: lower degrees; a repeated time is ignored.
+        let mut two = SampledReference::new(0.05);
+        two.push(1.0, Vector2::new(0.0, 0.0));
+        two.push(1.0, Vector2::new(9.0, 9.0));
+        two.push(1.01, Vector2::new(0.01, 0.0));
+        let s = two.sample(1.02).unwrap();
+        assert!((s.position_m - Vector2::new(0.02, 0.0)).norm() < 1e-12);
+        assert!((s.velocity_m_s - Vector2::new(1.0, 0.0)).norm() < 1e-9);
+        assert!(s.acceleration_m_s2.norm() < 1e-12);
     }
 
     #[test]

@@ -325,6 +325,12 @@ pub struct ReferenceConfig {
     pub points_m: Option<Vec<[f64; 2]>>,
     /// `waypoints`: times, s.
     pub times_s: Option<Vec<f64>>,
+    /// `channel` (the twin only): the recorded reference topic, e.g. `/formation/reference`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub topic: Option<String>,
+    /// `channel`: the window of the causal fit of r, ṙ, r̈ to the samples, s (default 0.05).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub window_s: Option<f64>,
 }
 
 /// Velocity estimator of the drones (and of the twin).
@@ -986,9 +992,15 @@ impl ReferenceConfig {
                     times_s: times,
                 })
             }
+            "channel" => Err(ModelError::Invalid {
+                key: "reference.kind".into(),
+                reason: "\"channel\" (a recorded reference) is read by the twin from a \
+                         recording; a simulation needs an analytic one (fixed, circle, waypoints)"
+                    .into(),
+            }),
             other => Err(ModelError::Invalid {
                 key: "reference.kind".into(),
-                reason: format!("unknown kind {other:?} (fixed, circle, waypoints)"),
+                reason: format!("unknown kind {other:?} (fixed, circle, waypoints, channel)"),
             }),
         }
     }

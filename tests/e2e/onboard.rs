@@ -65,7 +65,10 @@ fn onboard_channels_of_a_simulated_circle_are_plotted_and_agree_with_the_twin() 
         let setpoint = &topics[format!("/{d}/onboard/attitude_setpoint")];
         assert_eq!(setpoint["schema"], "geometry_msgs/msg/Vector3Stamped");
         // One per control round: the last frames' deliveries fall after the end of the flight.
-        assert!((7195..=7201).contains(&setpoint["count"].as_u64().unwrap()), "{setpoint}");
+        assert!(
+            (7195..=7201).contains(&setpoint["count"].as_u64().unwrap()),
+            "{setpoint}"
+        );
     }
 
     let rrd = dir.path().join("circle-onboard.rrd");
@@ -92,7 +95,10 @@ fn onboard_channels_of_a_simulated_circle_are_plotted_and_agree_with_the_twin() 
             .find(|r| r["name"] == d)
             .unwrap();
         let agreement = &drone["onboard_setpoint"];
-        assert_eq!(agreement["samples"], topics[format!("/{d}/onboard/attitude_setpoint")]["count"]);
+        assert_eq!(
+            agreement["samples"],
+            topics[format!("/{d}/onboard/attitude_setpoint")]["count"]
+        );
         assert_eq!(agreement["unpaired"], 0);
         for key in ["roll_rms_deg", "pitch_rms_deg"] {
             let rms = agreement[key].as_f64().unwrap();
@@ -209,7 +215,10 @@ fn onboard_config_errors_name_the_key() {
             r#""/cf9/est" = { drone = "uav1", kind = "desired" }"#,
             r#"twin.onboard."/cf9/est".kind = "desired": expected"#,
         ),
-        (r#""/cf9/est" = { drone = "uav1", kind = "setpoint", rate = 1 }"#, "rate"),
+        (
+            r#""/cf9/est" = { drone = "uav1", kind = "setpoint", rate = 1 }"#,
+            "rate",
+        ),
     ] {
         let config = write_config(dir.path(), entry);
         let out = quadtwin(&[

@@ -54,6 +54,10 @@ enum Command {
         /// (/<name>/onboard/attitude, /<name>/onboard/attitude_setpoint).
         #[arg(long)]
         record_onboard: bool,
+        /// Also record the formation reference r(t) on /formation/reference
+        /// (geometry_msgs/msg/PointStamped), for a twin config with reference.kind = "channel".
+        #[arg(long)]
+        record_reference: bool,
     },
     /// Validate a scenario and print its formation analysis (G, eigenvalues, Prop. 5).
     Check {
@@ -158,6 +162,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             seed,
             truth_every,
             record_onboard,
+            record_reference,
         } => {
             let mut config = scenario_file::load(&scenario).map_err(input)?.config;
             if let Some(v) = duration_s {
@@ -191,6 +196,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 record::RecordOptions {
                     truth_every_frames: truth_every,
                     onboard: record_onboard,
+                    reference: record_reference,
                     ..Default::default()
                 },
             )

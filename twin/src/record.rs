@@ -78,6 +78,10 @@ pub struct RecordOptions {
     /// attitude estimate (the true attitude at each capture time: the simulated estimator is
     /// exact) and the attitude set-point Θ^d of each control round.
     pub onboard: bool,
+    /// Also write the formation reference r(t) at each capture time on
+    /// `quadtwin_ingest::DEFAULT_REFERENCE_TOPIC` (`quadtwin sim --record-reference`), for twins
+    /// whose config reads it (`reference.kind = "channel"`).
+    pub reference: bool,
 }
 
 impl Default for RecordOptions {
@@ -86,6 +90,7 @@ impl Default for RecordOptions {
             epoch_ns: DEFAULT_EPOCH_NS,
             truth_every_frames: 1,
             onboard: false,
+            reference: false,
         }
     }
 }
@@ -107,6 +112,11 @@ pub fn record_simulation<W: Write + Seek>(
             writer.add_onboard_channels(name)?;
         }
     }
+    if options.reference {
+        writer.add_reference_channel(quadtwin_ingest::DEFAULT_REFERENCE_TOPIC)?;
+    }
+    let reference = scenario.reference.clone();
+    let altitude_m = scenario.altitude.target_m;
     let mut metadata = BTreeMap::new();
     metadata.insert("name".to_owned(), scenario.name.clone());
     metadata.insert("scenario_toml".to_owned(), scenario_toml.to_owned());
@@ -138,6 +148,10 @@ pub fn record_simulation<W: Write + Seek>(
     while let Some(frame) = sim.next_frame() {
         let stamp = to_ns(frame.mocap.capture_time_s)?;
         let log_time = to_ns(frame.mocap.delivery_time_s)?;
+        if options.reference {
+            let r = reference.sample(frame.mocap.capture_time_s).position_m;
+            writer.write_reference(stamp, stamp, Point3::new(r.x, r.y, altitude_m))?;
+        }
         if options.onboard {
             for round in sim.take_control_rounds() {
                 let t = to_ns(round.time_s)?;

@@ -117,6 +117,10 @@ pub fn replay(
     let mut frame_time: Option<u64> = None;
     let mut set_up = false;
     let mut onboard_unknown: BTreeMap<String, u64> = BTreeMap::new();
+    let mut reference_samples = 0u64;
+    if let Some(r) = &config.reference_channel {
+        engine.use_recorded_reference(r.window_s);
+    }
     let mut onboard_samples: BTreeMap<String, u64> = BTreeMap::new();
     let mut onboard: Vec<RawOnboard> = Vec::new();
     loop {
@@ -144,27 +148,37 @@ pub fn replay(
                 }
                 continue;
             }
+            Some(ReadItem::Reference(sample)) => {
+                let time_ns = match config.reader.time_source {
+                    TimeSource::HeaderStamp => sample.stamp.unwrap_or(sample.log_time).0,
+                    TimeSource::LogTime => sample.log_time.0,
+                };
+                let p = sample.position_m;
+                engine.push_reference(time_ns, nalgebra::Vector2::new(p.x, p.y));
+                reference_samples += 1;
+                continue;
+            }
             None => None,
         };
         let time = next.as_ref().map(time_of);
         // A pose beyond the tolerance (or the end of the file) closes the current frame.
-        if let Some(t0) = frame_time {
-            if time.is_none_or(|t| t > t0 + FRAME_TOLERANCE_NS) {
-                if !set_up {
-                    let epoch_ns = t0;
-                    matcher.setup(&engine.setup(
-                        config.toml.clone(),
-                        formation_report(&config.scenario),
-                        epoch_ns,
-                    ))?;
-                    set_up = true;
-                }
-                if engine.process_frame(t0, &frame, &mut matcher)? {
-                    stats.frames += 1;
-                }
-                frame.iter_mut().for_each(|f| *f = None);
-                frame_time = None;
+        if let Some(t0) = frame_time
+            && time.is_none_or(|t| t > t0 + FRAME_TOLERANCE_NS)
+        {
+            if !set_up {
+                let epoch_ns = t0;
+                matcher.setup(&engine.setup(
+                    config.toml.clone(),
+                    formation_report(&config.scenario),
+                    epoch_ns,
+                ))?;
+                set_up = true;
             }
+            if engine.process_frame(t0, &frame, &mut matcher)? {
+                stats.frames += 1;
+            }
+            frame.iter_mut().for_each(|f| *f = None);
+            frame_time = None;
         }
         for raw in onboard.drain(..) {
             matcher.sample(raw)?;
@@ -202,6 +216,19 @@ pub fn replay(
                     unknown.keys().cloned().collect::<Vec<_>>().join(", ")
                 )
             }
+        );
+    }
+    if let Some(r) = &config.reference_channel
+        && reference_samples == 0
+    {
+        let why = poses.report().ignored_channels.get(&r.topic).map_or_else(
+            || "the recording has no such channel".to_owned(),
+            |c| format!("its channel is not read: {}", c.reason),
+        );
+        anyhow::bail!(
+            "{}: reference.kind = \"channel\": no sample of the reference topic {:?} ({why})",
+            path.display(),
+            r.topic
         );
     }
     engine.finish(&mut matcher)?;

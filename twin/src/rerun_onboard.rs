@@ -16,7 +16,9 @@ use quadtwin_ingest::OnboardKind;
 use rerun::{RecordingStream, Scalars, TimeColumn};
 
 use crate::engine::{OnboardSample, TwinSetup};
-use crate::rerun_sink::{FLIGHT_TIMELINE, LOG_TIMELINE, drone_color, secs_to_ns, series_style, shade, to_i64_ns};
+use crate::rerun_sink::{
+    FLIGHT_TIMELINE, LOG_TIMELINE, drone_color, secs_to_ns, series_style, shade, to_i64_ns,
+};
 
 /// Most samples buffered per drone and kind before they are sent.
 pub const MAX_BATCH: usize = 4096;
@@ -63,8 +65,12 @@ impl OnboardSeries {
         let key = (sample.drone, sample.kind);
         if !self.series.contains_key(&key) {
             let (name, color) = match sample.kind {
-                OnboardKind::Estimate => ("onboard estimate", shade(drone_color(sample.drone), 0.8)),
-                OnboardKind::Setpoint => ("onboard set-point", shade(drone_color(sample.drone), 0.3)),
+                OnboardKind::Estimate => {
+                    ("onboard estimate", shade(drone_color(sample.drone), 0.8))
+                }
+                OnboardKind::Setpoint => {
+                    ("onboard set-point", shade(drone_color(sample.drone), 0.3))
+                }
             };
             for axis in ["pitch", "roll"] {
                 rec.log_static(

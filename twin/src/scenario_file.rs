@@ -63,14 +63,25 @@ pub struct LoadedScenario {
 
 /// Loads and validates the scenario at `path`.
 pub fn load(path: &Path) -> Result<LoadedScenario, ScenarioFileError> {
+    let config = load_config(path)?;
+    let scenario = config
+        .validate()
+        .map_err(|error| ScenarioFileError::Invalid {
+            path: path.to_owned(),
+            error,
+        })?;
+    Ok(LoadedScenario { config, scenario })
+}
+
+/// Loads the configuration at `path` (with its `extends`), checking its keys but not
+/// validating it as a simulation (the twin's config does that itself: its reference may be a
+/// recorded channel).
+pub fn load_config(path: &Path) -> Result<ScenarioConfig, ScenarioFileError> {
     let table = load_table(path, 0)?;
-    let invalid = |error| ScenarioFileError::Invalid {
+    ScenarioConfig::from_table(table).map_err(|error| ScenarioFileError::Invalid {
         path: path.to_owned(),
         error,
-    };
-    let config = ScenarioConfig::from_table(table).map_err(invalid)?;
-    let scenario = config.validate().map_err(invalid)?;
-    Ok(LoadedScenario { config, scenario })
+    })
 }
 
 fn load_table(path: &Path, depth: usize) -> Result<toml::Table, ScenarioFileError> {

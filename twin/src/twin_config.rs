@@ -7,7 +7,7 @@ use std::path::Path;
 
 use anyhow::Context as _;
 use quadtwin_ingest::{OnboardChannel, OnboardKind, ReaderOptions, TimeSource, UpAxis};
-use quadtwin_model::scenario::{Scenario, ScenarioConfig};
+use quadtwin_model::scenario::{ReferenceConfig, Scenario, ScenarioConfig};
 
 use crate::engine::TwinParams;
 use crate::scenario_file;
@@ -28,12 +28,26 @@ pub struct TwinConfig {
     pub params: TwinParams,
     /// How to read recordings.
     pub reader: ReaderOptions,
+    /// The recorded reference channel, when `reference.kind = "channel"`.
+    pub reference_channel: Option<ReferenceChannel>,
 }
+
+/// `reference.kind = "channel"`: r(t) read from the recording.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReferenceChannel {
+    /// The topic (`reference.topic`, default `/formation/reference`).
+    pub topic: String,
+    /// Window of the causal fit of r, ṙ, r̈ (`reference.window_s`, default 0.05), s.
+    pub window_s: f64,
+}
+
+/// Default `reference.window_s` of a recorded reference, s.
+pub const DEFAULT_REFERENCE_WINDOW_S: f64 = 0.05;
 
 /// Loads `path`, or the built-in paper-circle config when `None`.
 pub fn load(path: Option<&Path>) -> anyhow::Result<TwinConfig> {
     let (origin, config) = match path {
-        Some(p) => (p.display().to_string(), scenario_file::load(p)?.config),
+        Some(p) => (p.display().to_string(), scenario_file::load_config(p)?),
         None => (
             "built-in paper-circle".to_owned(),
             ScenarioConfig::from_toml(DEFAULT_CONFIG)?,
@@ -43,13 +57,16 @@ pub fn load(path: Option<&Path>) -> anyhow::Result<TwinConfig> {
 }
 
 fn from_config(origin: String, config: ScenarioConfig) -> anyhow::Result<TwinConfig> {
+    // A recorded reference is validated here; the rest with a placeholder in its place.
+    let mut checked = config.clone();
+    let reference_channel = reference_channel(&origin, &mut checked)?;
     if !config.faults.is_empty() {
         anyhow::bail!(
             "{origin}: faults: a twin config must not contain the simulator's faults (they are the \
              ground truth the twin has to find); use the formation file, e.g. data/formation/"
         );
     }
-    let scenario = config.validate().with_context(|| origin.clone())?;
+    let scenario = checked.validate().with_context(|| origin.clone())?;
     let params = TwinParams::from_section(&config.twin).with_context(|| origin.clone())?;
     let time_source = match config.twin.time_source.as_str() {
         "header-stamp" => TimeSource::HeaderStamp,
@@ -74,6 +91,7 @@ fn from_config(origin: String, config: ScenarioConfig) -> anyhow::Result<TwinCon
         up_axis,
         bodies: (!bodies.is_empty()).then_some(bodies),
         onboard,
+        reference_topic: reference_channel.as_ref().map(|r| r.topic.clone()),
         ..ReaderOptions::default()
     };
     // The simulator's sections mean nothing to the twin: keep them out of what it shows.
@@ -92,7 +110,57 @@ fn from_config(origin: String, config: ScenarioConfig) -> anyhow::Result<TwinCon
         scenario,
         params,
         reader,
+        reference_channel,
     })
+}
+
+/// Takes `reference.kind = "channel"` out of `config` (leaving a fixed placeholder, which the
+/// simulator-side validation accepts and the twin does not use).
+fn reference_channel(
+    origin: &str,
+    config: &mut ScenarioConfig,
+) -> anyhow::Result<Option<ReferenceChannel>> {
+    let r = &config.reference;
+    if r.kind != "channel" {
+        if r.topic.is_some() || r.window_s.is_some() {
+            let key = if r.topic.is_some() {
+                "topic"
+            } else {
+                "window_s"
+            };
+            anyhow::bail!(
+                "{origin}: reference.{key}: only for reference.kind = \"channel\" (kind is {:?})",
+                r.kind
+            );
+        }
+        return Ok(None);
+    }
+    let topic = r
+        .topic
+        .clone()
+        .unwrap_or_else(|| quadtwin_ingest::DEFAULT_REFERENCE_TOPIC.to_owned());
+    if topic.is_empty() {
+        anyhow::bail!("{origin}: reference.topic = \"\": must name the recorded topic");
+    }
+    let window_s = r.window_s.unwrap_or(DEFAULT_REFERENCE_WINDOW_S);
+    if !(window_s.is_finite() && window_s > 0.0) {
+        anyhow::bail!("{origin}: reference.window_s = {window_s}: must be > 0");
+    }
+    config.reference = ReferenceConfig {
+        kind: "fixed".to_owned(),
+        point_m: Some([0.0, 0.0]),
+        centre_m: None,
+        radius_m: None,
+        speed_m_s: None,
+        ramp_s: None,
+        start_s: None,
+        phase_deg: None,
+        points_m: None,
+        times_s: None,
+        topic: None,
+        window_s: None,
+    };
+    Ok(Some(ReferenceChannel { topic, window_s }))
 }
 
 /// `[twin.onboard]`: topic → the drone and kind of onboard signal it carries.

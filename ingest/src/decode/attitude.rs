@@ -79,7 +79,12 @@ pub fn quaternion_stamped_ros2msg() -> String {
 
 /// Complete `ros2msg` text of `geometry_msgs/msg/Vector3Stamped`.
 pub fn vector3_stamped_ros2msg() -> String {
-    [VECTOR3_STAMPED_MAIN, HEADER_AND_TIME_ROS2MSG, VECTOR3_ROS2MSG].concat()
+    [
+        VECTOR3_STAMPED_MAIN,
+        HEADER_AND_TIME_ROS2MSG,
+        VECTOR3_ROS2MSG,
+    ]
+    .concat()
 }
 
 /// An attitude as the message holds it.
@@ -127,8 +132,7 @@ impl AttitudeSchema {
             "sensor_msgs/Imu" => Self::Imu,
             _ => return None,
         };
-        if schema_encoding != ROS2MSG_SCHEMA_ENCODING || message_encoding != CDR_MESSAGE_ENCODING
-        {
+        if schema_encoding != ROS2MSG_SCHEMA_ENCODING || message_encoding != CDR_MESSAGE_ENCODING {
             return Some(Err(format!(
                 "{schema_name}: schema encoding {schema_encoding:?}, message encoding \
                  {message_encoding:?}; only {ROS2MSG_SCHEMA_ENCODING:?}/{CDR_MESSAGE_ENCODING:?} is decoded"
@@ -160,7 +164,9 @@ impl AttitudeSchema {
 mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
-    use crate::decode::ros2::{Imu, QuaternionStamped, Vector3 as RosVector3, Vector3Stamped, encode_cdr};
+    use crate::decode::ros2::{
+        Imu, QuaternionStamped, Vector3 as RosVector3, Vector3Stamped, encode_cdr,
+    };
     use crate::ros2::{Header, Quaternion as RosQuaternion, Time};
 
     fn header() -> Header {

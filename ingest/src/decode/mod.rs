@@ -18,6 +18,7 @@
 
 pub mod attitude;
 pub mod foxglove;
+pub mod reference;
 pub mod ros2;
 
 use nalgebra::{Point3, Quaternion};

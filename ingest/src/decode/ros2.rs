@@ -445,6 +445,29 @@ pub fn decode_imu(bytes: &[u8]) -> Result<DecodedAttitude> {
     ))
 }
 
+/// `geometry_msgs/PointStamped`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct PointStamped {
+    /// Time and frame.
+    pub header: Header,
+    /// The point, m.
+    pub point: crate::ros2::Point,
+}
+
+/// Decodes `geometry_msgs/msg/PointStamped`.
+pub fn decode_point_stamped(bytes: &[u8]) -> Result<super::reference::DecodedReference> {
+    let msg: PointStamped = decode_cdr(
+        bytes,
+        VECTOR3_STAMPED,
+        super::reference::POINT_STAMPED_SCHEMA_NAME,
+    )?;
+    Ok(super::reference::DecodedReference {
+        stamp: header_stamp(msg.header.stamp),
+        frame_id: msg.header.frame_id,
+        position_m: msg.point.into(),
+    })
+}
+
 fn to_quaternion(q: Quaternion) -> nalgebra::Quaternion<f64> {
     nalgebra::Quaternion::new(q.w, q.x, q.y, q.z)
 }

@@ -169,6 +169,7 @@ fn onboard_channels_from_the_official_python_writer_decode_and_bad_ones_are_coun
         match item {
             ReadItem::Pose(_) => poses += 1,
             ReadItem::Onboard(sample) => samples.push(sample),
+            ReadItem::Reference(_) => unreachable!("no reference topic configured"),
         }
     }
     assert_eq!(poses, 5);
@@ -178,7 +179,10 @@ fn onboard_channels_from_the_official_python_writer_decode_and_bad_ones_are_coun
         assert_eq!(sample.topic, want["topic"].as_str().unwrap(), "{what}");
         assert_eq!(sample.drone, want["drone"].as_str().unwrap(), "{what}");
         assert_eq!(sample.kind.name(), want["kind"].as_str().unwrap(), "{what}");
-        assert_eq!(sample.stamp, Some(Nanos(want["stamp_ns"].as_u64().unwrap())));
+        assert_eq!(
+            sample.stamp,
+            Some(Nanos(want["stamp_ns"].as_u64().unwrap()))
+        );
         for axis in 0..3 {
             let error = (sample.rpy_rad[axis] - f64_at(&want["rpy"], axis)).abs();
             assert!(error < 1e-12, "{what}: axis {axis} off by {error}");
@@ -190,20 +194,38 @@ fn onboard_channels_from_the_official_python_writer_decode_and_bad_ones_are_coun
         report.skips(SkipReason::DecodeError),
         bad["decode_error"].as_u64().unwrap()
     );
-    assert_eq!(report.skips(SkipReason::NanPose), bad["nan"].as_u64().unwrap());
+    assert_eq!(
+        report.skips(SkipReason::NanPose),
+        bad["nan"].as_u64().unwrap()
+    );
     assert_eq!(
         report.skips(SkipReason::NonUnitQuaternion),
         bad["non_unit"].as_u64().unwrap()
     );
-    assert_eq!(report.skip_counts.values().sum::<u64>(), 4, "{:?}", report.skipped);
+    assert_eq!(
+        report.skip_counts.values().sum::<u64>(),
+        4,
+        "{:?}",
+        report.skipped
+    );
     assert_eq!(report.onboard_emitted, expected.len() as u64);
-    assert_eq!(report.onboard_channels["/uav2/onboard/attitude"].schema_name, "sensor_msgs/msg/Imu");
+    assert_eq!(
+        report.onboard_channels["/uav2/onboard/attitude"].schema_name,
+        "sensor_msgs/msg/Imu"
+    );
     assert_eq!(report.onboard_channels["/cf9/est"].samples_emitted, 5);
-    assert!(report.ignored_channels.is_empty(), "{:?}", report.ignored_channels);
+    assert!(
+        report.ignored_channels.is_empty(),
+        "{:?}",
+        report.ignored_channels
+    );
 
     // Without the mapping /cf9/est is an unknown schema (counted once for the channel), and
     // next_pose drops the onboard samples.
-    let mut reader = PoseReader::new(std::fs::File::open(&path).unwrap(), ReaderOptions::default());
+    let mut reader = PoseReader::new(
+        std::fs::File::open(&path).unwrap(),
+        ReaderOptions::default(),
+    );
     let mut poses = 0;
     while reader.next_pose().unwrap().is_some() {
         poses += 1;

@@ -16,7 +16,9 @@ use nalgebra::{UnitQuaternion, Vector2, Vector3};
 use quadtwin_model::ModelError;
 use quadtwin_model::attitude::{euler_zyx, wrap_angle};
 use quadtwin_model::estimator::VelocityEstimator;
+use quadtwin_model::formation::ReferenceSample;
 use quadtwin_model::onboard::OuterLoops;
+use quadtwin_model::reference::SampledReference;
 use quadtwin_model::scenario::{Scenario, TwinSection};
 
 use self::attitude_model::{AttitudeModel, AttitudeModelParams};
@@ -152,6 +154,9 @@ struct DroneState {
     disturbance: DisturbanceEstimator,
 }
 
+/// Set-points on their way to the drones: when they apply, s, and per drone (Θ^d, u^Z).
+type PendingCommands = (f64, Vec<(Vector3<f64>, f64)>);
+
 /// The lockstep twin of a formation.
 #[derive(Debug)]
 pub struct Engine {
@@ -160,7 +165,7 @@ pub struct Engine {
     model_params: AttitudeModelParams,
     outer: OuterLoops,
     drones: Vec<DroneState>,
-    pending: VecDeque<(f64, Vec<(Vector3<f64>, f64)>)>,
+    pending: VecDeque<PendingCommands>,
     first_ns: Option<u64>,
     model_time_s: Option<f64>,
     last_frame_s: Option<f64>,
@@ -169,6 +174,16 @@ pub struct Engine {
     /// Formation edges and their desired lengths |d_ij|, computed once.
     edges: Vec<(usize, usize)>,
     edge_desired_distances_m: Vec<f64>,
+    /// The reference read from the recording (`reference.kind = "channel"`), when used.
+    recorded_reference: Option<RecordedReference>,
+}
+
+/// The recorded reference: samples waiting for their frame, and the causal fit of those up to
+/// the current frame.
+#[derive(Debug, Clone)]
+struct RecordedReference {
+    fit: SampledReference,
+    incoming: VecDeque<(u64, Vector2<f64>)>,
 }
 
 impl Engine {
@@ -226,7 +241,48 @@ impl Engine {
             last_time_s: 0.0,
             edges,
             edge_desired_distances_m,
+            recorded_reference: None,
         })
+    }
+
+    /// Takes r(t) from samples ([`Self::push_reference`]) instead of the config's analytic
+    /// reference: r, ṙ, r̈ from a causal cubic fit over the last `window_s` of the samples up to
+    /// each frame ([`SampledReference`]), extrapolated to when the drones act on the frame.
+    /// Before the first sample the reference is the origin at rest.
+    pub fn use_recorded_reference(&mut self, window_s: f64) {
+        self.recorded_reference = Some(RecordedReference {
+            fit: SampledReference::new(window_s),
+            incoming: VecDeque::new(),
+        });
+    }
+
+    /// One sample of the recorded reference at recording time `time_ns` (same clock as the
+    /// frames); used from the first frame at or after it. Ignored without
+    /// [`Self::use_recorded_reference`].
+    pub fn push_reference(&mut self, time_ns: u64, position_m: Vector2<f64>) {
+        if let Some(r) = self.recorded_reference.as_mut() {
+            r.incoming.push_back((time_ns, position_m));
+        }
+    }
+
+    /// r(t), ṙ, r̈ at flight time `t_s`: analytic, or from the recorded samples.
+    fn reference_at(&self, t_s: f64) -> ReferenceSample {
+        match &self.recorded_reference {
+            None => self.outer.reference().sample(t_s),
+            Some(r) => r.fit.sample(t_s).unwrap_or_default(),
+        }
+    }
+
+    /// Moves the recorded reference samples up to `time_ns` into the fit.
+    fn take_reference_samples(&mut self, time_ns: u64, first_ns: u64) {
+        if let Some(r) = self.recorded_reference.as_mut() {
+            while r.incoming.front().is_some_and(|(ns, _)| *ns <= time_ns) {
+                if let Some((ns, p)) = r.incoming.pop_front() {
+                    let t = (i128::from(ns) - i128::from(first_ns)) as f64 * 1e-9;
+                    r.fit.push(t, p);
+                }
+            }
+        }
     }
 
     /// The static facts sinks need; `config_toml` and `formation_report` are passed through.
@@ -267,6 +323,7 @@ impl Engine {
         }
         self.advance_models_to(t);
         self.note_frame_gap(t);
+        self.take_reference_samples(time_ns, first);
 
         let n = self.drones.len();
         let mut events = Vec::new();
@@ -283,7 +340,9 @@ impl Engine {
             }
         }
         let act_s = t + self.params.latency_s;
-        self.outer.round(act_s, &mut |_, _, _| {});
+        let reference_act = self.reference_at(act_s);
+        self.outer
+            .round_with_reference(act_s, &reference_act, &mut |_, _, _| {});
         let commands = (0..n)
             .map(|i| {
                 let o = self.outer.output(i);
@@ -292,7 +351,7 @@ impl Engine {
             .collect();
         self.pending.push_back((act_s, commands));
 
-        let reference = self.outer.reference().sample(t);
+        let reference = self.reference_at(t);
         let z_ref = self.scenario.altitude.target_m;
         for (i, frame) in frames.iter_mut().enumerate() {
             let o = self.outer.output(i);
