@@ -3,7 +3,9 @@
 //! A recording is one MCAP file (profile `ros2`) with two channels per drone:
 //! `/<name>/pose` carries `geometry_msgs/msg/PoseStamped` in ROS 2 CDR, so ROS tools and
 //! Foxglove read it as they would a rosbag2 recording, and `/<name>/truth` carries the
-//! simulator's [`GroundTruthRecord`] as JSON.
+//! simulator's [`GroundTruthRecord`] as JSON. Optionally, per drone, the onboard attitude
+//! estimate and set-point ([`onboard`]), and the formation reference r(t)
+//! ([`DEFAULT_REFERENCE_TOPIC`], `geometry_msgs/msg/PointStamped`).
 //!
 //! - [`error`]: the crate's one error type.
 //! - [`time`]: [`Nanos`], integer-nanosecond times from files.

@@ -1251,6 +1251,53 @@ fn check_record_strings(opcode: u8, body: &[u8]) -> std::result::Result<(), Stri
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::recording::{RecordingOptions, RecordingWriter};
+
+    #[test]
+    fn the_reference_topic_is_read_as_reference_samples_in_either_schema() -> Result<()> {
+        let mut writer = RecordingWriter::new(
+            std::io::Cursor::new(Vec::new()),
+            RecordingOptions::default(),
+        )?;
+        writer.add_drone("uav1")?;
+        writer.add_drone("formation")?; // a PoseStamped reference on /formation/pose
+        writer.add_reference_channel("/formation/reference")?;
+        let level = UnitQuaternion::identity();
+        for i in 0..4u64 {
+            let t = Nanos(1_000_000_000 + i * 10_000_000);
+            let x = i as f64 * 0.1;
+            writer.write_pose("uav1", t, t, "world", Point3::new(x, 0.0, 1.0), level)?;
+            writer.write_pose("formation", t, t, "world", Point3::new(x, 2.0, 0.0), level)?;
+            writer.write_reference(t, t, Point3::new(x, 3.0, 1.0))?;
+        }
+        let bytes = writer.finish()?.into_inner();
+        for (topic, y) in [("/formation/reference", 3.0), ("/formation/pose", 2.0)] {
+            let options = ReaderOptions {
+                reference_topic: Some(topic.to_owned()),
+                ..ReaderOptions::default()
+            };
+            let mut reader = PoseReader::new(bytes.as_slice(), options);
+            let (mut poses, mut references) = (Vec::new(), Vec::new());
+            while let Some(item) = reader.next_item()? {
+                match item {
+                    ReadItem::Pose(p) => poses.push(p.body),
+                    ReadItem::Reference(r) => references.push(r.position_m),
+                    ReadItem::Onboard(_) => {}
+                }
+            }
+            assert_eq!(references.len(), 4, "{topic}");
+            assert!(
+                references.iter().all(|p| (p.y - y).abs() < 1e-12),
+                "{topic}"
+            );
+            assert_eq!(reader.report().reference_emitted, 4);
+            // The reference is not a body; the other channel stays what it was.
+            let expected_poses = if topic == "/formation/pose" { 4 } else { 8 };
+            assert_eq!(poses.len(), expected_poses, "{topic}: {poses:?}");
+            assert!(poses.iter().all(|b| b != "formation") || topic != "/formation/pose");
+        }
+        Ok(())
+    }
 
     #[test]
     fn record_string_checks_catch_lying_lengths() {

@@ -1,4 +1,5 @@
-//! Writing a quadtwin recording: one MCAP file with a pose and a truth channel per drone.
+//! Writing a quadtwin recording: one MCAP file with a pose and a truth channel per drone, and
+//! optionally the onboard attitude channels per drone and a formation reference channel.
 
 use std::collections::BTreeMap;
 use std::io::{Seek, Write};

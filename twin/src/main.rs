@@ -51,7 +51,7 @@ enum Command {
         #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
         truth_every: u32,
         /// Also record per drone the onboard attitude estimate and set-point
-        /// (/<name>/onboard/attitude, /<name>/onboard/attitude_setpoint).
+        /// (topics /NAME/onboard/attitude and /NAME/onboard/attitude_setpoint).
         #[arg(long)]
         record_onboard: bool,
         /// Also record the formation reference r(t) on /formation/reference

@@ -156,3 +156,113 @@ impl TwinSink for OnboardMatcher<'_> {
         self.inner.onboard(sample)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use nalgebra::{UnitQuaternion, Vector2};
+
+    use super::*;
+    use crate::engine::DroneFrame;
+
+    /// Keeps the onboard samples it is given.
+    #[derive(Default)]
+    struct Keep(Vec<OnboardSample>);
+
+    impl TwinSink for Keep {
+        fn setup(&mut self, _: &TwinSetup) -> anyhow::Result<()> {
+            Ok(())
+        }
+        fn frame(&mut self, _: &TwinFrame) -> anyhow::Result<()> {
+            Ok(())
+        }
+        fn event(&mut self, _: &TwinEvent) -> anyhow::Result<()> {
+            Ok(())
+        }
+        fn finish(&mut self) -> anyhow::Result<()> {
+            Ok(())
+        }
+        fn onboard(&mut self, sample: &OnboardSample) -> anyhow::Result<()> {
+            self.0.push(*sample);
+            Ok(())
+        }
+    }
+
+    const EPOCH_NS: u64 = 1_000_000_000;
+
+    fn frame(ms: u64, pitch: f64) -> TwinFrame {
+        let zero = Vector3::zeros();
+        TwinFrame {
+            time_s: ms as f64 * 1e-3,
+            log_time_ns: EPOCH_NS + ms * 1_000_000,
+            reference_m: zero,
+            drones: vec![DroneFrame {
+                measured: true,
+                position_m: zero,
+                world_from_body: UnitQuaternion::identity(),
+                velocity_m_s: zero,
+                measured_rpy_rad: zero,
+                predicted_rpy_rad: zero,
+                desired_rpy_rad: Vector3::new(0.0, pitch, 0.0),
+                residual_rad: Vector2::zeros(),
+                formation_error_m: Vector2::zeros(),
+                command_u_m_s2: Vector2::zeros(),
+                slot_m: zero,
+                disturbance_force_n: zero,
+            }],
+            edge_distances_m: Vec::new(),
+            edge_desired_distances_m: Vec::new(),
+        }
+    }
+
+    fn setpoint(ms: f64) -> RawOnboard {
+        RawOnboard {
+            drone: 0,
+            kind: OnboardKind::Setpoint,
+            time_ns: EPOCH_NS + (ms * 1e6) as u64,
+            rpy_rad: Vector3::zeros(),
+        }
+    }
+
+    #[test]
+    fn set_points_pair_with_the_frame_in_force_at_the_drone() {
+        let mut keep = Keep::default();
+        let mut matcher = OnboardMatcher::new(&mut keep, 0.005);
+        // Before setup, before any frame: held.
+        matcher.sample(setpoint(3.0)).unwrap();
+        matcher.sample(setpoint(0.0)).unwrap();
+        let setup = TwinSetup {
+            drones: vec!["a".into()],
+            edges: Vec::new(),
+            leaders: vec![0],
+            threshold_rad: 0.01,
+            config_toml: String::new(),
+            formation_report: String::new(),
+            epoch_ns: EPOCH_NS,
+        };
+        matcher.setup(&setup).unwrap();
+        matcher.frame(&frame(0, 0.1)).unwrap(); // in force from 5 ms
+        matcher.sample(setpoint(5.0)).unwrap();
+        matcher.sample(setpoint(14.0)).unwrap();
+        matcher.frame(&frame(10, 0.2)).unwrap(); // from 15 ms
+        matcher.sample(setpoint(15.2)).unwrap();
+        matcher.frame(&frame(20, 0.3)).unwrap(); // from 25 ms
+        matcher.sample(setpoint(30.0)).unwrap(); // resolved at finish
+        matcher.finish().unwrap();
+        let pitch: Vec<Option<f64>> = keep
+            .0
+            .iter()
+            .map(|s| s.twin_desired_rpy_rad.map(|d| d.y))
+            .collect();
+        assert_eq!(
+            pitch,
+            [None, None, Some(0.1), Some(0.1), Some(0.2), Some(0.3)]
+        );
+        let times: Vec<f64> = keep
+            .0
+            .iter()
+            .map(|s| (s.time_s * 1e4).round() / 10.0)
+            .collect();
+        assert_eq!(times, [3.0, 0.0, 5.0, 14.0, 15.2, 30.0]);
+    }
+}
