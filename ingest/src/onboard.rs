@@ -12,10 +12,10 @@
 //!    `vehicle_attitude` / `vehicle_attitude_setpoint`, under the drone's namespace as
 //!    Crazyswarm2 puts every per-drone topic (`/cf231/pose`).
 //!
-//! and its schema is one of [`crate::decode::attitude`] (`QuaternionStamped`,
-//! `Vector3Stamped` as roll, pitch, yaw in rad, or `sensor_msgs/Imu`'s orientation). An
-//! onboard channel in another schema is an unknown schema (a counted skip), as is any other
-//! channel the reader does not decode.
+//! and its schema is one of [`crate::decode::attitude`]: `QuaternionStamped` or
+//! `Vector3Stamped` (roll, pitch, yaw in rad) for either kind, `sensor_msgs/Imu` (its
+//! orientation) for an estimate. An onboard channel in another schema is an unknown schema (a
+//! counted skip), as is any other channel the reader does not decode.
 //!
 //! # Frames
 //!

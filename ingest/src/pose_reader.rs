@@ -62,7 +62,7 @@ use crate::decode::{PoseSchema, SchemaMatch};
 use crate::discovery::{PoseOrigin, body_name};
 use crate::error::{IngestError, Result};
 use crate::frame_convention::{UpAxis, to_z_up};
-use crate::onboard::{OnboardChannel, OnboardMessage, conventional_channel};
+use crate::onboard::{OnboardChannel, OnboardKind, OnboardMessage, conventional_channel};
 use crate::reorder::{Admit, Reorder};
 use crate::report::{
     ClockJump, IgnoredChannel, IngestReport, OnboardChannelReport, Skip, SkipReason, Stop,
@@ -682,6 +682,18 @@ impl Core {
                 &schema_encoding,
                 &channel.message_encoding,
             ) {
+                Some(Ok(AttitudeSchema::Imu)) if onboard.kind == OnboardKind::Setpoint => {
+                    let why = format!(
+                        "{schema_name} on the onboard set-point channel of {}: an IMU message \
+                         carries an estimate (QuaternionStamped or Vector3Stamped for a set-point)",
+                        onboard.drone
+                    );
+                    return (
+                        schema_name,
+                        schema_encoding,
+                        Found::Other(SchemaMatch::Unknown(why)),
+                    );
+                }
                 Some(Ok(schema)) => {
                     return (
                         schema_name,

@@ -74,6 +74,25 @@ fn onboard_channels_of_a_simulated_circle_are_plotted_and_agree_with_the_twin() 
     let rrd = dir.path().join("circle-onboard.rrd");
     let report = replay(&flight, &["--save", rrd.to_str().unwrap()]);
     let entities = rrd_entities(&rrd);
+    // The blueprint's per-drone pitch and roll views take everything under their origin, so
+    // the onboard series show beside measured, predicted and desired.
+    let summary = quadtwin_test_support::pytool_json("rrd_summary.py", &[rrd.as_os_str()]);
+    let views = summary["blueprints"][0]["views"].as_array().unwrap();
+    for d in DRONES {
+        for axis in ["pitch", "roll"] {
+            let origin = format!("/plots/{d}/{axis}");
+            let view = views
+                .iter()
+                .find(|v| v["origin"] == origin.as_str())
+                .unwrap_or_else(|| panic!("no view of {origin}: {views:?}"));
+            assert_eq!(view["class"], "TimeSeries");
+            assert_eq!(
+                view["contents"],
+                serde_json::json!(["$origin/**"]),
+                "{view}"
+            );
+        }
+    }
     for d in DRONES {
         for axis in ["pitch", "roll"] {
             for (kind, topic) in [
