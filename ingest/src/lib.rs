@@ -3,7 +3,9 @@
 //! A recording is one MCAP file (profile `ros2`) with two channels per drone:
 //! `/<name>/pose` carries `geometry_msgs/msg/PoseStamped` in ROS 2 CDR, so ROS tools and
 //! Foxglove read it as they would a rosbag2 recording, and `/<name>/truth` carries the
-//! simulator's [`GroundTruthRecord`] as JSON.
+//! simulator's [`GroundTruthRecord`] as JSON. Optionally, per drone, the onboard attitude
+//! estimate and set-point ([`onboard`]), and the formation reference r(t)
+//! ([`DEFAULT_REFERENCE_TOPIC`], `geometry_msgs/msg/PointStamped`).
 //!
 //! - [`error`]: the crate's one error type.
 //! - [`time`]: [`Nanos`], integer-nanosecond times from files.
@@ -14,7 +16,10 @@
 //! - [`pose_reader`]: [`PoseReader`], the streaming pose reader behind `quadtwin replay`: poses
 //!   of any supported schema out of any MCAP byte stream, time-ordered, in the Z-up world
 //!   frame, with an [`IngestReport`] of everything skipped.
-//! - [`decode`]: the sans-IO pose decoders (ROS 2 CDR, Foxglove JSON and protobuf).
+//! - [`decode`]: the sans-IO pose decoders (ROS 2 CDR, Foxglove JSON and protobuf) and
+//!   onboard attitude decoders.
+//! - [`onboard`]: the optional onboard channels (attitude estimate and set-point per drone):
+//!   topic convention and [`OnboardMessage`].
 //! - [`discovery`]: which drone a pose belongs to.
 //! - [`frame_convention`]: [`UpAxis`] and [`y_up_to_z_up`] for Motive's Y-up world.
 //! - [`natnet`]: OptiTrack NatNet: the sans-IO codec and session, the tokio client and the
@@ -51,6 +56,7 @@ pub mod discovery;
 pub mod error;
 pub mod frame_convention;
 pub mod natnet;
+pub mod onboard;
 pub mod pose_reader;
 pub mod read;
 pub mod recording;
@@ -60,15 +66,18 @@ pub mod ros2;
 pub mod time;
 pub mod truth;
 
+pub use decode::reference::DEFAULT_REFERENCE_TOPIC;
 pub use decode::{DecodedPose, PoseSchema};
 pub use error::{IngestError, NatNetError, Result};
 pub use frame_convention::{UpAxis, y_up_to_z_up, z_up_to_y_up};
+pub use onboard::{OnboardChannel, OnboardKind, OnboardMessage};
 pub use pose_reader::{
-    PoseMessage, PoseReader, ReaderOptions, TimeSource, read_all_poses, read_all_poses_with,
+    PoseMessage, PoseReader, ReadItem, ReaderOptions, ReferenceMessage, TimeSource, read_all_poses,
+    read_all_poses_with,
 };
 pub use read::{ChannelSummary, RecordingSummary, summarize};
 pub use recording::{ChunkCompression, RecordingOptions, RecordingWriter};
-pub use report::{ClockJump, IngestReport, Skip, SkipReason};
+pub use report::{ClockJump, IngestReport, OnboardChannelReport, Skip, SkipReason};
 pub use ros2::{PoseStamped, decode_pose_stamped, encode_pose_stamped};
 pub use time::Nanos;
 pub use truth::GroundTruthRecord;

@@ -18,6 +18,15 @@
 //! an `Err` only when not a single message could be read (not MCAP, or cut before the first
 //! message).
 //!
+//! # Onboard channels
+//!
+//! The optional onboard attitude channels ([`crate::onboard`]: estimate and set-point per
+//! drone) come out of the same pass, through the same reorder buffer and checks (decode errors,
+//! NaN, quaternion norm, out of order, duplicates are counted skips): [`PoseReader::next_item`]
+//! yields both as [`ReadItem`]s in time order; [`PoseReader::next_pose`] yields the poses only
+//! and drops the onboard samples. Onboard samples are not part of the clock-jump checks (those
+//! watch the mocap bodies).
+//!
 //! # Memory
 //!
 //! Bounded independently of the file's length: the input buffer and the open chunk hold at
@@ -47,12 +56,18 @@ use mcap::records::{MessageHeader, Record, op};
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use nalgebra::{Point3, UnitQuaternion};
 
+use crate::decode::attitude::{AttitudeSchema, AttitudeValue};
+use crate::decode::reference::ReferenceSchema;
 use crate::decode::{PoseSchema, SchemaMatch};
 use crate::discovery::{PoseOrigin, body_name};
 use crate::error::{IngestError, Result};
 use crate::frame_convention::{UpAxis, to_z_up};
+use crate::onboard::{OnboardChannel, OnboardKind, OnboardMessage, conventional_channel};
 use crate::reorder::{Admit, Reorder};
-use crate::report::{ClockJump, IgnoredChannel, IngestReport, Skip, SkipReason, Stop, TopicReport};
+use crate::report::{
+    ClockJump, IgnoredChannel, IngestReport, OnboardChannelReport, Skip, SkipReason, Stop,
+    TopicReport,
+};
 use crate::time::Nanos;
 
 /// Default reorder window: 100 ms.
@@ -95,6 +110,30 @@ pub struct PoseMessage {
     pub world_from_body: UnitQuaternion<f64>,
 }
 
+/// What [`PoseReader::next_item`] yields.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ReadItem {
+    /// A mocap pose.
+    Pose(PoseMessage),
+    /// An onboard attitude sample (estimate or set-point).
+    Onboard(OnboardMessage),
+    /// A sample of the recorded formation reference ([`ReaderOptions::reference_topic`]).
+    Reference(ReferenceMessage),
+}
+
+/// One sample of the recorded formation reference r(t), checked (finite).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReferenceMessage {
+    /// The channel's topic.
+    pub topic: String,
+    /// MCAP log time.
+    pub log_time: Nanos,
+    /// Header stamp, when set.
+    pub stamp: Option<Nanos>,
+    /// The point, in quadtwin's world frame (Z up; not converted by `up_axis`), m.
+    pub position_m: Point3<f64>,
+}
+
 /// Which time orders the poses.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub enum TimeSource {
@@ -122,6 +161,11 @@ pub struct ReaderOptions {
     pub max_record_bytes: usize,
     /// Cap on the reorder buffer, poses.
     pub max_buffered_poses: usize,
+    /// Explicit onboard channels by topic (besides the [`crate::onboard`] topic convention).
+    pub onboard: BTreeMap<String, OnboardChannel>,
+    /// The topic of a recorded formation reference (`geometry_msgs/msg/PointStamped` or
+    /// `PoseStamped`), yielded as [`ReadItem::Reference`]; `None`: no such channel is read.
+    pub reference_topic: Option<String>,
 }
 
 impl Default for ReaderOptions {
@@ -133,6 +177,8 @@ impl Default for ReaderOptions {
             reorder_window_ns: DEFAULT_REORDER_WINDOW_NS,
             max_record_bytes: DEFAULT_MAX_RECORD_BYTES,
             max_buffered_poses: DEFAULT_MAX_BUFFERED_POSES,
+            onboard: BTreeMap::new(),
+            reference_topic: None,
         }
     }
 }
@@ -186,18 +232,31 @@ impl<R: Read> PoseReader<R> {
     }
 
     /// The next pose in time order; `Ok(None)` at the end (also after truncation or damage,
-    /// see [`IngestReport`]). `Err` only if not a single message could be read.
+    /// see [`IngestReport`]). `Err` only if not a single message could be read. Onboard
+    /// samples are read and dropped (use [`Self::next_item`] for them).
     pub fn next_pose(&mut self) -> Result<Option<PoseMessage>> {
         loop {
-            if let Some((_, pose)) = self.core.reorder.pop_ready() {
-                return Ok(Some(self.core.emitted(pose)));
+            match self.next_item()? {
+                Some(ReadItem::Pose(pose)) => return Ok(Some(pose)),
+                Some(ReadItem::Onboard(_) | ReadItem::Reference(_)) => {}
+                None => return Ok(None),
+            }
+        }
+    }
+
+    /// The next pose or onboard sample in time order; `Ok(None)` at the end, `Err` as for
+    /// [`Self::next_pose`].
+    pub fn next_item(&mut self) -> Result<Option<ReadItem>> {
+        loop {
+            if let Some((_, item)) = self.core.reorder.pop_ready() {
+                return Ok(Some(self.core.emitted(item)));
             }
             if self.input_done {
                 return Ok(self
                     .core
                     .reorder
                     .pop()
-                    .map(|(_, pose)| self.core.emitted(pose)));
+                    .map(|(_, item)| self.core.emitted(item)));
             }
             self.pump()?;
         }
@@ -381,6 +440,18 @@ struct ChannelState {
     topic: String,
     schema_name: String,
     decoder: Option<PoseSchema>,
+    onboard: Option<(AttitudeSchema, OnboardChannel)>,
+    reference: Option<ReferenceSchema>,
+}
+
+/// What [`Core::identify`] found a channel to carry.
+enum Found {
+    /// Onboard attitude samples of a drone.
+    Onboard(AttitudeSchema, OnboardChannel),
+    /// The recorded formation reference.
+    Reference(ReferenceSchema),
+    /// Poses, or nothing the reader decodes.
+    Other(SchemaMatch),
 }
 
 struct OpenChunk {
@@ -396,7 +467,9 @@ struct Core {
     bodies: HashMap<String, u32>,
     /// Time of each body's last pose (by body id), for clock-jump checks.
     body_clocks: Vec<u64>,
-    reorder: Reorder<PoseMessage>,
+    /// Reorder-buffer stream ids of the onboard channels (from [`MAX_BODIES`] on).
+    onboard_streams: HashMap<OnboardChannel, u32>,
+    reorder: Reorder<ReadItem>,
     chunk: Option<OpenChunk>,
     report: IngestReport,
 }
@@ -410,12 +483,30 @@ impl Core {
             channels: HashMap::new(),
             bodies: HashMap::new(),
             body_clocks: Vec::new(),
+            onboard_streams: HashMap::new(),
             chunk: None,
             report: IngestReport::default(),
         }
     }
 
-    fn emitted(&mut self, pose: PoseMessage) -> PoseMessage {
+    fn emitted(&mut self, item: ReadItem) -> ReadItem {
+        match item {
+            ReadItem::Pose(pose) => ReadItem::Pose(self.emitted_pose(pose)),
+            ReadItem::Onboard(sample) => {
+                self.report.onboard_emitted += 1;
+                if let Some(c) = self.report.onboard_channels.get_mut(&sample.topic) {
+                    c.samples_emitted += 1;
+                }
+                ReadItem::Onboard(sample)
+            }
+            ReadItem::Reference(sample) => {
+                self.report.reference_emitted += 1;
+                ReadItem::Reference(sample)
+            }
+        }
+    }
+
+    fn emitted_pose(&mut self, pose: PoseMessage) -> PoseMessage {
         self.report.poses_emitted += 1;
         if let Some(topic) = self.report.topics.get_mut(&pose.topic) {
             topic.poses_emitted += 1;
@@ -488,26 +579,25 @@ impl Core {
         if self.channels.contains_key(&channel.id) {
             return; // the summary section repeats channels; the first declaration stands
         }
-        let (schema_name, schema_encoding, found) = match channel.schema_id {
-            0 => (
-                String::new(),
-                String::new(),
-                SchemaMatch::Unknown("no schema".to_owned()),
-            ),
-            id => match self.schemas.get(&id) {
-                Some(s) => (
-                    s.name.clone(),
-                    s.encoding.clone(),
-                    PoseSchema::identify(&s.name, &s.encoding, &channel.message_encoding, &s.data),
-                ),
-                None => (
-                    String::new(),
-                    String::new(),
-                    SchemaMatch::Unknown(format!("schema id {id} was never declared")),
-                ),
-            },
+        let (schema_name, schema_encoding, found) = self.identify(&channel);
+        let (found, onboard, reference) = match found {
+            Found::Onboard(schema, onboard) => {
+                self.report.onboard_channels.insert(
+                    channel.topic.clone(),
+                    OnboardChannelReport {
+                        drone: onboard.drone.clone(),
+                        kind: onboard.kind,
+                        schema_name: schema.schema_name().to_owned(),
+                        ..OnboardChannelReport::default()
+                    },
+                );
+                (SchemaMatch::NotPose, Some((schema, onboard)), None)
+            }
+            Found::Reference(schema) => (SchemaMatch::NotPose, None, Some(schema)),
+            Found::Other(found) => (found, None, None),
         };
         let decoder = match found {
+            _ if onboard.is_some() || reference.is_some() => None,
             SchemaMatch::Pose(schema) => Some(schema),
             SchemaMatch::NotPose | SchemaMatch::Unknown(_) => {
                 let reason = match &found {
@@ -547,8 +637,99 @@ impl Core {
                 topic: channel.topic,
                 schema_name,
                 decoder,
+                onboard,
+                reference,
             },
         );
+    }
+
+    /// What a channel carries: its schema's name and encoding, and poses, onboard samples or
+    /// neither (with why).
+    fn identify(&self, channel: &mcap::records::Channel) -> (String, String, Found) {
+        let (schema_name, schema_encoding, schema_data) = match channel.schema_id {
+            0 => {
+                let why = SchemaMatch::Unknown("no schema".to_owned());
+                return (String::new(), String::new(), Found::Other(why));
+            }
+            id => match self.schemas.get(&id) {
+                Some(s) => (s.name.clone(), s.encoding.clone(), s.data.as_slice()),
+                None => {
+                    let why = SchemaMatch::Unknown(format!("schema id {id} was never declared"));
+                    return (String::new(), String::new(), Found::Other(why));
+                }
+            },
+        };
+        if self.options.reference_topic.as_deref() == Some(channel.topic.as_str()) {
+            let found = match ReferenceSchema::identify(
+                &schema_name,
+                &schema_encoding,
+                &channel.message_encoding,
+            ) {
+                Ok(schema) => Found::Reference(schema),
+                Err(why) => Found::Other(SchemaMatch::Unknown(format!(
+                    "the reference channel: {why}"
+                ))),
+            };
+            return (schema_name, schema_encoding, found);
+        }
+        let mapped = self.options.onboard.get(&channel.topic);
+        let onboard = mapped
+            .cloned()
+            .or_else(|| conventional_channel(&channel.topic));
+        if let Some(onboard) = onboard {
+            match AttitudeSchema::identify(
+                &schema_name,
+                &schema_encoding,
+                &channel.message_encoding,
+            ) {
+                Some(Ok(AttitudeSchema::Imu)) if onboard.kind == OnboardKind::Setpoint => {
+                    let why = format!(
+                        "{schema_name} on the onboard set-point channel of {}: an IMU message \
+                         carries an estimate (QuaternionStamped or Vector3Stamped for a set-point)",
+                        onboard.drone
+                    );
+                    return (
+                        schema_name,
+                        schema_encoding,
+                        Found::Other(SchemaMatch::Unknown(why)),
+                    );
+                }
+                Some(Ok(schema)) => {
+                    return (
+                        schema_name,
+                        schema_encoding,
+                        Found::Onboard(schema, onboard),
+                    );
+                }
+                Some(Err(why)) => {
+                    return (
+                        schema_name,
+                        schema_encoding,
+                        Found::Other(SchemaMatch::Unknown(why)),
+                    );
+                }
+                None if mapped.is_some() => {
+                    let why = format!(
+                        "{schema_name:?} on the onboard {} channel of {} is not an attitude \
+                         schema (QuaternionStamped, Vector3Stamped, Imu)",
+                        onboard.kind, onboard.drone
+                    );
+                    return (
+                        schema_name,
+                        schema_encoding,
+                        Found::Other(SchemaMatch::Unknown(why)),
+                    );
+                }
+                None => {}
+            }
+        }
+        let found = PoseSchema::identify(
+            &schema_name,
+            &schema_encoding,
+            &channel.message_encoding,
+            schema_data,
+        );
+        (schema_name, schema_encoding, Found::Other(found))
     }
 
     fn open_chunk(&mut self, body: &[u8], offset: u64) {
@@ -692,6 +873,8 @@ impl Core {
         };
         let topic = channel.topic.clone();
         let decoder = channel.decoder;
+        let onboard = channel.onboard.clone();
+        let reference = channel.reference;
         let topic_report = self
             .report
             .topics
@@ -701,6 +884,40 @@ impl Core {
                 ..TopicReport::default()
             });
         topic_report.messages += 1;
+        if let Some(schema) = reference {
+            match schema.decode(data) {
+                Ok(sample) => self.admit_reference(&topic, log_time, sample, offset),
+                Err(error) => {
+                    let detail =
+                        format!("{} of {} bytes: {error}", schema.schema_name(), data.len());
+                    self.skip(
+                        SkipReason::DecodeError,
+                        &topic,
+                        Some(log_time),
+                        offset,
+                        detail,
+                    );
+                }
+            }
+            return;
+        }
+        if let Some((schema, onboard)) = onboard {
+            match schema.decode(data) {
+                Ok(sample) => self.admit_onboard(&topic, onboard, log_time, sample, offset),
+                Err(error) => {
+                    let detail =
+                        format!("{} of {} bytes: {error}", schema.schema_name(), data.len());
+                    self.skip(
+                        SkipReason::DecodeError,
+                        &topic,
+                        Some(log_time),
+                        offset,
+                        detail,
+                    );
+                }
+            }
+            return;
+        }
         let Some(decoder) = decoder else {
             if let Some(ignored) = self.report.ignored_channels.get_mut(&topic) {
                 ignored.messages += 1;
@@ -845,7 +1062,154 @@ impl Core {
             position_m,
             world_from_body,
         };
-        self.reorder.push(time.0, body_id, message);
+        self.reorder.push(time.0, body_id, ReadItem::Pose(message));
+        self.report.max_buffered_poses = self.report.max_buffered_poses.max(self.reorder.len());
+    }
+
+    /// Validates one decoded reference sample and buffers it.
+    fn admit_reference(
+        &mut self,
+        topic: &str,
+        log_time: Nanos,
+        sample: crate::decode::reference::DecodedReference,
+        offset: u64,
+    ) {
+        self.report.reference_decoded += 1;
+        let skip = |core: &mut Self, reason, detail| {
+            core.skip(reason, topic, Some(log_time), offset, detail);
+        };
+        let p = sample.position_m;
+        if !p.iter().all(|c| c.is_finite()) {
+            let detail = format!("reference ({}, {}, {})", p.x, p.y, p.z);
+            return skip(self, SkipReason::NanPose, detail);
+        }
+        let time = match (self.options.time_source, sample.stamp) {
+            (TimeSource::LogTime, _) => log_time,
+            (TimeSource::HeaderStamp, Some(stamp)) => stamp,
+            (TimeSource::HeaderStamp, None) => {
+                self.report.stamp_fallbacks += 1;
+                log_time
+            }
+        };
+        // One stream id past every body's and onboard channel's.
+        let stream = (2 * MAX_BODIES) as u32;
+        let window = self.options.reorder_window_ns;
+        match self.reorder.admit(time.0, stream) {
+            Admit::Accepted => {}
+            Admit::Late { floor } => {
+                let detail = format!(
+                    "reference at {} ns arrived after samples up to {floor} ns were placed (window {window} ns)",
+                    time.0
+                );
+                return skip(self, SkipReason::OutOfOrder, detail);
+            }
+            Admit::Duplicate => {
+                let detail = format!("the reference already has a sample at {} ns", time.0);
+                return skip(self, SkipReason::DuplicateTimestamp, detail);
+            }
+        }
+        let message = ReferenceMessage {
+            topic: topic.to_owned(),
+            log_time,
+            stamp: sample.stamp,
+            position_m: p,
+        };
+        self.reorder
+            .push(time.0, stream, ReadItem::Reference(message));
+        self.report.max_buffered_poses = self.report.max_buffered_poses.max(self.reorder.len());
+    }
+
+    /// Validates one decoded onboard sample, converts it to Euler angles and buffers it.
+    fn admit_onboard(
+        &mut self,
+        topic: &str,
+        channel: OnboardChannel,
+        log_time: Nanos,
+        sample: crate::decode::attitude::DecodedAttitude,
+        offset: u64,
+    ) {
+        self.report.onboard_decoded += 1;
+        if let Some(c) = self.report.onboard_channels.get_mut(topic) {
+            c.samples_decoded += 1;
+        }
+        let skip = |core: &mut Self, reason, detail| {
+            core.skip(reason, topic, Some(log_time), offset, detail);
+        };
+        let rpy_rad = match sample.value {
+            AttitudeValue::RollPitchYaw(rpy) if rpy.iter().all(|c| c.is_finite()) => rpy,
+            AttitudeValue::RollPitchYaw(rpy) => {
+                let detail = format!("onboard roll, pitch, yaw ({}, {}, {})", rpy.x, rpy.y, rpy.z);
+                return skip(self, SkipReason::NanPose, detail);
+            }
+            AttitudeValue::Quaternion(q) => {
+                if !q.coords.iter().all(|c| c.is_finite()) {
+                    let detail = format!(
+                        "onboard quaternion (w {}, x {}, y {}, z {})",
+                        q.w, q.i, q.j, q.k
+                    );
+                    return skip(self, SkipReason::NanPose, detail);
+                }
+                let norm = q.norm();
+                if norm == 0.0 || (norm - 1.0).abs() > QUATERNION_NORM_TOLERANCE {
+                    let detail = format!(
+                        "onboard |q| = {norm} (w {}, x {}, y {}, z {}); accepted within {QUATERNION_NORM_TOLERANCE} of 1",
+                        q.w, q.i, q.j, q.k
+                    );
+                    return skip(self, SkipReason::NonUnitQuaternion, detail);
+                }
+                let (roll, pitch, yaw) = UnitQuaternion::new_normalize(q).euler_angles();
+                nalgebra::Vector3::new(roll, pitch, yaw)
+            }
+        };
+        let time = match (self.options.time_source, sample.stamp) {
+            (TimeSource::LogTime, _) => log_time,
+            (TimeSource::HeaderStamp, Some(stamp)) => stamp,
+            (TimeSource::HeaderStamp, None) => {
+                self.report.stamp_fallbacks += 1;
+                log_time
+            }
+        };
+        let stream = match self.onboard_streams.get(&channel) {
+            Some(id) => *id,
+            None if self.onboard_streams.len() >= MAX_BODIES => {
+                let detail = format!("onboard channel {topic:?} after {MAX_BODIES} of them");
+                return skip(self, SkipReason::TooManyBodies, detail);
+            }
+            None => {
+                // Ids from MAX_BODIES on: never a body's (bodies are numbered below it).
+                let id = (MAX_BODIES + self.onboard_streams.len()) as u32;
+                self.onboard_streams.insert(channel.clone(), id);
+                id
+            }
+        };
+        let window = self.options.reorder_window_ns;
+        match self.reorder.admit(time.0, stream) {
+            Admit::Accepted => {}
+            Admit::Late { floor } => {
+                let detail = format!(
+                    "onboard {} of {} at {} ns arrived after samples up to {floor} ns were placed (window {window} ns)",
+                    channel.kind, channel.drone, time.0
+                );
+                return skip(self, SkipReason::OutOfOrder, detail);
+            }
+            Admit::Duplicate => {
+                let detail = format!(
+                    "onboard {} of {} already has a sample at {} ns",
+                    channel.kind, channel.drone, time.0
+                );
+                return skip(self, SkipReason::DuplicateTimestamp, detail);
+            }
+        }
+        let message = OnboardMessage {
+            topic: topic.to_owned(),
+            drone: channel.drone,
+            kind: channel.kind,
+            log_time,
+            stamp: sample.stamp,
+            rpy_rad,
+        };
+        self.reorder
+            .push(time.0, stream, ReadItem::Onboard(message));
         self.report.max_buffered_poses = self.report.max_buffered_poses.max(self.reorder.len());
     }
 }
@@ -899,6 +1263,53 @@ fn check_record_strings(opcode: u8, body: &[u8]) -> std::result::Result<(), Stri
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::recording::{RecordingOptions, RecordingWriter};
+
+    #[test]
+    fn the_reference_topic_is_read_as_reference_samples_in_either_schema() -> Result<()> {
+        let mut writer = RecordingWriter::new(
+            std::io::Cursor::new(Vec::new()),
+            RecordingOptions::default(),
+        )?;
+        writer.add_drone("uav1")?;
+        writer.add_drone("formation")?; // a PoseStamped reference on /formation/pose
+        writer.add_reference_channel("/formation/reference")?;
+        let level = UnitQuaternion::identity();
+        for i in 0..4u64 {
+            let t = Nanos(1_000_000_000 + i * 10_000_000);
+            let x = i as f64 * 0.1;
+            writer.write_pose("uav1", t, t, "world", Point3::new(x, 0.0, 1.0), level)?;
+            writer.write_pose("formation", t, t, "world", Point3::new(x, 2.0, 0.0), level)?;
+            writer.write_reference(t, t, Point3::new(x, 3.0, 1.0))?;
+        }
+        let bytes = writer.finish()?.into_inner();
+        for (topic, y) in [("/formation/reference", 3.0), ("/formation/pose", 2.0)] {
+            let options = ReaderOptions {
+                reference_topic: Some(topic.to_owned()),
+                ..ReaderOptions::default()
+            };
+            let mut reader = PoseReader::new(bytes.as_slice(), options);
+            let (mut poses, mut references) = (Vec::new(), Vec::new());
+            while let Some(item) = reader.next_item()? {
+                match item {
+                    ReadItem::Pose(p) => poses.push(p.body),
+                    ReadItem::Reference(r) => references.push(r.position_m),
+                    ReadItem::Onboard(_) => {}
+                }
+            }
+            assert_eq!(references.len(), 4, "{topic}");
+            assert!(
+                references.iter().all(|p| (p.y - y).abs() < 1e-12),
+                "{topic}"
+            );
+            assert_eq!(reader.report().reference_emitted, 4);
+            // The reference is not a body; the other channel stays what it was.
+            let expected_poses = if topic == "/formation/pose" { 4 } else { 8 };
+            assert_eq!(poses.len(), expected_poses, "{topic}: {poses:?}");
+            assert!(poses.iter().all(|b| b != "formation") || topic != "/formation/pose");
+        }
+        Ok(())
+    }
 
     #[test]
     fn record_string_checks_catch_lying_lengths() {

@@ -4,6 +4,8 @@
 //! [`ScenarioConfig`] mirrors the file, with names; [`Scenario`] is the validated, index-based
 //! form the simulator runs. Every check names the key and the value it rejects.
 
+use std::collections::BTreeMap;
+
 use nalgebra::{Matrix3, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -98,6 +100,21 @@ pub struct TwinSection {
     pub disturbance_persistence_s: f64,
     /// Window over which measured and modelled velocity changes are compared, s.
     pub disturbance_window_s: f64,
+    /// Onboard attitude channels by topic, besides the `/<drone>/onboard/attitude` and
+    /// `/<drone>/onboard/attitude_setpoint` convention: `"/cf1/est" = { drone = "uav1", kind =
+    /// "estimate" }` (`kind` = `estimate` or `setpoint`).
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    pub onboard: BTreeMap<String, OnboardTopicConfig>,
+}
+
+/// One entry of `[twin.onboard]`: which drone's onboard signal a topic carries.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OnboardTopicConfig {
+    /// The drone, as named in `[[drones]]`.
+    pub drone: String,
+    /// `estimate` (the firmware's attitude estimate) or `setpoint` (the attitude it commands).
+    pub kind: String,
 }
 
 impl Default for TwinSection {
@@ -118,6 +135,7 @@ impl Default for TwinSection {
             disturbance_threshold_n: 0.12,
             disturbance_persistence_s: 0.3,
             disturbance_window_s: 0.25,
+            onboard: BTreeMap::new(),
         }
     }
 }
@@ -307,6 +325,12 @@ pub struct ReferenceConfig {
     pub points_m: Option<Vec<[f64; 2]>>,
     /// `waypoints`: times, s.
     pub times_s: Option<Vec<f64>>,
+    /// `channel` (the twin only): the recorded reference topic, e.g. `/formation/reference`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub topic: Option<String>,
+    /// `channel`: the window of the causal fit of r, ṙ, r̈ to the samples, s (default 0.05).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub window_s: Option<f64>,
 }
 
 /// Velocity estimator of the drones (and of the twin).
@@ -968,9 +992,15 @@ impl ReferenceConfig {
                     times_s: times,
                 })
             }
+            "channel" => Err(ModelError::Invalid {
+                key: "reference.kind".into(),
+                reason: "\"channel\" (a recorded reference) is read by the twin from a \
+                         recording; a simulation needs an analytic one (fixed, circle, waypoints)"
+                    .into(),
+            }),
             other => Err(ModelError::Invalid {
                 key: "reference.kind".into(),
-                reason: format!("unknown kind {other:?} (fixed, circle, waypoints)"),
+                reason: format!("unknown kind {other:?} (fixed, circle, waypoints, channel)"),
             }),
         }
     }

@@ -7,8 +7,10 @@
 //! - [`twin_config`]: the twin's formation config (`--config`, default the paper's circle).
 //! - [`engine`]: the lockstep twin, its detectors and its output types.
 //! - [`replay`]: a recording through the twin into the sinks.
+//! - [`onboard`]: the optional onboard attitude channels, paired with the twin's frames.
 //! - [`report`]: the summary table, JSON report and JUnit file.
-//! - [`rerun_sink`]: the Rerun output (entity tree, columnar batches, blueprint).
+//! - [`rerun_sink`]: the Rerun output (entity tree, columnar batches, blueprint);
+//!   [`rerun_onboard`] its onboard series.
 //! - [`live`]: `quadtwin live`, the twin fed frame by frame from Motive over NatNet.
 //! - [`emulator`]: `quadtwin sim --natnet-serve`, a simulated flight streamed as Motive would.
 
@@ -16,9 +18,11 @@ pub mod check;
 pub mod emulator;
 pub mod engine;
 pub mod live;
+pub mod onboard;
 pub mod record;
 pub mod replay;
 pub mod report;
+pub mod rerun_onboard;
 pub mod rerun_sink;
 pub mod scenario_file;
 pub mod twin_config;

@@ -54,6 +54,14 @@ enum Command {
         /// Write ground truth every N frames (frames with mocap events or fault changes always).
         #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
         truth_every: u32,
+        /// Also record per drone the onboard attitude estimate and set-point
+        /// (topics /NAME/onboard/attitude and /NAME/onboard/attitude_setpoint).
+        #[arg(long)]
+        record_onboard: bool,
+        /// Also record the formation reference r(t) on /formation/reference
+        /// (geometry_msgs/msg/PointStamped), for a twin config with reference.kind = "channel".
+        #[arg(long)]
+        record_reference: bool,
         /// Instead of writing a file, stream the flight as an OptiTrack Motive NatNet server
         /// (an emulator for trying `quadtwin live` without drones).
         #[arg(long)]
@@ -295,6 +303,8 @@ fn run(cli: Cli) -> Result<(), Failure> {
             mocap_rate_hz,
             seed,
             truth_every,
+            record_onboard,
+            record_reference,
             natnet_serve,
             natnet,
         } => {
@@ -316,7 +326,13 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 Some(out) if !natnet_serve => {
                     // What was simulated, overrides included, goes into the recording's metadata.
                     let scenario_toml = toml::to_string(&config).map_err(runtime)?;
-                    sim_to_file(scenario_model, &scenario_toml, &out, truth_every)
+                    let options = record::RecordOptions {
+                        truth_every_frames: truth_every,
+                        onboard: record_onboard,
+                        reference: record_reference,
+                        ..Default::default()
+                    };
+                    sim_to_file(scenario_model, &scenario_toml, &out, options)
                 }
                 _ => serve_natnet(scenario_model, &natnet),
             }
@@ -630,7 +646,7 @@ fn sim_to_file(
     scenario: quadtwin_model::scenario::Scenario,
     scenario_toml: &str,
     out: &std::path::Path,
-    truth_every: u32,
+    options: record::RecordOptions,
 ) -> Result<(), Failure> {
     create_parent(out).map_err(runtime)?;
     let file = File::create(out)
@@ -641,10 +657,7 @@ fn sim_to_file(
         scenario,
         scenario_toml,
         BufWriter::new(file),
-        record::RecordOptions {
-            truth_every_frames: truth_every,
-            ..Default::default()
-        },
+        options,
     )
     .map_err(runtime)?;
     writer

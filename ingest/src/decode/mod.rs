@@ -16,7 +16,9 @@
 //! | `foxglove.PosesInFrame` | same | one per element | its index |
 //! | `foxglove.FrameTransform` | same | 1 | `child_frame_id` |
 
+pub mod attitude;
 pub mod foxglove;
+pub mod reference;
 pub mod ros2;
 
 use nalgebra::{Point3, Quaternion};

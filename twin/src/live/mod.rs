@@ -505,6 +505,9 @@ impl TwinSink for Both<'_, '_> {
         self.0.event(event)?;
         self.1.event(event)
     }
+    fn onboard(&mut self, sample: &crate::engine::OnboardSample) -> anyhow::Result<()> {
+        self.0.onboard(sample)
+    }
     fn finish(&mut self) -> anyhow::Result<()> {
         self.0.finish()?;
         self.1.finish()
