@@ -224,7 +224,14 @@ fn nominal_flight_over_unicast_3_1_raises_no_deviation() {
     let dir = tempfile::tempdir().unwrap();
     let (report, emu, stdout) = emulate_and_monitor(
         "paper-circle.toml",
-        &["--natnet-version", "3.1", "--speed", "4", "--duration-s", "12"],
+        &[
+            "--natnet-version",
+            "3.1",
+            "--speed",
+            "4",
+            "--duration-s",
+            "12",
+        ],
         &[],
         dir.path(),
     );
@@ -247,8 +254,7 @@ fn nominal_flight_over_unicast_3_1_raises_no_deviation() {
 }
 
 #[test]
-fn faulty_flight_over_unicast_4_1_is_flagged_live_and_the_recording_replays_to_the_same_events()
-{
+fn faulty_flight_over_unicast_4_1_is_flagged_live_and_the_recording_replays_to_the_same_events() {
     let dir = tempfile::tempdir().unwrap();
     let raw = dir.path().join("raw.mcap");
     let (report, emu, stdout) = emulate_and_monitor(
@@ -314,8 +320,16 @@ fn multicast_streams_are_received_for_3_1_and_4_1() {
         );
         let sent = emu["frames"].as_u64().unwrap();
         let processed = report["live"]["frames_processed"].as_u64().unwrap();
-        assert_eq!(processed, sent, "NatNet {version} multicast: {:#}", report["live"]);
-        assert!(deviations(&report).is_empty(), "{version}: {:#}", report["events"]);
+        assert_eq!(
+            processed, sent,
+            "NatNet {version} multicast: {:#}",
+            report["live"]
+        );
+        assert!(
+            deviations(&report).is_empty(),
+            "{version}: {:#}",
+            report["events"]
+        );
     }
 }
 
@@ -375,7 +389,10 @@ fn packet_faults_are_counted_and_do_not_crash_the_monitor() {
         "{client:#}"
     );
     // Lost frames leave gaps in the frame numbers, counted.
-    assert!(n(&live["assembly"]["frame_number_gaps"]) >= lost, "{live:#}");
+    assert!(
+        n(&live["assembly"]["frame_number_gaps"]) >= lost,
+        "{live:#}"
+    );
     // Gaps of single frames are not mocap dropouts worth a deviation.
     assert!(deviations(&report).is_empty(), "{:#}", report["events"]);
 }
@@ -406,14 +423,20 @@ fn ctrl_c_finalizes_the_files_and_kill_9_leaves_a_readable_recording() {
     drop(emu);
     let report = read_json(&report_path);
     let frames = report["live"]["frames_processed"].as_u64().unwrap();
-    let untracked = report["live"]["assembly"]["untracked_poses"].as_u64().unwrap();
+    let untracked = report["live"]["assembly"]["untracked_poses"]
+        .as_u64()
+        .unwrap();
     assert!(frames > 240, "{report:#}");
     // Read by the official Python reader: finalized (summary written), every tracked pose.
     let summary = crate::support::mcap_summary(&raw);
     assert_eq!(summary["has_summary"], true, "{summary:#}");
     let poses: u64 = ["uav1", "uav2", "uav3", "uav4"]
         .iter()
-        .map(|d| summary["topics"][format!("/{d}/pose")]["count"].as_u64().unwrap())
+        .map(|d| {
+            summary["topics"][format!("/{d}/pose")]["count"]
+                .as_u64()
+                .unwrap()
+        })
         .sum();
     assert_eq!(poses, 4 * frames - untracked, "{summary:#}");
     assert!(rrd.metadata().unwrap().len() > 10_000);
@@ -430,7 +453,11 @@ fn ctrl_c_finalizes_the_files_and_kill_9_leaves_a_readable_recording() {
     drop(emu);
     let out = quadtwin(&["replay", raw9.to_str().unwrap()]);
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     // At 2× speed for ≥ 3 s, with a flush at least every second: well over 2 s of flight.
     let replayed = dir.path().join("r9.json");
     quadtwin_ok(&[
@@ -452,13 +479,124 @@ fn the_monitor_reconnects_when_the_server_restarts() {
     live.wait_for_line("rigid bodies:");
     let first = emulator_summary(emu);
     // The same port again: Motive restarted (frame numbers and timestamps start over).
-    let (emu, _) = emulator_on("paper-circle.toml", port, &["--speed", "4", "--duration-s", "4"]);
+    let (emu, _) = emulator_on(
+        "paper-circle.toml",
+        port,
+        &["--speed", "4", "--duration-s", "4"],
+    );
     let second = emulator_summary(emu);
     let stdout = stop_live(live);
     let report = read_json(&report_path);
     let live = &report["live"];
     assert_eq!(live["connections"], 2, "{live:#}\n{stdout}");
-    assert!(live["assembly"]["clock_jumps"].as_u64().unwrap() >= 1, "{live:#}");
+    assert!(
+        live["assembly"]["clock_jumps"].as_u64().unwrap() >= 1,
+        "{live:#}"
+    );
     let sent = first["frames"].as_u64().unwrap() + second["frames"].as_u64().unwrap();
     assert_eq!(live["frames_processed"].as_u64().unwrap(), sent, "{live:#}");
+}
+
+/// The emulator's datagrams, captured off the wire by a bare UDP client, decoded by OptiTrack's
+/// own Python depacketizer (natnetsdk 4.1.1, `scripts/pytools/natnet_decode.py`) and by ours:
+/// the same frames, bodies and poses — and Y up on the wire, as Motive streams by default.
+#[test]
+fn the_emulators_datagrams_decode_the_same_in_natnetsdk() {
+    use quadtwin_ingest::natnet::{ConnectRequest, Message, Version, encode, parse};
+    use std::net::UdpSocket;
+
+    for (version, flag) in [(Version::V3_1, "3.1"), (Version::V4_1, "4.1")] {
+        let (emu, port) = emulator(
+            "paper-circle-faults.toml",
+            &["--natnet-version", flag, "--duration-s", "1"],
+        );
+        let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
+        socket
+            .set_read_timeout(Some(Duration::from_secs(5)))
+            .unwrap();
+        let server = ("127.0.0.1", port);
+        let send = |m: &Message| socket.send_to(&encode(m, version), server).unwrap();
+        send(&Message::Connect(ConnectRequest::default()));
+        let mut datagrams: Vec<Vec<u8>> = Vec::new();
+        let mut buf = vec![0u8; 65536];
+        let mut asked_models = false;
+        while datagrams.len() < 60 {
+            let (n, _) = socket.recv_from(&mut buf).unwrap();
+            let datagram = buf[..n].to_vec();
+            match parse(&datagram, version).unwrap() {
+                Message::ServerInfo(info) if !asked_models => {
+                    assert_eq!(info.bitstream(), version);
+                    send(&Message::RequestModelDef);
+                    asked_models = true;
+                }
+                Message::ModelDef(_) | Message::FrameOfData(_) => datagrams.push(datagram),
+                _ => {}
+            }
+        }
+        drop(emu);
+
+        let dir = tempfile::tempdir().unwrap();
+        let lines: String = datagrams
+            .iter()
+            .map(|d| {
+                let hex: String = d.iter().map(|b| format!("{b:02x}")).collect();
+                format!("{flag} {hex}\n")
+            })
+            .collect();
+        let path = dir.path().join("wire.txt");
+        std::fs::write(&path, lines).unwrap();
+        let decoded = quadtwin_test_support::pytool_json("natnet_decode.py", &[path.as_os_str()]);
+        let decoded = decoded.as_array().unwrap();
+        assert_eq!(decoded.len(), datagrams.len());
+
+        let mut frames = 0;
+        for (d, py) in datagrams.iter().zip(decoded) {
+            assert!(py["error"].is_null(), "natnetsdk at {flag}: {py}");
+            match parse(d, version).unwrap() {
+                Message::ModelDef(models) => {
+                    let names: Vec<String> =
+                        models.rigid_bodies().map(|b| b.name.clone()).collect();
+                    assert_eq!(names, ["uav1", "uav2", "uav3", "uav4"]);
+                    let text = py["decoded"].to_string();
+                    for name in &names {
+                        assert!(text.contains(&format!("\"{name}\"")), "{text}");
+                    }
+                }
+                Message::FrameOfData(ours) => {
+                    frames += 1;
+                    let p = &py["decoded"];
+                    assert_eq!(
+                        p["prefix_data"]["frame_number"].as_i64().unwrap(),
+                        i64::from(ours.frame_number)
+                    );
+                    let ts = p["suffix_data"]["timestamp"].as_f64().unwrap();
+                    assert!((ts - ours.timestamp_s).abs() < 1e-12);
+                    let bodies = p["rigid_body_data"]["rigid_body_list"].as_array().unwrap();
+                    assert_eq!(bodies.len(), ours.rigid_bodies.len());
+                    for (pb, ob) in bodies.iter().zip(&ours.rigid_bodies) {
+                        assert_eq!(pb["id_num"].as_i64().unwrap(), i64::from(ob.id));
+                        assert_eq!(pb["tracking_valid"], ob.tracking_valid);
+                        let pos: Vec<f32> = pb["pos"]
+                            .as_array()
+                            .unwrap()
+                            .iter()
+                            .map(|v| v.as_f64().unwrap() as f32)
+                            .collect();
+                        let rot: Vec<f32> = pb["rot"]
+                            .as_array()
+                            .unwrap()
+                            .iter()
+                            .map(|v| v.as_f64().unwrap() as f32)
+                            .collect();
+                        assert_eq!(pos, ob.position);
+                        assert_eq!(rot, ob.orientation_xyzw);
+                        // Motive's default world is Y up: the drones hover at y ≈ 1 m.
+                        assert!((pos[1] - 1.0).abs() < 0.1, "{pos:?}");
+                    }
+                }
+                other => panic!("unexpected {other:?}"),
+            }
+        }
+        assert!(frames > 50);
+    }
 }

@@ -653,13 +653,9 @@ fn sim_to_file(
         .with_context(|| format!("creating {}", out.display()))
         .map_err(runtime)?;
     let started = std::time::Instant::now();
-    let (summary, writer) = record::record_simulation(
-        scenario,
-        scenario_toml,
-        BufWriter::new(file),
-        options,
-    )
-    .map_err(runtime)?;
+    let (summary, writer) =
+        record::record_simulation(scenario, scenario_toml, BufWriter::new(file), options)
+            .map_err(runtime)?;
     writer
         .into_inner()
         .map_err(|e| runtime(e.into_error()))?
