@@ -67,11 +67,17 @@ fn hundred_drones(dir: &Path) -> PathBuf {
     path
 }
 
-fn spawn(args: &[&str]) -> Child {
+/// Starts `quadtwin`; stdout is piped when we read it (the emulator's port and summary), and
+/// discarded otherwise (an unread pipe would fill and block the monitor).
+fn spawn(args: &[&str], read_stdout: bool) -> Child {
     Command::new(env!("CARGO_BIN_EXE_quadtwin"))
         .args(args)
         .current_dir(root())
-        .stdout(Stdio::piped())
+        .stdout(if read_stdout {
+            Stdio::piped()
+        } else {
+            Stdio::null()
+        })
         .stderr(Stdio::null())
         .spawn()
         .unwrap()
@@ -95,19 +101,22 @@ fn run(dir: &Path, scenario: &Path, rate_hz: f64, speed: f64, seconds: f64) -> O
     let rate = rate_hz.to_string();
     let speed = speed.to_string();
     let duration = seconds.to_string();
-    let mut emulator = spawn(&[
-        "sim",
-        scenario.to_str().unwrap(),
-        "--natnet-serve",
-        "--command-port",
-        "0",
-        "--mocap-rate-hz",
-        &rate,
-        "--speed",
-        &speed,
-        "--duration-s",
-        &duration,
-    ]);
+    let mut emulator = spawn(
+        &[
+            "sim",
+            scenario.to_str().unwrap(),
+            "--natnet-serve",
+            "--command-port",
+            "0",
+            "--mocap-rate-hz",
+            &rate,
+            "--speed",
+            &speed,
+            "--duration-s",
+            &duration,
+        ],
+        true,
+    );
     let mut emulator_out = BufReader::new(emulator.stdout.take().unwrap());
     let mut line = String::new();
     emulator_out.read_line(&mut line).unwrap();
@@ -134,7 +143,7 @@ fn run(dir: &Path, scenario: &Path, rate_hz: f64, speed: f64, seconds: f64) -> O
         rrd.to_str().unwrap(),
     ];
     args.extend(config);
-    let mut live = spawn(&args);
+    let mut live = spawn(&args, false);
     let pid = live.id();
     let mut peak_kb = 0;
     let mut rest = String::new();

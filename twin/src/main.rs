@@ -531,7 +531,16 @@ fn live_command(
     };
     let source = format!("NatNet {}:{}", natnet_args.server, natnet_args.command_port);
     let mut report_sink = report::ReportSink::new(source);
-    let mut rerun_sink = rerun_sink("live", rerun_args).map_err(runtime)?;
+    // Small batches even to a file (a second of flight each), encoded on their own thread so
+    // that the twin never waits for Rerun.
+    let mut rerun_sink = rerun_sink("live", rerun_args)
+        .map_err(runtime)?
+        .map(|sink| {
+            let sink = sink.with_batch_limits(quadtwin_twin::rerun_sink::BatchLimits::LIVE);
+            live::offload::OffloadedSink::spawn("rerun-sink", Box::new(sink))
+        })
+        .transpose()
+        .map_err(runtime)?;
     let mut sinks: Vec<&mut dyn quadtwin_twin::engine::TwinSink> = vec![&mut report_sink];
     if let Some(s) = rerun_sink.as_mut() {
         sinks.push(s);

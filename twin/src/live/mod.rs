@@ -18,6 +18,7 @@
 
 pub mod assemble;
 pub mod metrics;
+pub mod offload;
 pub mod recorder;
 
 use std::collections::BTreeMap;

@@ -1,0 +1,204 @@
+//! A sink on its own thread: the twin hands each frame over a bounded channel and goes on, so
+//! that the Rerun sink's batch encoding (tens of milliseconds for a second of 100 drones) does
+//! not stall the live twin. The hand-over is the "Rerun log enqueue" of the latency figures,
+//! as Rerun's own `log` enqueues to its batcher thread.
+//!
+//! When the sink thread falls behind by [`CAPACITY`] messages, the twin waits for it (back
+//! pressure, so memory stays bounded), and the network queue upstream starts dropping frames,
+//! counted. The first error of the inner sink is returned by the next call and by `finish`.
+
+use std::sync::mpsc::{self, Receiver, SyncSender};
+use std::thread::JoinHandle;
+
+use anyhow::{Context as _, anyhow};
+
+use crate::engine::{OnboardSample, TwinEvent, TwinFrame, TwinSetup, TwinSink};
+
+/// Messages the channel holds before the twin waits for the sink thread.
+pub const CAPACITY: usize = 4096;
+
+enum Message {
+    Setup(Box<TwinSetup>),
+    Frame(Box<TwinFrame>),
+    Event(TwinEvent),
+    Onboard(OnboardSample),
+}
+
+/// Runs an inner [`TwinSink`] on a thread of its own.
+pub struct OffloadedSink {
+    tx: Option<SyncSender<Message>>,
+    worker: Option<JoinHandle<anyhow::Result<()>>>,
+}
+
+impl OffloadedSink {
+    /// Moves `inner` to a new thread named `name`.
+    pub fn spawn(name: &str, inner: Box<dyn TwinSink + Send>) -> anyhow::Result<Self> {
+        let (tx, rx) = mpsc::sync_channel(CAPACITY);
+        let worker = std::thread::Builder::new()
+            .name(name.to_owned())
+            .spawn(move || work(inner, &rx))
+            .context("starting the sink thread")?;
+        Ok(Self {
+            tx: Some(tx),
+            worker: Some(worker),
+        })
+    }
+
+    fn send(&mut self, message: Message) -> anyhow::Result<()> {
+        let sent = self.tx.as_ref().map(|tx| tx.send(message));
+        match sent {
+            Some(Ok(())) => Ok(()),
+            // The worker ended early: it failed; its error is the one to report.
+            _ => Err(self
+                .join()
+                .err()
+                .unwrap_or_else(|| anyhow!("the sink thread ended"))),
+        }
+    }
+
+    fn join(&mut self) -> anyhow::Result<()> {
+        self.tx = None;
+        match self.worker.take() {
+            Some(worker) => worker
+                .join()
+                .map_err(|_| anyhow!("the sink thread panicked"))?,
+            None => Ok(()),
+        }
+    }
+}
+
+fn work(mut inner: Box<dyn TwinSink + Send>, rx: &Receiver<Message>) -> anyhow::Result<()> {
+    // Ends when the sender is dropped (finish) after everything queued was handled.
+    for message in rx {
+        match message {
+            Message::Setup(setup) => inner.setup(&setup)?,
+            Message::Frame(frame) => inner.frame(&frame)?,
+            Message::Event(event) => inner.event(&event)?,
+            Message::Onboard(sample) => inner.onboard(&sample)?,
+        }
+    }
+    inner.finish()
+}
+
+impl TwinSink for OffloadedSink {
+    fn setup(&mut self, setup: &TwinSetup) -> anyhow::Result<()> {
+        self.send(Message::Setup(Box::new(setup.clone())))
+    }
+    fn frame(&mut self, frame: &TwinFrame) -> anyhow::Result<()> {
+        self.send(Message::Frame(Box::new(frame.clone())))
+    }
+    fn event(&mut self, event: &TwinEvent) -> anyhow::Result<()> {
+        self.send(Message::Event(event.clone()))
+    }
+    fn onboard(&mut self, sample: &OnboardSample) -> anyhow::Result<()> {
+        self.send(Message::Onboard(sample.clone()))
+    }
+    fn finish(&mut self) -> anyhow::Result<()> {
+        self.join()
+    }
+}
+
+impl Drop for OffloadedSink {
+    fn drop(&mut self) {
+        let _ = self.join();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::{Arc, Mutex};
+
+    use super::*;
+
+    /// Records what it gets; fails on the frame at `fail_at`.
+    struct Log {
+        seen: Arc<Mutex<Vec<String>>>,
+        fail_at: Option<f64>,
+    }
+
+    impl TwinSink for Log {
+        fn setup(&mut self, _: &TwinSetup) -> anyhow::Result<()> {
+            self.seen.lock().unwrap().push("setup".into());
+            Ok(())
+        }
+        fn frame(&mut self, frame: &TwinFrame) -> anyhow::Result<()> {
+            if self.fail_at == Some(frame.time_s) {
+                anyhow::bail!("disk full at {}", frame.time_s);
+            }
+            self.seen
+                .lock()
+                .unwrap()
+                .push(format!("frame {}", frame.time_s));
+            Ok(())
+        }
+        fn event(&mut self, _: &TwinEvent) -> anyhow::Result<()> {
+            Ok(())
+        }
+        fn finish(&mut self) -> anyhow::Result<()> {
+            self.seen.lock().unwrap().push("finish".into());
+            Ok(())
+        }
+    }
+
+    fn frame(time_s: f64) -> TwinFrame {
+        TwinFrame {
+            time_s,
+            log_time_ns: 0,
+            reference_m: nalgebra::Vector3::zeros(),
+            drones: vec![],
+            edge_distances_m: vec![],
+            edge_desired_distances_m: vec![],
+        }
+    }
+
+    fn setup() -> TwinSetup {
+        TwinSetup {
+            drones: vec![],
+            edges: vec![],
+            leaders: vec![],
+            threshold_rad: 0.1,
+            config_toml: String::new(),
+            formation_report: String::new(),
+            epoch_ns: 0,
+        }
+    }
+
+    #[test]
+    fn everything_reaches_the_inner_sink_in_order_and_finish_waits_for_it() {
+        let seen = Arc::new(Mutex::new(Vec::new()));
+        let inner = Log {
+            seen: Arc::clone(&seen),
+            fail_at: None,
+        };
+        let mut sink = OffloadedSink::spawn("test-sink", Box::new(inner)).unwrap();
+        sink.setup(&setup()).unwrap();
+        for k in 0..10_000 {
+            sink.frame(&frame(f64::from(k))).unwrap();
+        }
+        sink.finish().unwrap();
+        let seen = seen.lock().unwrap();
+        assert_eq!(seen.len(), 10_002);
+        assert_eq!(seen[0], "setup");
+        assert_eq!(seen[1], "frame 0");
+        assert_eq!(seen[10_000], "frame 9999");
+        assert_eq!(seen[10_001], "finish");
+    }
+
+    #[test]
+    fn the_inner_sinks_error_comes_back() {
+        let inner = Log {
+            seen: Arc::new(Mutex::new(Vec::new())),
+            fail_at: Some(3.0),
+        };
+        let mut sink = OffloadedSink::spawn("test-sink", Box::new(inner)).unwrap();
+        let mut error = None;
+        for k in 0..100_000 {
+            if let Err(e) = sink.frame(&frame(f64::from(k))) {
+                error = Some(e);
+                break;
+            }
+        }
+        let error = error.or_else(|| sink.finish().err()).unwrap();
+        assert!(error.to_string().contains("disk full at 3"), "{error}");
+    }
+}
