@@ -91,7 +91,7 @@ impl TwinSink for OffloadedSink {
         self.send(Message::Event(event.clone()))
     }
     fn onboard(&mut self, sample: &OnboardSample) -> anyhow::Result<()> {
-        self.send(Message::Onboard(sample.clone()))
+        self.send(Message::Onboard(*sample))
     }
     fn finish(&mut self) -> anyhow::Result<()> {
         self.join()
