@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 
 use serde_json::Value;
 
-use crate::support::{quadtwin_ok, root};
+use crate::support::{quadtwin_ok, root, rows, rrd_entities};
 
 /// How long the server may take to listen, and to write what it received.
 const SERVER_TIMEOUT: Duration = Duration::from_secs(30);
@@ -110,20 +110,6 @@ impl Drop for Server {
     }
 }
 
-fn entities(rrd: &Path) -> Value {
-    let summary = quadtwin_test_support::pytool_json("rrd_summary.py", &[rrd.as_os_str()]);
-    let recordings = summary["recordings"].as_array().unwrap();
-    assert_eq!(recordings.len(), 1, "{}: {summary:#}", rrd.display());
-    assert_eq!(recordings[0]["application_id"], "quadtwin");
-    recordings[0]["entities"].clone()
-}
-
-fn rows(entities: &Value, path: &str) -> u64 {
-    entities[path]["rows"]
-        .as_u64()
-        .unwrap_or_else(|| panic!("{path} missing"))
-}
-
 fn sample() -> PathBuf {
     root().join("data/recordings/paper-circle-faults.mcap")
 }
@@ -153,7 +139,7 @@ fn replay_connect_streams_the_whole_flight_to_a_running_server() {
         &server.url(),
     ]);
     let received = server.received();
-    assert_whole_flight(&entities(&received));
+    assert_whole_flight(&rrd_entities(&received));
 }
 
 #[test]
@@ -169,8 +155,8 @@ fn replay_save_and_connect_at_once_write_the_same_rows() {
         "--save",
         saved.to_str().unwrap(),
     ]);
-    let received = entities(&server.received());
-    let local = entities(&saved);
+    let received = rrd_entities(&server.received());
+    let local = rrd_entities(&saved);
     assert_whole_flight(&received);
     assert_whole_flight(&local);
     let row_counts = |e: &Value| -> Vec<(String, Value, Value)> {

@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 use serde_json::Value;
 
-use crate::support::{quadtwin, quadtwin_bin, quadtwin_ok, root, scenario};
+use crate::support::{quadtwin, quadtwin_bin, quadtwin_ok, read_json, root, scenario};
 
 /// A process of ours, killed (by its PID, through the handle) when dropped.
 struct Proc {
@@ -169,10 +169,6 @@ fn stop_live(live: Proc) -> String {
     stdout
 }
 
-fn read_json(path: &str) -> Value {
-    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
-}
-
 fn deviations(report: &Value) -> Vec<&Value> {
     report["events"]
         .as_array()
@@ -216,7 +212,7 @@ fn emulate_and_monitor(
     let (report_path, live) = spawn_live(&args);
     let summary = emulator_summary(emu);
     let stdout = stop_live(live);
-    (read_json(&report_path), summary, stdout)
+    (read_json(Path::new(&report_path)), summary, stdout)
 }
 
 #[test]
@@ -291,7 +287,7 @@ fn faulty_flight_over_unicast_4_1_is_flagged_live_and_the_recording_replays_to_t
         "--report",
         replayed.to_str().unwrap(),
     ]);
-    let replayed = read_json(replayed.to_str().unwrap());
+    let replayed = read_json(&replayed);
     assert_eq!(replayed["frames"], report["frames"]);
     assert_eq!(event_keys(&replayed), event_keys(&report));
     assert!(!event_keys(&report).is_empty());
@@ -421,7 +417,7 @@ fn ctrl_c_finalizes_the_files_and_kill_9_leaves_a_readable_recording() {
     let (ok, stdout, stderr) = live.finish(Duration::from_secs(30));
     assert!(ok, "{stdout}\n{stderr}");
     drop(emu);
-    let report = read_json(&report_path);
+    let report = read_json(Path::new(&report_path));
     let frames = report["live"]["frames_processed"].as_u64().unwrap();
     let untracked = report["live"]["assembly"]["untracked_poses"]
         .as_u64()
@@ -466,7 +462,7 @@ fn ctrl_c_finalizes_the_files_and_kill_9_leaves_a_readable_recording() {
         "--report",
         replayed.to_str().unwrap(),
     ]);
-    let r9 = read_json(replayed.to_str().unwrap());
+    let r9 = read_json(&replayed);
     assert!(r9["duration_s"].as_f64().unwrap() > 2.0, "{r9:#}");
 }
 
@@ -486,7 +482,7 @@ fn the_monitor_reconnects_when_the_server_restarts() {
     );
     let second = emulator_summary(emu);
     let stdout = stop_live(live);
-    let report = read_json(&report_path);
+    let report = read_json(Path::new(&report_path));
     let live = &report["live"];
     assert_eq!(live["connections"], 2, "{live:#}\n{stdout}");
     assert!(

@@ -6,7 +6,9 @@ use std::process::Command;
 
 use serde_json::Value;
 
-use crate::support::{mcap_summary, python, quadtwin, quadtwin_ok, root, scenario};
+use crate::support::{
+    mcap_summary, python, quadtwin, quadtwin_ok, replay_report, root, rows, rrd_entities, scenario,
+};
 
 const DRONES: [&str; 4] = ["uav1", "uav2", "uav3", "uav4"];
 
@@ -22,32 +24,6 @@ fn sim(out: &Path, extra: &[&str]) {
     args.extend(extra.iter().map(|s| (*s).to_owned()));
     let args: Vec<&str> = args.iter().map(String::as_str).collect();
     quadtwin_ok(&args);
-}
-
-/// Replays `flight` (with `extra` arguments); returns the JSON report.
-fn replay(flight: &Path, extra: &[&str]) -> Value {
-    let dir = tempfile::tempdir().unwrap();
-    let report = dir.path().join("report.json");
-    let mut args = vec![
-        "replay",
-        flight.to_str().unwrap(),
-        "--report",
-        report.to_str().unwrap(),
-    ];
-    args.extend_from_slice(extra);
-    quadtwin_ok(&args);
-    serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap()
-}
-
-fn rrd_entities(rrd: &Path) -> Value {
-    let summary = quadtwin_test_support::pytool_json("rrd_summary.py", &[rrd.as_os_str()]);
-    summary["recordings"][0]["entities"].clone()
-}
-
-fn rows(entities: &Value, path: &str) -> u64 {
-    entities[path]["rows"]
-        .as_u64()
-        .unwrap_or_else(|| panic!("{path} missing"))
 }
 
 #[test]
@@ -72,7 +48,7 @@ fn onboard_channels_of_a_simulated_circle_are_plotted_and_agree_with_the_twin() 
     }
 
     let rrd = dir.path().join("circle-onboard.rrd");
-    let report = replay(&flight, &["--save", rrd.to_str().unwrap()]);
+    let (_, report) = replay_report(&flight, &["--save", rrd.to_str().unwrap()]);
     let entities = rrd_entities(&rrd);
     // The blueprint's per-drone pitch and roll views take everything under their origin, so
     // the onboard series show beside measured, predicted and desired.
@@ -142,7 +118,7 @@ fn recordings_without_onboard_channels_replay_as_before_and_the_channels_change_
     let dir = tempfile::tempdir().unwrap();
     let sample = root().join("data/recordings/paper-circle.mcap");
     let rrd = dir.path().join("sample.rrd");
-    let plain = replay(&sample, &["--save", rrd.to_str().unwrap()]);
+    let (_, plain) = replay_report(&sample, &["--save", rrd.to_str().unwrap()]);
     let entities = rrd_entities(&rrd);
     let onboard: Vec<&String> = entities
         .as_object()
@@ -160,7 +136,7 @@ fn recordings_without_onboard_channels_replay_as_before_and_the_channels_change_
     // The same flight recorded with the onboard channels: same poses, same twin, same report.
     let flight = dir.path().join("circle-onboard.mcap");
     sim(&flight, &["--record-onboard"]);
-    let with_onboard = replay(&flight, &[]);
+    let (_, with_onboard) = replay_report(&flight, &[]);
     assert_eq!(comparable(with_onboard), comparable(plain));
 }
 
@@ -197,7 +173,7 @@ fn onboard_channels_from_the_python_ros2_writer_are_read_and_bad_messages_are_co
         r#""/cf9/est" = { drone = "uav3", kind = "setpoint" }"#,
     );
     let rrd = dir.path().join("fixture.rrd");
-    let report = replay(
+    let (_, report) = replay_report(
         &flight,
         &[
             "--config",

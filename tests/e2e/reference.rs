@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use serde_json::Value;
 
-use crate::support::{quadtwin, quadtwin_ok, root, scenario};
+use crate::support::{quadtwin, quadtwin_ok, replay_report, root, scenario};
 
 fn channel_config(dir: &Path, extra: &str) -> PathBuf {
     let path = dir.join("channel.toml");
@@ -19,20 +19,6 @@ fn channel_config(dir: &Path, extra: &str) -> PathBuf {
     )
     .unwrap();
     path
-}
-
-fn replay_report(flight: &Path, extra: &[&str]) -> Value {
-    let dir = tempfile::tempdir().unwrap();
-    let report = dir.path().join("report.json");
-    let mut args = vec![
-        "replay",
-        flight.to_str().unwrap(),
-        "--report",
-        report.to_str().unwrap(),
-    ];
-    args.extend_from_slice(extra);
-    quadtwin_ok(&args);
-    serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap()
 }
 
 fn field(report: &Value, drone: usize, path: &[&str]) -> f64 {
@@ -58,9 +44,9 @@ fn a_recorded_reference_channel_drives_the_twin_as_well_as_the_analytic_referenc
         "--record-reference",
         "--record-onboard",
     ]);
-    let analytic = replay_report(&flight, &[]);
+    let analytic = replay_report(&flight, &[]).1;
     let config = channel_config(dir.path(), "");
-    let channel = replay_report(&flight, &["--config", config.to_str().unwrap()]);
+    let channel = replay_report(&flight, &["--config", config.to_str().unwrap()]).1;
     assert_eq!(channel["frames"], 7201);
     assert!(
         channel["input_skips"].as_object().unwrap().is_empty(),

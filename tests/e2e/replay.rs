@@ -1,30 +1,14 @@
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use serde_json::Value;
 
-use crate::support::{quadtwin, quadtwin_ok, root, scenario};
+use crate::support::{quadtwin, quadtwin_ok, replay_report, root, scenario};
 
 /// Exit code of `replay --fail-on-deviation` when a deviation occurred.
 const EXIT_DEVIATION: i32 = 4;
 
 fn recording(name: &str) -> PathBuf {
     root().join("data/recordings").join(name)
-}
-
-/// Replays `flight` with a JSON report and returns (stdout, report).
-fn replay_report(flight: &Path, extra: &[&str]) -> (String, Value) {
-    let dir = tempfile::tempdir().unwrap();
-    let report = dir.path().join("report.json");
-    let mut args = vec![
-        "replay",
-        flight.to_str().unwrap(),
-        "--report",
-        report.to_str().unwrap(),
-    ];
-    args.extend_from_slice(extra);
-    let stdout = quadtwin_ok(&args);
-    let json: Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
-    (stdout, json)
 }
 
 fn events<'a>(report: &'a Value, kind: &str, drone: &str) -> Vec<&'a Value> {

@@ -58,3 +58,40 @@ pub use quadtwin_test_support::python;
 pub fn mcap_summary(path: &Path) -> Value {
     quadtwin_test_support::pytool_json("mcap_summary.py", &[path.as_os_str()])
 }
+
+/// Reads a JSON file.
+pub fn read_json(path: &Path) -> Value {
+    serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
+}
+
+/// Replays `flight` with a JSON report (and `extra` arguments); returns (stdout, report).
+pub fn replay_report(flight: &Path, extra: &[&str]) -> (String, Value) {
+    let dir = tempfile::tempdir().unwrap();
+    let report = dir.path().join("report.json");
+    let mut args = vec![
+        "replay",
+        flight.to_str().unwrap(),
+        "--report",
+        report.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    let stdout = quadtwin_ok(&args);
+    (stdout, read_json(&report))
+}
+
+/// The entities of the one quadtwin recording in an `.rrd`, as Rerun's own decoder reads them
+/// (scripts/pytools/rrd_summary.py).
+pub fn rrd_entities(rrd: &Path) -> Value {
+    let summary = quadtwin_test_support::pytool_json("rrd_summary.py", &[rrd.as_os_str()]);
+    let recordings = summary["recordings"].as_array().unwrap();
+    assert_eq!(recordings.len(), 1, "{}: {summary:#}", rrd.display());
+    assert_eq!(recordings[0]["application_id"], "quadtwin");
+    recordings[0]["entities"].clone()
+}
+
+/// Rows of `path` in [`rrd_entities`]' result.
+pub fn rows(entities: &Value, path: &str) -> u64 {
+    entities[path]["rows"]
+        .as_u64()
+        .unwrap_or_else(|| panic!("{path} missing"))
+}

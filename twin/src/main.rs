@@ -155,15 +155,8 @@ struct NatNetServeArgs {
     /// Command port (0: any free port, printed at start).
     #[arg(long, default_value_t = 1510)]
     command_port: u16,
-    /// Stream frames to a multicast group instead of to each connected client.
-    #[arg(long)]
-    multicast: bool,
-    /// Multicast group.
-    #[arg(long, default_value = "239.255.42.99")]
-    group: Ipv4Addr,
-    /// Multicast data port.
-    #[arg(long, default_value_t = 1511)]
-    data_port: u16,
+    #[command(flatten)]
+    multicast: MulticastArgs,
     /// Wall-clock speed-up of the stream (1: real time).
     #[arg(long, default_value_t = 1.0)]
     speed: f64,
@@ -193,6 +186,20 @@ struct NatNetServeArgs {
     fault_seed: u64,
 }
 
+/// Multicast instead of unicast, on the emulator and the monitor alike.
+#[derive(clap::Args, Debug, Clone)]
+struct MulticastArgs {
+    /// Frames go to a multicast group (Motive's default) instead of to each client (unicast).
+    #[arg(long)]
+    multicast: bool,
+    /// Multicast group.
+    #[arg(long, default_value = "239.255.42.99")]
+    group: Ipv4Addr,
+    /// Multicast data port.
+    #[arg(long, default_value_t = 1511)]
+    data_port: u16,
+}
+
 /// Where `quadtwin live` finds Motive.
 #[derive(clap::Args, Debug, Clone)]
 struct NatNetClientArgs {
@@ -205,15 +212,8 @@ struct NatNetClientArgs {
     /// This machine's address on the interface that faces the server.
     #[arg(long, default_value = "127.0.0.1")]
     local: Ipv4Addr,
-    /// Receive frames from a multicast group (Motive's default) instead of unicast.
-    #[arg(long)]
-    multicast: bool,
-    /// Multicast group.
-    #[arg(long, default_value = "239.255.42.99")]
-    group: Ipv4Addr,
-    /// Multicast data port.
-    #[arg(long, default_value_t = 1511)]
-    data_port: u16,
+    #[command(flatten)]
+    multicast: MulticastArgs,
     /// Up axis Motive streams: y (its default) or z.
     #[arg(long, default_value = "y", value_parser = parse_up_axis)]
     up_axis: UpAxis,
@@ -510,10 +510,10 @@ fn live_command(
         server_ip: natnet_args.server,
         command_port: natnet_args.command_port,
         local_ip: natnet_args.local,
-        transport: if natnet_args.multicast {
+        transport: if natnet_args.multicast.multicast {
             natnet::Transport::Multicast {
-                group: natnet_args.group,
-                data_port: natnet_args.data_port,
+                group: natnet_args.multicast.group,
+                data_port: natnet_args.multicast.data_port,
             }
         } else {
             natnet::Transport::Unicast
@@ -576,6 +576,12 @@ fn serve_natnet(
         garbage: args.garbage,
         seed: args.fault_seed,
     };
+    if !(args.speed.is_finite() && args.speed > 0.0) {
+        return Err(input(anyhow::anyhow!(
+            "--speed {}: must be > 0",
+            args.speed
+        )));
+    }
     for (name, p) in [
         ("--loss", faults.loss),
         ("--duplicate", faults.duplicate),
@@ -589,14 +595,20 @@ fn serve_natnet(
             )));
         }
     }
+    let total = faults.loss + faults.duplicate + faults.reorder + faults.truncate + faults.garbage;
+    if total > 1.0 {
+        return Err(input(anyhow::anyhow!(
+            "packet fault probabilities sum to {total}: at most one fault per datagram, so at most 1"
+        )));
+    }
     let server = natnet::ServerConfig {
         bind_ip: args.bind,
         command_port: args.command_port,
         version: args.natnet_version,
-        transport: if args.multicast {
+        transport: if args.multicast.multicast {
             natnet::ServerTransport::Multicast {
-                group: args.group,
-                data_port: args.data_port,
+                group: args.multicast.group,
+                data_port: args.multicast.data_port,
                 interface: args.bind,
             }
         } else {
@@ -616,8 +628,11 @@ fn serve_natnet(
         .build()
         .map_err(runtime)?;
     let version = args.natnet_version;
-    let mode = if args.multicast {
-        format!("multicast {}:{}", args.group, args.data_port)
+    let mode = if args.multicast.multicast {
+        format!(
+            "multicast {}:{}",
+            args.multicast.group, args.multicast.data_port
+        )
     } else {
         "unicast".to_owned()
     };

@@ -31,7 +31,7 @@ fn version_and_help_succeed() {
     assert!(String::from_utf8_lossy(&v.stdout).contains(env!("CARGO_PKG_VERSION")));
     let h = quadtwin(&["--help"]);
     assert!(h.status.success());
-    for cmd in ["sim", "check", "paper", "replay", "blueprint"] {
+    for cmd in ["sim", "check", "paper", "replay", "live", "blueprint"] {
         assert!(String::from_utf8_lossy(&h.stdout).contains(cmd));
     }
 }
@@ -59,4 +59,34 @@ fn blueprint_writes_an_rbl_file() {
         "{:?}",
         &bytes[..8.min(bytes.len())]
     );
+}
+
+#[test]
+fn bad_live_and_emulator_options_are_usage_or_input_errors_naming_the_option() {
+    let circle = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../data/scenarios/paper-circle.toml"
+    );
+    let cases: [(&[&str], i32, &str); 6] = [
+        (&["live", "--bitstream", "5.0"], 2, "3.0, 3.1, 4.0 and 4.1"),
+        (&["live", "--up-axis", "x"], 2, "expected y or z"),
+        (&["live", "--server", "motive.local"], 2, "--server"),
+        (&["live", "--duration-s", "0"], 3, "--duration-s 0"),
+        (
+            &["sim", circle, "--natnet-serve", "--loss", "1.5"],
+            3,
+            "--loss 1.5",
+        ),
+        (
+            &["sim", circle, "--natnet-serve", "--speed", "0"],
+            3,
+            "--speed 0",
+        ),
+    ];
+    for (args, code, needle) in cases {
+        let out = quadtwin(args);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(code), "{args:?}: {stderr}");
+        assert!(stderr.contains(needle), "{args:?}: {stderr}");
+    }
 }
