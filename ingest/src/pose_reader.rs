@@ -645,11 +645,13 @@ impl Core {
                     .ok()
                     .filter(|len| *len <= body.len())
                     .map(|len| (*opcode, len))
-                    .ok_or(format!(
-                        "record at chunk byte {} claims {len} bytes, {} remain",
-                        chunk.pos,
-                        body.len()
-                    ))
+                    .ok_or_else(|| {
+                        format!(
+                            "record at chunk byte {} claims {len} bytes, {} remain",
+                            chunk.pos,
+                            body.len()
+                        )
+                    })
             }
             _ => Err(format!(
                 "{} bytes left at chunk byte {}, a record needs at least 9",
@@ -690,23 +692,27 @@ impl Core {
             );
             return;
         };
-        let topic = channel.topic.clone();
-        let decoder = channel.decoder;
-        let topic_report = self
-            .report
-            .topics
-            .entry(topic.clone())
-            .or_insert_with(|| TopicReport {
-                schema_name: channel.schema_name.clone(),
-                ..TopicReport::default()
-            });
-        topic_report.messages += 1;
-        let Some(decoder) = decoder else {
-            if let Some(ignored) = self.report.ignored_channels.get_mut(&topic) {
+        // Looked up before inserting: no allocation per message for a known topic.
+        match self.report.topics.get_mut(&channel.topic) {
+            Some(topic_report) => topic_report.messages += 1,
+            None => {
+                self.report.topics.insert(
+                    channel.topic.clone(),
+                    TopicReport {
+                        schema_name: channel.schema_name.clone(),
+                        messages: 1,
+                        ..TopicReport::default()
+                    },
+                );
+            }
+        }
+        let Some(decoder) = channel.decoder else {
+            if let Some(ignored) = self.report.ignored_channels.get_mut(&channel.topic) {
                 ignored.messages += 1;
             }
             return;
         };
+        let topic = channel.topic.clone();
         match decoder.decode(data) {
             Ok(poses) => {
                 for pose in poses {
@@ -861,11 +867,13 @@ fn check_record_strings(opcode: u8, body: &[u8]) -> std::result::Result<(), Stri
     };
     let mut pos = start;
     let field = |pos: usize| -> std::result::Result<usize, String> {
-        let len_bytes = body.get(pos..pos + 4).ok_or(format!(
-            "record of {} bytes ends before byte {}",
-            body.len(),
-            pos + 4
-        ))?;
+        let len_bytes = body.get(pos..pos + 4).ok_or_else(|| {
+            format!(
+                "record of {} bytes ends before byte {}",
+                body.len(),
+                pos + 4
+            )
+        })?;
         let len = u32::from_le_bytes([len_bytes[0], len_bytes[1], len_bytes[2], len_bytes[3]]);
         let end = (pos + 4).saturating_add(usize::try_from(len).unwrap_or(usize::MAX));
         if end > body.len() {

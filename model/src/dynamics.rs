@@ -225,6 +225,92 @@ pub fn step_with_inverse(
     out
 }
 
+/// The rotational part of a [`BodyState`]: what the attitude depends on. Neither translation
+/// nor thrust enters the rotational dynamics, so stepping this alone gives the rotation a full
+/// [`step`] would (same operations, same rounding) at about half the cost.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RotationState {
+    /// Attitude: maps body vectors to world vectors.
+    pub world_from_body: UnitQuaternion<f64>,
+    /// Angular velocity in the body frame, rad/s.
+    pub rate_in_body_rad_s: Vector3<f64>,
+    /// Actual body torque after the motor lag, N·m.
+    pub torque_in_body_nm: Vector3<f64>,
+}
+
+impl RotationState {
+    /// At rest in `world_from_body`, no torque.
+    pub fn at_rest(world_from_body: UnitQuaternion<f64>) -> Self {
+        Self {
+            world_from_body,
+            rate_in_body_rad_s: Vector3::zeros(),
+            torque_in_body_nm: Vector3::zeros(),
+        }
+    }
+}
+
+const ROTATION_LEN: usize = 10;
+type RotationVector = SVector<f64, ROTATION_LEN>;
+
+/// Advances the rotation of a body under `torque_command_in_body_nm` (no external torque) by
+/// `dt_s` with RK4, like [`step_with_inverse`] does for the whole state.
+pub fn step_rotation(
+    state: &RotationState,
+    inertia: &Matrix3<f64>,
+    inertia_inv: &Matrix3<f64>,
+    plant: &PlantEffects,
+    torque_command_in_body_nm: &Vector3<f64>,
+    dt_s: f64,
+) -> RotationState {
+    let q = state.world_from_body.quaternion();
+    let mut x = RotationVector::zeros();
+    x[0] = q.w;
+    x[1] = q.i;
+    x[2] = q.j;
+    x[3] = q.k;
+    x.fixed_rows_mut::<3>(4).copy_from(&state.rate_in_body_rad_s);
+    x.fixed_rows_mut::<3>(7).copy_from(&state.torque_in_body_nm);
+    let inv_lag = (plant.motor_time_constant_s > 0.0).then(|| 1.0 / plant.motor_time_constant_s);
+    // The rotational rows of `derivative`, in the same order of operations.
+    let derivative = |x: &RotationVector| -> RotationVector {
+        let (w, qi, qj, qk) = (x[0], x[1], x[2], x[3]);
+        let omega: Vector3<f64> = x.fixed_rows::<3>(4).into();
+        let torque: Vector3<f64> = if inv_lag.is_some() {
+            x.fixed_rows::<3>(7).into()
+        } else {
+            *torque_command_in_body_nm
+        };
+        let total_torque = torque + Vector3::zeros();
+        let omega_dot = inertia_inv * (total_torque - omega.cross(&(inertia * omega)));
+        let q_dot =
+            Quaternion::new(w, qi, qj, qk) * Quaternion::new(0.0, omega.x, omega.y, omega.z) * 0.5;
+        let mut dx = RotationVector::zeros();
+        dx[0] = q_dot.w;
+        dx[1] = q_dot.i;
+        dx[2] = q_dot.j;
+        dx[3] = q_dot.k;
+        dx.fixed_rows_mut::<3>(4).copy_from(&omega_dot);
+        if let Some(inv_lag) = inv_lag {
+            let torque_now: Vector3<f64> = x.fixed_rows::<3>(7).into();
+            dx.fixed_rows_mut::<3>(7)
+                .copy_from(&((torque_command_in_body_nm - torque_now) * inv_lag));
+        }
+        dx
+    };
+    let next = rk4(&x, dt_s, derivative);
+    RotationState {
+        world_from_body: UnitQuaternion::from_quaternion(Quaternion::new(
+            next[0], next[1], next[2], next[3],
+        )),
+        rate_in_body_rad_s: next.fixed_rows::<3>(4).into(),
+        torque_in_body_nm: if inv_lag.is_some() {
+            next.fixed_rows::<3>(7).into()
+        } else {
+            *torque_command_in_body_nm
+        },
+    }
+}
+
 /// Position of rotor `motor` (1–4) in the body frame: X configuration, 1 front-left,
 /// 2 rear-left, 3 rear-right, 4 front-right; odd rotors spin counter-clockwise.
 pub fn rotor_position_in_body(vehicle: &VehicleParams, motor: u8) -> Vector3<f64> {
@@ -356,5 +442,44 @@ mod tests {
             "{}",
             s.thrust_n
         );
+    }
+
+    #[test]
+    fn rotation_step_gives_the_full_step_rotation_exactly() {
+        let v = vehicle();
+        let inverse = v.inertia_inverse();
+        for lag_s in [0.0, 0.02] {
+            let plant = PlantEffects {
+                motor_time_constant_s: lag_s,
+                linear_drag_n_s_m: 0.1,
+            };
+            let mut full = BodyState::hovering(Vector3::new(1.0, 2.0, 1.0), &v);
+            full.world_from_body = UnitQuaternion::from_euler_angles(0.2, -0.3, 1.0);
+            full.rate_in_body_rad_s = Vector3::new(0.5, -1.0, 0.3);
+            let mut rotation = RotationState {
+                world_from_body: full.world_from_body,
+                rate_in_body_rad_s: full.rate_in_body_rad_s,
+                torque_in_body_nm: full.torque_in_body_nm,
+            };
+            for k in 0..500 {
+                let wrench = Wrench {
+                    thrust_command_n: 4.0 + 0.001 * f64::from(k),
+                    torque_command_in_body_nm: Vector3::new(1e-3, -2e-3, 5e-4) * (f64::from(k) * 0.01).sin(),
+                    ..Default::default()
+                };
+                full = step_with_inverse(&full, &v, &inverse, &plant, &wrench, 1e-3);
+                rotation = step_rotation(
+                    &rotation,
+                    &v.inertia_kg_m2,
+                    &inverse,
+                    &plant,
+                    &wrench.torque_command_in_body_nm,
+                    1e-3,
+                );
+            }
+            assert_eq!(rotation.world_from_body, full.world_from_body);
+            assert_eq!(rotation.rate_in_body_rad_s, full.rate_in_body_rad_s);
+            assert_eq!(rotation.torque_in_body_nm, full.torque_in_body_nm);
+        }
     }
 }

@@ -10,15 +10,16 @@
 //! deviations the twin is there to flag.
 
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
-use quadtwin_model::altitude::thrust_with_tilt;
 use quadtwin_model::attitude::{DesiredAttitudeFilter, EulerTrig, torque_with, virtual_input};
-use quadtwin_model::dynamics::{BodyState, Wrench, step_with_inverse};
+use quadtwin_model::dynamics::{RotationState, step_rotation};
 use quadtwin_model::scenario::Scenario;
 
 /// One drone's attitude model.
 #[derive(Debug, Clone)]
 pub struct AttitudeModel {
-    body: BodyState,
+    /// Only the rotation is integrated: neither translation nor thrust feeds back into it, and
+    /// the twin reads only the attitude.
+    body: RotationState,
     filter: DesiredAttitudeFilter,
     desired_rpy_rad: Vector3<f64>,
     u_z_m_s2: f64,
@@ -46,10 +47,8 @@ impl AttitudeModelParams {
 impl AttitudeModel {
     /// A model at rest in `world_from_body`, hovering.
     pub fn new(params: &AttitudeModelParams, world_from_body: UnitQuaternion<f64>) -> Self {
-        let mut body = BodyState::hovering(Vector3::zeros(), &params.scenario.vehicle);
-        body.world_from_body = world_from_body;
         Self {
-            body,
+            body: RotationState::at_rest(world_from_body),
             filter: DesiredAttitudeFilter::new(params.scenario.desired_derivatives),
             desired_rpy_rad: Vector3::zeros(),
             u_z_m_s2: 0.0,
@@ -83,30 +82,14 @@ impl AttitudeModel {
             let rpy_rate = trig.t_inverse() * self.body.rate_in_body_rad_s;
             let desired = self.filter.update(&self.desired_rpy_rad, h);
             let tau_bar = virtual_input(&sc.attitude, &trig.rpy, &rpy_rate, &desired);
-            let wrench = Wrench {
-                torque_command_in_body_nm: torque_with(
-                    &sc.vehicle.inertia_kg_m2,
-                    &trig,
-                    &rpy_rate,
-                    &tau_bar,
-                ),
-                thrust_command_n: thrust_with_tilt(
-                    sc.vehicle.mass_kg,
-                    sc.vehicle.gravity_m_s2,
-                    self.u_z_m_s2,
-                    trig.tilt_cos(),
-                ),
-                ..Default::default()
-            };
-            // Only the rotation matters here; translation is integrated but never read.
-            self.body.position_m = Vector3::zeros();
-            self.body.velocity_m_s = Vector3::zeros();
-            self.body = step_with_inverse(
+            let torque_command_in_body_nm =
+                torque_with(&sc.vehicle.inertia_kg_m2, &trig, &rpy_rate, &tau_bar);
+            self.body = step_rotation(
                 &self.body,
-                &sc.vehicle,
+                &sc.vehicle.inertia_kg_m2,
                 &params.inertia_inverse,
                 &sc.plant,
-                &wrench,
+                &torque_command_in_body_nm,
                 h,
             );
         }
