@@ -6,8 +6,10 @@ Python SDK's RRD reader (`rerun.experimental.RrdReader`, rerun-sdk 0.36.3 — th
 `rerun` crate quadtwin logs with). Install it with scripts/setup-test-tools.sh.
 
 For each recording store: per entity path, the rows of temporal data (`rows`, summed over its
-chunks), of static data (`static_rows`), the timelines, the components with their row counts,
-the flight-time span, and for text logs every entry (time, level, text).
+chunks), of static data (`static_rows`), the timelines, the components with their row counts
+and instance counts (`instances`; several per row for a multi-series `Scalars`), the first row
+of `Scalars:scalars` (`first_scalars`), the flight-time span, and for text logs every entry
+(time, level, text).
 For each blueprint store: the views (class, name, origin, contents query, per-entity visible
 time ranges) and the container tree from the viewport's root.
 
@@ -53,7 +55,14 @@ def summarize_recording(reader, store):
         path = chunk.entity_path
         entry = entities.setdefault(
             path,
-            {"rows": 0, "static_rows": 0, "timelines": [], "components": {}, "static_components": []},
+            {
+                "rows": 0,
+                "static_rows": 0,
+                "timelines": [],
+                "components": {},
+                "instances": {},
+                "static_components": [],
+            },
         )
         batch = chunk.to_record_batch()
         data_columns = [
@@ -69,6 +78,13 @@ def summarize_recording(reader, store):
         entry["timelines"] = sorted(set(entry["timelines"]) | set(chunk.timeline_names))
 
         columns = to_pydict(batch)
+        if not chunk.is_static:
+            for name in data_columns:
+                count = sum(len(cell) for cell in columns[name] if isinstance(cell, list))
+                entry["instances"][name] = entry["instances"].get(name, 0) + count
+            scalars = columns.get("Scalars:scalars")
+            if scalars and "first_scalars" not in entry:
+                entry["first_scalars"] = scalars[0]
         if "flight_time" in columns:
             times = [flight_time_s(t) for t in columns["flight_time"] if t is not None]
             if times:

@@ -238,10 +238,11 @@ fn replay_rrd_decodes_with_rerun_and_passes_rrd_verify() {
     };
     // One row per frame for per-frame series; measured series skip the frames without a pose.
     assert_eq!(rows("/world/drones/uav1"), 7201);
-    assert_eq!(rows("/plots/uav2/pitch/predicted"), 7201);
-    assert_eq!(rows("/plots/formation/distance/uav1_uav2"), 7201);
+    assert_eq!(rows("/plots/uav2/pitch/twin"), 7201);
+    assert_eq!(rows("/plots/formation/distance"), 7201);
     let measured_uav2 = drone(&report, "uav2")["measured_frames"].as_u64().unwrap();
-    assert_eq!(rows("/plots/uav2/residual/roll"), measured_uav2);
+    assert_eq!(rows("/plots/uav2/residual"), measured_uav2);
+    assert_eq!(rows("/plots/uav2/pitch/measured"), measured_uav2);
     assert!(measured_uav2 < 7201 - 60, "uav2 lost tracking for 0.25 s");
     // Every event of the report is a text-log entry.
     assert_eq!(

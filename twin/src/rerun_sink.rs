@@ -26,18 +26,22 @@
 //! | `world/reference` | Points3D | per frame | the reference r(t) |
 //! | `world/desired/<drone>` | Points3D | per frame | the drone's slot r(t) + d_i0 |
 //! | `world/edges` | LineStrips3D | per frame | one segment per formation edge, green at the desired distance, yellow at 5 cm off, red from [`EDGE_ERROR_RED_M`] |
-//! | `plots/<drone>/pitch/{measured,predicted,desired}` | Scalars | per frame (`measured`: per measured frame) | pitch, ° |
-//! | `plots/<drone>/roll/{measured,predicted,desired}` | Scalars | likewise | roll, ° |
-//! | `plots/<drone>/residual/{pitch,roll}` | Scalars | per measured frame | measured − predicted, ° |
-//! | `plots/<drone>/residual/threshold_{pos,neg}` | Scalars | first and last frame of each batch | ± the deviation threshold, ° |
-//! | `plots/<drone>/formation_error/{x,y}` | Scalars | per frame | formation error e_i (eq. 5), m |
-//! | `plots/<drone>/u/{x,y}` | Scalars | per frame | formation command u (eqs. 15, 23), m/s² |
+//! | `plots/<drone>/pitch/measured` | Scalars | per measured frame | measured pitch, ° |
+//! | `plots/<drone>/pitch/twin` | Scalars ×2 | per frame | [predicted, desired] pitch, ° |
+//! | `plots/<drone>/roll/measured`, `plots/<drone>/roll/twin` | Scalars, Scalars ×2 | likewise | roll, ° |
+//! | `plots/<drone>/residual` | Scalars ×2 | per measured frame | measured − predicted [pitch, roll], ° |
+//! | `plots/<drone>/residual/threshold` | Scalars ×2 | first and last frame of each batch | [+, −] the deviation threshold, ° |
+//! | `plots/<drone>/formation_error` | Scalars ×2 | per frame | formation error e_i (eq. 5) [x, y], m |
+//! | `plots/<drone>/u` | Scalars ×2 | per frame | formation command u (eqs. 15, 23) [x, y], m/s² |
 //! | `plots/<drone>/disturbance_n` | Scalars | per frame | \|estimated external force\|, N |
-//! | `plots/formation/distance/<a>_<b>` | Scalars | per frame | distance between the drones of an edge, m |
+//! | `plots/formation/distance` | Scalars × edges | per frame | distance between the drones of each edge, in `TwinSetup::edges` order, m |
 //! | `events` | TextLog | at each event's start | `TwinEvent::describe`; deviation and disturbance WARN, mocap INFO |
 //! | `config` | TextDocument | static | the config TOML and the formation report (G, eigenvalues), markdown |
 //!
-//! Every `Scalars` entity also has a static `SeriesLines` (name, colour of its drone, width).
+//! "Scalars ×k" is one entity with k scalars per row (one series each): related series share a
+//! row, and so one chunk and one pair of time columns, which keeps the file and the encoding
+//! cost down. Every `Scalars` entity also has a static `SeriesLines` (a name, colour and width
+//! per series).
 //! Series that only mean something when a measurement arrived (measured angles, residuals,
 //! trail) skip the frames without one, so the plots show a gap instead of a stale value.
 
@@ -337,9 +341,9 @@ impl Layout {
     }
 }
 
-/// The scalar series of one drone that get a value every frame.
+/// One scalar series of a drone.
 #[derive(Clone, Copy)]
-enum Every {
+enum Series {
     PitchPredicted,
     PitchDesired,
     RollPredicted,
@@ -349,38 +353,90 @@ enum Every {
     UX,
     UY,
     DisturbanceN,
+    PitchMeasured,
+    RollMeasured,
+    ResidualPitch,
+    ResidualRoll,
 }
 
-impl Every {
-    const ALL: [Self; 9] = [
-        Self::PitchPredicted,
-        Self::PitchDesired,
-        Self::RollPredicted,
-        Self::RollDesired,
-        Self::FormationErrorX,
-        Self::FormationErrorY,
-        Self::UX,
-        Self::UY,
-        Self::DisturbanceN,
-    ];
+/// Series logged as one `Scalars` entity, one row of several scalars per frame: one chunk
+/// and one pair of time columns for all of them (Rerun's cost is mostly per row and chunk).
+struct Group {
+    /// Path under `plots/<drone>/`.
+    leaf: &'static str,
+    series: &'static [Series],
+}
 
-    fn path(self, drone: &str) -> String {
-        let leaf = match self {
-            Self::PitchPredicted => "pitch/predicted",
-            Self::PitchDesired => "pitch/desired",
-            Self::RollPredicted => "roll/predicted",
-            Self::RollDesired => "roll/desired",
-            Self::FormationErrorX => "formation_error/x",
-            Self::FormationErrorY => "formation_error/y",
-            Self::UX => "u/x",
-            Self::UY => "u/y",
-            Self::DisturbanceN => "disturbance_n",
-        };
-        format!("plots/{drone}/{leaf}")
+/// The groups that get a row every frame.
+const EVERY: [Group; 5] = [
+    Group {
+        leaf: "pitch/twin",
+        series: &[Series::PitchPredicted, Series::PitchDesired],
+    },
+    Group {
+        leaf: "roll/twin",
+        series: &[Series::RollPredicted, Series::RollDesired],
+    },
+    Group {
+        leaf: "formation_error",
+        series: &[Series::FormationErrorX, Series::FormationErrorY],
+    },
+    Group {
+        leaf: "u",
+        series: &[Series::UX, Series::UY],
+    },
+    Group {
+        leaf: "disturbance_n",
+        series: &[Series::DisturbanceN],
+    },
+];
+
+/// The groups that only get a row when a measurement arrived (the plots show the gaps).
+const MEASURED: [Group; 3] = [
+    Group {
+        leaf: "pitch/measured",
+        series: &[Series::PitchMeasured],
+    },
+    Group {
+        leaf: "roll/measured",
+        series: &[Series::RollMeasured],
+    },
+    Group {
+        leaf: "residual",
+        series: &[Series::ResidualPitch, Series::ResidualRoll],
+    },
+];
+
+impl Group {
+    fn path(&self, drone: &str) -> String {
+        format!("plots/{drone}/{}", self.leaf)
     }
 
-    fn style(self, drone: &str, color: Color) -> SeriesLines {
-        let (name, color) = match self {
+    /// Names and colours, one per series.
+    fn style(&self, drone: &str, color: Color) -> SeriesLines {
+        let (names, colors): (Vec<String>, Vec<Color>) = self
+            .series
+            .iter()
+            .map(|s| {
+                let (name, color) = s.style(color);
+                (format!("{drone} {name}"), color)
+            })
+            .unzip();
+        SeriesLines::new()
+            .with_names(names)
+            .with_colors(colors)
+            .with_widths(vec![1.5_f32; self.series.len()])
+    }
+
+    /// Appends this frame's row.
+    fn push(&self, values: &mut Vec<f64>, d: &crate::engine::output::DroneFrame) {
+        values.extend(self.series.iter().map(|s| s.value(d)));
+    }
+}
+
+impl Series {
+    fn style(self, color: Color) -> (&'static str, Color) {
+        match self {
             Self::PitchPredicted | Self::RollPredicted => ("predicted", shade(color, 1.6)),
             Self::PitchDesired | Self::RollDesired => ("desired", shade(color, 0.55)),
             Self::FormationErrorX => ("e x", color),
@@ -388,8 +444,10 @@ impl Every {
             Self::UX => ("u x", color),
             Self::UY => ("u y", shade(color, 0.55)),
             Self::DisturbanceN => ("|F ext|", color),
-        };
-        series_style(format!("{drone} {name}"), color)
+            Self::PitchMeasured | Self::RollMeasured => ("measured", color),
+            Self::ResidualPitch => ("residual pitch", color),
+            Self::ResidualRoll => ("residual roll", shade(color, 0.55)),
+        }
     }
 
     fn value(self, d: &crate::engine::output::DroneFrame) -> f64 {
@@ -403,50 +461,8 @@ impl Every {
             Self::UX => d.command_u_m_s2.x,
             Self::UY => d.command_u_m_s2.y,
             Self::DisturbanceN => d.disturbance_force_n.norm(),
-        }
-    }
-}
-
-/// The scalar series of one drone that only get a value when a measurement arrived.
-#[derive(Clone, Copy)]
-enum Measured {
-    Pitch,
-    Roll,
-    ResidualPitch,
-    ResidualRoll,
-}
-
-impl Measured {
-    const ALL: [Self; 4] = [
-        Self::Pitch,
-        Self::Roll,
-        Self::ResidualPitch,
-        Self::ResidualRoll,
-    ];
-
-    fn path(self, drone: &str) -> String {
-        let leaf = match self {
-            Self::Pitch => "pitch/measured",
-            Self::Roll => "roll/measured",
-            Self::ResidualPitch => "residual/pitch",
-            Self::ResidualRoll => "residual/roll",
-        };
-        format!("plots/{drone}/{leaf}")
-    }
-
-    fn style(self, drone: &str, color: Color) -> SeriesLines {
-        let (name, color) = match self {
-            Self::Pitch | Self::Roll => ("measured", color),
-            Self::ResidualPitch => ("residual pitch", color),
-            Self::ResidualRoll => ("residual roll", shade(color, 0.55)),
-        };
-        series_style(format!("{drone} {name}"), color)
-    }
-
-    fn value(self, d: &crate::engine::output::DroneFrame) -> f64 {
-        match self {
-            Self::Pitch => d.measured_rpy_rad.y.to_degrees(),
-            Self::Roll => d.measured_rpy_rad.x.to_degrees(),
+            Self::PitchMeasured => d.measured_rpy_rad.y.to_degrees(),
+            Self::RollMeasured => d.measured_rpy_rad.x.to_degrees(),
             Self::ResidualPitch => d.residual_rad.y.to_degrees(),
             Self::ResidualRoll => d.residual_rad.x.to_degrees(),
         }
@@ -459,12 +475,14 @@ struct DroneColumns {
     translations: Vec<[f32; 3]>,
     quaternions: Vec<rerun::Quaternion>,
     slots: Vec<[f32; 3]>,
-    every: [Vec<f64>; Every::ALL.len()],
+    /// Per group of [`EVERY`], its rows back to back.
+    every: [Vec<f64>; EVERY.len()],
     /// Flight times of the frames with a measurement.
     measured_time_s: Vec<f64>,
     measured_log_ns: Vec<i64>,
     measured_positions: Vec<[f32; 3]>,
-    measured: [Vec<f64>; Measured::ALL.len()],
+    /// Per group of [`MEASURED`], its rows back to back.
+    measured: [Vec<f64>; MEASURED.len()],
 }
 
 /// Buffered frames, column by column.
@@ -477,8 +495,8 @@ struct Batch {
     /// Per frame, one segment per edge.
     edge_strips: Vec<[[f32; 3]; 2]>,
     edge_colors: Vec<Color>,
-    /// Per edge, one distance per frame.
-    edge_distances: Vec<Vec<f64>>,
+    /// Per frame, one distance per edge.
+    edge_distances: Vec<f64>,
 }
 
 impl Batch {
@@ -489,7 +507,6 @@ impl Batch {
                 .iter()
                 .map(|_| DroneColumns::default())
                 .collect(),
-            edge_distances: vec![Vec::new(); layout.edges.len()],
             ..Self::default()
         }
     }
@@ -510,7 +527,7 @@ impl Batch {
         }
         self.edge_strips.clear();
         self.edge_colors.clear();
-        self.edge_distances.iter_mut().for_each(Vec::clear);
+        self.edge_distances.clear();
     }
 
     fn push(&mut self, frame: &TwinFrame, layout: &Layout) {
@@ -525,15 +542,15 @@ impl Batch {
                 q.i as f32, q.j as f32, q.k as f32, q.w as f32,
             ]));
             columns.slots.push(f32x3(&d.slot_m));
-            for (values, series) in columns.every.iter_mut().zip(Every::ALL) {
-                values.push(series.value(d));
+            for (values, group) in columns.every.iter_mut().zip(&EVERY) {
+                group.push(values, d);
             }
             if d.measured {
                 columns.measured_time_s.push(frame.time_s);
                 columns.measured_log_ns.push(to_i64_ns(frame.log_time_ns));
                 columns.measured_positions.push(f32x3(&d.position_m));
-                for (values, series) in columns.measured.iter_mut().zip(Measured::ALL) {
-                    values.push(series.value(d));
+                for (values, group) in columns.measured.iter_mut().zip(&MEASURED) {
+                    group.push(values, d);
                 }
             }
         }
@@ -545,7 +562,7 @@ impl Batch {
                 .push([f32x3(&da.position_m), f32x3(&db.position_m)]);
             let error_m = (frame.edge_distances_m[k] - frame.edge_desired_distances_m[k]).abs();
             self.edge_colors.push(edge_color(error_m));
-            self.edge_distances[k].push(frame.edge_distances_m[k]);
+            self.edge_distances.push(frame.edge_distances_m[k]);
         }
     }
 
@@ -558,11 +575,17 @@ impl Batch {
                 self.log_time_ns.iter().copied(),
             ),
         ];
-        let scalars = |path: &str, times: &[TimeColumn; 2], values: &[f64]| -> anyhow::Result<()> {
+        // `values` holds `rows` rows of `values.len() / rows` scalars each.
+        let scalars = |path: &str,
+                       times: &[TimeColumn; 2],
+                       rows: usize,
+                       values: &[f64]|
+         -> anyhow::Result<()> {
+            let per_row = values.len() / rows.max(1);
             rec.send_columns(
                 path,
                 times.iter().cloned(),
-                Scalars::new(values.iter().copied()).columns_of_unit_batches()?,
+                Scalars::new(values.iter().copied()).columns(std::iter::repeat_n(per_row, rows))?,
             )?;
             Ok(())
         };
@@ -601,19 +624,15 @@ impl Batch {
                     .with_positions(columns.slots.iter().copied())
                     .columns_of_unit_batches()?,
             )?;
-            for (values, series) in columns.every.iter().zip(Every::ALL) {
-                scalars(&series.path(name), &times, values)?;
+            for (values, group) in columns.every.iter().zip(&EVERY) {
+                scalars(&group.path(name), &times, n, values)?;
             }
             let threshold = layout.threshold_deg;
             scalars(
-                &format!("plots/{name}/residual/threshold_pos"),
+                &format!("plots/{name}/residual/threshold"),
                 &end_times,
-                &[threshold; 2],
-            )?;
-            scalars(
-                &format!("plots/{name}/residual/threshold_neg"),
-                &end_times,
-                &[-threshold; 2],
+                2,
+                &[threshold, -threshold, threshold, -threshold],
             )?;
 
             if columns.measured_time_s.is_empty() {
@@ -636,8 +655,9 @@ impl Batch {
                     .with_positions(columns.measured_positions.iter().copied())
                     .columns_of_unit_batches()?,
             )?;
-            for (values, series) in columns.measured.iter().zip(Measured::ALL) {
-                scalars(&series.path(name), &measured_times, values)?;
+            let measured_rows = columns.measured_time_s.len();
+            for (values, group) in columns.measured.iter().zip(&MEASURED) {
+                scalars(&group.path(name), &measured_times, measured_rows, values)?;
             }
         }
 
@@ -651,12 +671,8 @@ impl Batch {
                     .columns(std::iter::repeat_n(layout.edges.len(), n))?,
             )?;
         }
-        for (edge_name, distances) in layout.edge_names.iter().zip(&self.edge_distances) {
-            scalars(
-                &format!("plots/formation/distance/{edge_name}"),
-                &times,
-                distances,
-            )?;
+        if !layout.edges.is_empty() {
+            scalars("plots/formation/distance", &times, n, &self.edge_distances)?;
         }
         Ok(())
     }
@@ -724,26 +740,25 @@ fn log_static(rec: &RecordingStream, layout: &Layout, setup: &TwinSetup) -> anyh
                 .with_colors([shade(color, 0.55)])
                 .with_radii([0.025_f32]),
         )?;
-        for series in Every::ALL {
-            rec.log_static(series.path(name), &series.style(name, color))?;
-        }
-        for series in Measured::ALL {
-            rec.log_static(series.path(name), &series.style(name, color))?;
+        for group in EVERY.iter().chain(&MEASURED) {
+            rec.log_static(group.path(name), &group.style(name, color))?;
         }
         let grey = Color::from_rgb(150, 150, 150);
         rec.log_static(
-            format!("plots/{name}/residual/threshold_pos"),
-            &series_style("+threshold".to_owned(), grey),
-        )?;
-        rec.log_static(
-            format!("plots/{name}/residual/threshold_neg"),
-            &series_style("−threshold".to_owned(), grey),
+            format!("plots/{name}/residual/threshold"),
+            &SeriesLines::new()
+                .with_names(["+threshold", "−threshold"])
+                .with_colors([grey, grey])
+                .with_widths([1.5_f32, 1.5]),
         )?;
     }
-    for (k, edge_name) in layout.edge_names.iter().enumerate() {
+    if !layout.edge_names.is_empty() {
         rec.log_static(
-            format!("plots/formation/distance/{edge_name}"),
-            &series_style(edge_name.replace('_', "–"), drone_color(k)),
+            "plots/formation/distance",
+            &SeriesLines::new()
+                .with_names(layout.edge_names.iter().map(|e| e.replace('_', "–")))
+                .with_colors((0..layout.edge_names.len()).map(drone_color))
+                .with_widths(vec![1.5_f32; layout.edge_names.len()]),
         )?;
     }
     Ok(())
@@ -755,13 +770,6 @@ fn config_markdown(setup: &TwinSetup) -> String {
         setup.config_toml.trim_end(),
         setup.formation_report.trim_end()
     )
-}
-
-fn series_style(name: String, color: Color) -> SeriesLines {
-    SeriesLines::new()
-        .with_names([name])
-        .with_colors([color])
-        .with_widths([1.5_f32])
 }
 
 /// A colour per drone (or edge), by index: Tableau 10.

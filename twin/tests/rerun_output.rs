@@ -303,23 +303,15 @@ fn rrd_decodes_with_rerun_to_the_documented_entities_and_row_counts() {
     .iter()
     .map(|s| (*s).to_owned())
     .collect();
+    // Several series share an entity, one row of several scalars per frame.
     let per_frame_leaves = [
-        "pitch/predicted",
-        "pitch/desired",
-        "roll/predicted",
-        "roll/desired",
-        "formation_error/x",
-        "formation_error/y",
-        "u/x",
-        "u/y",
+        "pitch/twin",
+        "roll/twin",
+        "formation_error",
+        "u",
         "disturbance_n",
     ];
-    let measured_leaves = [
-        "pitch/measured",
-        "roll/measured",
-        "residual/pitch",
-        "residual/roll",
-    ];
+    let measured_leaves = ["pitch/measured", "roll/measured", "residual"];
     for d in DRONES {
         for p in [
             "world/drones/{d}",
@@ -333,12 +325,9 @@ fn rrd_decodes_with_rerun_to_the_documented_entities_and_row_counts() {
         for leaf in per_frame_leaves.iter().chain(&measured_leaves) {
             expected.insert(format!("/plots/{d}/{leaf}"));
         }
-        expected.insert(format!("/plots/{d}/residual/threshold_pos"));
-        expected.insert(format!("/plots/{d}/residual/threshold_neg"));
+        expected.insert(format!("/plots/{d}/residual/threshold"));
     }
-    for e in ["uav1_uav2", "uav2_uav3", "uav3_uav4", "uav1_uav4"] {
-        expected.insert(format!("/plots/formation/distance/{e}"));
-    }
+    expected.insert("/plots/formation/distance".to_owned());
     let found: BTreeSet<String> = entities.as_object().unwrap().keys().cloned().collect();
     assert_eq!(
         found.symmetric_difference(&expected).collect::<Vec<_>>(),
@@ -381,12 +370,10 @@ fn rrd_decodes_with_rerun_to_the_documented_entities_and_row_counts() {
         let limits = BatchLimits::FILE;
         assert!(limits.max_frames as f64 / RATE_HZ < limits.max_span_s);
         let batches = frames.div_ceil(limits.max_frames) as u64;
-        for side in ["pos", "neg"] {
-            assert_eq!(
-                rows(entities, &format!("/plots/{d}/residual/threshold_{side}")),
-                2 * batches
-            );
-        }
+        assert_eq!(
+            rows(entities, &format!("/plots/{d}/residual/threshold")),
+            2 * batches
+        );
         let transform = &entities[format!("/world/drones/{d}")];
         assert_eq!(transform["components"]["Transform3D:translation"], n);
         assert_eq!(transform["components"]["Transform3D:quaternion"], n);
@@ -409,10 +396,60 @@ fn rrd_decodes_with_rerun_to_the_documented_entities_and_row_counts() {
             "{style}"
         );
     }
-    for e in ["uav1_uav2", "uav2_uav3", "uav3_uav4", "uav1_uav4"] {
-        assert_eq!(rows(entities, &format!("/plots/formation/distance/{e}")), n);
+    assert_eq!(rows(entities, "/plots/formation/distance"), n);
+    // Multi-series entities: k scalars per row, in the documented order.
+    let instances = |path: &str| {
+        entities[path]["instances"]["Scalars:scalars"]
+            .as_u64()
+            .unwrap()
+    };
+    let f0 = frame(0);
+    let d0 = &f0.drones[0];
+    for (path, per_row, first) in [
+        (
+            "/plots/uav1/pitch/twin",
+            2,
+            vec![
+                d0.predicted_rpy_rad.y.to_degrees(),
+                d0.desired_rpy_rad.y.to_degrees(),
+            ],
+        ),
+        (
+            "/plots/uav1/roll/twin",
+            2,
+            vec![
+                d0.predicted_rpy_rad.x.to_degrees(),
+                d0.desired_rpy_rad.x.to_degrees(),
+            ],
+        ),
+        (
+            "/plots/uav1/residual",
+            2,
+            vec![
+                d0.residual_rad.y.to_degrees(),
+                d0.residual_rad.x.to_degrees(),
+            ],
+        ),
+        (
+            "/plots/uav1/u",
+            2,
+            vec![d0.command_u_m_s2.x, d0.command_u_m_s2.y],
+        ),
+        ("/plots/formation/distance", 4, f0.edge_distances_m.clone()),
+    ] {
+        assert_eq!(instances(path), per_row * rows(entities, path), "{path}");
+        let logged: Vec<f64> = entities[path]["first_scalars"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        assert_eq!(logged.len(), first.len(), "{path}");
+        for (a, b) in logged.iter().zip(&first) {
+            assert!((a - b).abs() < 1e-12, "{path}: {logged:?} vs {first:?}");
+        }
     }
-    let span = &entities["/plots/uav1/pitch/predicted"]["flight_time_s"];
+    let span = &entities["/plots/uav1/pitch/twin"]["flight_time_s"];
     assert_eq!(span[0], 0.0);
     assert!(
         (span[1].as_f64().unwrap() - (n - 1) as f64 / RATE_HZ).abs() < 1e-9,
