@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use quadtwin_ingest::{PoseMessage, PoseReader, TimeSource};
+use quadtwin_ingest::{IngestReport, PoseMessage, PoseReader, TimeSource};
 
 use crate::check::formation_report;
 use crate::engine::{Engine, MeasuredPose, TwinEvent, TwinFrame, TwinSetup, TwinSink};
@@ -17,6 +17,10 @@ use crate::twin_config::TwinConfig;
 
 /// Poses closer in time than this belong to one frame, ns.
 const FRAME_TOLERANCE_NS: u64 = 1_000_000;
+/// Poses the reading thread hands over at once, and batches it may have in flight: the
+/// decoding runs beside the twin, a bounded few thousand poses ahead.
+const POSE_BATCH: usize = 1024;
+const BATCHES_IN_FLIGHT: usize = 4;
 
 /// Forwards everything to several sinks, in order.
 pub struct Fanout<'a>(pub Vec<&'a mut dyn TwinSink>);
@@ -82,7 +86,7 @@ pub fn replay(
         inner: BufReader::with_capacity(1 << 16, file),
         bar: bar.clone(),
     };
-    let mut poses = PoseReader::new(reader, config.reader.clone());
+    let poses = PoseReader::new(reader, config.reader.clone());
 
     let names: Vec<String> = config
         .scenario
@@ -107,48 +111,77 @@ pub fn replay(
     let mut frame: Vec<Option<MeasuredPose>> = vec![None; names.len()];
     let mut frame_time: Option<u64> = None;
     let mut set_up = false;
-    loop {
-        let next = poses.next_pose()?;
-        let time = next.as_ref().map(time_of);
-        // A pose beyond the tolerance (or the end of the file) closes the current frame.
-        if let Some(t0) = frame_time {
-            if time.is_none_or(|t| t > t0 + FRAME_TOLERANCE_NS) {
-                if !set_up {
-                    let epoch_ns = t0;
-                    sink.setup(&engine.setup(
-                        config.toml.clone(),
-                        formation_report(&config.scenario),
-                        epoch_ns,
-                    ))?;
-                    set_up = true;
+    // The file is read and decoded on its own thread; the twin takes the poses in order.
+    let (sender, receiver) = std::sync::mpsc::sync_channel(BATCHES_IN_FLIGHT);
+    let read_poses = move || -> quadtwin_ingest::Result<IngestReport> {
+        let mut poses = poses;
+        loop {
+            let mut batch = Vec::with_capacity(POSE_BATCH);
+            while batch.len() < POSE_BATCH {
+                match poses.next_pose()? {
+                    Some(pose) => batch.push(pose),
+                    None => break,
                 }
-                if engine.process_frame(t0, &frame, sink)? {
-                    stats.frames += 1;
-                }
-                frame.iter_mut().for_each(|f| *f = None);
-                frame_time = None;
+            }
+            let last = batch.len() < POSE_BATCH;
+            // The receiver is gone only when the twin stopped on an error: stop reading.
+            if sender.send(batch).is_err() || last {
+                return Ok(poses.into_report());
             }
         }
-        let Some(pose) = next else { break };
-        let Some(&i) = index.get(pose.body.as_str()) else {
-            *unknown.entry(pose.body.clone()).or_default() += 1;
-            continue;
-        };
-        frame_time.get_or_insert(time_of(&pose));
-        if frame[i].is_some() {
-            duplicates += 1;
-            continue;
+    };
+    let report = std::thread::scope(|scope| -> anyhow::Result<IngestReport> {
+        let reader = scope.spawn(read_poses);
+        // Owned here, so that an early return drops it and the reading thread stops.
+        let mut incoming = receiver.into_iter().flatten();
+        loop {
+            let next = incoming.next();
+            let time = next.as_ref().map(time_of);
+            // A pose beyond the tolerance (or the end of the file) closes the current frame.
+            if let Some(t0) = frame_time {
+                if time.is_none_or(|t| t > t0 + FRAME_TOLERANCE_NS) {
+                    if !set_up {
+                        let epoch_ns = t0;
+                        sink.setup(&engine.setup(
+                            config.toml.clone(),
+                            formation_report(&config.scenario),
+                            epoch_ns,
+                        ))?;
+                        set_up = true;
+                    }
+                    if engine.process_frame(t0, &frame, sink)? {
+                        stats.frames += 1;
+                    }
+                    frame.iter_mut().for_each(|f| *f = None);
+                    frame_time = None;
+                }
+            }
+            let Some(pose) = next else { break };
+            let Some(&i) = index.get(pose.body.as_str()) else {
+                *unknown.entry(pose.body.clone()).or_default() += 1;
+                continue;
+            };
+            frame_time.get_or_insert(time_of(&pose));
+            if frame[i].is_some() {
+                duplicates += 1;
+                continue;
+            }
+            let p = pose.position_m;
+            frame[i] = Some(MeasuredPose {
+                position_m: p.coords,
+                world_from_body: pose.world_from_body,
+            });
+            if !shown && progress && started.elapsed() > Duration::from_secs(1) {
+                bar.set_draw_target(ProgressDrawTarget::stderr());
+                shown = true;
+            }
         }
-        let p = pose.position_m;
-        frame[i] = Some(MeasuredPose {
-            position_m: p.coords,
-            world_from_body: pose.world_from_body,
-        });
-        if !shown && progress && started.elapsed() > Duration::from_secs(1) {
-            bar.set_draw_target(ProgressDrawTarget::stderr());
-            shown = true;
-        }
-    }
+        drop(incoming);
+        reader
+            .join()
+            .map_err(|_| anyhow::anyhow!("the MCAP reading thread panicked"))?
+            .map_err(anyhow::Error::from)
+    })?;
     if !set_up {
         anyhow::bail!(
             "{}: no pose of a configured drone ({}) found{}",
@@ -167,7 +200,6 @@ pub fn replay(
     engine.finish(sink)?;
     bar.finish_and_clear();
 
-    let report = poses.report();
     for (reason, n) in &report.skip_counts {
         stats.skips.insert(reason.to_string(), *n);
     }

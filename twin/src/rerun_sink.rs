@@ -95,7 +95,17 @@ pub struct RerunSink {
     layout: Option<Layout>,
     batch: Batch,
     limits: BatchLimits,
+    /// File only: wait for the writer every this many batches (see [`FILE_FLUSH_EVERY`]).
+    flush_every: Option<u32>,
+    batches_sent: u32,
 }
+
+/// When only a file is written, the replay waits for Rerun's writer thread every this many
+/// batches. The SDK queues up to 1024 chunks for the writer; when the machine is busy the twin
+/// outruns the writer's compression and the queue (tens of MB per batch of 4096 frames) would
+/// hold ~100 MB or more. Waiting every few batches keeps the memory bounded at a few batches
+/// while the twin and the writer still overlap in between.
+const FILE_FLUSH_EVERY: u32 = 4;
 
 /// When a batch of buffered frames is sent.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -165,11 +175,15 @@ impl RerunSink {
             .set_sinks(log_sinks)
             .context("opening the Rerun recording stream")?;
         let live = sinks.spawn || sinks.connect.is_some();
-        Ok(Self::from_stream(rec).with_batch_limits(if live {
+        let mut sink = Self::from_stream(rec).with_batch_limits(if live {
             BatchLimits::LIVE
         } else {
             BatchLimits::FILE
-        }))
+        });
+        if !live {
+            sink.flush_every = Some(FILE_FLUSH_EVERY);
+        }
+        Ok(sink)
     }
 
     /// Logs to an existing stream (any sinks; e.g. a memory stream in tests), with
@@ -180,6 +194,8 @@ impl RerunSink {
             layout: None,
             batch: Batch::default(),
             limits: BatchLimits::default(),
+            flush_every: None,
+            batches_sent: 0,
         }
     }
 
@@ -206,6 +222,15 @@ impl RerunSink {
             .as_ref()
             .ok_or_else(|| anyhow!("frames buffered before setup"))?;
         self.batch.send(rec, layout)?;
+        let batches_sent = self.batches_sent + 1;
+        if self
+            .flush_every
+            .is_some_and(|every| batches_sent.is_multiple_of(every))
+        {
+            rec.flush_with_timeout(FLUSH_TIMEOUT)
+                .map_err(|e| anyhow!("flushing the Rerun output: {e}"))?;
+        }
+        self.batches_sent = batches_sent;
         self.batch.clear();
         Ok(())
     }
