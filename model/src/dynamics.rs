@@ -268,7 +268,8 @@ pub fn step_rotation(
     x[1] = q.i;
     x[2] = q.j;
     x[3] = q.k;
-    x.fixed_rows_mut::<3>(4).copy_from(&state.rate_in_body_rad_s);
+    x.fixed_rows_mut::<3>(4)
+        .copy_from(&state.rate_in_body_rad_s);
     x.fixed_rows_mut::<3>(7).copy_from(&state.torque_in_body_nm);
     let inv_lag = (plant.motor_time_constant_s > 0.0).then(|| 1.0 / plant.motor_time_constant_s);
     // The rotational rows of `derivative`, in the same order of operations.
@@ -464,7 +465,8 @@ mod tests {
             for k in 0..500 {
                 let wrench = Wrench {
                     thrust_command_n: 4.0 + 0.001 * f64::from(k),
-                    torque_command_in_body_nm: Vector3::new(1e-3, -2e-3, 5e-4) * (f64::from(k) * 0.01).sin(),
+                    torque_command_in_body_nm: Vector3::new(1e-3, -2e-3, 5e-4)
+                        * (f64::from(k) * 0.01).sin(),
                     ..Default::default()
                 };
                 full = step_with_inverse(&full, &v, &inverse, &plant, &wrench, 1e-3);

@@ -42,6 +42,10 @@ struct Scratch {
     broadcast_states: Vec<PlanarState>,
 }
 
+/// What [`OuterLoops::round`] lets its caller change of what drone `i` sees:
+/// `patch(i, states, commands)`.
+pub type LinkPatch<'a> = dyn FnMut(usize, &mut [PlanarState], &mut [Vector2<f64>]) + 'a;
+
 /// The outer loops of every drone of a formation.
 #[derive(Debug, Clone)]
 pub struct OuterLoops {
@@ -154,11 +158,7 @@ impl OuterLoops {
     /// Runs every drone's outer loops at `t_s`. `patch(i, states, commands)` may replace what
     /// drone `i` sees of other bodies (faulty radio links in the simulator); the twin passes a
     /// no-op.
-    pub fn round(
-        &mut self,
-        t_s: f64,
-        patch: &mut dyn FnMut(usize, &mut [PlanarState], &mut [Vector2<f64>]),
-    ) {
+    pub fn round(&mut self, t_s: f64, patch: &mut LinkPatch<'_>) {
         let n = self.len();
         let reference = self.reference.sample(t_s);
         let mut scratch = std::mem::take(&mut self.scratch);

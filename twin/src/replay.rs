@@ -138,23 +138,23 @@ pub fn replay(
             let next = incoming.next();
             let time = next.as_ref().map(time_of);
             // A pose beyond the tolerance (or the end of the file) closes the current frame.
-            if let Some(t0) = frame_time {
-                if time.is_none_or(|t| t > t0 + FRAME_TOLERANCE_NS) {
-                    if !set_up {
-                        let epoch_ns = t0;
-                        sink.setup(&engine.setup(
-                            config.toml.clone(),
-                            formation_report(&config.scenario),
-                            epoch_ns,
-                        ))?;
-                        set_up = true;
-                    }
-                    if engine.process_frame(t0, &frame, sink)? {
-                        stats.frames += 1;
-                    }
-                    frame.iter_mut().for_each(|f| *f = None);
-                    frame_time = None;
+            if let Some(t0) = frame_time
+                && time.is_none_or(|t| t > t0 + FRAME_TOLERANCE_NS)
+            {
+                if !set_up {
+                    let epoch_ns = t0;
+                    sink.setup(&engine.setup(
+                        config.toml.clone(),
+                        formation_report(&config.scenario),
+                        epoch_ns,
+                    ))?;
+                    set_up = true;
                 }
+                if engine.process_frame(t0, &frame, sink)? {
+                    stats.frames += 1;
+                }
+                frame.iter_mut().for_each(|f| *f = None);
+                frame_time = None;
             }
             let Some(pose) = next else { break };
             let Some(&i) = index.get(pose.body.as_str()) else {

@@ -150,6 +150,9 @@ struct DroneState {
     disturbance: DisturbanceEstimator,
 }
 
+/// A drone's attitude set-point Θ^d (rad) and altitude command u^Z (m/s²).
+type Setpoint = (Vector3<f64>, f64);
+
 /// The lockstep twin of a formation.
 #[derive(Debug)]
 pub struct Engine {
@@ -158,7 +161,8 @@ pub struct Engine {
     model_params: AttitudeModelParams,
     outer: OuterLoops,
     drones: Vec<DroneState>,
-    pending: VecDeque<(f64, Vec<(Vector3<f64>, f64)>)>,
+    /// Set-points on their way to the drones: (time they act, per drone (Θ^d, u^Z)).
+    pending: VecDeque<(f64, Vec<Setpoint>)>,
     first_ns: Option<u64>,
     model_time_s: Option<f64>,
     last_frame_s: Option<f64>,
