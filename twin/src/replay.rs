@@ -22,6 +22,19 @@ const FRAME_TOLERANCE_NS: u64 = 1_000_000;
 const POSE_BATCH: usize = 1024;
 const BATCHES_IN_FLIGHT: usize = 4;
 
+/// A pose as the reading thread hands it over: names resolved there, so that no strings cross
+/// threads (freeing another thread's allocations is slow).
+enum Incoming {
+    /// A pose of configured drone `drone` at `time_ns`.
+    Pose {
+        time_ns: u64,
+        drone: usize,
+        pose: MeasuredPose,
+    },
+    /// A pose of a body that is no configured drone.
+    Unknown { time_ns: u64, body: String },
+}
+
 /// Forwards everything to several sinks, in order.
 pub struct Fanout<'a>(pub Vec<&'a mut dyn TwinSink>);
 
@@ -118,10 +131,24 @@ pub fn replay(
         loop {
             let mut batch = Vec::with_capacity(POSE_BATCH);
             while batch.len() < POSE_BATCH {
-                match poses.next_pose()? {
-                    Some(pose) => batch.push(pose),
-                    None => break,
-                }
+                let Some(pose) = poses.next_pose()? else {
+                    break;
+                };
+                let time_ns = time_of(&pose);
+                batch.push(match index.get(pose.body.as_str()) {
+                    Some(&drone) => Incoming::Pose {
+                        time_ns,
+                        drone,
+                        pose: MeasuredPose {
+                            position_m: pose.position_m.coords,
+                            world_from_body: pose.world_from_body,
+                        },
+                    },
+                    None => Incoming::Unknown {
+                        time_ns,
+                        body: pose.body,
+                    },
+                });
             }
             let last = batch.len() < POSE_BATCH;
             // The receiver is gone only when the twin stopped on an error: stop reading.
@@ -131,12 +158,17 @@ pub fn replay(
         }
     };
     let report = std::thread::scope(|scope| -> anyhow::Result<IngestReport> {
-        let reader = scope.spawn(read_poses);
+        let reader = std::thread::Builder::new()
+            .name("mcap-reader".to_owned())
+            .spawn_scoped(scope, read_poses)
+            .context("starting the MCAP reading thread")?;
         // Owned here, so that an early return drops it and the reading thread stops.
         let mut incoming = receiver.into_iter().flatten();
         loop {
             let next = incoming.next();
-            let time = next.as_ref().map(time_of);
+            let time = next.as_ref().map(|n| match n {
+                Incoming::Pose { time_ns, .. } | Incoming::Unknown { time_ns, .. } => *time_ns,
+            });
             // A pose beyond the tolerance (or the end of the file) closes the current frame.
             if let Some(t0) = frame_time
                 && time.is_none_or(|t| t > t0 + FRAME_TOLERANCE_NS)
@@ -156,21 +188,24 @@ pub fn replay(
                 frame.iter_mut().for_each(|f| *f = None);
                 frame_time = None;
             }
-            let Some(pose) = next else { break };
-            let Some(&i) = index.get(pose.body.as_str()) else {
-                *unknown.entry(pose.body.clone()).or_default() += 1;
-                continue;
+            let (time_ns, i, pose) = match next {
+                None => break,
+                Some(Incoming::Unknown { body, .. }) => {
+                    *unknown.entry(body).or_default() += 1;
+                    continue;
+                }
+                Some(Incoming::Pose {
+                    time_ns,
+                    drone,
+                    pose,
+                }) => (time_ns, drone, pose),
             };
-            frame_time.get_or_insert(time_of(&pose));
+            frame_time.get_or_insert(time_ns);
             if frame[i].is_some() {
                 duplicates += 1;
                 continue;
             }
-            let p = pose.position_m;
-            frame[i] = Some(MeasuredPose {
-                position_m: p.coords,
-                world_from_body: pose.world_from_body,
-            });
+            frame[i] = Some(pose);
             if !shown && progress && started.elapsed() > Duration::from_secs(1) {
                 bar.set_draw_target(ProgressDrawTarget::stderr());
                 shown = true;
