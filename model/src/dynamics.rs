@@ -249,11 +249,17 @@ impl RotationState {
     }
 }
 
-const ROTATION_LEN: usize = 10;
-type RotationVector = SVector<f64, ROTATION_LEN>;
+/// The time derivative of a [`RotationState`]'s quaternion, rate and lagged torque.
+#[derive(Clone, Copy)]
+struct RotationRate {
+    q: Quaternion<f64>,
+    omega: Vector3<f64>,
+    torque: Vector3<f64>,
+}
 
 /// Advances the rotation of a body under `torque_command_in_body_nm` (no external torque) by
-/// `dt_s` with RK4, like [`step_with_inverse`] does for the whole state.
+/// `dt_s` with RK4, like [`step_with_inverse`] does for the whole state: the same operations on
+/// the same components, written on the parts instead of a packed vector (about twice as fast).
 pub fn step_rotation(
     state: &RotationState,
     inertia: &Matrix3<f64>,
@@ -262,52 +268,43 @@ pub fn step_rotation(
     torque_command_in_body_nm: &Vector3<f64>,
     dt_s: f64,
 ) -> RotationState {
-    let q = state.world_from_body.quaternion();
-    let mut x = RotationVector::zeros();
-    x[0] = q.w;
-    x[1] = q.i;
-    x[2] = q.j;
-    x[3] = q.k;
-    x.fixed_rows_mut::<3>(4)
-        .copy_from(&state.rate_in_body_rad_s);
-    x.fixed_rows_mut::<3>(7).copy_from(&state.torque_in_body_nm);
-    let inv_lag = (plant.motor_time_constant_s > 0.0).then(|| 1.0 / plant.motor_time_constant_s);
+    let lag = plant.motor_time_constant_s > 0.0;
+    let inv_lag = 1.0 / plant.motor_time_constant_s;
+    let command = *torque_command_in_body_nm;
     // The rotational rows of `derivative`, in the same order of operations.
-    let derivative = |x: &RotationVector| -> RotationVector {
-        let (w, qi, qj, qk) = (x[0], x[1], x[2], x[3]);
-        let omega: Vector3<f64> = x.fixed_rows::<3>(4).into();
-        let torque: Vector3<f64> = if inv_lag.is_some() {
-            x.fixed_rows::<3>(7).into()
-        } else {
-            *torque_command_in_body_nm
-        };
-        let total_torque = torque + Vector3::zeros();
+    let derivative = |q: &Quaternion<f64>, omega: &Vector3<f64>, torque: &Vector3<f64>| {
+        let applied = if lag { *torque } else { command };
+        let total_torque = applied + Vector3::zeros();
         let omega_dot = inertia_inv * (total_torque - omega.cross(&(inertia * omega)));
-        let q_dot =
-            Quaternion::new(w, qi, qj, qk) * Quaternion::new(0.0, omega.x, omega.y, omega.z) * 0.5;
-        let mut dx = RotationVector::zeros();
-        dx[0] = q_dot.w;
-        dx[1] = q_dot.i;
-        dx[2] = q_dot.j;
-        dx[3] = q_dot.k;
-        dx.fixed_rows_mut::<3>(4).copy_from(&omega_dot);
-        if let Some(inv_lag) = inv_lag {
-            let torque_now: Vector3<f64> = x.fixed_rows::<3>(7).into();
-            dx.fixed_rows_mut::<3>(7)
-                .copy_from(&((torque_command_in_body_nm - torque_now) * inv_lag));
+        let q_dot = q * Quaternion::new(0.0, omega.x, omega.y, omega.z) * 0.5;
+        RotationRate {
+            q: q_dot,
+            omega: omega_dot,
+            torque: if lag {
+                (command - torque) * inv_lag
+            } else {
+                Vector3::zeros()
+            },
         }
-        dx
     };
-    let next = rk4(&x, dt_s, derivative);
+    let q0 = *state.world_from_body.quaternion();
+    let (w0, t0) = (state.rate_in_body_rad_s, state.torque_in_body_nm);
+    let stage = |k: &RotationRate, h: f64| {
+        derivative(&(q0 + k.q * h), &(w0 + k.omega * h), &(t0 + k.torque * h))
+    };
+    let k1 = derivative(&q0, &w0, &t0);
+    let k2 = stage(&k1, dt_s / 2.0);
+    let k3 = stage(&k2, dt_s / 2.0);
+    let k4 = stage(&k3, dt_s);
+    let sixth = dt_s / 6.0;
+    let q = q0 + (k1.q + k2.q * 2.0 + k3.q * 2.0 + k4.q) * sixth;
     RotationState {
-        world_from_body: UnitQuaternion::from_quaternion(Quaternion::new(
-            next[0], next[1], next[2], next[3],
-        )),
-        rate_in_body_rad_s: next.fixed_rows::<3>(4).into(),
-        torque_in_body_nm: if inv_lag.is_some() {
-            next.fixed_rows::<3>(7).into()
+        world_from_body: UnitQuaternion::from_quaternion(q),
+        rate_in_body_rad_s: w0 + (k1.omega + k2.omega * 2.0 + k3.omega * 2.0 + k4.omega) * sixth,
+        torque_in_body_nm: if lag {
+            t0 + (k1.torque + k2.torque * 2.0 + k3.torque * 2.0 + k4.torque) * sixth
         } else {
-            *torque_command_in_body_nm
+            command
         },
     }
 }
