@@ -5,7 +5,9 @@
 //!
 //! `cargo bench -p quadtwin-twin --bench replay_w1` (needs the venv of
 //! `scripts/setup-test-tools.sh` for the `rerun` CLI; set QUADTWIN_W1_MINUTES to change the
-//! length).
+//! length). Building it rebuilds `rerun` once (its dev-dependencies change the features of
+//! shared dependencies); `scripts/replay-w1.py` measures the same with release binaries,
+//! interleaved and repeated.
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
 use std::path::{Path, PathBuf};
