@@ -257,6 +257,31 @@ struct RotationRate {
     torque: Vector3<f64>,
 }
 
+/// The rotational rows of `derivative`, in the same order of operations.
+#[inline(always)]
+fn rotation_derivative(
+    inertia: &Matrix3<f64>,
+    inertia_inv: &Matrix3<f64>,
+    inv_lag: Option<f64>,
+    command: &Vector3<f64>,
+    q: &Quaternion<f64>,
+    omega: &Vector3<f64>,
+    torque: &Vector3<f64>,
+) -> RotationRate {
+    let applied = if inv_lag.is_some() { *torque } else { *command };
+    let total_torque = applied + Vector3::zeros();
+    let omega_dot = inertia_inv * (total_torque - omega.cross(&(inertia * omega)));
+    let q_dot = q * Quaternion::new(0.0, omega.x, omega.y, omega.z) * 0.5;
+    RotationRate {
+        q: q_dot,
+        omega: omega_dot,
+        torque: match inv_lag {
+            Some(inv_lag) => (command - torque) * inv_lag,
+            None => Vector3::zeros(),
+        },
+    }
+}
+
 /// Advances the rotation of a body under `torque_command_in_body_nm` (no external torque) by
 /// `dt_s` with RK4, like [`step_with_inverse`] does for the whole state: the same operations on
 /// the same components, written on the parts instead of a packed vector (about twice as fast).
@@ -271,21 +296,16 @@ pub fn step_rotation(
     let lag = plant.motor_time_constant_s > 0.0;
     let inv_lag = 1.0 / plant.motor_time_constant_s;
     let command = *torque_command_in_body_nm;
-    // The rotational rows of `derivative`, in the same order of operations.
     let derivative = |q: &Quaternion<f64>, omega: &Vector3<f64>, torque: &Vector3<f64>| {
-        let applied = if lag { *torque } else { command };
-        let total_torque = applied + Vector3::zeros();
-        let omega_dot = inertia_inv * (total_torque - omega.cross(&(inertia * omega)));
-        let q_dot = q * Quaternion::new(0.0, omega.x, omega.y, omega.z) * 0.5;
-        RotationRate {
-            q: q_dot,
-            omega: omega_dot,
-            torque: if lag {
-                (command - torque) * inv_lag
-            } else {
-                Vector3::zeros()
-            },
-        }
+        rotation_derivative(
+            inertia,
+            inertia_inv,
+            lag.then_some(inv_lag),
+            &command,
+            q,
+            omega,
+            torque,
+        )
     };
     let q0 = *state.world_from_body.quaternion();
     let (w0, t0) = (state.rate_in_body_rad_s, state.torque_in_body_nm);
