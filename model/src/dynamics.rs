@@ -225,6 +225,110 @@ pub fn step_with_inverse(
     out
 }
 
+/// The rotational part of a [`BodyState`]: what the attitude depends on. Neither translation
+/// nor thrust enters the rotational dynamics, so stepping this alone gives the rotation a full
+/// [`step`] would (same operations, same rounding) at about half the cost.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RotationState {
+    /// Attitude: maps body vectors to world vectors.
+    pub world_from_body: UnitQuaternion<f64>,
+    /// Angular velocity in the body frame, rad/s.
+    pub rate_in_body_rad_s: Vector3<f64>,
+    /// Actual body torque after the motor lag, N·m.
+    pub torque_in_body_nm: Vector3<f64>,
+}
+
+impl RotationState {
+    /// At rest in `world_from_body`, no torque.
+    pub fn at_rest(world_from_body: UnitQuaternion<f64>) -> Self {
+        Self {
+            world_from_body,
+            rate_in_body_rad_s: Vector3::zeros(),
+            torque_in_body_nm: Vector3::zeros(),
+        }
+    }
+}
+
+/// The time derivative of a [`RotationState`]'s quaternion, rate and lagged torque.
+#[derive(Clone, Copy)]
+struct RotationRate {
+    q: Quaternion<f64>,
+    omega: Vector3<f64>,
+    torque: Vector3<f64>,
+}
+
+/// The rotational rows of `derivative`, in the same order of operations.
+#[inline(always)]
+fn rotation_derivative(
+    inertia: &Matrix3<f64>,
+    inertia_inv: &Matrix3<f64>,
+    inv_lag: Option<f64>,
+    command: &Vector3<f64>,
+    q: &Quaternion<f64>,
+    omega: &Vector3<f64>,
+    torque: &Vector3<f64>,
+) -> RotationRate {
+    let applied = if inv_lag.is_some() { *torque } else { *command };
+    let total_torque = applied + Vector3::zeros();
+    let omega_dot = inertia_inv * (total_torque - omega.cross(&(inertia * omega)));
+    let q_dot = q * Quaternion::new(0.0, omega.x, omega.y, omega.z) * 0.5;
+    RotationRate {
+        q: q_dot,
+        omega: omega_dot,
+        torque: match inv_lag {
+            Some(inv_lag) => (command - torque) * inv_lag,
+            None => Vector3::zeros(),
+        },
+    }
+}
+
+/// Advances the rotation of a body under `torque_command_in_body_nm` (no external torque) by
+/// `dt_s` with RK4, like [`step_with_inverse`] does for the whole state: the same operations on
+/// the same components, written on the parts instead of a packed vector (about twice as fast).
+pub fn step_rotation(
+    state: &RotationState,
+    inertia: &Matrix3<f64>,
+    inertia_inv: &Matrix3<f64>,
+    plant: &PlantEffects,
+    torque_command_in_body_nm: &Vector3<f64>,
+    dt_s: f64,
+) -> RotationState {
+    let lag = plant.motor_time_constant_s > 0.0;
+    let inv_lag = 1.0 / plant.motor_time_constant_s;
+    let command = *torque_command_in_body_nm;
+    let derivative = |q: &Quaternion<f64>, omega: &Vector3<f64>, torque: &Vector3<f64>| {
+        rotation_derivative(
+            inertia,
+            inertia_inv,
+            lag.then_some(inv_lag),
+            &command,
+            q,
+            omega,
+            torque,
+        )
+    };
+    let q0 = *state.world_from_body.quaternion();
+    let (w0, t0) = (state.rate_in_body_rad_s, state.torque_in_body_nm);
+    let stage = |k: &RotationRate, h: f64| {
+        derivative(&(q0 + k.q * h), &(w0 + k.omega * h), &(t0 + k.torque * h))
+    };
+    let k1 = derivative(&q0, &w0, &t0);
+    let k2 = stage(&k1, dt_s / 2.0);
+    let k3 = stage(&k2, dt_s / 2.0);
+    let k4 = stage(&k3, dt_s);
+    let sixth = dt_s / 6.0;
+    let q = q0 + (k1.q + k2.q * 2.0 + k3.q * 2.0 + k4.q) * sixth;
+    RotationState {
+        world_from_body: UnitQuaternion::from_quaternion(q),
+        rate_in_body_rad_s: w0 + (k1.omega + k2.omega * 2.0 + k3.omega * 2.0 + k4.omega) * sixth,
+        torque_in_body_nm: if lag {
+            t0 + (k1.torque + k2.torque * 2.0 + k3.torque * 2.0 + k4.torque) * sixth
+        } else {
+            command
+        },
+    }
+}
+
 /// Position of rotor `motor` (1–4) in the body frame: X configuration, 1 front-left,
 /// 2 rear-left, 3 rear-right, 4 front-right; odd rotors spin counter-clockwise.
 pub fn rotor_position_in_body(vehicle: &VehicleParams, motor: u8) -> Vector3<f64> {
@@ -356,5 +460,45 @@ mod tests {
             "{}",
             s.thrust_n
         );
+    }
+
+    #[test]
+    fn rotation_step_gives_the_full_step_rotation_exactly() {
+        let v = vehicle();
+        let inverse = v.inertia_inverse();
+        for lag_s in [0.0, 0.02] {
+            let plant = PlantEffects {
+                motor_time_constant_s: lag_s,
+                linear_drag_n_s_m: 0.1,
+            };
+            let mut full = BodyState::hovering(Vector3::new(1.0, 2.0, 1.0), &v);
+            full.world_from_body = UnitQuaternion::from_euler_angles(0.2, -0.3, 1.0);
+            full.rate_in_body_rad_s = Vector3::new(0.5, -1.0, 0.3);
+            let mut rotation = RotationState {
+                world_from_body: full.world_from_body,
+                rate_in_body_rad_s: full.rate_in_body_rad_s,
+                torque_in_body_nm: full.torque_in_body_nm,
+            };
+            for k in 0..500 {
+                let wrench = Wrench {
+                    thrust_command_n: 4.0 + 0.001 * f64::from(k),
+                    torque_command_in_body_nm: Vector3::new(1e-3, -2e-3, 5e-4)
+                        * (f64::from(k) * 0.01).sin(),
+                    ..Default::default()
+                };
+                full = step_with_inverse(&full, &v, &inverse, &plant, &wrench, 1e-3);
+                rotation = step_rotation(
+                    &rotation,
+                    &v.inertia_kg_m2,
+                    &inverse,
+                    &plant,
+                    &wrench.torque_command_in_body_nm,
+                    1e-3,
+                );
+            }
+            assert_eq!(rotation.world_from_body, full.world_from_body);
+            assert_eq!(rotation.rate_in_body_rad_s, full.rate_in_body_rad_s);
+            assert_eq!(rotation.torque_in_body_nm, full.torque_in_body_nm);
+        }
     }
 }

@@ -118,9 +118,9 @@ fn sample() -> PathBuf {
 fn assert_whole_flight(entities: &Value) {
     for path in [
         "/world/drones/uav1",
-        "/plots/uav2/pitch/predicted",
-        "/plots/uav4/roll/desired",
-        "/plots/formation/distance/uav1_uav2",
+        "/plots/uav2/pitch/twin",
+        "/plots/uav4/roll/twin",
+        "/plots/formation/distance",
     ] {
         assert_eq!(rows(entities, path), 7201, "{path}");
     }

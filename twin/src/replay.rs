@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use quadtwin_ingest::{PoseMessage, PoseReader, ReadItem, TimeSource};
+use quadtwin_ingest::{IngestReport, PoseReader, ReadItem, TimeSource};
 
 use crate::check::formation_report;
 use crate::engine::{
@@ -20,6 +20,33 @@ use crate::twin_config::TwinConfig;
 
 /// Poses closer in time than this belong to one frame, ns.
 const FRAME_TOLERANCE_NS: u64 = 1_000_000;
+/// Poses the reading thread hands over at once, and batches it may have in flight: the
+/// decoding runs beside the twin, a bounded few thousand poses ahead.
+const POSE_BATCH: usize = 1024;
+const BATCHES_IN_FLIGHT: usize = 4;
+
+/// What the reading thread hands over, in stream order: names resolved there, so that no
+/// strings cross threads for the poses of configured drones (freeing another thread's
+/// allocations is slow).
+enum Incoming {
+    /// A pose of configured drone `drone` at `time_ns`.
+    Pose {
+        time_ns: u64,
+        drone: usize,
+        pose: MeasuredPose,
+    },
+    /// A pose of a body that is no configured drone.
+    Unknown { time_ns: u64, body: String },
+    /// An onboard attitude sample of a configured drone.
+    Onboard(RawOnboard),
+    /// An onboard sample of a drone that is not configured (its name, for the count).
+    OnboardUnknown(String),
+    /// A sample of the recorded reference channel: time, (x, y) in m.
+    Reference {
+        time_ns: u64,
+        xy_m: nalgebra::Vector2<f64>,
+    },
+}
 
 /// Forwards everything to several sinks, in order.
 pub struct Fanout<'a>(pub Vec<&'a mut dyn TwinSink>);
@@ -91,7 +118,7 @@ pub fn replay(
         inner: BufReader::with_capacity(1 << 16, file),
         bar: bar.clone(),
     };
-    let mut poses = PoseReader::new(reader, config.reader.clone());
+    let poses = PoseReader::new(reader, config.reader.clone());
 
     let names: Vec<String> = config
         .scenario
@@ -109,9 +136,12 @@ pub fn replay(
     let mut unknown: BTreeMap<String, u64> = BTreeMap::new();
     let mut duplicates = 0u64;
 
-    let time_of = |p: &PoseMessage| match config.reader.time_source {
-        TimeSource::HeaderStamp => p.stamp.unwrap_or(p.log_time).0,
-        TimeSource::LogTime => p.log_time.0,
+    let time_source = config.reader.time_source;
+    let time_of = move |stamp: Option<quadtwin_ingest::Nanos>, log_time: quadtwin_ingest::Nanos| {
+        match time_source {
+            TimeSource::HeaderStamp => stamp.unwrap_or(log_time).0,
+            TimeSource::LogTime => log_time.0,
+        }
     };
     let mut frame: Vec<Option<MeasuredPose>> = vec![None; names.len()];
     let mut frame_time: Option<u64> = None;
@@ -123,86 +153,138 @@ pub fn replay(
     }
     let mut onboard_samples: BTreeMap<String, u64> = BTreeMap::new();
     let mut onboard: Vec<RawOnboard> = Vec::new();
-    loop {
-        let next = match poses.next_item()? {
-            Some(ReadItem::Pose(pose)) => Some(pose),
-            Some(ReadItem::Onboard(sample)) => {
-                let time_ns = match config.reader.time_source {
-                    TimeSource::HeaderStamp => sample.stamp.unwrap_or(sample.log_time).0,
-                    TimeSource::LogTime => sample.log_time.0,
-                };
-                match index.get(sample.drone.as_str()) {
-                    Some(&drone) => {
-                        *onboard_samples
-                            .entry(format!("{} {}", sample.drone, sample.kind))
-                            .or_default() += 1;
-                        // Handed over once the frames before it are out (below).
-                        onboard.push(RawOnboard {
+    // The file is read and decoded on its own thread; the twin takes the poses in order.
+    let (sender, receiver) = std::sync::mpsc::sync_channel(BATCHES_IN_FLIGHT);
+    let read_poses = move || -> quadtwin_ingest::Result<IngestReport> {
+        let mut poses = poses;
+        loop {
+            let mut batch = Vec::with_capacity(POSE_BATCH);
+            while batch.len() < POSE_BATCH {
+                let incoming = match poses.next_item()? {
+                    None => break,
+                    Some(ReadItem::Pose(pose)) => {
+                        let time_ns = time_of(pose.stamp, pose.log_time);
+                        match index.get(pose.body.as_str()) {
+                            Some(&drone) => Incoming::Pose {
+                                time_ns,
+                                drone,
+                                pose: MeasuredPose {
+                                    position_m: pose.position_m.coords,
+                                    world_from_body: pose.world_from_body,
+                                },
+                            },
+                            None => Incoming::Unknown {
+                                time_ns,
+                                body: pose.body,
+                            },
+                        }
+                    }
+                    Some(ReadItem::Onboard(sample)) => match index.get(sample.drone.as_str()) {
+                        Some(&drone) => Incoming::Onboard(RawOnboard {
                             drone,
                             kind: sample.kind,
-                            time_ns,
+                            time_ns: time_of(sample.stamp, sample.log_time),
                             rpy_rad: sample.rpy_rad,
-                        });
-                    }
-                    None => *onboard_unknown.entry(sample.drone).or_default() += 1,
-                }
-                continue;
-            }
-            Some(ReadItem::Reference(sample)) => {
-                let time_ns = match config.reader.time_source {
-                    TimeSource::HeaderStamp => sample.stamp.unwrap_or(sample.log_time).0,
-                    TimeSource::LogTime => sample.log_time.0,
+                        }),
+                        None => Incoming::OnboardUnknown(sample.drone),
+                    },
+                    Some(ReadItem::Reference(sample)) => Incoming::Reference {
+                        time_ns: time_of(sample.stamp, sample.log_time),
+                        xy_m: nalgebra::Vector2::new(sample.position_m.x, sample.position_m.y),
+                    },
                 };
-                let p = sample.position_m;
-                engine.push_reference(time_ns, nalgebra::Vector2::new(p.x, p.y));
-                reference_samples += 1;
+                batch.push(incoming);
+            }
+            let last = batch.len() < POSE_BATCH;
+            // The receiver is gone only when the twin stopped on an error: stop reading.
+            if sender.send(batch).is_err() || last {
+                return Ok(poses.into_report());
+            }
+        }
+    };
+    let report = std::thread::scope(|scope| -> anyhow::Result<IngestReport> {
+        let reader = std::thread::Builder::new()
+            .name("mcap-reader".to_owned())
+            .spawn_scoped(scope, read_poses)
+            .context("starting the MCAP reading thread")?;
+        // Owned here, so that an early return drops it and the reading thread stops.
+        let mut incoming = receiver.into_iter().flatten();
+        loop {
+            let next = incoming.next();
+            let time = match &next {
+                Some(Incoming::Pose { time_ns, .. } | Incoming::Unknown { time_ns, .. }) => {
+                    Some(*time_ns)
+                }
+                Some(Incoming::Onboard(raw)) => {
+                    *onboard_samples
+                        .entry(format!("{} {}", names[raw.drone], raw.kind))
+                        .or_default() += 1;
+                    // Handed over once the frames before it are out (below).
+                    onboard.push(*raw);
+                    continue;
+                }
+                Some(Incoming::OnboardUnknown(drone)) => {
+                    *onboard_unknown.entry(drone.clone()).or_default() += 1;
+                    continue;
+                }
+                Some(Incoming::Reference { time_ns, xy_m }) => {
+                    engine.push_reference(*time_ns, *xy_m);
+                    reference_samples += 1;
+                    continue;
+                }
+                None => None,
+            };
+            // A pose beyond the tolerance (or the end of the file) closes the current frame.
+            if let Some(t0) = frame_time
+                && time.is_none_or(|t| t > t0 + FRAME_TOLERANCE_NS)
+            {
+                if !set_up {
+                    let epoch_ns = t0;
+                    matcher.setup(&engine.setup(
+                        config.toml.clone(),
+                        formation_report(&config.scenario),
+                        epoch_ns,
+                    ))?;
+                    set_up = true;
+                }
+                if engine.process_frame(t0, &frame, &mut matcher)? {
+                    stats.frames += 1;
+                }
+                frame.iter_mut().for_each(|f| *f = None);
+                frame_time = None;
+            }
+            for raw in onboard.drain(..) {
+                matcher.sample(raw)?;
+            }
+            let (time_ns, i, pose) = match next {
+                Some(Incoming::Unknown { body, .. }) => {
+                    *unknown.entry(body).or_default() += 1;
+                    continue;
+                }
+                Some(Incoming::Pose {
+                    time_ns,
+                    drone,
+                    pose,
+                }) => (time_ns, drone, pose),
+                _ => break,
+            };
+            frame_time.get_or_insert(time_ns);
+            if frame[i].is_some() {
+                duplicates += 1;
                 continue;
             }
-            None => None,
-        };
-        let time = next.as_ref().map(time_of);
-        // A pose beyond the tolerance (or the end of the file) closes the current frame.
-        if let Some(t0) = frame_time
-            && time.is_none_or(|t| t > t0 + FRAME_TOLERANCE_NS)
-        {
-            if !set_up {
-                let epoch_ns = t0;
-                matcher.setup(&engine.setup(
-                    config.toml.clone(),
-                    formation_report(&config.scenario),
-                    epoch_ns,
-                ))?;
-                set_up = true;
+            frame[i] = Some(pose);
+            if !shown && progress && started.elapsed() > Duration::from_secs(1) {
+                bar.set_draw_target(ProgressDrawTarget::stderr());
+                shown = true;
             }
-            if engine.process_frame(t0, &frame, &mut matcher)? {
-                stats.frames += 1;
-            }
-            frame.iter_mut().for_each(|f| *f = None);
-            frame_time = None;
         }
-        for raw in onboard.drain(..) {
-            matcher.sample(raw)?;
-        }
-        let Some(pose) = next else { break };
-        let Some(&i) = index.get(pose.body.as_str()) else {
-            *unknown.entry(pose.body.clone()).or_default() += 1;
-            continue;
-        };
-        frame_time.get_or_insert(time_of(&pose));
-        if frame[i].is_some() {
-            duplicates += 1;
-            continue;
-        }
-        let p = pose.position_m;
-        frame[i] = Some(MeasuredPose {
-            position_m: p.coords,
-            world_from_body: pose.world_from_body,
-        });
-        if !shown && progress && started.elapsed() > Duration::from_secs(1) {
-            bar.set_draw_target(ProgressDrawTarget::stderr());
-            shown = true;
-        }
-    }
+        drop(incoming);
+        reader
+            .join()
+            .map_err(|_| anyhow::anyhow!("the MCAP reading thread panicked"))?
+            .map_err(anyhow::Error::from)
+    })?;
     if !set_up {
         anyhow::bail!(
             "{}: no pose of a configured drone ({}) found{}",
@@ -221,7 +303,7 @@ pub fn replay(
     if let Some(r) = &config.reference_channel
         && reference_samples == 0
     {
-        let why = poses.report().ignored_channels.get(&r.topic).map_or_else(
+        let why = report.ignored_channels.get(&r.topic).map_or_else(
             || "the recording has no such channel".to_owned(),
             |c| format!("its channel is not read: {}", c.reason),
         );
@@ -234,7 +316,6 @@ pub fn replay(
     engine.finish(&mut matcher)?;
     bar.finish_and_clear();
 
-    let report = poses.report();
     for (reason, n) in &report.skip_counts {
         stats.skips.insert(reason.to_string(), *n);
     }
