@@ -96,8 +96,9 @@ struct Outcome {
     peak_rss_mb: f64,
 }
 
-/// Streams `scenario` at `rate_hz` × `speed` for `seconds` of flight to `quadtwin live`.
-fn run(dir: &Path, scenario: &Path, rate_hz: f64, speed: f64, seconds: f64) -> Outcome {
+/// Streams `scenario` at `rate_hz` × `speed` for `seconds` of flight to `quadtwin live`
+/// (with `--save live.rrd` when `save`).
+fn run(dir: &Path, scenario: &Path, rate_hz: f64, speed: f64, seconds: f64, save: bool) -> Outcome {
     let rate = rate_hz.to_string();
     let speed = speed.to_string();
     let duration = seconds.to_string();
@@ -139,9 +140,10 @@ fn run(dir: &Path, scenario: &Path, rate_hz: f64, speed: f64, seconds: f64) -> O
         &port,
         "--report",
         report.to_str().unwrap(),
-        "--save",
-        rrd.to_str().unwrap(),
     ];
+    if save {
+        args.extend(["--save", rrd.to_str().unwrap()]);
+    }
     args.extend(config);
     let mut live = spawn(&args, false);
     let pid = live.id();
@@ -209,16 +211,21 @@ fn main() {
     println!("live latency, {seconds} s streams on loopback (goal: p99 ≤ 0.5 ms, no drops)");
     print(
         "4 drones × 1000 Hz",
-        &run(dir.path(), &circle, 1000.0, 1.0, seconds),
+        &run(dir.path(), &circle, 1000.0, 1.0, seconds, true),
     );
     print(
         "100 drones × 360 Hz",
-        &run(dir.path(), &grid, 360.0, 1.0, seconds),
+        &run(dir.path(), &grid, 360.0, 1.0, seconds, true),
+    );
+    // The same without Rerun output: what the sink thread's encoding costs the twin's tail.
+    print(
+        "  … without --save",
+        &run(dir.path(), &grid, 360.0, 1.0, seconds, false),
     );
     // A 10× flood of the first workload (10 000 frames/s): memory must stay bounded (the queue
     // drops what the twin cannot take, counted) and not grow with the stream's length.
-    let short = run(dir.path(), &circle, 1000.0, 10.0, seconds);
-    let long = run(dir.path(), &circle, 1000.0, 10.0, 3.0 * seconds);
+    let short = run(dir.path(), &circle, 1000.0, 10.0, seconds, true);
+    let long = run(dir.path(), &circle, 1000.0, 10.0, 3.0 * seconds, true);
     print("4 drones × 1000 Hz at 10×", &short);
     print("  … three times as long", &long);
 }
