@@ -133,7 +133,7 @@ impl LockstepTwin {
                 .altitude
                 .command(body.position_m.z, body.velocity_m_s.z);
             let trig = EulerTrig::from_attitude(&body.world_from_body);
-            let rpy_rate = trig.t_inverse() * body.rate_in_body_rad_s;
+            let rpy_rate = trig.euler_rate(&body.rate_in_body_rad_s);
             let desired = self.attitude_filters[i].update(&desired_attitude(&u, g), self.dt_s);
             let tau_bar = virtual_input(&self.attitude, &trig.rpy, &rpy_rate, &desired);
             let wrench = Wrench {

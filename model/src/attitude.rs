@@ -55,15 +55,19 @@ impl EulerTrig {
     }
 
     /// From an attitude: the angles, and their sines and cosines read off the rotation matrix's
-    /// last row (−sin θ, sin φ cos θ, cos φ cos θ) instead of calling sin and cos again.
+    /// last row (−sin θ, sin φ cos θ, cos φ cos θ) instead of calling sin and cos again. The
+    /// angles are those of [`euler_zyx`], bit for bit, from the same matrix elements.
+    #[inline]
     pub fn from_attitude(world_from_body: &UnitQuaternion<f64>) -> Self {
-        let rpy = euler_zyx(world_from_body);
         let q = world_from_body.quaternion();
         let (w, x, y, z) = (q.w, q.i, q.j, q.k);
+        let r11 = w * w + x * x - y * y - z * z;
+        let r21 = 2.0 * (x * y + w * z);
         let r31 = 2.0 * (x * z - w * y);
         let r32 = 2.0 * (y * z + w * x);
         let r33 = w * w - x * x - y * y + z * z;
         let sin_pitch = (-r31).clamp(-1.0, 1.0);
+        let rpy = Vector3::new(r32.atan2(r33), sin_pitch.asin(), r21.atan2(r11));
         let cos_pitch = (1.0 - sin_pitch * sin_pitch).sqrt();
         if cos_pitch < 1e-9 {
             return Self::from_rpy(&rpy);
@@ -93,6 +97,43 @@ impl EulerTrig {
         let (sp, cp, st, ct) = (self.sin_roll, self.cos_roll, self.sin_pitch, self.cos_pitch);
         let tt = st / ct;
         Matrix3::new(1.0, sp * tt, cp * tt, 0.0, cp, -sp, 0.0, sp / ct, cp / ct)
+    }
+
+    /// Θ̇ = T⁻¹ ω: [`Self::t_inverse`] applied to the body rate without forming the matrix
+    /// (the same products and sums, in the same order, less the zero terms).
+    #[inline]
+    pub fn euler_rate(&self, rate_in_body_rad_s: &Vector3<f64>) -> Vector3<f64> {
+        let (sp, cp, st, ct) = (self.sin_roll, self.cos_roll, self.sin_pitch, self.cos_pitch);
+        let tt = st / ct;
+        let w = rate_in_body_rad_s;
+        Vector3::new(
+            w.x + (sp * tt) * w.y + (cp * tt) * w.z,
+            cp * w.y - sp * w.z,
+            (sp / ct) * w.y + (cp / ct) * w.z,
+        )
+    }
+
+    /// T v without forming the matrix (as [`Self::euler_rate`]).
+    #[inline]
+    fn t_times(&self, v: &Vector3<f64>) -> Vector3<f64> {
+        let (sp, cp, st, ct) = (self.sin_roll, self.cos_roll, self.sin_pitch, self.cos_pitch);
+        Vector3::new(
+            v.x - st * v.z,
+            cp * v.y + (ct * sp) * v.z,
+            -sp * v.y + (ct * cp) * v.z,
+        )
+    }
+
+    /// T̃ v without forming the matrix (as [`Self::euler_rate`]).
+    #[inline]
+    fn t_tilde_times(&self, v: &Vector3<f64>) -> Vector3<f64> {
+        let (st, ct) = (self.sin_pitch, self.cos_pitch);
+        let tt = st / ct;
+        Vector3::new(
+            tt * v.x + (ct + tt * st) * v.z,
+            -ct * v.y,
+            (1.0 / ct) * v.x + tt * v.z,
+        )
     }
 
     /// T̃_i of eq. (7), the Coriolis-like term of the Euler kinematics.
@@ -179,21 +220,22 @@ pub fn torque(
 }
 
 /// [`torque`] with the attitude's trigonometry already computed.
+#[inline]
 pub fn torque_with(
     inertia: &Matrix3<f64>,
     trig: &EulerTrig,
     rpy_rate: &Vector3<f64>,
     tau_bar: &Vector3<f64>,
 ) -> Vector3<f64> {
-    let t = trig.t();
     let products = Vector3::new(
         rpy_rate.x * rpy_rate.y,
         rpy_rate.x * rpy_rate.z,
         rpy_rate.y * rpy_rate.z,
     );
-    let omega = t * rpy_rate;
+    let omega = trig.t_times(rpy_rate);
     // −Sᵀ(ω) Jω = ω × Jω.
-    inertia * (t * (tau_bar - trig.t_tilde() * products)) + omega.cross(&(inertia * omega))
+    let j = |v: &Vector3<f64>| crate::dynamics::mul_maybe_diagonal(inertia, v);
+    j(&trig.t_times(&(tau_bar - trig.t_tilde_times(&products)))) + omega.cross(&j(&omega))
 }
 
 /// Wraps an angle to (−π, π].
@@ -277,6 +319,39 @@ mod tests {
         assert!((a.t() - b.t()).norm() < 1e-12);
         assert!((a.t_tilde() - b.t_tilde()).norm() < 1e-12);
         assert!((a.tilt_cos() - 0.4f64.cos() * 0.7f64.cos()).abs() < 1e-12);
+    }
+
+    /// The matrix-free forms are the matrix products bit for bit (the simulator's golden
+    /// digest depends on it).
+    #[test]
+    fn matrix_free_products_equal_the_matrix_forms_bitwise() {
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut next = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let diagonal = Matrix3::from_diagonal(&Vector3::new(2.2e-3, 2.9e-3, 4.8e-3));
+        let full = Matrix3::new(2.2e-3, 1e-5, -2e-5, 1e-5, 2.9e-3, 3e-5, -2e-5, 3e-5, 4.8e-3);
+        for _ in 0..2000 {
+            let rpy = Vector3::new(1.5 * next(), 1.4 * next(), 3.1 * next());
+            let q = from_euler_zyx(&rpy);
+            let trig = EulerTrig::from_attitude(&q);
+            assert_eq!(trig.rpy, euler_zyx(&q));
+            let omega = Vector3::new(next(), next(), next()) * 5.0;
+            let rate = trig.euler_rate(&omega);
+            assert_eq!(rate, trig.t_inverse() * omega);
+            let tau_bar = Vector3::new(next(), next(), next()) * 50.0;
+            for inertia in [diagonal, full] {
+                let products = Vector3::new(rate.x * rate.y, rate.x * rate.z, rate.y * rate.z);
+                let t = trig.t();
+                let w = t * rate;
+                let by_matrices =
+                    inertia * (t * (tau_bar - trig.t_tilde() * products)) + w.cross(&(inertia * w));
+                assert_eq!(torque_with(&inertia, &trig, &rate, &tau_bar), by_matrices);
+            }
+        }
     }
 
     #[test]

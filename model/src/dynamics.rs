@@ -170,6 +170,23 @@ fn derivative(x: &StateVector, c: &StepConstants, wrench: &Wrench) -> StateVecto
     dx
 }
 
+/// m v, by components when m is diagonal (J and J⁻¹ are: the zero products add nothing, so
+/// the result is the full product's, bit for bit), else the full product.
+#[inline(always)]
+pub(crate) fn mul_maybe_diagonal(m: &Matrix3<f64>, v: &Vector3<f64>) -> Vector3<f64> {
+    let off_diagonal_zero = m.m12 == 0.0
+        && m.m13 == 0.0
+        && m.m21 == 0.0
+        && m.m23 == 0.0
+        && m.m31 == 0.0
+        && m.m32 == 0.0;
+    if off_diagonal_zero {
+        Vector3::new(m.m11 * v.x, m.m22 * v.y, m.m33 * v.z)
+    } else {
+        m * v
+    }
+}
+
 /// Body angular acceleration J⁻¹(τ − ω × Jω) for a torque applied without lag.
 pub fn angular_acceleration(
     inertia: &Matrix3<f64>,
@@ -270,8 +287,17 @@ fn rotation_derivative(
 ) -> RotationRate {
     let applied = if inv_lag.is_some() { *torque } else { *command };
     let total_torque = applied + Vector3::zeros();
-    let omega_dot = inertia_inv * (total_torque - omega.cross(&(inertia * omega)));
-    let q_dot = q * Quaternion::new(0.0, omega.x, omega.y, omega.z) * 0.5;
+    let omega_dot = mul_maybe_diagonal(
+        inertia_inv,
+        &(total_torque - omega.cross(&mul_maybe_diagonal(inertia, omega))),
+    );
+    // q ⊗ (0, ω) · ½, the quaternion product less its zero terms (the same sums otherwise).
+    let q_dot = Quaternion::new(
+        -q.i * omega.x - q.j * omega.y - q.k * omega.z,
+        q.w * omega.x + q.j * omega.z - q.k * omega.y,
+        q.w * omega.y - q.i * omega.z + q.k * omega.x,
+        q.w * omega.z + q.i * omega.y - q.j * omega.x,
+    ) * 0.5;
     RotationRate {
         q: q_dot,
         omega: omega_dot,
@@ -295,27 +321,40 @@ pub fn step_rotation(
 ) -> RotationState {
     let lag = plant.motor_time_constant_s > 0.0;
     let inv_lag = 1.0 / plant.motor_time_constant_s;
-    let command = *torque_command_in_body_nm;
-    let derivative = |q: &Quaternion<f64>, omega: &Vector3<f64>, torque: &Vector3<f64>| {
-        rotation_derivative(
-            inertia,
-            inertia_inv,
-            lag.then_some(inv_lag),
-            &command,
-            q,
-            omega,
-            torque,
-        )
-    };
+    let inv_lag = lag.then_some(inv_lag);
+    let command = torque_command_in_body_nm;
+    // Plain calls rather than closures, so that the four stages inline.
     let q0 = *state.world_from_body.quaternion();
     let (w0, t0) = (state.rate_in_body_rad_s, state.torque_in_body_nm);
-    let stage = |k: &RotationRate, h: f64| {
-        derivative(&(q0 + k.q * h), &(w0 + k.omega * h), &(t0 + k.torque * h))
-    };
-    let k1 = derivative(&q0, &w0, &t0);
-    let k2 = stage(&k1, dt_s / 2.0);
-    let k3 = stage(&k2, dt_s / 2.0);
-    let k4 = stage(&k3, dt_s);
+    let k1 = rotation_derivative(inertia, inertia_inv, inv_lag, command, &q0, &w0, &t0);
+    let h = dt_s / 2.0;
+    let k2 = rotation_derivative(
+        inertia,
+        inertia_inv,
+        inv_lag,
+        command,
+        &(q0 + k1.q * h),
+        &(w0 + k1.omega * h),
+        &(t0 + k1.torque * h),
+    );
+    let k3 = rotation_derivative(
+        inertia,
+        inertia_inv,
+        inv_lag,
+        command,
+        &(q0 + k2.q * h),
+        &(w0 + k2.omega * h),
+        &(t0 + k2.torque * h),
+    );
+    let k4 = rotation_derivative(
+        inertia,
+        inertia_inv,
+        inv_lag,
+        command,
+        &(q0 + k3.q * dt_s),
+        &(w0 + k3.omega * dt_s),
+        &(t0 + k3.torque * dt_s),
+    );
     let sixth = dt_s / 6.0;
     let q = q0 + (k1.q + k2.q * 2.0 + k3.q * 2.0 + k4.q) * sixth;
     RotationState {
@@ -324,7 +363,7 @@ pub fn step_rotation(
         torque_in_body_nm: if lag {
             t0 + (k1.torque + k2.torque * 2.0 + k3.torque * 2.0 + k4.torque) * sixth
         } else {
-            command
+            *command
         },
     }
 }

@@ -361,7 +361,7 @@ impl Simulation {
                 }
             }
             let trig = EulerTrig::from_attitude(&body.world_from_body);
-            let rpy_rate = trig.t_inverse() * body.rate_in_body_rad_s;
+            let rpy_rate = trig.euler_rate(&body.rate_in_body_rad_s);
             let desired = self.attitude_filters[i].update(&outer.desired_rpy_rad, self.dt_s);
             let tau_bar = virtual_input(&sc.attitude, &trig.rpy, &rpy_rate, &desired);
             wrench.torque_command_in_body_nm = torque_effectiveness

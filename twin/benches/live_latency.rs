@@ -7,8 +7,10 @@
 //! flood of the first (emulator at 10× speed: 10 000 frames/s) to check that memory
 //! stays bounded when the twin cannot keep up — the bounded queue drops, counted.
 //!
-//! `cargo bench -p quadtwin-twin --bench live_latency` (QUADTWIN_LIVE_SECONDS: stream length,
-//! default 20).
+//! `cargo bench --profile release -p quadtwin-twin --bench live_latency` (QUADTWIN_LIVE_SECONDS:
+//! stream length, default 20). To compare builds in one run, `QUADTWIN_LIVE_MONITORS=a:b` names
+//! monitor binaries (the emulator stays the one built here) and `QUADTWIN_LIVE_REPS=n` repeats
+//! the 100-drone workloads n times, the monitors interleaved (the flood workloads are skipped).
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
 use std::io::{BufRead, BufReader};
@@ -67,10 +69,11 @@ fn hundred_drones(dir: &Path) -> PathBuf {
     path
 }
 
-/// Starts `quadtwin`; stdout is piped when we read it (the emulator's port and summary), and
-/// discarded otherwise (an unread pipe would fill and block the monitor).
-fn spawn(args: &[&str], read_stdout: bool) -> Child {
-    Command::new(env!("CARGO_BIN_EXE_quadtwin"))
+/// Starts `quadtwin` (`binary`, or the one built here); stdout is piped when we read it (the
+/// emulator's port and summary), and discarded otherwise (an unread pipe would fill and block
+/// the monitor).
+fn spawn(binary: Option<&str>, args: &[&str], read_stdout: bool) -> Child {
+    Command::new(binary.unwrap_or(env!("CARGO_BIN_EXE_quadtwin")))
         .args(args)
         .current_dir(root())
         .stdout(if read_stdout {
@@ -99,10 +102,24 @@ struct Outcome {
 /// Streams `scenario` at `rate_hz` × `speed` for `seconds` of flight to `quadtwin live`
 /// (with `--save live.rrd` when `save`).
 fn run(dir: &Path, scenario: &Path, rate_hz: f64, speed: f64, seconds: f64, save: bool) -> Outcome {
+    run_monitor(None, dir, scenario, rate_hz, speed, seconds, save)
+}
+
+/// [`run`] with `monitor` as the `quadtwin live` binary.
+fn run_monitor(
+    monitor: Option<&str>,
+    dir: &Path,
+    scenario: &Path,
+    rate_hz: f64,
+    speed: f64,
+    seconds: f64,
+    save: bool,
+) -> Outcome {
     let rate = rate_hz.to_string();
     let speed = speed.to_string();
     let duration = seconds.to_string();
     let mut emulator = spawn(
+        None,
         &[
             "sim",
             scenario.to_str().unwrap(),
@@ -145,7 +162,7 @@ fn run(dir: &Path, scenario: &Path, rate_hz: f64, speed: f64, seconds: f64, save
         args.extend(["--save", rrd.to_str().unwrap()]);
     }
     args.extend(config);
-    let mut live = spawn(&args, false);
+    let mut live = spawn(monitor, &args, false);
     let pid = live.id();
     let mut peak_kb = 0;
     let mut rest = String::new();
@@ -209,6 +226,24 @@ fn main() {
     let circle = root().join("data/scenarios/paper-circle.toml");
     let grid = hundred_drones(dir.path());
     println!("live latency, {seconds} s streams on loopback (goal: p99 ≤ 0.5 ms, no drops)");
+    if let Ok(monitors) = std::env::var("QUADTWIN_LIVE_MONITORS") {
+        let reps: usize = std::env::var("QUADTWIN_LIVE_REPS")
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(1);
+        for rep in 0..reps {
+            for save in [true, false] {
+                for monitor in monitors.split(':') {
+                    let o =
+                        run_monitor(Some(monitor), dir.path(), &grid, 360.0, 1.0, seconds, save);
+                    let what = if save { "--save" } else { "no save" };
+                    print(&format!("100×360 Hz {what} #{rep}"), &o);
+                    println!("    monitor {monitor}");
+                }
+            }
+        }
+        return;
+    }
     print(
         "4 drones × 1000 Hz",
         &run(dir.path(), &circle, 1000.0, 1.0, seconds, true),

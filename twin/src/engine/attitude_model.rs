@@ -79,7 +79,7 @@ impl AttitudeModel {
         let sc = &params.scenario;
         for _ in 0..steps as u64 {
             let trig = EulerTrig::from_attitude(&self.body.world_from_body);
-            let rpy_rate = trig.t_inverse() * self.body.rate_in_body_rad_s;
+            let rpy_rate = trig.euler_rate(&self.body.rate_in_body_rad_s);
             let desired = self.filter.update(&self.desired_rpy_rad, h);
             let tau_bar = virtual_input(&sc.attitude, &trig.rpy, &rpy_rate, &desired);
             let torque_command_in_body_nm =

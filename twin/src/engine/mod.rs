@@ -173,11 +173,15 @@ pub struct Engine {
     last_frame_s: Option<f64>,
     period_s: Option<f64>,
     last_time_s: f64,
-    /// Formation edges and their desired lengths |d_ij|, computed once.
+    /// Formation edges (their desired lengths |d_ij| are in `frame`, computed once).
     edges: Vec<(usize, usize)>,
-    edge_desired_distances_m: Vec<f64>,
     /// The reference read from the recording (`reference.kind = "channel"`), when used.
     recorded_reference: Option<RecordedReference>,
+    /// Buffers reused from frame to frame, so that a frame allocates nothing once warm: the
+    /// frame handed to the sink, its events, and emptied set-point lists for `pending`.
+    frame: TwinFrame,
+    events: Vec<TwinEvent>,
+    spare_commands: Vec<Vec<Setpoint>>,
 }
 
 /// The recorded reference: samples waiting for their frame, and the causal fit of those up to
@@ -225,10 +229,18 @@ impl Engine {
             disturbance,
         };
         let edges = scenario.graph.edges();
-        let edge_desired_distances_m = edges
+        let edge_desired_distances_m: Vec<f64> = edges
             .iter()
             .map(|&(a, b)| (scenario.drones[a].offset_m - scenario.drones[b].offset_m).norm())
             .collect();
+        let frame = TwinFrame {
+            time_s: 0.0,
+            log_time_ns: 0,
+            reference_m: Vector3::zeros(),
+            drones: Vec::with_capacity(n),
+            edge_distances_m: Vec::with_capacity(edges.len()),
+            edge_desired_distances_m,
+        };
         Ok(Self {
             outer,
             model_params,
@@ -242,8 +254,10 @@ impl Engine {
             period_s: None,
             last_time_s: 0.0,
             edges,
-            edge_desired_distances_m,
             recorded_reference: None,
+            frame,
+            events: Vec::new(),
+            spare_commands: Vec::new(),
         })
     }
 
@@ -328,11 +342,14 @@ impl Engine {
         self.take_reference_samples(time_ns, first);
 
         let n = self.drones.len();
-        let mut events = Vec::new();
-        let mut frames = Vec::with_capacity(n);
+        let mut events = std::mem::take(&mut self.events);
+        events.clear();
+        let mut frame = std::mem::replace(&mut self.frame, empty_frame());
+        frame.drones.clear();
         for i in 0..n {
             let pose = poses.get(i).copied().flatten();
-            frames.push(self.measure_drone(i, t, pose, &mut events));
+            let drone = self.measure_drone(i, t, pose, &mut events);
+            frame.drones.push(drone);
         }
         // The drones' outer loops ran on this broadcast once it reached them, glitches
         // included: the twin does the same so that it commands what they commanded.
@@ -345,41 +362,40 @@ impl Engine {
         let reference_act = self.reference_at(act_s);
         self.outer
             .round_with_reference(act_s, &reference_act, &mut |_, _, _| {});
-        let commands = (0..n)
-            .map(|i| {
-                let o = self.outer.output(i);
-                (o.desired_rpy_rad, o.u_z_m_s2)
-            })
-            .collect();
+        let mut commands = self.spare_commands.pop().unwrap_or_default();
+        commands.clear();
+        commands.extend((0..n).map(|i| {
+            let o = self.outer.output(i);
+            (o.desired_rpy_rad, o.u_z_m_s2)
+        }));
         self.pending.push_back((act_s, commands));
 
         let reference = self.reference_at(t);
         let z_ref = self.scenario.altitude.target_m;
-        for (i, frame) in frames.iter_mut().enumerate() {
+        for (i, drone) in frame.drones.iter_mut().enumerate() {
             let o = self.outer.output(i);
-            frame.desired_rpy_rad = o.desired_rpy_rad;
-            frame.command_u_m_s2 = o.command_u_m_s2;
-            frame.formation_error_m = o.formation_error_m;
+            drone.desired_rpy_rad = o.desired_rpy_rad;
+            drone.command_u_m_s2 = o.command_u_m_s2;
+            drone.formation_error_m = o.formation_error_m;
             let slot = reference.position_m + self.scenario.drones[i].offset_m;
-            frame.slot_m = Vector3::new(slot.x, slot.y, z_ref);
+            drone.slot_m = Vector3::new(slot.x, slot.y, z_ref);
         }
-        let edge_distances_m = self
-            .edges
-            .iter()
-            .map(|&(a, b)| (frames[a].position_m - frames[b].position_m).norm())
-            .collect();
-        let frame = TwinFrame {
-            time_s: t,
-            log_time_ns: time_ns,
-            reference_m: Vector3::new(reference.position_m.x, reference.position_m.y, z_ref),
-            drones: frames,
-            edge_distances_m,
-            edge_desired_distances_m: self.edge_desired_distances_m.clone(),
-        };
-        sink.frame(&frame)?;
-        for e in &events {
-            sink.event(e)?;
-        }
+        frame.edge_distances_m.clear();
+        let drones = &frame.drones;
+        frame.edge_distances_m.extend(
+            self.edges
+                .iter()
+                .map(|&(a, b)| (drones[a].position_m - drones[b].position_m).norm()),
+        );
+        frame.time_s = t;
+        frame.log_time_ns = time_ns;
+        frame.reference_m = Vector3::new(reference.position_m.x, reference.position_m.y, z_ref);
+        let delivered = sink
+            .frame(&frame)
+            .and_then(|()| events.iter().try_for_each(|e| sink.event(e)));
+        self.frame = frame;
+        self.events = events;
+        delivered?;
         self.last_frame_s = Some(t);
         self.last_time_s = t;
         Ok(true)
@@ -463,11 +479,12 @@ impl Engine {
             self.step_models(apply_s - now);
             now = apply_s;
             if let Some((_, commands)) = self.pending.pop_front() {
-                for (d, (desired, u_z)) in self.drones.iter_mut().zip(commands) {
+                for (d, &(desired, u_z)) in self.drones.iter_mut().zip(&commands) {
                     if let Some(m) = d.model.as_mut() {
                         m.command(desired, u_z);
                     }
                 }
+                self.spare_commands.push(commands);
             }
         }
         self.step_models(t - now);
@@ -605,6 +622,7 @@ impl Engine {
                 &self.scenario,
                 t,
                 &pose,
+                &measured_rpy,
                 u_z,
                 mass_kg,
                 params,
@@ -665,6 +683,19 @@ impl Engine {
     }
 }
 
+/// A frame without drones or edges (allocates nothing): the placeholder while the reused frame
+/// is being filled.
+fn empty_frame() -> TwinFrame {
+    TwinFrame {
+        time_s: 0.0,
+        log_time_ns: 0,
+        reference_m: Vector3::zeros(),
+        drones: Vec::new(),
+        edge_distances_m: Vec::new(),
+        edge_desired_distances_m: Vec::new(),
+    }
+}
+
 fn missing_event(drone: usize, run: MissingRun, t: f64, params: &TwinParams) -> TwinEvent {
     let issue = if t - run.start_s >= params.tracking_loss_s {
         MocapIssue::TrackingLoss
@@ -686,6 +717,7 @@ fn disturbance_update(
     scenario: &Scenario,
     t: f64,
     pose: &MeasuredPose,
+    measured_rpy_rad: &Vector3<f64>,
     u_z_m_s2: f64,
     mass_kg: f64,
     params: &TwinParams,
@@ -695,7 +727,7 @@ fn disturbance_update(
     let v = est.velocity.update(t, pose.position_m);
     let dt = est.last_t.map_or(0.0, |t0| t - t0);
     est.last_t = Some(t);
-    let rpy = euler_zyx(&pose.world_from_body);
+    let rpy = measured_rpy_rad;
     let command_n =
         quadtwin_model::altitude::thrust(mass_kg, vehicle.gravity_m_s2, u_z_m_s2, rpy.x, rpy.y);
     let tau = scenario.plant.motor_time_constant_s;

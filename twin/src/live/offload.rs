@@ -17,6 +17,11 @@ use crate::engine::{OnboardSample, TwinEvent, TwinFrame, TwinSetup, TwinSink};
 /// Messages the channel holds before the twin waits for the sink thread.
 pub const CAPACITY: usize = 4096;
 
+/// Frames the sink thread hands back for reuse: the twin refills a returned frame in place
+/// instead of allocating its Vecs anew, and no frame is freed on the other thread (glibc's
+/// cross-thread frees are slow).
+const SPARE_FRAMES: usize = 64;
+
 enum Message {
     Setup(Box<TwinSetup>),
     Frame(Box<TwinFrame>),
@@ -27,6 +32,7 @@ enum Message {
 /// Runs an inner [`TwinSink`] on a thread of its own.
 pub struct OffloadedSink {
     tx: Option<SyncSender<Message>>,
+    spare: Receiver<Box<TwinFrame>>,
     worker: Option<JoinHandle<anyhow::Result<()>>>,
 }
 
@@ -34,12 +40,14 @@ impl OffloadedSink {
     /// Moves `inner` to a new thread named `name`.
     pub fn spawn(name: &str, inner: Box<dyn TwinSink + Send>) -> anyhow::Result<Self> {
         let (tx, rx) = mpsc::sync_channel(CAPACITY);
+        let (spare_tx, spare) = mpsc::sync_channel(SPARE_FRAMES);
         let worker = std::thread::Builder::new()
             .name(name.to_owned())
-            .spawn(move || work(inner, &rx))
+            .spawn(move || work(inner, &rx, &spare_tx))
             .context("starting the sink thread")?;
         Ok(Self {
             tx: Some(tx),
+            spare,
             worker: Some(worker),
         })
     }
@@ -67,12 +75,20 @@ impl OffloadedSink {
     }
 }
 
-fn work(mut inner: Box<dyn TwinSink + Send>, rx: &Receiver<Message>) -> anyhow::Result<()> {
+fn work(
+    mut inner: Box<dyn TwinSink + Send>,
+    rx: &Receiver<Message>,
+    spare: &SyncSender<Box<TwinFrame>>,
+) -> anyhow::Result<()> {
     // Ends when the sender is dropped (finish) after everything queued was handled.
     for message in rx {
         match message {
             Message::Setup(setup) => inner.setup(&setup)?,
-            Message::Frame(frame) => inner.frame(&frame)?,
+            Message::Frame(frame) => {
+                inner.frame(&frame)?;
+                // Back to the twin; when it holds enough spares already, dropped here.
+                let _ = spare.try_send(frame);
+            }
             Message::Event(event) => inner.event(&event)?,
             Message::Onboard(sample) => inner.onboard(&sample)?,
         }
@@ -85,7 +101,14 @@ impl TwinSink for OffloadedSink {
         self.send(Message::Setup(Box::new(setup.clone())))
     }
     fn frame(&mut self, frame: &TwinFrame) -> anyhow::Result<()> {
-        self.send(Message::Frame(Box::new(frame.clone())))
+        let copy = match self.spare.try_recv() {
+            Ok(mut spare) => {
+                refill(&mut spare, frame);
+                spare
+            }
+            Err(_) => Box::new(frame.clone()),
+        };
+        self.send(Message::Frame(copy))
     }
     fn event(&mut self, event: &TwinEvent) -> anyhow::Result<()> {
         self.send(Message::Event(event.clone()))
@@ -96,6 +119,18 @@ impl TwinSink for OffloadedSink {
     fn finish(&mut self) -> anyhow::Result<()> {
         self.join()
     }
+}
+
+/// `*frame = source.clone()`, reusing `frame`'s allocations (the derived `clone_from` would not).
+fn refill(frame: &mut TwinFrame, source: &TwinFrame) {
+    frame.time_s = source.time_s;
+    frame.log_time_ns = source.log_time_ns;
+    frame.reference_m = source.reference_m;
+    frame.drones.clone_from(&source.drones);
+    frame.edge_distances_m.clone_from(&source.edge_distances_m);
+    frame
+        .edge_desired_distances_m
+        .clone_from(&source.edge_desired_distances_m);
 }
 
 impl Drop for OffloadedSink {
