@@ -171,6 +171,22 @@ impl OuterLoops {
         reference: &ReferenceSample,
         patch: &mut LinkPatch<'_>,
     ) {
+        self.round_seeing(t_s, reference, Some(patch));
+    }
+
+    /// [`Self::round_with_reference`] with every drone seeing the broadcast as it is (the
+    /// twin's case): the same round as with a no-op patch, without copying the n states and
+    /// commands once per drone (O(n²) per round).
+    pub fn round_as_broadcast(&mut self, t_s: f64, reference: &ReferenceSample) {
+        self.round_seeing(t_s, reference, None);
+    }
+
+    fn round_seeing(
+        &mut self,
+        t_s: f64,
+        reference: &ReferenceSample,
+        mut patch: Option<&mut LinkPatch<'_>>,
+    ) {
         let reference = *reference;
         let n = self.len();
         let mut scratch = std::mem::take(&mut self.scratch);
@@ -181,23 +197,26 @@ impl OuterLoops {
         scratch.feedback.clear();
         scratch.neighbour_means.clear();
         for i in 0..n {
-            scratch.states.clear();
-            scratch.states.extend_from_slice(&scratch.broadcast_states);
-            scratch.commands.clear();
-            scratch.commands.extend_from_slice(&self.broadcast_commands);
-            patch(i, &mut scratch.states, &mut scratch.commands);
-            let e = formation_error(&self.graph, i, &scratch.states, &self.offsets_m, &reference);
+            let (states, commands) = match patch.as_mut() {
+                Some(patch) => {
+                    scratch.states.clear();
+                    scratch.states.extend_from_slice(&scratch.broadcast_states);
+                    scratch.commands.clear();
+                    scratch.commands.extend_from_slice(&self.broadcast_commands);
+                    patch(i, &mut scratch.states, &mut scratch.commands);
+                    (&scratch.states, &scratch.commands)
+                }
+                None => (&scratch.broadcast_states, &self.broadcast_commands),
+            };
+            let e = formation_error(&self.graph, i, states, &self.offsets_m, &reference);
             self.outputs[i].formation_error_m = e.position_m;
             scratch.feedback.push(Vector2::new(
                 self.controller.feedback(e.position_m.x, e.velocity_m_s.x),
                 self.controller.feedback(e.position_m.y, e.velocity_m_s.y),
             ));
-            scratch.neighbour_means.push(neighbour_command_mean(
-                &self.graph,
-                i,
-                &scratch.commands,
-                &reference.acceleration_m_s2,
-            ));
+            let mean =
+                neighbour_command_mean(&self.graph, i, commands, &reference.acceleration_m_s2);
+            scratch.neighbour_means.push(mean);
         }
         let joint = self
             .joint

@@ -461,3 +461,27 @@ fn displaced_drone_shows_a_formation_error() {
     // UAV 3 is a follower with two neighbours: e = 0.1 m along x.
     assert!((e - Vector2::new(0.1, 0.0)).norm() < 1e-9, "{e}");
 }
+
+/// The twin's round without link patches is the simulator's round with a no-op patch, bit for
+/// bit.
+#[test]
+fn round_as_broadcast_equals_a_round_with_a_no_op_patch() {
+    use quadtwin_model::onboard::OuterLoops;
+    let scenario = paper_circle();
+    let mut patched = OuterLoops::new(&scenario).unwrap();
+    let mut plain = OuterLoops::new(&scenario).unwrap();
+    for k in 0..200 {
+        let t = f64::from(k) / 240.0;
+        for (i, d) in scenario.drones.iter().enumerate() {
+            let wobble = Vector3::new((3.0 * t + i as f64).sin(), (2.0 * t).cos(), 0.01 * t);
+            patched.measure(i, t, d.initial_position_m + wobble);
+            plain.measure(i, t, d.initial_position_m + wobble);
+        }
+        let reference = scenario.reference.sample(t);
+        patched.round_with_reference(t, &reference, &mut |_, _, _| {});
+        plain.round_as_broadcast(t, &reference);
+        for i in 0..scenario.drones.len() {
+            assert_eq!(patched.output(i), plain.output(i));
+        }
+    }
+}

@@ -360,8 +360,7 @@ impl Engine {
         }
         let act_s = t + self.params.latency_s;
         let reference_act = self.reference_at(act_s);
-        self.outer
-            .round_with_reference(act_s, &reference_act, &mut |_, _, _| {});
+        self.outer.round_as_broadcast(act_s, &reference_act);
         let mut commands = self.spare_commands.pop().unwrap_or_default();
         commands.clear();
         commands.extend((0..n).map(|i| {
