@@ -25,25 +25,27 @@ pub(crate) enum Admit {
     Duplicate,
 }
 
-struct Entry<T> {
+struct Entry {
     time: u64,
     seq: u64,
     body: u32,
-    item: T,
+    /// Where the item waits in `Reorder::items`: the heap moves only these small keys around,
+    /// not the items (sifting the items themselves was ~7 % of the reading thread's time).
+    slot: usize,
 }
 
-impl<T> PartialEq for Entry<T> {
+impl PartialEq for Entry {
     fn eq(&self, other: &Self) -> bool {
         (self.time, self.seq) == (other.time, other.seq)
     }
 }
-impl<T> Eq for Entry<T> {}
-impl<T> PartialOrd for Entry<T> {
+impl Eq for Entry {}
+impl PartialOrd for Entry {
     fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
         Some(self.cmp(other))
     }
 }
-impl<T> Ord for Entry<T> {
+impl Ord for Entry {
     /// By time, then arrival: poses of equal time keep their arrival order.
     fn cmp(&self, other: &Self) -> Ordering {
         (self.time, self.seq).cmp(&(other.time, other.seq))
@@ -54,7 +56,9 @@ impl<T> Ord for Entry<T> {
 pub(crate) struct Reorder<T> {
     window_ns: u64,
     max_len: usize,
-    heap: BinaryHeap<Reverse<Entry<T>>>,
+    heap: BinaryHeap<Reverse<Entry>>,
+    items: Vec<Option<T>>,
+    free_slots: Vec<usize>,
     next_seq: u64,
     newest: Option<u64>,
     last_released: Option<u64>,
@@ -71,6 +75,8 @@ impl<T> Reorder<T> {
             window_ns,
             max_len: max_len.max(1),
             heap: BinaryHeap::new(),
+            items: Vec::new(),
+            free_slots: Vec::new(),
             next_seq: 0,
             newest: None,
             last_released: None,
@@ -113,11 +119,21 @@ impl<T> Reorder<T> {
         self.newest = Some(self.newest.map_or(time, |n| n.max(time)));
         let seq = self.next_seq;
         self.next_seq += 1;
+        let slot = match self.free_slots.pop() {
+            Some(slot) => {
+                self.items[slot] = Some(item);
+                slot
+            }
+            None => {
+                self.items.push(Some(item));
+                self.items.len() - 1
+            }
+        };
         self.heap.push(Reverse(Entry {
             time,
             seq,
             body,
-            item,
+            slot,
         }));
     }
 
@@ -138,7 +154,10 @@ impl<T> Reorder<T> {
         self.held.remove(&(entry.body, entry.time));
         self.released_by_body.insert(entry.body, entry.time);
         self.last_released = Some(entry.time);
-        Some((entry.time, entry.item))
+        let item = self.items[entry.slot].take();
+        self.free_slots.push(entry.slot);
+        assert!(item.is_some(), "a heap entry without its item");
+        item.map(|item| (entry.time, item))
     }
 
     /// Items held.
