@@ -463,7 +463,7 @@ struct OpenChunk {
 struct Core {
     options: ReaderOptions,
     schemas: HashMap<u16, SchemaInfo>,
-    channels: HashMap<u16, ChannelState>,
+    channels: HashMap<u16, ChannelState, crate::reorder::IntBuild>,
     bodies: HashMap<String, u32>,
     /// Time of each body's last pose (by body id), for clock-jump checks.
     body_clocks: Vec<u64>,
@@ -480,7 +480,7 @@ impl Core {
             reorder: Reorder::new(options.reorder_window_ns, options.max_buffered_poses),
             options,
             schemas: HashMap::new(),
-            channels: HashMap::new(),
+            channels: HashMap::default(),
             bodies: HashMap::new(),
             body_clocks: Vec::new(),
             onboard_streams: HashMap::new(),

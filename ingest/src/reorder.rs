@@ -13,6 +13,33 @@
 
 use std::cmp::{Ordering, Reverse};
 use std::collections::{BinaryHeap, HashMap, HashSet};
+use std::hash::{BuildHasherDefault, Hasher};
+
+/// A multiply-rotate hasher (FxHash's) for small integer keys looked up per message (this
+/// buffer's, the reader's channel ids): SipHash, the default, was ~3 % of the reading thread.
+/// The keys are body indices, timestamps and channel ids, whose worst case is a slower lookup,
+/// not a wrong one.
+#[derive(Default, Clone, Copy)]
+pub(crate) struct IntHasher(u64);
+
+impl Hasher for IntHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(u64::from(b));
+        }
+    }
+    fn write_u32(&mut self, n: u32) {
+        self.write_u64(u64::from(n));
+    }
+    fn write_u64(&mut self, n: u64) {
+        self.0 = (self.0.rotate_left(5) ^ n).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+    }
+}
+
+pub(crate) type IntBuild = BuildHasherDefault<IntHasher>;
 
 /// Why a pose was not admitted.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -63,9 +90,9 @@ pub(crate) struct Reorder<T> {
     newest: Option<u64>,
     last_released: Option<u64>,
     /// (body, time) of every held item.
-    held: HashSet<(u32, u64)>,
+    held: HashSet<(u32, u64), IntBuild>,
     /// Time of each body's last released item.
-    released_by_body: HashMap<u32, u64>,
+    released_by_body: HashMap<u32, u64, IntBuild>,
 }
 
 impl<T> Reorder<T> {
@@ -80,8 +107,8 @@ impl<T> Reorder<T> {
             next_seq: 0,
             newest: None,
             last_released: None,
-            held: HashSet::new(),
-            released_by_body: HashMap::new(),
+            held: HashSet::default(),
+            released_by_body: HashMap::default(),
         }
     }
 
