@@ -13,6 +13,33 @@
 
 use std::cmp::{Ordering, Reverse};
 use std::collections::{BinaryHeap, HashMap, HashSet};
+use std::hash::{BuildHasherDefault, Hasher};
+
+/// A multiply-rotate hasher (FxHash's) for small integer keys looked up per message (this
+/// buffer's, the reader's channel ids): SipHash, the default, was ~3 % of the reading thread.
+/// The keys are body indices, timestamps and channel ids, whose worst case is a slower lookup,
+/// not a wrong one.
+#[derive(Default, Clone, Copy)]
+pub(crate) struct IntHasher(u64);
+
+impl Hasher for IntHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(u64::from(b));
+        }
+    }
+    fn write_u32(&mut self, n: u32) {
+        self.write_u64(u64::from(n));
+    }
+    fn write_u64(&mut self, n: u64) {
+        self.0 = (self.0.rotate_left(5) ^ n).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+    }
+}
+
+pub(crate) type IntBuild = BuildHasherDefault<IntHasher>;
 
 /// Why a pose was not admitted.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -25,25 +52,27 @@ pub(crate) enum Admit {
     Duplicate,
 }
 
-struct Entry<T> {
+struct Entry {
     time: u64,
     seq: u64,
     body: u32,
-    item: T,
+    /// Where the item waits in `Reorder::items`: the heap moves only these small keys around,
+    /// not the items (sifting the items themselves was ~7 % of the reading thread's time).
+    slot: usize,
 }
 
-impl<T> PartialEq for Entry<T> {
+impl PartialEq for Entry {
     fn eq(&self, other: &Self) -> bool {
         (self.time, self.seq) == (other.time, other.seq)
     }
 }
-impl<T> Eq for Entry<T> {}
-impl<T> PartialOrd for Entry<T> {
+impl Eq for Entry {}
+impl PartialOrd for Entry {
     fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
         Some(self.cmp(other))
     }
 }
-impl<T> Ord for Entry<T> {
+impl Ord for Entry {
     /// By time, then arrival: poses of equal time keep their arrival order.
     fn cmp(&self, other: &Self) -> Ordering {
         (self.time, self.seq).cmp(&(other.time, other.seq))
@@ -54,14 +83,16 @@ impl<T> Ord for Entry<T> {
 pub(crate) struct Reorder<T> {
     window_ns: u64,
     max_len: usize,
-    heap: BinaryHeap<Reverse<Entry<T>>>,
+    heap: BinaryHeap<Reverse<Entry>>,
+    items: Vec<Option<T>>,
+    free_slots: Vec<usize>,
     next_seq: u64,
     newest: Option<u64>,
     last_released: Option<u64>,
     /// (body, time) of every held item.
-    held: HashSet<(u32, u64)>,
+    held: HashSet<(u32, u64), IntBuild>,
     /// Time of each body's last released item.
-    released_by_body: HashMap<u32, u64>,
+    released_by_body: HashMap<u32, u64, IntBuild>,
 }
 
 impl<T> Reorder<T> {
@@ -71,11 +102,13 @@ impl<T> Reorder<T> {
             window_ns,
             max_len: max_len.max(1),
             heap: BinaryHeap::new(),
+            items: Vec::new(),
+            free_slots: Vec::new(),
             next_seq: 0,
             newest: None,
             last_released: None,
-            held: HashSet::new(),
-            released_by_body: HashMap::new(),
+            held: HashSet::default(),
+            released_by_body: HashMap::default(),
         }
     }
 
@@ -113,11 +146,21 @@ impl<T> Reorder<T> {
         self.newest = Some(self.newest.map_or(time, |n| n.max(time)));
         let seq = self.next_seq;
         self.next_seq += 1;
+        let slot = match self.free_slots.pop() {
+            Some(slot) => {
+                self.items[slot] = Some(item);
+                slot
+            }
+            None => {
+                self.items.push(Some(item));
+                self.items.len() - 1
+            }
+        };
         self.heap.push(Reverse(Entry {
             time,
             seq,
             body,
-            item,
+            slot,
         }));
     }
 
@@ -138,7 +181,10 @@ impl<T> Reorder<T> {
         self.held.remove(&(entry.body, entry.time));
         self.released_by_body.insert(entry.body, entry.time);
         self.last_released = Some(entry.time);
-        Some((entry.time, entry.item))
+        let item = self.items[entry.slot].take();
+        self.free_slots.push(entry.slot);
+        assert!(item.is_some(), "a heap entry without its item");
+        item.map(|item| (entry.time, item))
     }
 
     /// Items held.
