@@ -531,16 +531,23 @@ fn live_command(
     };
     let source = format!("NatNet {}:{}", natnet_args.server, natnet_args.command_port);
     let mut report_sink = report::ReportSink::new(source);
-    // Small batches even to a file (a second of flight each), encoded on their own thread so
-    // that the twin never waits for Rerun.
-    let mut rerun_sink = rerun_sink("live", rerun_args)
-        .map_err(runtime)?
-        .map(|sink| {
-            let sink = sink.with_batch_limits(quadtwin_twin::rerun_sink::BatchLimits::LIVE);
-            live::offload::OffloadedSink::spawn("rerun-sink", Box::new(sink))
-        })
-        .transpose()
-        .map_err(runtime)?;
+    // Small batches even to a file (a second of flight each), built and encoded on a thread of
+    // the lowest priority (with Rerun's own threads), so that the twin never waits for Rerun.
+    let rerun_sinks = quadtwin_twin::rerun_sink::RerunSinks {
+        save: rerun_args.save.clone(),
+        spawn: rerun_args.spawn,
+        connect: rerun_args.connect.clone(),
+    };
+    let mut rerun_sink = if rerun_sinks.is_empty() {
+        None
+    } else {
+        let make = move || -> anyhow::Result<Box<dyn quadtwin_twin::engine::TwinSink + Send>> {
+            let sink = quadtwin_twin::rerun_sink::RerunSink::new(&rerun_sinks, "live")?
+                .with_batch_limits(quadtwin_twin::rerun_sink::BatchLimits::LIVE);
+            Ok(Box::new(sink))
+        };
+        Some(live::offload::OffloadedSink::spawn_background("rerun-sink", make).map_err(runtime)?)
+    };
     let mut sinks: Vec<&mut dyn quadtwin_twin::engine::TwinSink> = vec![&mut report_sink];
     if let Some(s) = rerun_sink.as_mut() {
         sinks.push(s);

@@ -3,6 +3,12 @@
 //! not stall the live twin. The hand-over is the "Rerun log enqueue" of the latency figures,
 //! as Rerun's own `log` enqueues to its batcher thread.
 //!
+//! [`OffloadedSink::spawn_background`] also lowers the thread to the lowest scheduling priority
+//! (nice 19 on Linux) before it builds the sink, so that the threads the sink starts (Rerun's
+//! batcher and file writer) inherit it: on a busy machine the scheduler then lets the twin run
+//! as soon as a frame arrives, instead of finishing a slice of Rerun's encoding first. The
+//! twin's alerts and decisions come first; its Rerun output is background work.
+//!
 //! When the sink thread falls behind by [`CAPACITY`] messages, the twin waits for it (back
 //! pressure, so memory stays bounded), and the network queue upstream starts dropping frames,
 //! counted. The first error of the inner sink is returned by the next call and by `finish`.
@@ -39,12 +45,50 @@ pub struct OffloadedSink {
 impl OffloadedSink {
     /// Moves `inner` to a new thread named `name`.
     pub fn spawn(name: &str, inner: Box<dyn TwinSink + Send>) -> anyhow::Result<Self> {
+        Self::start(name, false, move || Ok(inner))
+    }
+
+    /// Starts a thread named `name` at the lowest scheduling priority and builds the sink
+    /// there with `make` (whose threads inherit the priority); `make`'s error is returned here.
+    pub fn spawn_background<F>(name: &str, make: F) -> anyhow::Result<Self>
+    where
+        F: FnOnce() -> anyhow::Result<Box<dyn TwinSink + Send>> + Send + 'static,
+    {
+        Self::start(name, true, make)
+    }
+
+    fn start<F>(name: &str, background: bool, make: F) -> anyhow::Result<Self>
+    where
+        F: FnOnce() -> anyhow::Result<Box<dyn TwinSink + Send>> + Send + 'static,
+    {
         let (tx, rx) = mpsc::sync_channel(CAPACITY);
         let (spare_tx, spare) = mpsc::sync_channel(SPARE_FRAMES);
+        let (built_tx, built) = mpsc::sync_channel::<anyhow::Result<()>>(1);
         let worker = std::thread::Builder::new()
             .name(name.to_owned())
-            .spawn(move || work(inner, &rx, &spare_tx))
+            .spawn(move || {
+                if background {
+                    // Best effort: where the OS refuses, Rerun merely competes as before.
+                    let _ = thread_priority::set_current_thread_priority(
+                        thread_priority::ThreadPriority::Min,
+                    );
+                }
+                let inner = match make() {
+                    Ok(inner) => {
+                        let _ = built_tx.send(Ok(()));
+                        inner
+                    }
+                    Err(e) => {
+                        let _ = built_tx.send(Err(e));
+                        return Ok(());
+                    }
+                };
+                work(inner, &rx, &spare_tx)
+            })
             .context("starting the sink thread")?;
+        built
+            .recv()
+            .map_err(|_| anyhow!("the sink thread ended before its sink was built"))??;
         Ok(Self {
             tx: Some(tx),
             spare,
@@ -217,6 +261,57 @@ mod tests {
         assert_eq!(seen[1], "frame 0");
         assert_eq!(seen[10_000], "frame 9999");
         assert_eq!(seen[10_001], "finish");
+    }
+
+    /// This thread's nice value (Linux), from /proc.
+    #[cfg(target_os = "linux")]
+    fn nice() -> i64 {
+        let stat = std::fs::read_to_string("/proc/thread-self/stat").unwrap();
+        let after_name = stat.rsplit(')').next().unwrap();
+        after_name
+            .split_whitespace()
+            .nth(16)
+            .unwrap()
+            .parse()
+            .unwrap()
+    }
+
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn a_background_sink_and_the_threads_it_starts_run_at_the_lowest_priority() {
+        struct Probe(Arc<Mutex<Vec<i64>>>);
+        impl TwinSink for Probe {
+            fn setup(&mut self, _: &TwinSetup) -> anyhow::Result<()> {
+                self.0.lock().unwrap().push(nice());
+                Ok(())
+            }
+            fn frame(&mut self, _: &TwinFrame) -> anyhow::Result<()> {
+                Ok(())
+            }
+            fn event(&mut self, _: &TwinEvent) -> anyhow::Result<()> {
+                Ok(())
+            }
+            fn finish(&mut self) -> anyhow::Result<()> {
+                Ok(())
+            }
+        }
+        let before = nice();
+        let seen = Arc::new(Mutex::new(Vec::new()));
+        let inner_seen = Arc::clone(&seen);
+        let mut sink = OffloadedSink::spawn_background("test-sink", move || {
+            // A thread the sink starts while being built, as Rerun's writer is.
+            let child = std::thread::spawn(nice).join().unwrap();
+            inner_seen.lock().unwrap().push(child);
+            Ok(Box::new(Probe(inner_seen)) as Box<dyn TwinSink + Send>)
+        })
+        .unwrap();
+        sink.setup(&setup()).unwrap();
+        sink.finish().unwrap();
+        assert_eq!(*seen.lock().unwrap(), [19, 19]);
+        assert_eq!(nice(), before, "the caller's priority is untouched");
+
+        let failed = OffloadedSink::spawn_background("test-sink", || anyhow::bail!("no disk"));
+        assert!(failed.err().unwrap().to_string().contains("no disk"));
     }
 
     #[test]
