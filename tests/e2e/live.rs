@@ -13,7 +13,8 @@ use std::time::{Duration, Instant};
 use serde_json::Value;
 
 use crate::support::{
-    quadtwin, quadtwin_bin, quadtwin_ok, read_json, root, rows, rrd_entities, scenario,
+    assert_rrd_verifies, quadtwin, quadtwin_bin, quadtwin_ok, read_json, root, rows, rrd_entities,
+    scenario,
 };
 
 /// A process of ours, killed (by its PID, through the handle) when dropped.
@@ -438,15 +439,7 @@ fn ctrl_c_finalizes_the_files_and_kill_9_leaves_a_readable_recording() {
         .sum();
     assert_eq!(poses, 4 * frames - untracked, "{summary:#}");
     // The .rrd was finalized too: Rerun's own checker accepts it, one row per frame.
-    let verify = Command::new(quadtwin_test_support::venv_tool("rerun"))
-        .args(["rrd", "verify", rrd.to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert!(
-        verify.status.success(),
-        "rerun rrd verify: {}",
-        String::from_utf8_lossy(&verify.stderr)
-    );
+    assert_rrd_verifies(&rrd);
     let entities = rrd_entities(&rrd);
     assert_eq!(rows(&entities, "/world/drones/uav1"), frames);
     assert_eq!(rows(&entities, "/plots/uav3/pitch/twin"), frames);

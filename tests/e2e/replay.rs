@@ -2,7 +2,7 @@ use std::path::PathBuf;
 
 use serde_json::Value;
 
-use crate::support::{quadtwin, quadtwin_ok, replay_report, root, scenario};
+use crate::support::{assert_rrd_verifies, quadtwin, quadtwin_ok, replay_report, root, scenario};
 
 /// Exit code of `replay --fail-on-deviation` when a deviation occurred.
 const EXIT_DEVIATION: i32 = 4;
@@ -188,10 +188,6 @@ fn replaying_a_fresh_simulation_at_360_hz_works_too() {
 }
 
 /// The `rerun` CLI of the test-tools venv (next to its Python).
-fn rerun_cli() -> PathBuf {
-    quadtwin_test_support::venv_tool("rerun")
-}
-
 #[test]
 fn replay_rrd_decodes_with_rerun_and_passes_rrd_verify() {
     let dir = tempfile::tempdir().unwrap();
@@ -201,15 +197,7 @@ fn replay_rrd_decodes_with_rerun_and_passes_rrd_verify() {
         &["--save", rrd.to_str().unwrap()],
     );
     assert!(stdout.contains("rerun "), "prints how to open it: {stdout}");
-    let verify = std::process::Command::new(rerun_cli())
-        .args(["rrd", "verify", rrd.to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert!(
-        verify.status.success(),
-        "rerun rrd verify: {}",
-        String::from_utf8_lossy(&verify.stderr)
-    );
+    assert_rrd_verifies(&rrd);
 
     let summary = quadtwin_test_support::pytool_json("rrd_summary.py", &[rrd.as_os_str()]);
     let recording = &summary["recordings"][0];

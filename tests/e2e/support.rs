@@ -95,3 +95,17 @@ pub fn rows(entities: &Value, path: &str) -> u64 {
         .as_u64()
         .unwrap_or_else(|| panic!("{path} missing"))
 }
+
+/// Asserts that Rerun's own checker (`rerun rrd verify`, the venv's rerun-sdk) accepts `rrd`.
+pub fn assert_rrd_verifies(rrd: &Path) {
+    let verify = Command::new(quadtwin_test_support::venv_tool("rerun"))
+        .args(["rrd", "verify", rrd.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(
+        verify.status.success(),
+        "rerun rrd verify {}: {}",
+        rrd.display(),
+        String::from_utf8_lossy(&verify.stderr)
+    );
+}
