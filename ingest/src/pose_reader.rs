@@ -121,6 +121,18 @@ pub enum ReadItem {
     Reference(ReferenceMessage),
 }
 
+impl ReadItem {
+    /// What the item is of, for skip details: the body, `onboard <kind> of <drone>` or
+    /// `the reference`.
+    pub fn source(&self) -> String {
+        match self {
+            Self::Pose(p) => p.body.clone(),
+            Self::Onboard(o) => format!("onboard {} of {}", o.kind, o.drone),
+            Self::Reference(_) => "the reference".to_owned(),
+        }
+    }
+}
+
 /// One sample of the recorded formation reference r(t), checked (finite).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReferenceMessage {
@@ -999,14 +1011,7 @@ impl Core {
                 frame_id: &pose.frame_id,
             },
         );
-        let time = match (self.options.time_source, pose.stamp) {
-            (TimeSource::LogTime, _) => log_time,
-            (TimeSource::HeaderStamp, Some(stamp)) => stamp,
-            (TimeSource::HeaderStamp, None) => {
-                self.report.stamp_fallbacks += 1;
-                log_time
-            }
-        };
+        let time = self.order_time(log_time, pose.stamp);
 
         let body_id = match self.bodies.get(&body) {
             Some(id) => *id,
@@ -1046,20 +1051,6 @@ impl Core {
             return skip(self, SkipReason::ClockJump, detail);
         }
 
-        match self.reorder.admit(time.0, body_id) {
-            Admit::Accepted => {}
-            Admit::Late { floor } => {
-                let detail = format!(
-                    "{body} at {} ns arrived after poses up to {floor} ns were placed (window {window} ns)",
-                    time.0
-                );
-                return skip(self, SkipReason::OutOfOrder, detail);
-            }
-            Admit::Duplicate => {
-                let detail = format!("{body} already has a pose at {} ns", time.0);
-                return skip(self, SkipReason::DuplicateTimestamp, detail);
-            }
-        }
         let message = PoseMessage {
             topic: topic.to_owned(),
             body,
@@ -1069,8 +1060,14 @@ impl Core {
             position_m,
             world_from_body,
         };
-        self.reorder.push(time.0, body_id, ReadItem::Pose(message));
-        self.report.max_buffered_poses = self.report.max_buffered_poses.max(self.reorder.len());
+        self.buffer(
+            time,
+            body_id,
+            ReadItem::Pose(message),
+            topic,
+            log_time,
+            offset,
+        );
     }
 
     /// Validates one decoded reference sample and buffers it.
@@ -1090,40 +1087,17 @@ impl Core {
             let detail = format!("reference ({}, {}, {})", p.x, p.y, p.z);
             return skip(self, SkipReason::NanPose, detail);
         }
-        let time = match (self.options.time_source, sample.stamp) {
-            (TimeSource::LogTime, _) => log_time,
-            (TimeSource::HeaderStamp, Some(stamp)) => stamp,
-            (TimeSource::HeaderStamp, None) => {
-                self.report.stamp_fallbacks += 1;
-                log_time
-            }
-        };
+        let time = self.order_time(log_time, sample.stamp);
         // One stream id past every body's and onboard channel's.
         let stream = (2 * MAX_BODIES) as u32;
-        let window = self.options.reorder_window_ns;
-        match self.reorder.admit(time.0, stream) {
-            Admit::Accepted => {}
-            Admit::Late { floor } => {
-                let detail = format!(
-                    "reference at {} ns arrived after samples up to {floor} ns were placed (window {window} ns)",
-                    time.0
-                );
-                return skip(self, SkipReason::OutOfOrder, detail);
-            }
-            Admit::Duplicate => {
-                let detail = format!("the reference already has a sample at {} ns", time.0);
-                return skip(self, SkipReason::DuplicateTimestamp, detail);
-            }
-        }
         let message = ReferenceMessage {
             topic: topic.to_owned(),
             log_time,
             stamp: sample.stamp,
             position_m: p,
         };
-        self.reorder
-            .push(time.0, stream, ReadItem::Reference(message));
-        self.report.max_buffered_poses = self.report.max_buffered_poses.max(self.reorder.len());
+        let item = ReadItem::Reference(message);
+        self.buffer(time, stream, item, topic, log_time, offset);
     }
 
     /// Validates one decoded onboard sample, converts it to Euler angles and buffers it.
@@ -1168,14 +1142,7 @@ impl Core {
                 nalgebra::Vector3::new(roll, pitch, yaw)
             }
         };
-        let time = match (self.options.time_source, sample.stamp) {
-            (TimeSource::LogTime, _) => log_time,
-            (TimeSource::HeaderStamp, Some(stamp)) => stamp,
-            (TimeSource::HeaderStamp, None) => {
-                self.report.stamp_fallbacks += 1;
-                log_time
-            }
-        };
+        let time = self.order_time(log_time, sample.stamp);
         let stream = match self.onboard_streams.get(&channel) {
             Some(id) => *id,
             None if self.onboard_streams.len() >= MAX_BODIES => {
@@ -1189,24 +1156,6 @@ impl Core {
                 id
             }
         };
-        let window = self.options.reorder_window_ns;
-        match self.reorder.admit(time.0, stream) {
-            Admit::Accepted => {}
-            Admit::Late { floor } => {
-                let detail = format!(
-                    "onboard {} of {} at {} ns arrived after samples up to {floor} ns were placed (window {window} ns)",
-                    channel.kind, channel.drone, time.0
-                );
-                return skip(self, SkipReason::OutOfOrder, detail);
-            }
-            Admit::Duplicate => {
-                let detail = format!(
-                    "onboard {} of {} already has a sample at {} ns",
-                    channel.kind, channel.drone, time.0
-                );
-                return skip(self, SkipReason::DuplicateTimestamp, detail);
-            }
-        }
         let message = OnboardMessage {
             topic: topic.to_owned(),
             drone: channel.drone,
@@ -1215,9 +1164,56 @@ impl Core {
             stamp: sample.stamp,
             rpy_rad,
         };
-        self.reorder
-            .push(time.0, stream, ReadItem::Onboard(message));
-        self.report.max_buffered_poses = self.report.max_buffered_poses.max(self.reorder.len());
+        let item = ReadItem::Onboard(message);
+        self.buffer(time, stream, item, topic, log_time, offset);
+    }
+
+    /// The time a message is ordered by: its header stamp or its log time, as configured (a
+    /// missing stamp falls back to the log time, counted).
+    fn order_time(&mut self, log_time: Nanos, stamp: Option<Nanos>) -> Nanos {
+        match (self.options.time_source, stamp) {
+            (TimeSource::LogTime, _) => log_time,
+            (TimeSource::HeaderStamp, Some(stamp)) => stamp,
+            (TimeSource::HeaderStamp, None) => {
+                self.report.stamp_fallbacks += 1;
+                log_time
+            }
+        }
+    }
+
+    /// Puts `item` of `stream` at `time` into the reorder buffer, or skips it (counted) when
+    /// it comes too late or repeats a time of its stream.
+    fn buffer(
+        &mut self,
+        time: Nanos,
+        stream: u32,
+        item: ReadItem,
+        topic: &str,
+        log_time: Nanos,
+        offset: u64,
+    ) {
+        let window = self.options.reorder_window_ns;
+        let (reason, detail) = match self.reorder.admit(time.0, stream) {
+            Admit::Accepted => {
+                self.reorder.push(time.0, stream, item);
+                self.report.max_buffered_poses =
+                    self.report.max_buffered_poses.max(self.reorder.len());
+                return;
+            }
+            Admit::Late { floor } => (
+                SkipReason::OutOfOrder,
+                format!(
+                    "{} at {} ns arrived after messages up to {floor} ns were placed (window {window} ns)",
+                    item.source(),
+                    time.0
+                ),
+            ),
+            Admit::Duplicate => (
+                SkipReason::DuplicateTimestamp,
+                format!("{} already has a message at {} ns", item.source(), time.0),
+            ),
+        };
+        self.skip(reason, topic, Some(log_time), offset, detail);
     }
 }
 
