@@ -186,7 +186,6 @@ struct NetworkSummary {
     client: ClientStats,
     dropped: u64,
     recorded: u64,
-    connections: u64,
 }
 
 /// Runs a live session of the twin of `config` into `sink`, printing events and alerts to
@@ -301,7 +300,7 @@ pub fn run(
         client: ClientStatsReport::from(&net.client),
         meter: session.summary(),
         poses_recorded: net.recorded,
-        connections: net.connections,
+        connections: net.client.connects,
     })
 }
 
@@ -335,7 +334,7 @@ fn network_thread(
         )));
         let stop = stop_signal(duration);
         tokio::pin!(stop);
-        let mut flush = tokio::time::interval(Duration::from_millis(250));
+        let mut flush = tokio::time::interval(recorder::FLUSH_CHECK);
         loop {
             tokio::select! {
                 () = &mut stop => break,
@@ -376,7 +375,6 @@ fn network_thread(
                             counts.publish(summary.dropped, assembler.counts());
                         }
                         ClientEvent::Connected { server_info } => {
-                            summary.connections += 1;
                             let v = server_info.app_version;
                             let _ = tx.try_send(Inbound::Note(format!(
                                 "connected: {} {}.{}.{}, NatNet {}",

@@ -1,6 +1,8 @@
 //! `quadtwin live --record raw.mcap`: every tracked pose received, written to MCAP in the
 //! schema `quadtwin replay` reads (`/<body>/pose`, `geometry_msgs/msg/PoseStamped`, Z up),
-//! with the chunk flushed to disk at least every [`FLUSH_INTERVAL`], so that after a crash or
+//! with the chunk flushed to disk once [`FLUSH_INTERVAL`] has passed (checked on every write
+//! and, by the caller, on a [`FLUSH_CHECK`] timer: no pose waits longer than the two together,
+//! 0.75 s), so that after a crash or
 //! `kill -9` the file is readable up to the last flush (the reader salvages a file without a
 //! summary). Ctrl-C and the normal end write the summary and footer.
 //!
@@ -18,8 +20,10 @@ use anyhow::Context as _;
 use quadtwin_ingest::natnet::LiveFrame;
 use quadtwin_ingest::{Nanos, RecordingOptions, RecordingWriter};
 
-/// Longest time written poses stay in memory before they reach the file.
+/// Time after a flush from which the next write or timer check flushes again.
 pub const FLUSH_INTERVAL: Duration = Duration::from_millis(500);
+/// How often the caller should call [`LiveRecorder::flush_if_due`] when nothing is written.
+pub const FLUSH_CHECK: Duration = Duration::from_millis(250);
 
 /// A live session's raw recording.
 pub struct LiveRecorder {
