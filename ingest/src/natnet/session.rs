@@ -125,7 +125,7 @@ pub struct LivePose {
 }
 
 /// Decode errors, counted by kind.
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize)]
 pub struct DecodeErrorCounts {
     /// Shorter than the header.
     pub too_short: u64,
@@ -177,8 +177,8 @@ impl DecodeErrorCounts {
     }
 }
 
-/// The session's counters, readable at any time.
-#[derive(Debug, Clone, Default, PartialEq)]
+/// The session's counters, readable at any time (serialized for reports, the version as text).
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
 pub struct ClientStats {
     /// Datagrams handed to the session (from anywhere).
     pub datagrams_received: u64,
@@ -225,6 +225,7 @@ pub struct ClientStats {
     /// The newest frame number seen.
     pub last_frame_number: Option<i32>,
     /// The bitstream version decoded with, once connected.
+    #[serde(serialize_with = "version_text")]
     pub version: Option<Version>,
 }
 
@@ -234,6 +235,14 @@ enum State {
     Connecting { last_sent_ns: Option<u64> },
     /// Connected with this bitstream.
     Connected { version: Version },
+}
+
+/// `Some(4.1)` as `"4.1"`, `None` as null.
+fn version_text<S: serde::Serializer>(v: &Option<Version>, s: S) -> Result<S::Ok, S::Error> {
+    match v {
+        Some(v) => s.collect_str(v),
+        None => s.serialize_none(),
+    }
 }
 
 /// The client state machine. See the [module docs](self).

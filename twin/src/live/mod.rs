@@ -78,65 +78,21 @@ pub struct LiveSessionReport {
     pub connections: u64,
 }
 
-/// The NatNet client's counters, for the report (see [`ClientStats`] for each).
+/// The NatNet client's counters ([`ClientStats`]), with the decode errors' total.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct ClientStatsReport {
-    /// NatNet bitstream decoded with, e.g. `4.1`.
-    pub version: Option<String>,
-    /// Datagrams received from anywhere.
-    pub datagrams_received: u64,
-    /// Datagrams from an address other than the server's, dropped.
-    pub foreign_datagrams: u64,
-    /// Datagrams from the server that did not decode.
+    /// Every counter of the client.
+    #[serde(flatten)]
+    pub stats: ClientStats,
+    /// Datagrams from the server that did not decode, all kinds.
     pub decode_errors_total: u64,
-    /// Frames that decoded.
-    pub frames_decoded: u64,
-    /// Repeated frame numbers, dropped.
-    pub duplicate_frames: u64,
-    /// Frames older than the newest, dropped.
-    pub out_of_order_frames: u64,
-    /// Frame numbers skipped (lost datagrams).
-    pub frames_missed: u64,
-    /// Frames before the first server info, dropped.
-    pub frames_before_connect: u64,
-    /// Frames with bodies not yet named by the model definitions.
-    pub unnamed_body_frames: u64,
-    /// Bodies whose quaternion could not be normalised.
-    pub invalid_orientations: u64,
-    /// Messages not acted on (unknown ids included).
-    pub ignored_messages: u64,
-    /// Server infos received (connections).
-    pub connects: u64,
-    /// Times the server went silent.
-    pub disconnects: u64,
-    /// Model definitions received.
-    pub modeldefs_received: u64,
-    /// Keep-alives sent.
-    pub keepalives_sent: u64,
-    /// Socket errors.
-    pub io_errors: u64,
 }
 
 impl From<&ClientStats> for ClientStatsReport {
-    fn from(s: &ClientStats) -> Self {
+    fn from(stats: &ClientStats) -> Self {
         Self {
-            version: s.version.map(|v| v.to_string()),
-            datagrams_received: s.datagrams_received,
-            foreign_datagrams: s.foreign_datagrams,
-            decode_errors_total: s.decode_errors.total(),
-            frames_decoded: s.frames_decoded,
-            duplicate_frames: s.duplicate_frames,
-            out_of_order_frames: s.out_of_order_frames,
-            frames_missed: s.frames_missed,
-            frames_before_connect: s.frames_before_connect,
-            unnamed_body_frames: s.unnamed_body_frames,
-            invalid_orientations: s.invalid_orientations,
-            ignored_messages: s.ignored_messages,
-            connects: s.connects,
-            disconnects: s.disconnects,
-            modeldefs_received: s.modeldefs_received,
-            keepalives_sent: s.keepalives_sent,
-            io_errors: s.io_errors,
+            decode_errors_total: stats.decode_errors.total(),
+            stats: stats.clone(),
         }
     }
 }
@@ -624,12 +580,14 @@ pub fn session_table(report: &LiveSessionReport) -> String {
     let c = &report.client;
     out.push_str(&format!(
         "NatNet {}: {} datagrams, {} decode errors, {} duplicate and {} out-of-order frames, {} from other hosts\n",
-        c.version.as_deref().unwrap_or("?"),
-        c.datagrams_received,
+        c.stats
+            .version
+            .map_or_else(|| "?".to_owned(), |v| v.to_string()),
+        c.stats.datagrams_received,
         c.decode_errors_total,
-        c.duplicate_frames,
-        c.out_of_order_frames,
-        c.foreign_datagrams
+        c.stats.duplicate_frames,
+        c.stats.out_of_order_frames,
+        c.stats.foreign_datagrams
     ));
     out
 }
