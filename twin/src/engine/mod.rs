@@ -400,9 +400,10 @@ impl Engine {
         Ok(true)
     }
 
-    /// The events under way after the last frame, in a stable order (for a live monitor).
-    pub fn active_alerts(&self) -> Vec<ActiveAlert> {
-        let mut alerts = Vec::new();
+    /// Replaces `alerts` with the events under way after the last frame, in a stable order
+    /// (for a live monitor; the caller's Vec is reused, so a frame allocates nothing).
+    pub fn active_alerts_into(&self, alerts: &mut Vec<ActiveAlert>) {
+        alerts.clear();
         for (drone, d) in self.drones.iter().enumerate() {
             for (axis_index, axis) in [Axis::Roll, Axis::Pitch].into_iter().enumerate() {
                 if d.detectors[axis_index].is_active() {
@@ -422,7 +423,6 @@ impl Engine {
                 alerts.push(ActiveAlert::Mocap { drone });
             }
         }
-        alerts
     }
 
     /// Closes every open event at the last frame's time and tells the sink the flight is over.

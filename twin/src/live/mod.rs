@@ -184,6 +184,7 @@ pub fn run(
     let mut period = Meter::new();
     let mut last_status = Instant::now();
     let mut alerts: Vec<ActiveAlert> = Vec::new();
+    let mut now_active: Vec<ActiveAlert> = Vec::new();
     let mut set_up = false;
     let mut frames_processed = 0u64;
     let started = Instant::now();
@@ -212,14 +213,14 @@ pub fn run(
                         let receipt_ns = nanos_since(started, received);
                         session.record(receipt_ns, latency, system_latency_s);
                         period.record(receipt_ns, latency, system_latency_s);
-                        let now_active = engine.active_alerts();
+                        engine.active_alerts_into(&mut now_active);
                         for a in now_active.iter().filter(|a| !alerts.contains(a)) {
                             status.println(
                                 &mut printer.out,
                                 &format!("ALERT {}", a.describe(&names)),
                             );
                         }
-                        alerts = now_active;
+                        std::mem::swap(&mut alerts, &mut now_active);
                     }
                 }
                 Ok(Inbound::Note(text)) => status.println(&mut printer.out, &text),
