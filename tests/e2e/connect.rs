@@ -1,7 +1,8 @@
-//! `replay --connect URL`: the recording streamed over gRPC to a running Rerun server on
-//! loopback. The server is the venv's `rerun` CLI (the same 0.36.3 as the crate) started
-//! headless with `--save`, which writes everything it receives to an `.rrd`; that file is
-//! then read back with Rerun's own decoder (`rrd_summary.py`).
+//! The viewer sinks. `replay --connect URL`: the recording streamed over gRPC to a running
+//! Rerun server on loopback. `replay --spawn`: quadtwin starts the `rerun` on `PATH` and streams
+//! to it. The server is the venv's `rerun` CLI (the same 0.36.3 as the crate) started headless
+//! with `--save`, which writes everything it receives to an `.rrd`; that file is then read back
+//! with Rerun's own decoder (`rrd_summary.py`).
 
 use std::net::{Ipv4Addr, SocketAddrV4, TcpListener, TcpStream};
 use std::path::{Path, PathBuf};
@@ -76,24 +77,9 @@ impl Server {
         format!("rerun+http://127.0.0.1:{}/proxy", self.port)
     }
 
-    /// Waits until the saved file stops growing (the server writes as it receives), then stops
-    /// the server and returns the file.
+    /// Waits until the saved file is complete, then stops the server and returns the file.
     fn received(mut self) -> PathBuf {
-        let started = Instant::now();
-        let mut last = (0, Instant::now());
-        loop {
-            let size = std::fs::metadata(&self.saved).map_or(0, |m| m.len());
-            if size != last.0 {
-                last = (size, Instant::now());
-            } else if size > 0 && last.1.elapsed() > Duration::from_secs(2) {
-                break;
-            }
-            assert!(
-                started.elapsed() < SERVER_TIMEOUT,
-                "the server's file did not settle ({size} bytes)"
-            );
-            std::thread::sleep(Duration::from_millis(100));
-        }
+        wait_until_settled(&self.saved);
         self.stop();
         self.saved.clone()
     }
@@ -107,6 +93,25 @@ impl Server {
 impl Drop for Server {
     fn drop(&mut self) {
         self.stop();
+    }
+}
+
+/// Waits until the server's file stops growing (it writes as it receives).
+fn wait_until_settled(saved: &Path) {
+    let started = Instant::now();
+    let mut last = (0, Instant::now());
+    loop {
+        let size = std::fs::metadata(saved).map_or(0, |m| m.len());
+        if size != last.0 {
+            last = (size, Instant::now());
+        } else if size > 0 && last.1.elapsed() > Duration::from_secs(2) {
+            return;
+        }
+        assert!(
+            started.elapsed() < SERVER_TIMEOUT,
+            "the server's file did not settle ({size} bytes)"
+        );
+        std::thread::sleep(Duration::from_millis(100));
     }
 }
 
@@ -159,13 +164,154 @@ fn replay_save_and_connect_at_once_write_the_same_rows() {
     let local = rrd_entities(&saved);
     assert_whole_flight(&received);
     assert_whole_flight(&local);
-    let row_counts = |e: &Value| -> Vec<(String, Value, Value)> {
-        e.as_object()
-            .unwrap()
-            .iter()
-            .filter(|(path, _)| !path.starts_with("/__"))
-            .map(|(path, v)| (path.clone(), v["rows"].clone(), v["static_rows"].clone()))
-            .collect()
-    };
+    assert_eq!(row_counts(&received), row_counts(&local));
+}
+
+/// (entity, rows, static rows) of every entity but Rerun's own (`/__…`).
+fn row_counts(entities: &Value) -> Vec<(String, Value, Value)> {
+    entities
+        .as_object()
+        .unwrap()
+        .iter()
+        .filter(|(path, _)| !path.starts_with("/__"))
+        .map(|(path, v)| (path.clone(), v["rows"].clone(), v["static_rows"].clone()))
+        .collect()
+}
+
+/// What `--spawn` starts: a `rerun` first on `PATH` that runs the real one headless, on
+/// loopback, saving what it receives, with its output off quadtwin's pipes (the viewer outlives
+/// quadtwin) and its PID written down so that the test ends it. Everything else — the version
+/// check, the port, the arguments, waiting for it to listen, streaming — is quadtwin's and
+/// Rerun's own `--spawn` path.
+struct SpawnedViewer {
+    path_dir: PathBuf,
+    pid_file: PathBuf,
+    args_file: PathBuf,
+    saved: PathBuf,
+}
+
+impl SpawnedViewer {
+    fn install(dir: &Path) -> Self {
+        let path_dir = dir.join("bin");
+        std::fs::create_dir(&path_dir).unwrap();
+        let viewer = Self {
+            pid_file: dir.join("viewer.pid"),
+            args_file: dir.join("viewer.args"),
+            saved: dir.join("spawned.rrd"),
+            path_dir,
+        };
+        let real = rerun_binary();
+        let script = format!(
+            "#!/bin/sh\n\
+             if [ \"$1\" = --version ]; then exec '{real}' --version; fi\n\
+             echo \"$@\" > '{args}'\n\
+             echo $$ > '{pid}'\n\
+             exec '{real}' \"$@\" --bind 127.0.0.1 --save '{saved}' >/dev/null 2>&1\n",
+            real = real.display(),
+            args = viewer.args_file.display(),
+            pid = viewer.pid_file.display(),
+            saved = viewer.saved.display(),
+        );
+        let shim = viewer.path_dir.join("rerun");
+        std::fs::write(&shim, script).unwrap();
+        let mut permissions = std::fs::metadata(&shim).unwrap().permissions();
+        std::os::unix::fs::PermissionsExt::set_mode(&mut permissions, 0o755);
+        std::fs::set_permissions(&shim, permissions).unwrap();
+        viewer
+    }
+
+    /// `PATH` with the shim first.
+    fn path_env(&self) -> std::ffi::OsString {
+        let mut dirs = vec![self.path_dir.clone()];
+        dirs.extend(std::env::split_paths(
+            &std::env::var_os("PATH").unwrap_or_default(),
+        ));
+        std::env::join_paths(dirs).unwrap()
+    }
+
+    /// Waits for the file to settle, ends the viewer, returns (file, the viewer's arguments).
+    fn received(&self) -> (PathBuf, String) {
+        wait_until_settled(&self.saved);
+        self.stop();
+        let args = std::fs::read_to_string(&self.args_file).unwrap();
+        (self.saved.clone(), args)
+    }
+
+    /// SIGTERM to the viewer this test started (by its PID), then SIGKILL if it lingers.
+    fn stop(&self) {
+        let Ok(pid) = std::fs::read_to_string(&self.pid_file) else {
+            return;
+        };
+        let _ = std::fs::remove_file(&self.pid_file);
+        let pid = pid.trim().to_owned();
+        let alive = || Path::new(&format!("/proc/{pid}")).exists();
+        let _ = Command::new("kill").arg(&pid).status();
+        let started = Instant::now();
+        while alive() && started.elapsed() < Duration::from_secs(10) {
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        if alive() {
+            let _ = Command::new("kill").args(["-9", &pid]).status();
+        }
+    }
+}
+
+impl Drop for SpawnedViewer {
+    fn drop(&mut self) {
+        self.stop();
+    }
+}
+
+/// `--spawn` uses Rerun's default port, and reuses whatever listens there: one test at a time.
+static DEFAULT_PORT: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// Runs `quadtwin replay SAMPLE --spawn extra…` with the shim first on `PATH`.
+fn replay_spawning(viewer: &SpawnedViewer, extra: &[&str]) {
+    assert!(
+        TcpStream::connect((Ipv4Addr::LOCALHOST, 9876)).is_err(),
+        "something already listens on Rerun's default port 9876: --spawn would stream to it"
+    );
+    let out = Command::new(crate::support::quadtwin_bin())
+        .args(["replay", sample().to_str().unwrap(), "--spawn"])
+        .args(extra)
+        .env("PATH", viewer.path_env())
+        .current_dir(root())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "replay --spawn failed ({}):\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn replay_spawn_starts_the_viewer_on_path_and_streams_the_whole_flight_to_it() {
+    let _port = DEFAULT_PORT
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    let dir = tempfile::tempdir().unwrap();
+    let viewer = SpawnedViewer::install(dir.path());
+    replay_spawning(&viewer, &[]);
+    let (received, args) = viewer.received();
+    // Started as Rerun's SDK starts a viewer, on its default port, which quadtwin then used.
+    assert!(args.contains("--port=9876"), "{args}");
+    assert_whole_flight(&rrd_entities(&received));
+}
+
+#[test]
+fn replay_spawn_and_save_at_once_write_the_same_rows() {
+    let _port = DEFAULT_PORT
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    let dir = tempfile::tempdir().unwrap();
+    let viewer = SpawnedViewer::install(dir.path());
+    let saved = dir.path().join("local.rrd");
+    replay_spawning(&viewer, &["--save", saved.to_str().unwrap()]);
+    let (received, _) = viewer.received();
+    let received = rrd_entities(&received);
+    let local = rrd_entities(&saved);
+    assert_whole_flight(&received);
     assert_eq!(row_counts(&received), row_counts(&local));
 }

@@ -21,7 +21,8 @@ mod onboard;
 /// The twin's reference read from a recorded reference channel.
 mod reference;
 
-/// `replay --connect`: streamed over gRPC to a Rerun server on loopback (and with `--save`).
+/// `replay --connect` and `--spawn`: streamed over gRPC to a Rerun server on loopback (and
+/// with `--save`).
 mod connect;
 
 /// Bad scenario files: clear errors naming key and value, exit code 3, never a panic.
