@@ -274,7 +274,12 @@ pub fn replay(
                 continue;
             }
             frame[i] = Some(pose);
-            if !shown && progress && started.elapsed() > Duration::from_secs(1) {
+            // The clock is read once per 256 frames, not per pose (it was ~1 % of the twin's CPU).
+            if !shown
+                && progress
+                && stats.frames % 256 == 0
+                && started.elapsed() > Duration::from_secs(1)
+            {
                 bar.set_draw_target(ProgressDrawTarget::stderr());
                 shown = true;
             }
