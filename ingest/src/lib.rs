@@ -44,7 +44,7 @@
 //! // Stream the poses back, from any `std::io::Read`.
 //! let mut reader = PoseReader::new(bytes.as_slice(), ReaderOptions::default());
 //! let pose = reader.next_pose()?.expect("one pose");
-//! assert_eq!((pose.body.as_str(), pose.log_time), ("cf1", t));
+//! assert_eq!((&*pose.body, pose.log_time), ("cf1", t));
 //! assert!(reader.next_pose()?.is_none());
 //! assert_eq!(reader.report().poses_emitted, 1);
 //! # Ok(())

@@ -12,6 +12,9 @@
 //! on with the next record; damage to the record framing itself (a length that is a lie) stops
 //! the reader with everything before it salvaged ([`IngestReport::stopped`]).
 //!
+//! The poses of a channel share its topic, body and frame id strings ([`PoseMessage`]), and a
+//! channel's body is named once, while its pose name and frame id stay the same.
+//!
 //! A file that ends early (a recorder killed mid-write) is not an error: the poses of every
 //! complete record before the cut come out, then `None`, and
 //! [`IngestReport::truncated_at_offset`] gives where the cut record starts. `next_pose` returns
@@ -50,6 +53,7 @@
 use std::collections::{BTreeMap, HashMap};
 use std::io::Read;
 use std::path::Path;
+use std::sync::Arc;
 
 use mcap::McapError;
 use mcap::records::{MessageHeader, Record, op};
@@ -58,7 +62,7 @@ use nalgebra::{Point3, UnitQuaternion};
 
 use crate::decode::attitude::{AttitudeSchema, AttitudeValue};
 use crate::decode::reference::ReferenceSchema;
-use crate::decode::{PoseSchema, SchemaMatch};
+use crate::decode::{PoseRef, PoseSchema, SchemaMatch};
 use crate::discovery::{PoseOrigin, body_name};
 use crate::error::{IngestError, Result};
 use crate::frame_convention::{UpAxis, to_z_up};
@@ -92,18 +96,21 @@ const MAGIC_LEN: u64 = 8;
 const RECORD_PREFIX_LEN: u64 = 9;
 
 /// One pose read from a recording, already in the quadtwin world frame (Z up).
+///
+/// The strings are shared (`Arc<str>`): the poses of a channel share one topic, body and frame
+/// id, so reading a pose allocates no string.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PoseMessage {
     /// The channel's topic.
-    pub topic: String,
+    pub topic: Arc<str>,
     /// The drone/body the pose belongs to (see [`crate::discovery`]).
-    pub body: String,
+    pub body: Arc<str>,
     /// MCAP log time.
     pub log_time: Nanos,
     /// Header stamp / message timestamp, when the schema has one and it is set.
     pub stamp: Option<Nanos>,
     /// The frame the pose was expressed in (header `frame_id`, parent frame).
-    pub frame_id: String,
+    pub frame_id: Arc<str>,
     /// Body origin in the world, metres.
     pub position_m: Point3<f64>,
     /// Rotation from body to world.
@@ -126,7 +133,7 @@ impl ReadItem {
     /// `the reference`.
     pub fn source(&self) -> String {
         match self {
-            Self::Pose(p) => p.body.clone(),
+            Self::Pose(p) => p.body.to_string(),
             Self::Onboard(o) => format!("onboard {} of {}", o.kind, o.drone),
             Self::Reference(_) => "the reference".to_owned(),
         }
@@ -449,11 +456,33 @@ struct SchemaInfo {
 }
 
 struct ChannelState {
-    topic: String,
+    topic: Arc<str>,
     schema_name: String,
+    /// The body of the channel's last admitted pose.
+    last_body: Option<LastBody>,
     decoder: Option<PoseSchema>,
     onboard: Option<(AttitudeSchema, OnboardChannel)>,
     reference: Option<ReferenceSchema>,
+}
+
+/// The body a channel's last pose was given, by what named it: most channels carry one body in
+/// one frame, so the naming rule and the body table are consulted only when that changes.
+struct LastBody {
+    name: Option<String>,
+    array_index: Option<usize>,
+    frame_id: Arc<str>,
+    body: Arc<str>,
+    body_id: u32,
+}
+
+impl LastBody {
+    /// Whether `pose` is named as the last pose was (the body name is a function of these and
+    /// the channel's topic).
+    fn names(&self, pose: &PoseRef<'_>) -> bool {
+        self.name.as_deref() == pose.name
+            && self.array_index == pose.array_index
+            && *self.frame_id == *pose.frame_id
+    }
 }
 
 /// What [`Core::identify`] found a channel to carry.
@@ -477,6 +506,8 @@ struct Core {
     schemas: HashMap<u16, SchemaInfo>,
     channels: HashMap<u16, ChannelState, crate::reorder::IntBuild>,
     bodies: HashMap<String, u32>,
+    /// Each body's name (by body id), shared by its poses.
+    body_names: Vec<Arc<str>>,
     /// Time of each body's last pose (by body id), for clock-jump checks.
     body_clocks: Vec<u64>,
     /// Reorder-buffer stream ids of the onboard channels (from [`MAX_BODIES`] on).
@@ -494,6 +525,7 @@ impl Core {
             schemas: HashMap::new(),
             channels: HashMap::default(),
             bodies: HashMap::new(),
+            body_names: Vec::new(),
             body_clocks: Vec::new(),
             onboard_streams: HashMap::new(),
             chunk: None,
@@ -520,13 +552,13 @@ impl Core {
 
     fn emitted_pose(&mut self, pose: PoseMessage) -> PoseMessage {
         self.report.poses_emitted += 1;
-        if let Some(topic) = self.report.topics.get_mut(&pose.topic) {
+        if let Some(topic) = self.report.topics.get_mut(&*pose.topic) {
             topic.poses_emitted += 1;
         }
-        match self.report.bodies.get_mut(&pose.body) {
+        match self.report.bodies.get_mut(&*pose.body) {
             Some(count) => *count += 1,
             None => {
-                self.report.bodies.insert(pose.body.clone(), 1);
+                self.report.bodies.insert(pose.body.to_string(), 1);
             }
         }
         pose
@@ -646,8 +678,9 @@ impl Core {
         self.channels.insert(
             channel.id,
             ChannelState {
-                topic: channel.topic,
+                topic: Arc::from(channel.topic),
                 schema_name,
+                last_body: None,
                 decoder,
                 onboard,
                 reference,
@@ -890,11 +923,11 @@ impl Core {
         let onboard = channel.onboard.clone();
         let reference = channel.reference;
         // Looked up before inserting: no allocation per message for a known topic.
-        match self.report.topics.get_mut(&topic) {
+        match self.report.topics.get_mut(&*topic) {
             Some(topic_report) => topic_report.messages += 1,
             None => {
                 self.report.topics.insert(
-                    topic.clone(),
+                    topic.to_string(),
                     TopicReport {
                         schema_name: channel.schema_name.clone(),
                         messages: 1,
@@ -938,15 +971,17 @@ impl Core {
             return;
         }
         let Some(decoder) = decoder else {
-            if let Some(ignored) = self.report.ignored_channels.get_mut(&topic) {
+            if let Some(ignored) = self.report.ignored_channels.get_mut(&*topic) {
                 ignored.messages += 1;
             }
             return;
         };
+        let channel_id = header.channel_id;
+        // The common case read in place; anything it does not take goes the general way.
         match decoder.decode(data) {
             Ok(poses) => {
-                for pose in poses {
-                    self.admit(&topic, log_time, pose, offset);
+                for pose in &poses {
+                    self.admit(channel_id, &topic, log_time, pose.view(), offset);
                 }
             }
             Err(error) => {
@@ -965,13 +1000,14 @@ impl Core {
     /// Validates, converts, names and time-checks one decoded pose, then buffers it.
     fn admit(
         &mut self,
-        topic: &str,
+        channel_id: u16,
+        topic: &Arc<str>,
         log_time: Nanos,
-        pose: crate::decode::DecodedPose,
+        pose: PoseRef<'_>,
         offset: u64,
     ) {
         self.report.poses_decoded += 1;
-        if let Some(t) = self.report.topics.get_mut(topic) {
+        if let Some(t) = self.report.topics.get_mut(&**topic) {
             t.poses_decoded += 1;
         }
         let skip = |core: &mut Self, reason, detail| {
@@ -1002,28 +1038,29 @@ impl Core {
         let (position_m, world_from_body) =
             to_z_up(self.options.up_axis, p, UnitQuaternion::new_normalize(q));
 
-        let body = body_name(
-            self.options.bodies.as_ref(),
-            PoseOrigin {
-                topic,
-                pose_name: pose.name.as_deref(),
-                array_index: pose.array_index,
-                frame_id: &pose.frame_id,
-            },
-        );
         let time = self.order_time(log_time, pose.stamp);
-
-        let body_id = match self.bodies.get(&body) {
-            Some(id) => *id,
-            None if self.bodies.len() >= MAX_BODIES => {
-                let detail = format!("body {body:?} after {MAX_BODIES} bodies");
-                return skip(self, SkipReason::TooManyBodies, detail);
-            }
+        let last = self
+            .channels
+            .get(&channel_id)
+            .and_then(|c| c.last_body.as_ref())
+            .filter(|last| last.names(&pose));
+        let (body, body_id, frame_id) = match last {
+            Some(last) => (last.body.clone(), last.body_id, last.frame_id.clone()),
             None => {
-                let id = self.bodies.len() as u32; // < MAX_BODIES
-                self.bodies.insert(body.clone(), id);
-                self.body_clocks.push(time.0);
-                id
+                let named = match self.name_body(topic, &pose, time) {
+                    Ok(named) => named,
+                    Err(detail) => return skip(self, SkipReason::TooManyBodies, detail),
+                };
+                if let Some(channel) = self.channels.get_mut(&channel_id) {
+                    channel.last_body = Some(LastBody {
+                        name: pose.name.map(str::to_owned),
+                        array_index: pose.array_index,
+                        frame_id: named.2.clone(),
+                        body: named.0.clone(),
+                        body_id: named.1,
+                    });
+                }
+                named
             }
         };
 
@@ -1034,8 +1071,8 @@ impl Core {
         let forward = time.0 > before.saturating_add(CLOCK_GAP_NS);
         if backward || forward {
             self.report.clock_jump(ClockJump {
-                topic: topic.to_owned(),
-                body: body.clone(),
+                topic: topic.to_string(),
+                body: body.to_string(),
                 file_offset: Some(offset),
                 log_time,
                 before: Nanos(before),
@@ -1052,11 +1089,11 @@ impl Core {
         }
 
         let message = PoseMessage {
-            topic: topic.to_owned(),
+            topic: topic.clone(),
             body,
             log_time,
             stamp: pose.stamp,
-            frame_id: pose.frame_id,
+            frame_id,
             position_m,
             world_from_body,
         };
@@ -1068,6 +1105,40 @@ impl Core {
             log_time,
             offset,
         );
+    }
+
+    /// Names the body of `pose` on `topic` (a first pose at `time` starts its clock): its name,
+    /// id and the pose's frame id. `Err` (the skip's detail) past [`MAX_BODIES`] bodies.
+    fn name_body(
+        &mut self,
+        topic: &str,
+        pose: &PoseRef<'_>,
+        time: Nanos,
+    ) -> std::result::Result<(Arc<str>, u32, Arc<str>), String> {
+        let body = body_name(
+            self.options.bodies.as_ref(),
+            PoseOrigin {
+                topic,
+                pose_name: pose.name,
+                array_index: pose.array_index,
+                frame_id: pose.frame_id,
+            },
+        );
+        let body_id = match self.bodies.get(&body) {
+            Some(id) => *id,
+            None if self.bodies.len() >= MAX_BODIES => {
+                return Err(format!("body {body:?} after {MAX_BODIES} bodies"));
+            }
+            None => {
+                let id = self.bodies.len() as u32; // < MAX_BODIES
+                self.body_names.push(Arc::from(body.as_str()));
+                self.bodies.insert(body, id);
+                self.body_clocks.push(time.0);
+                id
+            }
+        };
+        let name = self.body_names[body_id as usize].clone();
+        Ok((name, body_id, Arc::from(pose.frame_id)))
     }
 
     /// Validates one decoded reference sample and buffers it.
@@ -1311,7 +1382,7 @@ mod tests {
             // The reference is not a body; the other channel stays what it was.
             let expected_poses = if topic == "/formation/pose" { 4 } else { 8 };
             assert_eq!(poses.len(), expected_poses, "{topic}: {poses:?}");
-            assert!(poses.iter().all(|b| b != "formation") || topic != "/formation/pose");
+            assert!(poses.iter().all(|b| &**b != "formation") || topic != "/formation/pose");
         }
         Ok(())
     }

@@ -5,6 +5,7 @@ use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
 use std::io::{BufReader, Read};
 use std::path::Path;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
@@ -36,7 +37,7 @@ enum Incoming {
         pose: MeasuredPose,
     },
     /// A pose of a body that is no configured drone.
-    Unknown { time_ns: u64, body: String },
+    Unknown { time_ns: u64, body: Arc<str> },
     /// An onboard attitude sample of a configured drone.
     Onboard(RawOnboard),
     /// An onboard sample of a drone that is not configured (its name, for the count).
@@ -133,7 +134,7 @@ pub fn replay(
         .collect();
     let mut engine = Engine::new(config.scenario.clone(), config.params.clone())?;
     let mut stats = ReplayStats::default();
-    let mut unknown: BTreeMap<String, u64> = BTreeMap::new();
+    let mut unknown: BTreeMap<Arc<str>, u64> = BTreeMap::new();
     let mut duplicates = 0u64;
 
     let time_source = config.reader.time_source;
@@ -164,7 +165,7 @@ pub fn replay(
                     None => break,
                     Some(ReadItem::Pose(pose)) => {
                         let time_ns = time_of(pose.stamp, pose.log_time);
-                        match index.get(pose.body.as_str()) {
+                        match index.get(&*pose.body) {
                             Some(&drone) => Incoming::Pose {
                                 time_ns,
                                 drone,

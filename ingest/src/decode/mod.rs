@@ -50,6 +50,32 @@ pub struct DecodedPose {
     pub orientation: Quaternion<f64>,
 }
 
+/// A [`DecodedPose`] with borrowed strings: what the reader admits (it copies none of them for
+/// a channel whose body it has already named).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct PoseRef<'a> {
+    pub name: Option<&'a str>,
+    pub array_index: Option<usize>,
+    pub stamp: Option<Nanos>,
+    pub frame_id: &'a str,
+    pub position_m: Point3<f64>,
+    pub orientation: Quaternion<f64>,
+}
+
+impl DecodedPose {
+    /// The pose with its strings borrowed.
+    pub(crate) fn view(&self) -> PoseRef<'_> {
+        PoseRef {
+            name: self.name.as_deref(),
+            array_index: self.array_index,
+            stamp: self.stamp,
+            frame_id: &self.frame_id,
+            position_m: self.position_m,
+            orientation: self.orientation,
+        }
+    }
+}
+
 /// Encoding of a Foxglove schema's messages.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum FoxgloveEncoding {

@@ -51,8 +51,8 @@ fn assert_matches_manifest(poses: &[PoseMessage], manifest: &[Value]) {
     assert_eq!(poses.len(), manifest.len(), "pose count");
     for (n, (pose, expected)) in poses.iter().zip(manifest).enumerate() {
         let what = format!("pose {n} ({expected})");
-        assert_eq!(pose.topic, expected["topic"].as_str().unwrap(), "{what}");
-        assert_eq!(pose.body, expected["body"].as_str().unwrap(), "{what}");
+        assert_eq!(&*pose.topic, expected["topic"].as_str().unwrap(), "{what}");
+        assert_eq!(&*pose.body, expected["body"].as_str().unwrap(), "{what}");
         assert_eq!(
             pose.log_time,
             Nanos(expected["log_time_ns"].as_u64().unwrap()),
@@ -64,7 +64,7 @@ fn assert_matches_manifest(poses: &[PoseMessage], manifest: &[Value]) {
             "{what}"
         );
         assert_eq!(
-            pose.frame_id,
+            &*pose.frame_id,
             expected["frame_id"].as_str().unwrap(),
             "{what}"
         );

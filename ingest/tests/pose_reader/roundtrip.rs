@@ -191,10 +191,10 @@ fn header_stamp_orders_by_capture_time_and_falls_back_to_log_time() {
     assert_eq!(report.skips(SkipReason::OutOfOrder), 0);
     // The orders differ: b's capture at t precedes a's at t + 1 µs.
     assert_ne!(
-        by_log.iter().map(|p| p.body.as_str()).collect::<Vec<_>>(),
-        by_stamp.iter().map(|p| p.body.as_str()).collect::<Vec<_>>()
+        by_log.iter().map(|p| &*p.body).collect::<Vec<_>>(),
+        by_stamp.iter().map(|p| &*p.body).collect::<Vec<_>>()
     );
-    assert_eq!(by_stamp[0].body, "b");
+    assert_eq!(&*by_stamp[0].body, "b");
 }
 
 #[test]

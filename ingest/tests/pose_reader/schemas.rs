@@ -202,7 +202,7 @@ pub fn every_schema_file() -> Vec<u8> {
 fn by_body(poses: &[PoseMessage]) -> BTreeMap<String, Vec<&PoseMessage>> {
     let mut out: BTreeMap<String, Vec<&PoseMessage>> = BTreeMap::new();
     for pose in poses {
-        out.entry(pose.body.clone()).or_default().push(pose);
+        out.entry(pose.body.to_string()).or_default().push(pose);
     }
     out
 }
@@ -258,7 +258,7 @@ fn every_schema_in_one_file_is_decoded_named_and_merged_in_order() {
             assert_eq!(pose.stamp, Some(Nanos(START_NS + step as u64 * 10_000_000)));
         }
     }
-    assert_eq!(bodies["uav5"][0].frame_id, "odom");
+    assert_eq!(&*bodies["uav5"][0].frame_id, "odom");
     assert_eq!(report.topics["/tf"].poses_emitted, 40);
     assert_eq!(report.topics["/swarm/poses"].messages, 20);
 }
