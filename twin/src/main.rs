@@ -554,8 +554,11 @@ fn live_command(
     }
     let mut fanout = replay::Fanout(sinks);
     let mut stdout = std::io::stdout();
-    let session = live::run(&config, &options, &mut fanout, &mut stdout).map_err(runtime)?;
+    let mut session = live::run(&config, &options, &mut fanout, &mut stdout).map_err(runtime)?;
     drop(fanout);
+    session.rerun_frames_skipped = rerun_sink
+        .as_ref()
+        .map_or(0, live::offload::OffloadedSink::frames_skipped);
     let mut summary = report_sink.report();
     print!("{}", live::session_table(&session));
     if let Some(path) = &record {

@@ -1,17 +1,22 @@
 //! `quadtwin live`: the lockstep twin of the replay, fed frame by frame from OptiTrack Motive
 //! over NatNet, with alerts as they happen.
 //!
-//! Two threads and one bounded queue:
+//! One thread runs the network and the twin, with a bounded backlog between them:
 //!
-//! - the **network thread** runs the NatNet client ([`quadtwin_ingest::natnet`], tokio on a
+//! - the **network side** runs the NatNet client ([`quadtwin_ingest::natnet`], tokio on a
 //!   current-thread runtime), maps each frame onto the twin's clock and drones
-//!   ([`assemble`]), writes it to the raw recording ([`recorder`], `--record`), and offers it
-//!   to the queue without ever blocking: when the twin falls behind, the frame is dropped and
-//!   counted (the raw recording still has it);
-//! - the **twin thread** (the caller's) takes frames off the queue, runs the same
-//!   [`Engine`] as the replay, feeds the sinks (Rerun, report), prints events and alert
-//!   onsets as they happen, measures latency from receipt to the sinks ([`metrics`]) and keeps
-//!   a status line.
+//!   ([`assemble`]), writes it to the raw recording ([`recorder`], `--record`), and queues it
+//!   for the twin; when `queue_frames` frames already wait (the twin fell behind), the new one
+//!   is dropped and counted (the raw recording still has it);
+//! - the **twin side** takes the queued frames in order, runs the same [`Engine`] as the
+//!   replay, feeds the sinks (Rerun, report), prints events and alert onsets as they happen,
+//!   measures latency from receipt to the sinks ([`metrics`]) and keeps a status line. Between
+//!   two frames it takes whatever the client has received meanwhile, without waiting.
+//!
+//! The two sides share the thread because handing each frame to another thread cost a thread
+//! wake-up, ~50 µs median and up to ~0.3 ms at p99 on a shared 2-core VM — more than the twin's
+//! own work for 4 drones. The Rerun sink still runs on its own background thread
+//! ([`offload`]).
 //!
 //! The session ends on Ctrl-C or SIGTERM, or after `duration_s`; every file is then finalized.
 //! The client reconnects by itself when the server goes away and comes back.
@@ -21,12 +26,9 @@ pub mod metrics;
 pub mod offload;
 pub mod recorder;
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, VecDeque};
 use std::io::{IsTerminal as _, Write};
 use std::path::PathBuf;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::mpsc::{self, RecvTimeoutError, SyncSender, TrySendError};
 use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
@@ -41,7 +43,7 @@ use crate::check::formation_report;
 use crate::engine::{ActiveAlert, Engine, TwinEvent, TwinFrame, TwinSetup, TwinSink};
 use crate::twin_config::TwinConfig;
 
-/// Frames the queue between the network and the twin holds before new ones are dropped.
+/// Frames that may wait for the twin before new ones are dropped.
 pub const DEFAULT_QUEUE_FRAMES: usize = 1024;
 
 /// How a live session runs.
@@ -76,6 +78,9 @@ pub struct LiveSessionReport {
     pub poses_recorded: u64,
     /// Connections made to the server (more than one: it went away and came back).
     pub connections: u64,
+    /// Frames left out of the Rerun output because its thread was too far behind (the twin
+    /// processed them; see [`offload`]). Filled in by the caller that owns the Rerun sink.
+    pub rerun_frames_skipped: u64,
 }
 
 /// The NatNet client's counters ([`ClientStats`]), with the decode errors' total.
@@ -97,51 +102,179 @@ impl From<&ClientStats> for ClientStatsReport {
     }
 }
 
-/// What the network thread hands the twin.
-enum Inbound {
-    Frame {
-        frame: AssembledFrame,
-        received: Instant,
-        system_latency_s: Option<f64>,
-    },
-    Note(String),
+/// A frame waiting for the twin.
+struct Pending {
+    frame: AssembledFrame,
+    /// When the client received its datagram, on our monotonic clock.
+    received: Instant,
+    system_latency_s: Option<f64>,
 }
 
-/// Counters the network thread publishes for the status line.
-#[derive(Debug, Default)]
-struct SharedCounts {
-    /// Set by the twin thread when it stops (e.g. a sink failed).
-    stop: std::sync::atomic::AtomicBool,
-    dropped: AtomicU64,
-    late: AtomicU64,
-    gaps: AtomicU64,
+/// The network side: client events → assembler → recorder → the bounded backlog of frames
+/// waiting for the twin.
+struct Network {
+    assembler: FrameAssembler,
+    recorder: Option<LiveRecorder>,
+    backlog: VecDeque<Pending>,
+    capacity: usize,
+    /// Frames dropped because the backlog was full.
+    dropped: u64,
 }
 
-impl SharedCounts {
-    fn publish(&self, dropped: u64, assembly: &AssemblyCounts) {
-        self.dropped.store(dropped, Ordering::Relaxed);
-        self.late.store(assembly.late_frames, Ordering::Relaxed);
-        self.gaps
-            .store(assembly.frame_number_gaps, Ordering::Relaxed);
+impl Network {
+    /// Takes one client event: a frame is assembled, recorded and queued (or dropped, counted,
+    /// when `capacity` frames already wait); the others become lines for the terminal.
+    fn take(
+        &mut self,
+        event: ClientEvent,
+        client: &NatNetClient,
+        notes: &mut Vec<String>,
+    ) -> anyhow::Result<()> {
+        match event {
+            ClientEvent::Frame(frame) => {
+                // Receipt as the client stamped it, on our monotonic clock.
+                let waited = client.now_ns().saturating_sub(frame.received_ns);
+                let now = Instant::now();
+                let received = now.checked_sub(Duration::from_nanos(waited)).unwrap_or(now);
+                let wall = frame.received_ns;
+                let Some(assembled) = self.assembler.accept(&frame, wall) else {
+                    return Ok(());
+                };
+                if let Some(r) = self.recorder.as_mut() {
+                    r.write(&frame, assembled.time_ns, wall)?;
+                }
+                if self.backlog.len() >= self.capacity {
+                    self.dropped += 1;
+                } else {
+                    self.backlog.push_back(Pending {
+                        frame: assembled,
+                        received,
+                        system_latency_s: frame.latency_s,
+                    });
+                }
+            }
+            ClientEvent::Connected { server_info } => {
+                let v = server_info.app_version;
+                notes.push(format!(
+                    "connected: {} {}.{}.{}, NatNet {}",
+                    server_info.app_name,
+                    v[0],
+                    v[1],
+                    v[2],
+                    server_info.bitstream()
+                ));
+            }
+            ClientEvent::ModelsUpdated { names } => {
+                notes.push(format!("rigid bodies: {}", names.join(", ")));
+            }
+            ClientEvent::Disconnected => notes.push("server silent: reconnecting".to_owned()),
+        }
+        Ok(())
     }
 
-    fn text(&self) -> String {
+    /// Takes every event that is ready now, without waiting.
+    fn take_ready(
+        &mut self,
+        client: &mut NatNetClient,
+        notes: &mut Vec<String>,
+    ) -> anyhow::Result<()> {
+        while let Some(event) = ready_now(client.next_event()) {
+            self.take(event?, client, notes)?;
+        }
+        Ok(())
+    }
+
+    fn counts_text(&self) -> String {
+        let a = self.assembler.counts();
         format!(
             "dropped {} late {} gaps {}",
-            self.dropped.load(Ordering::Relaxed),
-            self.late.load(Ordering::Relaxed),
-            self.gaps.load(Ordering::Relaxed)
+            self.dropped, a.late_frames, a.frame_number_gaps
         )
     }
 }
 
-/// What the network thread reports when it ends.
-#[derive(Debug, Default)]
-struct NetworkSummary {
-    assembly: AssemblyCounts,
-    client: ClientStats,
-    dropped: u64,
-    recorded: u64,
+/// Polls `future` once: its output if it is ready now, `None` if it would wait (it is then
+/// dropped, which the NatNet client's `next_event` allows: it is cancel-safe).
+fn ready_now<F: std::future::Future>(future: F) -> Option<F::Output> {
+    let mut future = std::pin::pin!(future);
+    let mut cx = std::task::Context::from_waker(std::task::Waker::noop());
+    match future.as_mut().poll(&mut cx) {
+        std::task::Poll::Ready(output) => Some(output),
+        std::task::Poll::Pending => None,
+    }
+}
+
+/// The twin side: the engine, the sinks' bookkeeping, the meters, alerts and status line.
+struct Twin<'o> {
+    engine: Engine,
+    config: &'o TwinConfig,
+    /// Made before the first frame arrives (an eigen-decomposition of G: milliseconds for 100
+    /// drones, which the first frame would otherwise wait for).
+    formation_report: String,
+    printer: EventPrinter<'o>,
+    names: Vec<String>,
+    status: StatusLine,
+    session: Meter,
+    period: Meter,
+    last_status: Instant,
+    started: Instant,
+    alerts: Vec<ActiveAlert>,
+    now_active: Vec<ActiveAlert>,
+    set_up: bool,
+    frames_processed: u64,
+}
+
+impl Twin<'_> {
+    /// Runs the engine on one frame, records its latency, prints new alerts.
+    fn process(&mut self, pending: Pending, sink: &mut dyn TwinSink) -> anyhow::Result<()> {
+        let Pending {
+            frame,
+            received,
+            system_latency_s,
+        } = pending;
+        if !self.set_up {
+            let report = std::mem::take(&mut self.formation_report);
+            sink.setup(&self.engine.setup(self.config.toml.clone(), report, frame.time_ns))?;
+            self.set_up = true;
+        }
+        let mut both = Both(sink, &mut self.printer);
+        if self
+            .engine
+            .process_frame(frame.time_ns, &frame.poses, &mut both)?
+        {
+            self.frames_processed += 1;
+            let latency = received.elapsed();
+            let receipt_ns = nanos_since(self.started, received);
+            self.session.record(receipt_ns, latency, system_latency_s);
+            self.period.record(receipt_ns, latency, system_latency_s);
+            self.engine.active_alerts_into(&mut self.now_active);
+            for a in self.now_active.iter().filter(|a| !self.alerts.contains(a)) {
+                self.status.println(
+                    &mut self.printer.out,
+                    &format!("ALERT {}", a.describe(&self.names)),
+                );
+            }
+            std::mem::swap(&mut self.alerts, &mut self.now_active);
+        }
+        Ok(())
+    }
+
+    /// Prints the lines the network side collected.
+    fn print(&mut self, notes: &mut Vec<String>) {
+        for note in notes.drain(..) {
+            self.status.println(&mut self.printer.out, &note);
+        }
+    }
+
+    /// Refreshes the status line once a second.
+    fn update_status(&mut self, counts: &str) {
+        if self.last_status.elapsed() >= Duration::from_secs(1) {
+            self.status
+                .update(&self.period.summary(), counts, &self.alerts, &self.names);
+            self.period.reset();
+            self.last_status = Instant::now();
+        }
+    }
 }
 
 /// Runs a live session of the twin of `config` into `sink`, printing events and alerts to
@@ -158,211 +291,99 @@ pub fn run(
         .iter()
         .map(|d| d.name.clone())
         .collect();
-    let assembler = FrameAssembler::new(&names, config.reader.bodies.as_ref());
-    let recorder = options
-        .record
-        .as_deref()
-        .map(LiveRecorder::create)
-        .transpose()?;
-    let (tx, rx) = mpsc::sync_channel::<Inbound>(options.queue_frames.max(1));
-    let client_config = options.client.clone();
-    let duration = options.duration_s.map(Duration::from_secs_f64);
-    let counts = Arc::new(SharedCounts::default());
-    let shared = Arc::clone(&counts);
-    let network = std::thread::Builder::new()
-        .name("natnet".into())
-        .spawn(move || network_thread(client_config, assembler, recorder, tx, duration, &shared))
-        .context("starting the network thread")?;
-
-    let mut engine = Engine::new(config.scenario.clone(), config.params.clone())?;
-    let mut printer = EventPrinter {
-        drones: names.clone(),
-        out,
+    let mut network = Network {
+        assembler: FrameAssembler::new(&names, config.reader.bodies.as_ref()),
+        recorder: options
+            .record
+            .as_deref()
+            .map(LiveRecorder::create)
+            .transpose()?,
+        backlog: VecDeque::new(),
+        capacity: options.queue_frames.max(1),
+        dropped: 0,
     };
-    let status = StatusLine::new(options.status_line);
-    let mut session = Meter::new();
-    let mut period = Meter::new();
-    let mut last_status = Instant::now();
-    let mut alerts: Vec<ActiveAlert> = Vec::new();
-    let mut now_active: Vec<ActiveAlert> = Vec::new();
-    let mut set_up = false;
-    let mut frames_processed = 0u64;
-    let started = Instant::now();
-    // On an error here (a sink failed) the network thread is still stopped and joined below,
-    // so that the raw recording is finalized.
-    let mut twin_loop = || -> anyhow::Result<()> {
-        loop {
-            match rx.recv_timeout(Duration::from_millis(100)) {
-                Ok(Inbound::Frame {
-                    frame,
-                    received,
-                    system_latency_s,
-                }) => {
-                    if !set_up {
-                        sink.setup(&engine.setup(
-                            config.toml.clone(),
-                            formation_report(&config.scenario),
-                            frame.time_ns,
-                        ))?;
-                        set_up = true;
-                    }
-                    let mut both = Both(sink, &mut printer);
-                    if engine.process_frame(frame.time_ns, &frame.poses, &mut both)? {
-                        frames_processed += 1;
-                        let latency = received.elapsed();
-                        let receipt_ns = nanos_since(started, received);
-                        session.record(receipt_ns, latency, system_latency_s);
-                        period.record(receipt_ns, latency, system_latency_s);
-                        engine.active_alerts_into(&mut now_active);
-                        for a in now_active.iter().filter(|a| !alerts.contains(a)) {
-                            status.println(
-                                &mut printer.out,
-                                &format!("ALERT {}", a.describe(&names)),
-                            );
-                        }
-                        std::mem::swap(&mut alerts, &mut now_active);
-                    }
-                }
-                Ok(Inbound::Note(text)) => status.println(&mut printer.out, &text),
-                Err(RecvTimeoutError::Timeout) => {}
-                Err(RecvTimeoutError::Disconnected) => break,
-            }
-            if last_status.elapsed() >= Duration::from_secs(1) {
-                status.update(&period.summary(), &counts.text(), &alerts, &names);
-                period.reset();
-                last_status = Instant::now();
-            }
-        }
-        Ok(())
+    let mut twin = Twin {
+        engine: Engine::new(config.scenario.clone(), config.params.clone())?,
+        config,
+        formation_report: formation_report(&config.scenario),
+        printer: EventPrinter {
+            drones: names.clone(),
+            out,
+        },
+        names,
+        status: StatusLine::new(options.status_line),
+        session: Meter::new(),
+        period: Meter::new(),
+        last_status: Instant::now(),
+        started: Instant::now(),
+        alerts: Vec::new(),
+        now_active: Vec::new(),
+        set_up: false,
+        frames_processed: 0,
     };
-    let looped = twin_loop();
-    counts.stop.store(true, Ordering::Relaxed);
-    drop(rx);
-    status.finish();
-    let net = network
-        .join()
-        .map_err(|_| anyhow::anyhow!("the network thread panicked"))?;
-    looped?;
-    let net = net?;
-    if set_up {
-        let mut both = Both(sink, &mut printer);
-        engine.finish(&mut both)?;
-    } else {
-        sink.finish()?;
-    }
-    Ok(LiveSessionReport {
-        frames_processed,
-        frames_dropped_queue_full: net.dropped,
-        assembly: net.assembly,
-        client: ClientStatsReport::from(&net.client),
-        meter: session.summary(),
-        poses_recorded: net.recorded,
-        connections: net.client.connects,
-    })
-}
-
-fn nanos_since(origin: Instant, t: Instant) -> u64 {
-    u64::try_from(t.saturating_duration_since(origin).as_nanos()).unwrap_or(u64::MAX)
-}
-
-/// The network side: client → assembler → recorder → queue, until stopped.
-fn network_thread(
-    client_config: ClientConfig,
-    mut assembler: FrameAssembler,
-    mut recorder: Option<LiveRecorder>,
-    tx: SyncSender<Inbound>,
-    duration: Option<Duration>,
-    counts: &SharedCounts,
-) -> anyhow::Result<NetworkSummary> {
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
         .context("starting the network runtime")?;
-    let mut summary = NetworkSummary::default();
-    let result: anyhow::Result<ClientStats> = runtime.block_on(async {
+    let client_config = &options.client;
+    let duration = options.duration_s.map(Duration::from_secs_f64);
+    let mut client_stats = ClientStats::default();
+    // On an error in the loop (a sink failed) the raw recording is still finalized below.
+    let looped: anyhow::Result<()> = runtime.block_on(async {
         let mut client = NatNetClient::start(client_config.clone())
             .await
             .context("starting the NatNet client")?;
-        let _ = tx.try_send(Inbound::Note(format!(
+        let mut notes = vec![format!(
             "connecting to NatNet server {}:{} ({})",
             client_config.server_ip,
             client_config.command_port,
-            describe_transport(&client_config)
-        )));
+            describe_transport(client_config)
+        )];
         let stop = stop_signal(duration);
         tokio::pin!(stop);
         let mut flush = tokio::time::interval(recorder::FLUSH_CHECK);
-        loop {
+        let result = loop {
+            twin.print(&mut notes);
             tokio::select! {
-                () = &mut stop => break,
+                () = &mut stop => break Ok(()),
                 _ = flush.tick() => {
-                    if counts.stop.load(Ordering::Relaxed) {
-                        break;
-                    }
-                    if let Some(r) = recorder.as_mut() {
-                        r.flush_if_due()?;
+                    if let Some(r) = network.recorder.as_mut()
+                        && let Err(e) = r.flush_if_due()
+                    {
+                        break Err(e);
                     }
                 }
                 event = client.next_event() => {
-                    match event? {
-                        ClientEvent::Frame(frame) => {
-                            // Receipt as the client stamped it, on our monotonic clock.
-                            let waited = client.now_ns().saturating_sub(frame.received_ns);
-                            let now = Instant::now();
-                            let received = now
-                                .checked_sub(Duration::from_nanos(waited))
-                                .unwrap_or(now);
-                            let wall = frame.received_ns;
-                            let Some(assembled) = assembler.accept(&frame, wall) else {
-                                continue;
-                            };
-                            if let Some(r) = recorder.as_mut() {
-                                r.write(&frame, assembled.time_ns, wall)?;
-                            }
-                            let inbound = Inbound::Frame {
-                                frame: assembled,
-                                received,
-                                system_latency_s: frame.latency_s,
-                            };
-                            match tx.try_send(inbound) {
-                                Ok(()) => {}
-                                Err(TrySendError::Full(_)) => summary.dropped += 1,
-                                Err(TrySendError::Disconnected(_)) => break,
-                            }
-                            counts.publish(summary.dropped, assembler.counts());
-                        }
-                        ClientEvent::Connected { server_info } => {
-                            let v = server_info.app_version;
-                            let _ = tx.try_send(Inbound::Note(format!(
-                                "connected: {} {}.{}.{}, NatNet {}",
-                                server_info.app_name,
-                                v[0],
-                                v[1],
-                                v[2],
-                                server_info.bitstream()
-                            )));
-                        }
-                        ClientEvent::ModelsUpdated { names } => {
-                            let _ = tx.try_send(Inbound::Note(format!(
-                                "rigid bodies: {}",
-                                names.join(", ")
-                            )));
-                        }
-                        ClientEvent::Disconnected => {
-                            let _ = tx.try_send(Inbound::Note(
-                                "server silent: reconnecting".to_owned(),
-                            ));
-                        }
+                    let taken = event
+                        .map_err(anyhow::Error::from)
+                        .and_then(|event| network.take(event, &client, &mut notes));
+                    if let Err(e) = taken {
+                        break Err(e);
                     }
                 }
             }
-        }
-        Ok(client.stats())
+            // The twin runs here, on the thread that received the frame: handing it to another
+            // thread cost a wake-up of ~50 µs (median) on this kind of machine. Whatever arrived
+            // meanwhile is taken between frames, so the backlog stays bounded and drops counted.
+            let processed = (|| -> anyhow::Result<()> {
+                network.take_ready(&mut client, &mut notes)?;
+                while let Some(pending) = network.backlog.pop_front() {
+                    twin.process(pending, sink)?;
+                    network.take_ready(&mut client, &mut notes)?;
+                }
+                Ok(())
+            })();
+            if let Err(e) = processed {
+                break Err(e);
+            }
+            twin.update_status(&network.counts_text());
+        };
+        twin.print(&mut notes);
+        client_stats = client.stats();
+        result
     });
-    summary.client = result?;
-    summary.assembly = assembler.counts().clone();
-    if let Some(r) = recorder {
-        summary.recorded = r.poses();
+    twin.status.finish();
+    if let Some(r) = network.recorder.take() {
         let mut metadata = BTreeMap::new();
         metadata.insert("source".to_owned(), "quadtwin live (NatNet)".to_owned());
         metadata.insert(
@@ -371,15 +392,49 @@ fn network_thread(
         );
         metadata.insert(
             "assembly".to_owned(),
-            serde_json::to_string(&summary.assembly).unwrap_or_default(),
+            serde_json::to_string(network.assembler.counts()).unwrap_or_default(),
         );
         metadata.insert(
             "client".to_owned(),
-            serde_json::to_string(&ClientStatsReport::from(&summary.client)).unwrap_or_default(),
+            serde_json::to_string(&ClientStatsReport::from(&client_stats)).unwrap_or_default(),
         );
+        let poses = r.poses();
         r.finish("quadtwin_live", metadata)?;
+        looped?;
+        return finish(twin, network, sink, client_stats, poses);
     }
-    Ok(summary)
+    looped?;
+    finish(twin, network, sink, client_stats, 0)
+}
+
+/// Ends the engine and the sinks; the session's report.
+fn finish(
+    mut twin: Twin<'_>,
+    network: Network,
+    sink: &mut dyn TwinSink,
+    client: ClientStats,
+    poses_recorded: u64,
+) -> anyhow::Result<LiveSessionReport> {
+    if twin.set_up {
+        let mut both = Both(sink, &mut twin.printer);
+        twin.engine.finish(&mut both)?;
+    } else {
+        sink.finish()?;
+    }
+    Ok(LiveSessionReport {
+        frames_processed: twin.frames_processed,
+        frames_dropped_queue_full: network.dropped,
+        assembly: network.assembler.counts().clone(),
+        client: ClientStatsReport::from(&client),
+        meter: twin.session.summary(),
+        poses_recorded,
+        connections: client.connects,
+        rerun_frames_skipped: 0,
+    })
+}
+
+fn nanos_since(origin: Instant, t: Instant) -> u64 {
+    u64::try_from(t.saturating_duration_since(origin).as_nanos()).unwrap_or(u64::MAX)
 }
 
 fn describe_transport(config: &ClientConfig) -> String {
@@ -573,6 +628,12 @@ pub fn session_table(report: &LiveSessionReport) -> String {
         a.untracked_poses,
         a.duplicate_poses
     ));
+    if report.rerun_frames_skipped > 0 {
+        out.push_str(&format!(
+            "Rerun output fell behind: {} frames left out of it (the twin processed them)\n",
+            report.rerun_frames_skipped
+        ));
+    }
     for (body, n) in &a.unknown_bodies {
         out.push_str(&format!(
             "rigid body {body:?} is no configured drone: {n} poses ignored\n"

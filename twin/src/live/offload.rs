@@ -9,11 +9,14 @@
 //! as soon as a frame arrives, instead of finishing a slice of Rerun's encoding first. The
 //! twin's alerts and decisions come first; its Rerun output is background work.
 //!
-//! When the sink thread falls behind by [`CAPACITY`] messages, the twin waits for it (back
-//! pressure, so memory stays bounded), and the network queue upstream starts dropping frames,
-//! counted. The first error of the inner sink is returned by the next call and by `finish`.
+//! When the sink thread falls behind by [`CAPACITY`] messages (a viewer that cannot keep up),
+//! new frames are skipped and counted ([`OffloadedSink::frames_skipped`]) instead of making the
+//! twin wait: memory stays bounded and the twin, which shares its thread with the NatNet client,
+//! never stalls on its Rerun output. The set-up and the events are never skipped (the twin
+//! waits for room for them; they are rare). The first error of the inner sink is returned by
+//! the next call and by `finish`.
 
-use std::sync::mpsc::{self, Receiver, SyncSender};
+use std::sync::mpsc::{self, Receiver, SyncSender, TrySendError};
 use std::thread::JoinHandle;
 
 use anyhow::{Context as _, anyhow};
@@ -40,6 +43,7 @@ pub struct OffloadedSink {
     tx: Option<SyncSender<Message>>,
     spare: Receiver<Box<TwinFrame>>,
     worker: Option<JoinHandle<anyhow::Result<()>>>,
+    frames_skipped: u64,
 }
 
 impl OffloadedSink {
@@ -93,7 +97,13 @@ impl OffloadedSink {
             tx: Some(tx),
             spare,
             worker: Some(worker),
+            frames_skipped: 0,
         })
+    }
+
+    /// Frames not handed to the inner sink because its thread was [`CAPACITY`] messages behind.
+    pub fn frames_skipped(&self) -> u64 {
+        self.frames_skipped
     }
 
     fn send(&mut self, message: Message) -> anyhow::Result<()> {
@@ -152,7 +162,18 @@ impl TwinSink for OffloadedSink {
             }
             Err(_) => Box::new(frame.clone()),
         };
-        self.send(Message::Frame(copy))
+        match self.tx.as_ref().map(|tx| tx.try_send(Message::Frame(copy))) {
+            Some(Ok(())) => Ok(()),
+            Some(Err(TrySendError::Full(_))) => {
+                self.frames_skipped += 1;
+                Ok(())
+            }
+            // The worker ended early: it failed; its error is the one to report.
+            _ => Err(self
+                .join()
+                .err()
+                .unwrap_or_else(|| anyhow!("the sink thread ended"))),
+        }
     }
     fn event(&mut self, event: &TwinEvent) -> anyhow::Result<()> {
         self.send(Message::Event(event.clone()))
@@ -251,16 +272,88 @@ mod tests {
         };
         let mut sink = OffloadedSink::spawn("test-sink", Box::new(inner)).unwrap();
         sink.setup(&setup()).unwrap();
-        for k in 0..10_000 {
+        // The set-up and the frames fit in the channel: none can be skipped.
+        let frames = CAPACITY - 1;
+        for k in 0..frames as u32 {
             sink.frame(&frame(f64::from(k))).unwrap();
         }
         sink.finish().unwrap();
+        assert_eq!(sink.frames_skipped(), 0);
         let seen = seen.lock().unwrap();
-        assert_eq!(seen.len(), 10_002);
+        assert_eq!(seen.len(), frames + 2);
         assert_eq!(seen[0], "setup");
         assert_eq!(seen[1], "frame 0");
-        assert_eq!(seen[10_000], "frame 9999");
-        assert_eq!(seen[10_001], "finish");
+        assert_eq!(seen[frames], format!("frame {}", frames - 1));
+        assert_eq!(seen[frames + 1], "finish");
+    }
+
+    #[test]
+    fn frames_beyond_a_stalled_sink_are_skipped_and_counted_and_events_still_arrive() {
+        /// Blocks on its first frame until the test opens the gate.
+        struct Stalled {
+            gate: Arc<(Mutex<bool>, std::sync::Condvar)>,
+            log: Log,
+        }
+        impl TwinSink for Stalled {
+            fn setup(&mut self, s: &TwinSetup) -> anyhow::Result<()> {
+                self.log.setup(s)
+            }
+            fn frame(&mut self, frame: &TwinFrame) -> anyhow::Result<()> {
+                let (open, opened) = &*self.gate;
+                let mut open = open.lock().unwrap();
+                while !*open {
+                    open = opened.wait(open).unwrap();
+                }
+                drop(open);
+                self.log.frame(frame)
+            }
+            fn event(&mut self, _: &TwinEvent) -> anyhow::Result<()> {
+                self.log.seen.lock().unwrap().push("event".into());
+                Ok(())
+            }
+            fn finish(&mut self) -> anyhow::Result<()> {
+                self.log.finish()
+            }
+        }
+        let seen = Arc::new(Mutex::new(Vec::new()));
+        let gate = Arc::new((Mutex::new(false), std::sync::Condvar::new()));
+        let inner = Stalled {
+            gate: Arc::clone(&gate),
+            log: Log {
+                seen: Arc::clone(&seen),
+                fail_at: None,
+            },
+        };
+        let mut sink = OffloadedSink::spawn("test-sink", Box::new(inner)).unwrap();
+        sink.setup(&setup()).unwrap();
+        let sent = CAPACITY + 100;
+        for k in 0..sent as u32 {
+            sink.frame(&frame(f64::from(k))).unwrap();
+        }
+        // The worker holds at most one frame and the channel CAPACITY messages (the set-up among
+        // them if the worker had not taken it yet): the rest were skipped, and the caller never
+        // waited (it would have deadlocked on the closed gate).
+        let skipped = sink.frames_skipped();
+        assert!((99..=101).contains(&skipped), "{skipped}");
+        *gate.0.lock().unwrap() = true;
+        gate.1.notify_all();
+        let event = TwinEvent::Disturbance {
+            drone: 0,
+            start_s: 0.0,
+            end_s: 1.0,
+            peak_force_n: nalgebra::Vector3::zeros(),
+        };
+        sink.event(&event).unwrap();
+        sink.finish().unwrap();
+        let seen = seen.lock().unwrap();
+        let frames: Vec<&String> = seen.iter().filter(|s| s.starts_with("frame")).collect();
+        assert_eq!(frames.len() as u64 + skipped, sent as u64);
+        // The frames that got through are the first ones, in order.
+        assert_eq!(
+            frames.last().unwrap().as_str(),
+            format!("frame {}", frames.len() - 1)
+        );
+        assert_eq!(seen[seen.len() - 2], "event");
     }
 
     /// This thread's nice value (Linux), from /proc.
