@@ -438,7 +438,9 @@ fn ctrl_c_finalizes_the_files_and_kill_9_leaves_a_readable_recording() {
         })
         .sum();
     assert_eq!(poses, 4 * frames - untracked, "{summary:#}");
-    // The .rrd was finalized too: Rerun's own checker accepts it, one row per frame.
+    // The .rrd was finalized too: Rerun's own checker accepts it, one row per frame (none was
+    // left out of the Rerun output).
+    assert_eq!(report["live"]["rerun_frames_skipped"], 0, "{report:#}");
     assert_rrd_verifies(&rrd);
     let entities = rrd_entities(&rrd);
     assert_eq!(rows(&entities, "/world/drones/uav1"), frames);
