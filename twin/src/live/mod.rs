@@ -5,7 +5,8 @@
 //!
 //! - the **network side** runs the NatNet client ([`quadtwin_ingest::natnet`], tokio on a
 //!   current-thread runtime), maps each frame onto the twin's clock and drones
-//!   ([`assemble`]), writes it to the raw recording ([`recorder`], `--record`), and queues it
+//!   ([`assemble`]), hands it to the raw recording ([`recorder`], `--record`, on a background
+//!   thread of its own), and queues it
 //!   for the twin; when `queue_frames` frames already wait (the twin fell behind), the new one
 //!   is dropped and counted (the raw recording still has it);
 //! - the **twin side** takes the queued frames in order, runs the same [`Engine`] as the
@@ -38,7 +39,7 @@ use serde::Serialize;
 
 use self::assemble::{AssembledFrame, AssemblyCounts, FrameAssembler};
 use self::metrics::{Meter, MeterSummary};
-use self::recorder::LiveRecorder;
+use self::recorder::{LiveRecorder, RecorderThread};
 use crate::check::formation_report;
 use crate::engine::{ActiveAlert, Engine, TwinEvent, TwinFrame, TwinSetup, TwinSink};
 use crate::twin_config::TwinConfig;
@@ -114,7 +115,7 @@ struct Pending {
 /// waiting for the twin.
 struct Network {
     assembler: FrameAssembler,
-    recorder: Option<LiveRecorder>,
+    recorder: Option<RecorderThread>,
     backlog: VecDeque<Pending>,
     capacity: usize,
     /// Frames dropped because the backlog was full.
@@ -140,8 +141,9 @@ impl Network {
                 let Some(assembled) = self.assembler.accept(&frame, wall) else {
                     return Ok(());
                 };
+                let system_latency_s = frame.latency_s;
                 if let Some(r) = self.recorder.as_mut() {
-                    r.write(&frame, assembled.time_ns, wall)?;
+                    r.write(frame, assembled.time_ns, wall)?;
                 }
                 if self.backlog.len() >= self.capacity {
                     self.dropped += 1;
@@ -149,7 +151,7 @@ impl Network {
                     self.backlog.push_back(Pending {
                         frame: assembled,
                         received,
-                        system_latency_s: frame.latency_s,
+                        system_latency_s,
                     });
                 }
             }
@@ -234,7 +236,11 @@ impl Twin<'_> {
         } = pending;
         if !self.set_up {
             let report = std::mem::take(&mut self.formation_report);
-            sink.setup(&self.engine.setup(self.config.toml.clone(), report, frame.time_ns))?;
+            sink.setup(
+                &self
+                    .engine
+                    .setup(self.config.toml.clone(), report, frame.time_ns),
+            )?;
             self.set_up = true;
         }
         let mut both = Both(sink, &mut self.printer);
@@ -296,7 +302,7 @@ pub fn run(
         recorder: options
             .record
             .as_deref()
-            .map(LiveRecorder::create)
+            .map(|path| LiveRecorder::create(path).and_then(RecorderThread::spawn))
             .transpose()?,
         backlog: VecDeque::new(),
         capacity: options.queue_frames.max(1),
@@ -341,18 +347,13 @@ pub fn run(
         )];
         let stop = stop_signal(duration);
         tokio::pin!(stop);
-        let mut flush = tokio::time::interval(recorder::FLUSH_CHECK);
+        // Wakes the loop when no frames come, for the status line.
+        let mut tick = tokio::time::interval(Duration::from_millis(250));
         let result = loop {
             twin.print(&mut notes);
             tokio::select! {
                 () = &mut stop => break Ok(()),
-                _ = flush.tick() => {
-                    if let Some(r) = network.recorder.as_mut()
-                        && let Err(e) = r.flush_if_due()
-                    {
-                        break Err(e);
-                    }
-                }
+                _ = tick.tick() => {}
                 event = client.next_event() => {
                     let taken = event
                         .map_err(anyhow::Error::from)
@@ -383,7 +384,16 @@ pub fn run(
         result
     });
     twin.status.finish();
-    if let Some(r) = network.recorder.take() {
+    if let Some(mut thread) = network.recorder.take() {
+        // Every frame handed over is written before the summary (also after an error above);
+        // a recorder that failed already gave its error to the loop, which is the one to report.
+        let r = match thread.stop() {
+            Ok(r) => r,
+            Err(e) => {
+                looped?;
+                return Err(e);
+            }
+        };
         let mut metadata = BTreeMap::new();
         metadata.insert("source".to_owned(), "quadtwin live (NatNet)".to_owned());
         metadata.insert(

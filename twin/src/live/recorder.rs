@@ -1,10 +1,13 @@
 //! `quadtwin live --record raw.mcap`: every tracked pose received, written to MCAP in the
 //! schema `quadtwin replay` reads (`/<body>/pose`, `geometry_msgs/msg/PoseStamped`, Z up),
 //! with the chunk flushed to disk once [`FLUSH_INTERVAL`] has passed (checked on every write
-//! and, by the caller, on a [`FLUSH_CHECK`] timer: no pose waits longer than the two together,
-//! 0.75 s), so that after a crash or
-//! `kill -9` the file is readable up to the last flush (the reader salvages a file without a
-//! summary). Ctrl-C and the normal end write the summary and footer.
+//! and on a [`FLUSH_CHECK`] timer: no pose waits longer than the two together, 0.75 s), so that
+//! after a crash or `kill -9` the file is readable up to the last flush (the reader salvages a
+//! file without a summary). Ctrl-C and the normal end write the summary and footer.
+//!
+//! [`RecorderThread`] runs the recorder on a thread of its own: compressing a chunk takes
+//! milliseconds for 100 drones, which the live twin would otherwise wait for (it raised the
+//! 100-drone latency p99 from ~0.35 ms to ~1.7 ms).
 //!
 //! Header stamp = the twin's frame time (see [`super::assemble`]), log time = wall-clock time
 //! of receipt: a replay with the default `time_source = "header-stamp"` sees exactly the frames
@@ -14,16 +17,21 @@ use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
+use std::sync::mpsc::{self, RecvTimeoutError, SyncSender};
+use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use anyhow::Context as _;
+use anyhow::{Context as _, anyhow};
 use quadtwin_ingest::natnet::LiveFrame;
 use quadtwin_ingest::{Nanos, RecordingOptions, RecordingWriter};
 
 /// Time after a flush from which the next write or timer check flushes again.
 pub const FLUSH_INTERVAL: Duration = Duration::from_millis(500);
-/// How often the caller should call [`LiveRecorder::flush_if_due`] when nothing is written.
+/// How often [`LiveRecorder::flush_if_due`] is called when nothing is written.
 pub const FLUSH_CHECK: Duration = Duration::from_millis(250);
+/// Frames handed to the [`RecorderThread`] that may wait to be written (10 s at 1000 Hz)
+/// before the caller waits for the disk: the raw recording keeps every pose.
+pub const RECORDER_QUEUE_FRAMES: usize = 10_000;
 
 /// A live session's raw recording.
 pub struct LiveRecorder {
@@ -113,6 +121,78 @@ impl LiveRecorder {
     }
 }
 
+/// A [`LiveRecorder`] on a thread of its own, fed over a bounded channel.
+pub struct RecorderThread {
+    tx: Option<SyncSender<Received>>,
+    worker: Option<JoinHandle<anyhow::Result<LiveRecorder>>>,
+}
+
+/// A frame to record: twin time and wall-clock time of receipt, ns.
+struct Received {
+    frame: LiveFrame,
+    time_ns: u64,
+    wall_ns: u64,
+}
+
+impl RecorderThread {
+    /// Moves `recorder` to a new thread, which also flushes it on the [`FLUSH_CHECK`] timer.
+    pub fn spawn(recorder: LiveRecorder) -> anyhow::Result<Self> {
+        let (tx, rx) = mpsc::sync_channel::<Received>(RECORDER_QUEUE_FRAMES);
+        let worker = std::thread::Builder::new()
+            .name("recorder".into())
+            .spawn(move || -> anyhow::Result<LiveRecorder> {
+                // Background work, like the Rerun sink's: the twin comes first. Best effort.
+                let _ = thread_priority::set_current_thread_priority(
+                    thread_priority::ThreadPriority::Min,
+                );
+                let mut recorder = recorder;
+                loop {
+                    match rx.recv_timeout(FLUSH_CHECK) {
+                        Ok(r) => recorder.write(&r.frame, r.time_ns, r.wall_ns)?,
+                        Err(RecvTimeoutError::Timeout) => recorder.flush_if_due()?,
+                        Err(RecvTimeoutError::Disconnected) => return Ok(recorder),
+                    }
+                }
+            })
+            .context("starting the recorder thread")?;
+        Ok(Self {
+            tx: Some(tx),
+            worker: Some(worker),
+        })
+    }
+
+    /// Hands `frame` over, to be written at twin time `time_ns`, received at `wall_ns`; waits
+    /// only when [`RECORDER_QUEUE_FRAMES`] frames are still unwritten. A write error of the
+    /// thread comes back here (or from [`Self::stop`]).
+    pub fn write(&mut self, frame: LiveFrame, time_ns: u64, wall_ns: u64) -> anyhow::Result<()> {
+        let received = Received {
+            frame,
+            time_ns,
+            wall_ns,
+        };
+        match self.tx.as_ref().map(|tx| tx.send(received)) {
+            Some(Ok(())) => Ok(()),
+            // The thread ended early: it failed; its error is the one to report.
+            _ => Err(self
+                .stop()
+                .err()
+                .unwrap_or_else(|| anyhow!("the recorder thread ended"))),
+        }
+    }
+
+    /// Waits until every frame handed over is written, and gives the recorder back (for
+    /// [`LiveRecorder::finish`]).
+    pub fn stop(&mut self) -> anyhow::Result<LiveRecorder> {
+        self.tx = None;
+        match self.worker.take() {
+            Some(worker) => worker
+                .join()
+                .map_err(|_| anyhow!("the recorder thread panicked"))?,
+            None => Err(anyhow!("the recorder thread was already stopped")),
+        }
+    }
+}
+
 /// A ROS topic token for a Motive body name (`Rigid Body 1` → `Rigid_Body_1`), not yet used.
 fn unique_token(name: &str, taken: &HashMap<String, String>) -> String {
     let mut token: String = name
@@ -133,7 +213,73 @@ fn unique_token(name: &str, taken: &HashMap<String, String>) -> String {
 
 #[cfg(test)]
 mod tests {
+    use quadtwin_ingest::natnet::LivePose;
+    use quadtwin_ingest::{PoseReader, ReaderOptions};
+
     use super::*;
+
+    fn frame(k: u32) -> LiveFrame {
+        let body = |name: &str, tracked| LivePose {
+            name: name.to_owned(),
+            id: 1,
+            position_m: nalgebra::Point3::new(f64::from(k) * 0.01, 0.0, 1.0),
+            world_from_body: nalgebra::UnitQuaternion::identity(),
+            mean_error_m: 0.0,
+            tracking_valid: tracked,
+        };
+        LiveFrame {
+            frame_number: k.cast_signed(),
+            received_ns: 1_000_000_000 + u64::from(k) * 4_000_000,
+            server_timestamp_s: f64::from(k) * 0.004,
+            latency_s: None,
+            bodies: vec![
+                body("uav1", true),
+                body("Rigid Body 2", true),
+                body("lost", false),
+            ],
+        }
+    }
+
+    /// The (body, header stamp) of the poses a reader gets out of `path` (salvaging a file
+    /// without summary).
+    fn poses_in(path: &Path) -> Vec<(String, u64)> {
+        let mut reader = PoseReader::new(File::open(path).unwrap(), ReaderOptions::default());
+        let mut poses = Vec::new();
+        while let Some(pose) = reader.next_pose().unwrap() {
+            poses.push((pose.body.to_string(), pose.stamp.map_or(0, |t| t.0)));
+        }
+        poses
+    }
+
+    #[test]
+    fn the_recorder_thread_flushes_on_its_timer_and_writes_everything_before_stopping() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("raw.mcap");
+        let mut thread = RecorderThread::spawn(LiveRecorder::create(&path).unwrap()).unwrap();
+        let write = |thread: &mut RecorderThread, k: u32| {
+            let frame = frame(k);
+            let wall_ns = frame.received_ns;
+            thread.write(frame, u64::from(k + 1) * 4_000_000, wall_ns)
+        };
+        for k in 0..10 {
+            write(&mut thread, k).unwrap();
+        }
+        // No more writes: the thread's own timer flushes within FLUSH_INTERVAL + FLUSH_CHECK,
+        // so a crash now would leave these poses readable.
+        std::thread::sleep(FLUSH_INTERVAL + FLUSH_CHECK + Duration::from_millis(250));
+        assert_eq!(poses_in(&path).len(), 20, "two tracked bodies × 10 frames");
+        for k in 10..1000 {
+            write(&mut thread, k).unwrap();
+        }
+        let recorder = thread.stop().unwrap();
+        assert_eq!(recorder.poses(), 2000);
+        recorder.finish("test", BTreeMap::new()).unwrap();
+        let poses = poses_in(&path);
+        assert_eq!(poses.len(), 2000);
+        assert_eq!(poses[0], ("uav1".to_owned(), 4_000_000));
+        assert_eq!(poses[1999], ("Rigid_Body_2".to_owned(), 1000 * 4_000_000));
+        assert!(thread.stop().is_err(), "stopped once");
+    }
 
     #[test]
     fn body_names_become_distinct_topic_tokens() {
