@@ -125,16 +125,17 @@ struct Network {
 impl Network {
     /// Takes one client event: a frame is assembled, recorded and queued (or dropped, counted,
     /// when `capacity` frames already wait); the others become lines for the terminal.
+    /// `now_ns` is the client's clock now (`NatNetClient::now_ns`).
     fn take(
         &mut self,
         event: ClientEvent,
-        client: &NatNetClient,
+        now_ns: u64,
         notes: &mut Vec<String>,
     ) -> anyhow::Result<()> {
         match event {
             ClientEvent::Frame(frame) => {
                 // Receipt as the client stamped it, on our monotonic clock.
-                let waited = client.now_ns().saturating_sub(frame.received_ns);
+                let waited = now_ns.saturating_sub(frame.received_ns);
                 let now = Instant::now();
                 let received = now.checked_sub(Duration::from_nanos(waited)).unwrap_or(now);
                 let wall = frame.received_ns;
@@ -181,7 +182,7 @@ impl Network {
         notes: &mut Vec<String>,
     ) -> anyhow::Result<()> {
         while let Some(event) = ready_now(client.next_event()) {
-            self.take(event?, client, notes)?;
+            self.take(event?, client.now_ns(), notes)?;
         }
         Ok(())
     }
@@ -357,7 +358,7 @@ pub fn run(
                 event = client.next_event() => {
                     let taken = event
                         .map_err(anyhow::Error::from)
-                        .and_then(|event| network.take(event, &client, &mut notes));
+                        .and_then(|event| network.take(event, client.now_ns(), &mut notes));
                     if let Err(e) = taken {
                         break Err(e);
                     }
@@ -662,4 +663,70 @@ pub fn session_table(report: &LiveSessionReport) -> String {
         c.stats.foreign_datagrams
     ));
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::{Point3, UnitQuaternion};
+    use quadtwin_ingest::natnet::{LiveFrame, LivePose};
+
+    use super::*;
+
+    fn frame(number: i32) -> ClientEvent {
+        ClientEvent::Frame(LiveFrame {
+            frame_number: number,
+            received_ns: 1_000_000_000 + u64::from(number.unsigned_abs()) * 4_000_000,
+            server_timestamp_s: f64::from(number) * 0.004,
+            latency_s: None,
+            bodies: vec![LivePose {
+                name: "uav1".to_owned(),
+                id: 1,
+                position_m: Point3::new(0.0, 0.0, 1.0),
+                world_from_body: UnitQuaternion::identity(),
+                mean_error_m: 0.0,
+                tracking_valid: true,
+            }],
+        })
+    }
+
+    #[test]
+    fn frames_beyond_the_backlog_are_dropped_and_counted_the_first_wait_in_order() {
+        let mut network = Network {
+            assembler: FrameAssembler::new(&["uav1".to_owned()], None),
+            recorder: None,
+            backlog: VecDeque::new(),
+            capacity: 3,
+            dropped: 0,
+        };
+        let mut notes = Vec::new();
+        for k in 1..=5 {
+            network.take(frame(k), 2_000_000_000, &mut notes).unwrap();
+        }
+        assert_eq!(network.backlog.len(), 3);
+        assert_eq!(network.dropped, 2);
+        let times: Vec<u64> = network.backlog.iter().map(|p| p.frame.time_ns).collect();
+        assert!(
+            times.windows(2).all(|w| w[1] - w[0] == 4_000_000),
+            "{times:?}"
+        );
+        assert_eq!(network.counts_text(), "dropped 2 late 0 gaps 0");
+        // Taking one makes room for one.
+        network.backlog.pop_front();
+        network.take(frame(6), 2_000_000_000, &mut notes).unwrap();
+        assert_eq!((network.backlog.len(), network.dropped), (3, 2));
+        network
+            .take(ClientEvent::Disconnected, 0, &mut notes)
+            .unwrap();
+        assert_eq!(notes, ["server silent: reconnecting"]);
+        assert!(
+            network.assembler.counts().frame_number_gaps > 0,
+            "6 after 3"
+        );
+    }
+
+    #[test]
+    fn a_future_that_is_ready_now_gives_its_output_and_one_that_waits_gives_none() {
+        assert_eq!(ready_now(async { 7 }), Some(7));
+        assert_eq!(ready_now(std::future::pending::<u8>()), None);
+    }
 }
