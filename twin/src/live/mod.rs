@@ -718,10 +718,10 @@ mod tests {
             .take(ClientEvent::Disconnected, 0, &mut notes)
             .unwrap();
         assert_eq!(notes, ["server silent: reconnecting"]);
-        assert!(
-            network.assembler.counts().frame_number_gaps > 0,
-            "6 after 3"
-        );
+        // A dropped frame was assembled (and recorded) first: counted once, as dropped, not
+        // as a gap in the stream.
+        let counts = network.assembler.counts();
+        assert_eq!((counts.frames_in, counts.frame_number_gaps), (6, 0));
     }
 
     #[test]
