@@ -47,6 +47,12 @@ use crate::twin_config::TwinConfig;
 /// Frames that may wait for the twin before new ones are dropped.
 pub const DEFAULT_QUEUE_FRAMES: usize = 1024;
 
+/// Frames the twin takes from the backlog before the loop looks for a stop again.
+const PROCESS_BATCH: usize = 64;
+
+/// Client events taken at most between two frames of the twin.
+const TAKE_BATCH: usize = 256;
+
 /// How a live session runs.
 #[derive(Debug, Clone)]
 pub struct LiveOptions {
@@ -175,13 +181,21 @@ impl Network {
         Ok(())
     }
 
-    /// Takes every event that is ready now, without waiting.
+    /// Takes every event that is ready now, without waiting. Outside tokio's cooperative
+    /// budget: while frames keep the twin busy the loop does not yield to the runtime, and an
+    /// exhausted budget would make the socket look empty, leaving the datagrams to overflow
+    /// the kernel's buffer uncounted instead of being taken and dropped, counted, here.
     fn take_ready(
         &mut self,
         client: &mut NatNetClient,
         notes: &mut Vec<String>,
     ) -> anyhow::Result<()> {
-        while let Some(event) = ready_now(client.next_event()) {
+        // Bounded, so that a flood faster than this side can take it still leaves the twin
+        // (and the stop check) their turn; the rest waits in the socket's buffer.
+        for _ in 0..TAKE_BATCH {
+            let Some(event) = ready_now(tokio::task::unconstrained(client.next_event())) else {
+                break;
+            };
             self.take(event?, client.now_ns(), notes)?;
         }
         Ok(())
@@ -353,6 +367,8 @@ pub fn run(
         let result = loop {
             twin.print(&mut notes);
             tokio::select! {
+                // Polled first, so that a stop is seen even while frames keep the twin busy.
+                biased;
                 () = &mut stop => break Ok(()),
                 _ = tick.tick() => {}
                 event = client.next_event() => {
@@ -363,13 +379,20 @@ pub fn run(
                         break Err(e);
                     }
                 }
+                // Frames wait: do not wait for the next event before running the twin.
+                () = std::future::ready(()), if !network.backlog.is_empty() => {}
             }
             // The twin runs here, on the thread that received the frame: handing it to another
             // thread cost a wake-up of ~50 µs (median) on this kind of machine. Whatever arrived
             // meanwhile is taken between frames, so the backlog stays bounded and drops counted.
+            // At most PROCESS_BATCH frames per turn, so that the loop keeps checking for a stop
+            // and refreshing the status line when the twin cannot keep up.
             let processed = (|| -> anyhow::Result<()> {
                 network.take_ready(&mut client, &mut notes)?;
-                while let Some(pending) = network.backlog.pop_front() {
+                for _ in 0..PROCESS_BATCH {
+                    let Some(pending) = network.backlog.pop_front() else {
+                        break;
+                    };
                     twin.process(pending, sink)?;
                     network.take_ready(&mut client, &mut notes)?;
                 }
@@ -380,6 +403,13 @@ pub fn run(
             }
             twin.update_status(&network.counts_text());
         };
+        // Stopped: the frames already received still go through the twin.
+        let result = result.and_then(|()| {
+            while let Some(pending) = network.backlog.pop_front() {
+                twin.process(pending, sink)?;
+            }
+            Ok(())
+        });
         twin.print(&mut notes);
         client_stats = client.stats();
         result
