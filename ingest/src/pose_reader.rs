@@ -470,9 +470,7 @@ struct ChannelState {
 struct LastBody {
     name: Option<String>,
     array_index: Option<usize>,
-    frame_id: Arc<str>,
-    body: Arc<str>,
-    body_id: u32,
+    named: NamedBody,
 }
 
 impl LastBody {
@@ -481,8 +479,16 @@ impl LastBody {
     fn names(&self, pose: &PoseRef<'_>) -> bool {
         self.name.as_deref() == pose.name
             && self.array_index == pose.array_index
-            && *self.frame_id == *pose.frame_id
+            && *self.named.frame_id == *pose.frame_id
     }
+}
+
+/// A pose's body as [`Core::name_body`] named it, with the strings its poses share.
+#[derive(Clone)]
+struct NamedBody {
+    body: Arc<str>,
+    body_id: u32,
+    frame_id: Arc<str>,
 }
 
 /// What [`Core::identify`] found a channel to carry.
@@ -940,14 +946,13 @@ impl Core {
             match schema.decode(data) {
                 Ok(sample) => self.admit_reference(&topic, log_time, sample, offset),
                 Err(error) => {
-                    let detail =
-                        format!("{} of {} bytes: {error}", schema.schema_name(), data.len());
-                    self.skip(
-                        SkipReason::DecodeError,
+                    self.decode_failed(
+                        schema.schema_name(),
+                        data,
+                        &error,
                         &topic,
-                        Some(log_time),
+                        log_time,
                         offset,
-                        detail,
                     );
                 }
             }
@@ -957,14 +962,13 @@ impl Core {
             match schema.decode(data) {
                 Ok(sample) => self.admit_onboard(&topic, onboard, log_time, sample, offset),
                 Err(error) => {
-                    let detail =
-                        format!("{} of {} bytes: {error}", schema.schema_name(), data.len());
-                    self.skip(
-                        SkipReason::DecodeError,
+                    self.decode_failed(
+                        schema.schema_name(),
+                        data,
+                        &error,
                         &topic,
-                        Some(log_time),
+                        log_time,
                         offset,
-                        detail,
                     );
                 }
             }
@@ -977,7 +981,6 @@ impl Core {
             return;
         };
         let channel_id = header.channel_id;
-        // The common case read in place; anything it does not take goes the general way.
         match decoder.decode(data) {
             Ok(poses) => {
                 for pose in &poses {
@@ -985,16 +988,36 @@ impl Core {
                 }
             }
             Err(error) => {
-                let detail = format!("{} of {} bytes: {error}", decoder.schema_name(), data.len());
-                self.skip(
-                    SkipReason::DecodeError,
+                self.decode_failed(
+                    decoder.schema_name(),
+                    data,
+                    &error,
                     &topic,
-                    Some(log_time),
+                    log_time,
                     offset,
-                    detail,
                 );
             }
         }
+    }
+
+    /// Counts a message of `schema` that did not decode.
+    fn decode_failed(
+        &mut self,
+        schema: &str,
+        data: &[u8],
+        error: &dyn std::fmt::Display,
+        topic: &str,
+        log_time: Nanos,
+        offset: u64,
+    ) {
+        let detail = format!("{schema} of {} bytes: {error}", data.len());
+        self.skip(
+            SkipReason::DecodeError,
+            topic,
+            Some(log_time),
+            offset,
+            detail,
+        );
     }
 
     /// Validates, converts, names and time-checks one decoded pose, then buffers it.
@@ -1044,8 +1067,12 @@ impl Core {
             .get(&channel_id)
             .and_then(|c| c.last_body.as_ref())
             .filter(|last| last.names(&pose));
-        let (body, body_id, frame_id) = match last {
-            Some(last) => (last.body.clone(), last.body_id, last.frame_id.clone()),
+        let NamedBody {
+            body,
+            body_id,
+            frame_id,
+        } = match last {
+            Some(last) => last.named.clone(),
             None => {
                 let named = match self.name_body(topic, &pose, time) {
                     Ok(named) => named,
@@ -1055,9 +1082,7 @@ impl Core {
                     channel.last_body = Some(LastBody {
                         name: pose.name.map(str::to_owned),
                         array_index: pose.array_index,
-                        frame_id: named.2.clone(),
-                        body: named.0.clone(),
-                        body_id: named.1,
+                        named: named.clone(),
                     });
                 }
                 named
@@ -1114,7 +1139,7 @@ impl Core {
         topic: &str,
         pose: &PoseRef<'_>,
         time: Nanos,
-    ) -> std::result::Result<(Arc<str>, u32, Arc<str>), String> {
+    ) -> std::result::Result<NamedBody, String> {
         let body = body_name(
             self.options.bodies.as_ref(),
             PoseOrigin {
@@ -1137,8 +1162,11 @@ impl Core {
                 id
             }
         };
-        let name = self.body_names[body_id as usize].clone();
-        Ok((name, body_id, Arc::from(pose.frame_id)))
+        Ok(NamedBody {
+            body: self.body_names[body_id as usize].clone(),
+            body_id,
+            frame_id: Arc::from(pose.frame_id),
+        })
     }
 
     /// Validates one decoded reference sample and buffers it.
