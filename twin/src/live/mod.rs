@@ -384,11 +384,10 @@ pub fn run(
             }
             // The twin runs here, on the thread that received the frame: handing it to another
             // thread cost a wake-up of ~50 µs (median) on this kind of machine. Whatever arrived
-            // meanwhile is taken between frames, so the backlog stays bounded and drops counted.
-            // At most PROCESS_BATCH frames per turn, so that the loop keeps checking for a stop
-            // and refreshing the status line when the twin cannot keep up.
+            // meanwhile is taken after each frame, so the backlog stays bounded and drops
+            // counted. At most PROCESS_BATCH frames per turn, so that the loop keeps checking
+            // for a stop and refreshing the status line when the twin cannot keep up.
             let processed = (|| -> anyhow::Result<()> {
-                network.take_ready(&mut client, &mut notes)?;
                 for _ in 0..PROCESS_BATCH {
                     let Some(pending) = network.backlog.pop_front() else {
                         break;
@@ -415,37 +414,35 @@ pub fn run(
         result
     });
     twin.status.finish();
-    if let Some(mut thread) = network.recorder.take() {
-        // Every frame handed over is written before the summary (also after an error above);
-        // a recorder that failed already gave its error to the loop, which is the one to report.
-        let r = match thread.stop() {
-            Ok(r) => r,
-            Err(e) => {
-                looped?;
-                return Err(e);
-            }
-        };
-        let mut metadata = BTreeMap::new();
-        metadata.insert("source".to_owned(), "quadtwin live (NatNet)".to_owned());
-        metadata.insert(
-            "frame".to_owned(),
-            "world Z up (converted from the server's up axis)".to_owned(),
-        );
-        metadata.insert(
-            "assembly".to_owned(),
-            serde_json::to_string(network.assembler.counts()).unwrap_or_default(),
-        );
-        metadata.insert(
-            "client".to_owned(),
-            serde_json::to_string(&ClientStatsReport::from(&client_stats)).unwrap_or_default(),
-        );
-        let poses = r.poses();
-        r.finish("quadtwin_live", metadata)?;
-        looped?;
-        return finish(twin, network, sink, client_stats, poses);
-    }
+    // The raw recording is finalized whatever happened in the loop: every frame handed over is
+    // written, then the summary.
+    let recorded = network
+        .recorder
+        .take()
+        .map(|mut thread| -> anyhow::Result<u64> {
+            let r = thread.stop()?;
+            let mut metadata = BTreeMap::new();
+            metadata.insert("source".to_owned(), "quadtwin live (NatNet)".to_owned());
+            metadata.insert(
+                "frame".to_owned(),
+                "world Z up (converted from the server's up axis)".to_owned(),
+            );
+            metadata.insert(
+                "assembly".to_owned(),
+                serde_json::to_string(network.assembler.counts()).unwrap_or_default(),
+            );
+            metadata.insert(
+                "client".to_owned(),
+                serde_json::to_string(&ClientStatsReport::from(&client_stats)).unwrap_or_default(),
+            );
+            let poses = r.poses();
+            r.finish("quadtwin_live", metadata)?;
+            Ok(poses)
+        });
+    // The loop's error first: a recorder that failed gave its error there too.
     looped?;
-    finish(twin, network, sink, client_stats, 0)
+    let poses_recorded = recorded.transpose()?.unwrap_or(0);
+    finish(twin, network, sink, client_stats, poses_recorded)
 }
 
 /// Ends the engine and the sinks; the session's report.

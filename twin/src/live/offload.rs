@@ -107,15 +107,17 @@ impl OffloadedSink {
     }
 
     fn send(&mut self, message: Message) -> anyhow::Result<()> {
-        let sent = self.tx.as_ref().map(|tx| tx.send(message));
-        match sent {
+        match self.tx.as_ref().map(|tx| tx.send(message)) {
             Some(Ok(())) => Ok(()),
-            // The worker ended early: it failed; its error is the one to report.
-            _ => Err(self
-                .join()
-                .err()
-                .unwrap_or_else(|| anyhow!("the sink thread ended"))),
+            _ => Err(self.ended_early()),
         }
+    }
+
+    /// The worker ended before `finish`: it failed, and its error is the one to report.
+    fn ended_early(&mut self) -> anyhow::Error {
+        self.join()
+            .err()
+            .unwrap_or_else(|| anyhow!("the sink thread ended"))
     }
 
     fn join(&mut self) -> anyhow::Result<()> {
@@ -168,11 +170,7 @@ impl TwinSink for OffloadedSink {
                 self.frames_skipped += 1;
                 Ok(())
             }
-            // The worker ended early: it failed; its error is the one to report.
-            _ => Err(self
-                .join()
-                .err()
-                .unwrap_or_else(|| anyhow!("the sink thread ended"))),
+            _ => Err(self.ended_early()),
         }
     }
     fn event(&mut self, event: &TwinEvent) -> anyhow::Result<()> {
