@@ -102,10 +102,21 @@ struct Outcome {
 /// Streams `scenario` at `rate_hz` × `speed` for `seconds` of flight to `quadtwin live`
 /// (with `--save live.rrd` when `save`).
 fn run(dir: &Path, scenario: &Path, rate_hz: f64, speed: f64, seconds: f64, save: bool) -> Outcome {
-    run_monitor(None, dir, scenario, rate_hz, speed, seconds, save)
+    let outputs = Outputs {
+        save,
+        record: false,
+    };
+    run_monitor(None, dir, scenario, rate_hz, speed, seconds, outputs)
 }
 
-/// [`run`] with `monitor` as the `quadtwin live` binary.
+/// The monitor's file outputs: `--save live.rrd`, `--record raw.mcap`.
+#[derive(Clone, Copy)]
+struct Outputs {
+    save: bool,
+    record: bool,
+}
+
+/// [`run`] with `monitor` as the `quadtwin live` binary and the given outputs.
 fn run_monitor(
     monitor: Option<&str>,
     dir: &Path,
@@ -113,7 +124,7 @@ fn run_monitor(
     rate_hz: f64,
     speed: f64,
     seconds: f64,
-    save: bool,
+    Outputs { save, record }: Outputs,
 ) -> Outcome {
     let rate = rate_hz.to_string();
     let speed = speed.to_string();
@@ -158,6 +169,10 @@ fn run_monitor(
         "--report",
         report.to_str().unwrap(),
     ];
+    let raw = dir.join("raw.mcap");
+    if record {
+        args.extend(["--record", raw.to_str().unwrap()]);
+    }
     if save {
         args.extend(["--save", rrd.to_str().unwrap()]);
     }
@@ -234,8 +249,18 @@ fn main() {
         for rep in 0..reps {
             for save in [true, false] {
                 for monitor in monitors.split(':') {
-                    let o =
-                        run_monitor(Some(monitor), dir.path(), &grid, 360.0, 1.0, seconds, save);
+                    let o = run_monitor(
+                        Some(monitor),
+                        dir.path(),
+                        &grid,
+                        360.0,
+                        1.0,
+                        seconds,
+                        Outputs {
+                            save,
+                            record: false,
+                        },
+                    );
                     let what = if save { "--save" } else { "no save" };
                     print(&format!("100×360 Hz {what} #{rep}"), &o);
                     println!("    monitor {monitor}");
@@ -256,6 +281,22 @@ fn main() {
     print(
         "  … without --save",
         &run(dir.path(), &grid, 360.0, 1.0, seconds, false),
+    );
+    // With the raw recording as well: its chunk compression must not reach the twin's tail.
+    print(
+        "  … with --record too",
+        &run_monitor(
+            None,
+            dir.path(),
+            &grid,
+            360.0,
+            1.0,
+            seconds,
+            Outputs {
+                save: true,
+                record: true,
+            },
+        ),
     );
     // A 10× flood of the first workload (10 000 frames/s): memory must stay bounded (the queue
     // drops what the twin cannot take, counted) and not grow with the stream's length.
