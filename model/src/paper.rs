@@ -127,20 +127,7 @@ pub fn aggregation_scenario(controller: AxisController) -> Result<Scenario, Mode
             gravity_m_s2: 10.0,
             ..VehicleConfig::default()
         },
-        reference: ReferenceConfig {
-            kind: "fixed".into(),
-            point_m: Some(REFERENCE_POINT_M),
-            centre_m: None,
-            radius_m: None,
-            speed_m_s: None,
-            ramp_s: None,
-            start_s: None,
-            phase_deg: None,
-            points_m: None,
-            times_s: None,
-            topic: None,
-            window_s: None,
-        },
+        reference: ReferenceConfig::fixed(REFERENCE_POINT_M),
         estimator: EstimatorConfig::default(),
         sim: SimConfig {
             duration_s: DURATION_S,

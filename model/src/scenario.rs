@@ -926,6 +926,24 @@ impl VehicleConfig {
 }
 
 impl ReferenceConfig {
+    /// A reference fixed at `point_m` (x, y), every other key unset.
+    pub fn fixed(point_m: [f64; 2]) -> Self {
+        Self {
+            kind: "fixed".to_owned(),
+            point_m: Some(point_m),
+            centre_m: None,
+            radius_m: None,
+            speed_m_s: None,
+            ramp_s: None,
+            start_s: None,
+            phase_deg: None,
+            points_m: None,
+            times_s: None,
+            topic: None,
+            window_s: None,
+        }
+    }
+
     /// The reference trajectory.
     pub fn resolve(&self) -> Result<Reference, ModelError> {
         let ctx = format!("for reference.kind = {:?}", self.kind);

@@ -146,20 +146,7 @@ fn reference_channel(
     if !(window_s.is_finite() && window_s > 0.0) {
         anyhow::bail!("{origin}: reference.window_s = {window_s}: must be > 0");
     }
-    config.reference = ReferenceConfig {
-        kind: "fixed".to_owned(),
-        point_m: Some([0.0, 0.0]),
-        centre_m: None,
-        radius_m: None,
-        speed_m_s: None,
-        ramp_s: None,
-        start_s: None,
-        phase_deg: None,
-        points_m: None,
-        times_s: None,
-        topic: None,
-        window_s: None,
-    };
+    config.reference = ReferenceConfig::fixed([0.0, 0.0]);
     Ok(Some(ReferenceChannel { topic, window_s }))
 }
 
