@@ -24,6 +24,9 @@
 //! - [`frame_convention`]: [`UpAxis`] and [`y_up_to_z_up`] for Motive's Y-up world.
 //! - [`natnet`]: OptiTrack NatNet: the sans-IO codec and session, the tokio client and the
 //!   Motive emulator's network side.
+//! - [`mcap_summary`]: the MCAP summary section (chunk index, statistics, schemas, channels),
+//!   read first so that the pose reader can resynchronise after damage; the framing
+//!   (`mcap_framing`) and chunk walking (`mcap_chunk`) behind the reader survive damaged records.
 //! - [`report`]: [`IngestReport`], [`Skip`] and their counters.
 //!
 //! ```
@@ -55,6 +58,9 @@ pub mod decode;
 pub mod discovery;
 pub mod error;
 pub mod frame_convention;
+mod mcap_chunk;
+mod mcap_framing;
+pub mod mcap_summary;
 pub mod natnet;
 pub mod onboard;
 pub mod pose_reader;
@@ -70,6 +76,7 @@ pub use decode::reference::DEFAULT_REFERENCE_TOPIC;
 pub use decode::{DecodedPose, PoseSchema};
 pub use error::{IngestError, NatNetError, Result};
 pub use frame_convention::{UpAxis, y_up_to_z_up, z_up_to_y_up};
+pub use mcap_summary::{FileSummary, SummaryRead, read_summary};
 pub use onboard::{OnboardChannel, OnboardKind, OnboardMessage};
 pub use pose_reader::{
     PoseMessage, PoseReader, ReadItem, ReaderOptions, ReferenceMessage, TimeSource, read_all_poses,
@@ -77,7 +84,9 @@ pub use pose_reader::{
 };
 pub use read::{ChannelSummary, RecordingSummary, summarize};
 pub use recording::{ChunkCompression, RecordingOptions, RecordingWriter};
-pub use report::{ClockJump, IngestReport, OnboardChannelReport, Skip, SkipReason};
+pub use report::{
+    ClockJump, IngestReport, OnboardChannelReport, Skip, SkipReason, SummaryUse, UnreadRange,
+};
 pub use ros2::{PoseStamped, decode_pose_stamped, encode_pose_stamped};
 pub use time::Nanos;
 pub use truth::GroundTruthRecord;

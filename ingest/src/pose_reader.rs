@@ -3,23 +3,33 @@
 //!
 //! # How it reads
 //!
-//! [`PoseReader`] drives the `mcap` crate's sans-IO [`LinearReader`] from any [`Read`], in
-//! reads of at most [`READ_SIZE`] bytes, and asks it for whole top-level records (chunks are
-//! not opened by it). It then opens each chunk itself — checks the declared sizes against
-//! [`ReaderOptions::max_record_bytes`], decompresses (zstd, lz4 or none), verifies the CRC —
-//! and walks the chunk's records one message at a time. So a chunk that fails its CRC or does
-//! not decompress is skipped whole and counted ([`SkipReason::CorruptChunk`]) and reading goes
-//! on with the next record; damage to the record framing itself (a length that is a lie) stops
-//! the reader with everything before it salvaged ([`IngestReport::stopped`]).
+//! [`PoseReader`] frames the top-level records of any [`Read`] itself
+//! (`crate::mcap_framing`, in reads of at most [`READ_SIZE`] bytes), opens each chunk
+//! (`crate::mcap_chunk`: sizes checked against [`ReaderOptions::max_record_bytes`], zstd, lz4
+//! or none, CRC verified) and walks the chunk's records one message at a time. Damage is
+//! survived and reported, never silent:
+//! - a chunk that fails its CRC or does not decompress is skipped whole
+//!   ([`SkipReason::CorruptChunk`]); a zstd chunk damaged part-way gives the records before the
+//!   damage;
+//! - a record inside a chunk whose length is a lie is skipped up to the next plausible record;
+//! - a top-level record whose framing is a lie (opcode, length) is skipped up to the next
+//!   chunk of the summary's chunk index ([`PoseReader::with_summary`]) or, without one, the
+//!   next plausible record found by scanning ([`SkipReason::DamagedBytes`]).
+//!
+//! Every range not read is in [`IngestReport::unread`] with its offset, length, why, and the
+//! log times around it; [`IngestReport::is_partial`] says whether there is any. With the
+//! summary, schemas and channels come from it (a damaged copy in the data section does not
+//! matter) and [`IngestReport::recording_start`] gives the recording's own start.
 //!
 //! The poses of a channel share its topic, body and frame id strings ([`PoseMessage`]), and a
 //! channel's body is named once, while its pose name and frame id stay the same.
 //!
 //! A file that ends early (a recorder killed mid-write) is not an error: the poses of every
 //! complete record before the cut come out, then `None`, and
-//! [`IngestReport::truncated_at_offset`] gives where the cut record starts. `next_pose` returns
-//! an `Err` only when not a single message could be read (not MCAP, or cut before the first
-//! message).
+//! [`IngestReport::truncated_at_offset`] gives where the cut record starts (a file that ends
+//! without its footer was never finalized: [`IngestReport::unfinalized`]). `next_pose` returns
+//! an `Err` only when not a single message could be read (not MCAP — the error gives the
+//! magic found —, or cut before the first message).
 //!
 //! # Onboard channels
 //!
@@ -55,9 +65,7 @@ use std::io::Read;
 use std::path::Path;
 use std::sync::Arc;
 
-use mcap::McapError;
 use mcap::records::{MessageHeader, Record, op};
-use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use nalgebra::{Point3, UnitQuaternion};
 
 use crate::decode::attitude::{AttitudeSchema, AttitudeValue};
@@ -66,20 +74,23 @@ use crate::decode::{PoseRef, PoseSchema, SchemaMatch};
 use crate::discovery::{PoseOrigin, body_name};
 use crate::error::{IngestError, Result};
 use crate::frame_convention::{UpAxis, to_z_up};
+use crate::mcap_chunk::OpenChunk;
+use crate::mcap_framing::RecordInput;
+use crate::mcap_summary::SummaryRead;
 use crate::onboard::{OnboardChannel, OnboardKind, OnboardMessage, conventional_channel};
 use crate::reorder::{Admit, Reorder};
 use crate::report::{
-    ClockJump, IgnoredChannel, IngestReport, OnboardChannelReport, Skip, SkipReason, Stop,
-    TopicReport,
+    ClockJump, IgnoredChannel, IngestReport, OnboardChannelReport, Skip, SkipReason, TopicReport,
 };
 use crate::time::Nanos;
+
+mod records;
 
 /// Default reorder window: 100 ms.
 pub const DEFAULT_REORDER_WINDOW_NS: u64 = 100_000_000;
 /// A body's time moving forward by more than this (10 s) is reported as a clock jump.
 pub const CLOCK_GAP_NS: u64 = 10_000_000_000;
-/// Most bytes asked of the input in one `read`.
-pub const READ_SIZE: usize = 64 * 1024;
+pub use crate::mcap_framing::READ_SIZE;
 /// Default limit on one record (a chunk, compressed or decompressed): 64 MiB.
 pub const DEFAULT_MAX_RECORD_BYTES: usize = 64 << 20;
 /// Default cap on the reorder buffer.
@@ -90,10 +101,6 @@ pub const MAX_BODIES: usize = 4096;
 pub const QUATERNION_NORM_TOLERANCE: f64 = 1e-3;
 /// Norm deviations up to this are round-off, not counted as renormalisations.
 const NORM_ROUND_OFF: f64 = 1e-9;
-/// MCAP magic length: the first record starts after it.
-const MAGIC_LEN: u64 = 8;
-/// Opcode and length prefix of every record.
-const RECORD_PREFIX_LEN: u64 = 9;
 
 /// One pose read from a recording, already in the quadtwin world frame (Z up).
 ///
@@ -224,7 +231,7 @@ pub fn read_all_poses_with(
 
 /// Streams poses out of an MCAP byte stream; see the [module docs](self).
 pub struct PoseReader<R: Read> {
-    input: Input<R>,
+    input: RecordInput<R>,
     core: Core,
     input_done: bool,
 }
@@ -232,20 +239,22 @@ pub struct PoseReader<R: Read> {
 impl<R: Read> PoseReader<R> {
     /// A reader of `reader`'s bytes (nothing is read until the first [`Self::next_pose`]).
     pub fn new(reader: R, options: ReaderOptions) -> Self {
-        let linear = LinearReader::new_with_options(
-            LinearReaderOptions::default()
-                .with_emit_chunks(true)
-                .with_record_length_limit(options.max_record_bytes),
-        );
         Self {
-            input: Input {
-                reader,
-                linear,
-                record: Vec::new(),
-                next_offset: MAGIC_LEN,
-                bytes_fed: 0,
-            },
+            input: RecordInput::new(reader, options.max_record_bytes, None),
             core: Core::new(options),
+            input_done: false,
+        }
+    }
+
+    /// A reader that knows the file's summary section (read first with
+    /// [`crate::mcap_summary::read_summary`]): it resynchronises on the chunk index after
+    /// damage, takes schemas and channels from the summary, and reports the recording's start.
+    pub fn with_summary(reader: R, options: ReaderOptions, summary: SummaryRead) -> Self {
+        let mut core = Core::new(options);
+        let summary = core.take_summary(summary);
+        Self {
+            input: RecordInput::new(reader, core.options.max_record_bytes, summary),
+            core,
             input_done: false,
         }
     }
@@ -298,49 +307,23 @@ impl<R: Read> PoseReader<R> {
 
     /// Reads one record (or one record of the open chunk) and admits its poses.
     fn pump(&mut self) -> Result<()> {
-        if let Some(mut chunk) = self.core.chunk.take() {
-            self.core.next_in_chunk(&mut chunk);
-            if chunk.pos < chunk.data.len() {
-                self.core.chunk = Some(chunk);
-            }
+        if self.core.chunk.is_some() {
+            self.core.next_in_chunk();
             return Ok(());
         }
         let event = self.input.next_event();
         self.core.report.bytes_read = self.input.bytes_fed;
-        match event {
-            InputEvent::Record { opcode, offset } => {
-                self.core.top_record(opcode, &self.input.record, offset);
-                Ok(())
-            }
-            InputEvent::End => {
+        match self.core.input_event(event, &self.input.record) {
+            records::Flow::Continue => Ok(()),
+            records::Flow::End => {
                 self.input_done = true;
                 Ok(())
             }
-            InputEvent::Truncated { offset } => {
+            records::Flow::Fail(error) => {
                 self.input_done = true;
-                self.core.report.truncated_at_offset = Some(offset);
-                self.nothing_read(offset, "the file is truncated")
-            }
-            InputEvent::Failed { offset, error } => {
-                self.input_done = true;
-                let error = error.to_string();
-                self.core.report.stopped = Some(Stop {
-                    file_offset: offset,
-                    error: error.clone(),
-                });
-                self.nothing_read(offset, &error)
+                Err(error)
             }
         }
-    }
-
-    fn nothing_read(&self, offset: u64, reason: &str) -> Result<()> {
-        if self.core.report.messages_read == 0 {
-            return Err(IngestError::NothingReadable {
-                offset,
-                reason: reason.to_owned(),
-            });
-        }
-        Ok(())
     }
 }
 
@@ -349,100 +332,6 @@ impl<R: Read> Iterator for PoseReader<R> {
 
     fn next(&mut self) -> Option<Self::Item> {
         self.next_pose().transpose()
-    }
-}
-
-// ---- Input: bytes to top-level records ----
-
-struct Input<R> {
-    reader: R,
-    linear: LinearReader,
-    /// Body of the last record (copied out of the reader's buffer).
-    record: Vec<u8>,
-    /// File offset of the next top-level record.
-    next_offset: u64,
-    bytes_fed: u64,
-}
-
-enum InputEvent {
-    Record { opcode: u8, offset: u64 },
-    End,
-    Truncated { offset: u64 },
-    Failed { offset: u64, error: IngestError },
-}
-
-enum Step {
-    Read(usize),
-    Record(u8, usize),
-    End,
-    Error(McapError),
-}
-
-impl<R: Read> Input<R> {
-    fn next_event(&mut self) -> InputEvent {
-        loop {
-            let step = match self.linear.next_event() {
-                None => Step::End,
-                Some(Ok(LinearReadEvent::ReadRequest(n))) => Step::Read(n),
-                Some(Ok(LinearReadEvent::Record { opcode, data })) => {
-                    self.record.clear();
-                    self.record.extend_from_slice(data);
-                    Step::Record(opcode, data.len())
-                }
-                Some(Err(error)) => Step::Error(error),
-            };
-            match step {
-                Step::Read(n) => {
-                    let buf = self.linear.insert(n.clamp(1, READ_SIZE));
-                    let read = loop {
-                        match self.reader.read(buf) {
-                            Ok(read) => break read,
-                            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-                            Err(e) => {
-                                return InputEvent::Failed {
-                                    offset: self.damage_offset(),
-                                    error: e.into(),
-                                };
-                            }
-                        }
-                    };
-                    self.linear.notify_read(read);
-                    self.bytes_fed += read as u64;
-                }
-                Step::Record(opcode, len) => {
-                    let offset = self.next_offset;
-                    self.next_offset += RECORD_PREFIX_LEN + len as u64;
-                    return InputEvent::Record { opcode, offset };
-                }
-                Step::End => return InputEvent::End,
-                Step::Error(McapError::UnexpectedEof) => {
-                    return InputEvent::Truncated {
-                        offset: self.damage_offset(),
-                    };
-                }
-                Step::Error(McapError::BadMagic) if self.next_offset == MAGIC_LEN => {
-                    return InputEvent::Failed {
-                        offset: 0,
-                        error: McapError::BadMagic.into(),
-                    };
-                }
-                Step::Error(error) => {
-                    return InputEvent::Failed {
-                        offset: self.damage_offset(),
-                        error: error.into(),
-                    };
-                }
-            }
-        }
-    }
-
-    /// Where the damage starts: the record being read, or 0 inside the magic.
-    fn damage_offset(&self) -> u64 {
-        if self.bytes_fed < MAGIC_LEN {
-            0
-        } else {
-            self.next_offset
-        }
     }
 }
 
@@ -501,12 +390,6 @@ enum Found {
     Other(SchemaMatch),
 }
 
-struct OpenChunk {
-    data: Vec<u8>,
-    pos: usize,
-    offset: u64,
-}
-
 struct Core {
     options: ReaderOptions,
     schemas: HashMap<u16, SchemaInfo>,
@@ -520,6 +403,13 @@ struct Core {
     onboard_streams: HashMap<OnboardChannel, u32>,
     reorder: Reorder<ReadItem>,
     chunk: Option<OpenChunk>,
+    /// The open chunk's records that did not decompress: (offset, length, from, why), recorded
+    /// as unread once its records are out.
+    lost_tail: Option<(u64, u64, u64, String)>,
+    /// An unread range waits for the first message after it.
+    open_unread: bool,
+    /// Log time of the last message read.
+    last_log_time: Option<Nanos>,
     report: IngestReport,
 }
 
@@ -535,6 +425,9 @@ impl Core {
             body_clocks: Vec::new(),
             onboard_streams: HashMap::new(),
             chunk: None,
+            lost_tail: None,
+            open_unread: false,
+            last_log_time: None,
             report: IngestReport::default(),
         }
     }
@@ -587,19 +480,6 @@ impl Core {
         });
     }
 
-    fn top_record(&mut self, opcode: u8, body: &[u8], offset: u64) {
-        match opcode {
-            op::CHUNK => self.open_chunk(body, offset),
-            op::SCHEMA | op::CHANNEL | op::MESSAGE => {
-                if let Err(detail) = self.record(opcode, body, offset) {
-                    self.skip(SkipReason::CorruptRecord, "", None, offset, detail);
-                }
-            }
-            // Header, footer, indexes, statistics, metadata, attachments: nothing for poses.
-            _ => {}
-        }
-    }
-
     /// Handles a schema, channel or message record; `Err` if it does not parse.
     fn record(&mut self, opcode: u8, body: &[u8], offset: u64) -> std::result::Result<(), String> {
         check_record_strings(opcode, body)?;
@@ -608,15 +488,13 @@ impl Core {
         match record {
             // Schema id 0 is reserved for "no schema".
             Record::Schema { header, data } if header.id != 0 => {
+                // The first declaration stands (the summary's, when the reader has it).
                 let keep = header.name.contains("NamedPoseArray");
-                self.schemas.insert(
-                    header.id,
-                    SchemaInfo {
-                        name: header.name,
-                        encoding: header.encoding,
-                        data: if keep { data.into_owned() } else { Vec::new() },
-                    },
-                );
+                self.schemas.entry(header.id).or_insert_with(|| SchemaInfo {
+                    name: header.name,
+                    encoding: header.encoding,
+                    data: if keep { data.into_owned() } else { Vec::new() },
+                });
             }
             Record::Channel(channel) => self.add_channel(channel, offset),
             Record::Message { header, data } => self.message(&header, &data, offset),
@@ -783,136 +661,10 @@ impl Core {
         (schema_name, schema_encoding, Found::Other(found))
     }
 
-    fn open_chunk(&mut self, body: &[u8], offset: u64) {
-        match self.decompress_chunk(body, offset) {
-            Ok(data) if !data.is_empty() => {
-                self.chunk = Some(OpenChunk {
-                    data,
-                    pos: 0,
-                    offset,
-                });
-            }
-            Ok(_) => {}
-            Err(error) => {
-                self.skip(
-                    SkipReason::CorruptChunk,
-                    "",
-                    None,
-                    offset,
-                    error.to_string(),
-                );
-            }
-        }
-    }
-
-    fn decompress_chunk(&self, body: &[u8], offset: u64) -> Result<Vec<u8>> {
-        let bad = |detail: String| IngestError::BadRecord {
-            opcode: op::CHUNK,
-            offset,
-            detail,
-        };
-        check_record_strings(op::CHUNK, body).map_err(bad)?;
-        let Record::Chunk { header, data } =
-            mcap::parse_record(op::CHUNK, body).map_err(|e| bad(e.to_string()))?
-        else {
-            return Err(bad("not a chunk".to_owned()));
-        };
-        let limit = self.options.max_record_bytes;
-        let size = usize::try_from(header.uncompressed_size)
-            .ok()
-            .filter(|s| *s <= limit)
-            .ok_or(IngestError::ChunkTooLarge {
-                offset,
-                uncompressed: header.uncompressed_size,
-                limit,
-            })?;
-        let failed = |detail: String| IngestError::ChunkDecompression {
-            offset,
-            compression: header.compression.clone(),
-            detail,
-        };
-        let records = match header.compression.as_str() {
-            "" => data.into_owned(),
-            "zstd" => zstd::bulk::decompress(&data, size)
-                .map_err(|e| failed(format!("{e} (declared {size} bytes)")))?,
-            "lz4" => {
-                let mut decoder =
-                    lz4::Decoder::new(&data[..]).map_err(|e| failed(e.to_string()))?;
-                let mut out = Vec::with_capacity(size);
-                (&mut decoder)
-                    .take(size as u64 + 1)
-                    .read_to_end(&mut out)
-                    .map_err(|e| failed(e.to_string()))?;
-                out
-            }
-            other => return Err(failed(format!("unsupported compression {other:?}"))),
-        };
-        if records.len() != size {
-            return Err(failed(format!(
-                "decompressed to {} bytes, the header declares {size}",
-                records.len()
-            )));
-        }
-        let saved = header.uncompressed_crc;
-        if saved != 0 {
-            let calculated = crc32fast::hash(&records);
-            if calculated != saved {
-                return Err(IngestError::ChunkCrc {
-                    offset,
-                    saved,
-                    calculated,
-                });
-            }
-        }
-        Ok(records)
-    }
-
-    /// Handles the open chunk's next record; on malformed framing skips the rest of the chunk.
-    fn next_in_chunk(&mut self, chunk: &mut OpenChunk) {
-        let rest = &chunk.data[chunk.pos..];
-        let framing = match rest {
-            [opcode, l0, l1, l2, l3, l4, l5, l6, l7, body @ ..] => {
-                let len = u64::from_le_bytes([*l0, *l1, *l2, *l3, *l4, *l5, *l6, *l7]);
-                usize::try_from(len)
-                    .ok()
-                    .filter(|len| *len <= body.len())
-                    .map(|len| (*opcode, len))
-                    .ok_or_else(|| {
-                        format!(
-                            "record at chunk byte {} claims {len} bytes, {} remain",
-                            chunk.pos,
-                            body.len()
-                        )
-                    })
-            }
-            _ => Err(format!(
-                "{} bytes left at chunk byte {}, a record needs at least 9",
-                rest.len(),
-                chunk.pos
-            )),
-        };
-        let (opcode, len) = match framing {
-            Ok(framing) => framing,
-            Err(detail) => {
-                chunk.pos = chunk.data.len();
-                self.skip(SkipReason::CorruptChunk, "", None, chunk.offset, detail);
-                return;
-            }
-        };
-        let start = chunk.pos + RECORD_PREFIX_LEN as usize;
-        let body = &chunk.data[start..start + len];
-        chunk.pos = start + len;
-        if matches!(opcode, op::SCHEMA | op::CHANNEL | op::MESSAGE)
-            && let Err(detail) = self.record(opcode, body, chunk.offset)
-        {
-            chunk.pos = chunk.data.len();
-            self.skip(SkipReason::CorruptChunk, "", None, chunk.offset, detail);
-        }
-    }
-
     fn message(&mut self, header: &MessageHeader, data: &[u8], offset: u64) {
         self.report.messages_read += 1;
         let log_time = Nanos(header.log_time);
+        self.message_seen(log_time);
         let Some(channel) = self.channels.get(&header.channel_id) else {
             let detail = format!("channel id {} was never declared", header.channel_id);
             self.skip(
@@ -1318,7 +1070,7 @@ impl Core {
 
 /// Checks the length-prefixed strings of schema, channel and chunk records against the
 /// record's size before `mcap` parses them (its parser reserves whatever a length claims).
-fn check_record_strings(opcode: u8, body: &[u8]) -> std::result::Result<(), String> {
+pub(crate) fn check_record_strings(opcode: u8, body: &[u8]) -> std::result::Result<(), String> {
     let (start, strings) = match opcode {
         op::SCHEMA => (2, 2),  // id: u16; name, encoding
         op::CHANNEL => (4, 2), // id, schema_id: u16; topic, message_encoding

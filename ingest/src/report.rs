@@ -36,6 +36,9 @@ pub enum SkipReason {
     CorruptRecord,
     /// A pose of a new body after [`crate::pose_reader::MAX_BODIES`] bodies.
     TooManyBodies,
+    /// Damaged bytes (a record whose framing is a lie, or garbage between records) that were
+    /// skipped to resynchronise; the range is in [`IngestReport::unread`].
+    DamagedBytes,
 }
 
 impl fmt::Display for SkipReason {
@@ -52,6 +55,7 @@ impl fmt::Display for SkipReason {
             Self::CorruptChunk => "corrupt chunk",
             Self::CorruptRecord => "corrupt record",
             Self::TooManyBodies => "too many bodies",
+            Self::DamagedBytes => "damaged bytes skipped",
         };
         f.write_str(name)
     }
@@ -156,6 +160,45 @@ pub struct Stop {
     pub error: String,
 }
 
+/// A range of the file that was not read (damaged, or cut off).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct UnreadRange {
+    /// File offset where the range starts (for bytes inside a chunk, the chunk record's).
+    pub file_offset: u64,
+    /// Bytes not read: of the file, or for a range inside a chunk, of its decompressed records.
+    pub length: u64,
+    /// For a range inside a chunk: where it starts in the decompressed records.
+    pub chunk_byte: Option<u64>,
+    /// Why, with the numbers.
+    pub reason: String,
+    /// The log time of the last message read before the range, if any.
+    pub last_log_time_before: Option<Nanos>,
+    /// The log time of the first message read after it, if any.
+    pub first_log_time_after: Option<Nanos>,
+    /// The chunk index shows the range holds message index records only (no messages lost).
+    pub index_only: bool,
+}
+
+impl UnreadRange {
+    /// The messages' log-time range that may be missing: from the last message before to the
+    /// first after (open-ended at either end when there is none).
+    pub fn missing_log_times(&self) -> (Option<Nanos>, Option<Nanos>) {
+        (self.last_log_time_before, self.first_log_time_after)
+    }
+}
+
+/// Whether the file's summary section was there to help the reader.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub enum SummaryUse {
+    /// Not looked for (a stream read without it).
+    #[default]
+    NotLooked,
+    /// Read: chunk index, statistics, schemas and channels available.
+    Used,
+    /// Looked for and not usable; why.
+    Missing(String),
+}
+
 /// What a [`crate::PoseReader`] has read so far (complete once it returned `None`).
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct IngestReport {
@@ -204,6 +247,27 @@ pub struct IngestReport {
     pub stopped: Option<Stop>,
     /// Most poses held in the reorder buffer at once.
     pub max_buffered_poses: usize,
+    /// The first [`MAX_KEPT`] ranges of the file that were not read, in file order.
+    pub unread: Vec<UnreadRange>,
+    /// All unread ranges.
+    pub unread_count: u64,
+    /// Unread ranges that may have held messages (not only index records).
+    pub lossy_unread: u64,
+    /// Bytes in them (file bytes, or decompressed bytes for ranges inside chunks).
+    pub unread_bytes: u64,
+    /// Records whose length prefix disagreed with the chunk index and were read by the index.
+    pub repaired_by_index: u64,
+    /// Whether the summary section was used.
+    pub summary: SummaryUse,
+    /// Set when the file has no footer: it was never finalized (a recorder killed mid-write).
+    pub unfinalized: bool,
+    /// Schema and channel records taken from the summary section (the data section's copy of
+    /// an id, if any, was not used).
+    pub declarations_from_summary: u64,
+    /// The recording's own start (the summary's statistics: the earliest message log time).
+    pub recording_start: Option<Nanos>,
+    /// Messages the statistics say the file holds.
+    pub messages_in_file: Option<u64>,
 }
 
 impl IngestReport {
@@ -216,6 +280,33 @@ impl IngestReport {
     /// poses aside).
     pub fn is_complete(&self) -> bool {
         self.truncated_at_offset.is_none() && self.stopped.is_none()
+    }
+
+    /// Whether messages may have been lost: a damaged range that may hold messages, a cut, or
+    /// a stop.
+    pub fn is_partial(&self) -> bool {
+        self.truncated_at_offset.is_some() || self.stopped.is_some() || self.lossy_unread > 0
+    }
+
+    pub(crate) fn unread_range(&mut self, range: UnreadRange) {
+        self.unread_count += 1;
+        if !range.index_only {
+            self.lossy_unread += 1;
+        }
+        self.unread_bytes = self.unread_bytes.saturating_add(range.length);
+        if self.unread.len() < MAX_KEPT {
+            self.unread.push(range);
+        }
+    }
+
+    /// Fills in the first log time after the unread ranges still open.
+    pub(crate) fn message_after_unread(&mut self, log_time: Nanos) {
+        for range in self.unread.iter_mut().rev() {
+            if range.first_log_time_after.is_some() {
+                break;
+            }
+            range.first_log_time_after = Some(log_time);
+        }
     }
 
     pub(crate) fn skip(&mut self, skip: Skip) {
@@ -286,6 +377,19 @@ impl fmt::Display for IngestReport {
         }
         if let Some(stop) = &self.stopped {
             writeln!(f, "  stopped at byte {}: {}", stop.file_offset, stop.error)?;
+        }
+        for range in &self.unread {
+            let at = range
+                .chunk_byte
+                .map_or(String::new(), |b| format!(" (chunk byte {b})"));
+            writeln!(
+                f,
+                "  not read: {} bytes at byte {}{at}: {}",
+                range.length, range.file_offset, range.reason
+            )?;
+        }
+        if self.unfinalized {
+            writeln!(f, "  the file was never finalized (no footer)")?;
         }
         Ok(())
     }

@@ -207,7 +207,7 @@ fn a_chunk_with_a_crc_mismatch_is_reported_with_both_crcs() {
 }
 
 #[test]
-fn a_chunk_length_that_lies_stops_the_reader_with_everything_before_it() {
+fn a_chunk_length_that_lies_is_skipped_and_reading_resumes_at_the_next_chunk() {
     let samples = flight(2, 200, 240.0);
     let options = RecordingOptions {
         chunk_size_bytes: Some(4096),
@@ -216,32 +216,44 @@ fn a_chunk_length_that_lies_stops_the_reader_with_everything_before_it() {
     let mut bytes = write_recording(&samples, options);
     let (full, _) = read(&bytes, ReaderOptions::default());
     let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
-    let victim = summary.chunk_indexes[3].chunk_start_offset as usize;
-    let before: usize = summary.chunk_indexes[..3]
-        .iter()
-        .map(|i| {
-            summary
-                .stream_chunk(&bytes, i)
-                .unwrap()
-                .filter(|m| m.as_ref().unwrap().channel.topic.ends_with("/pose"))
-                .count()
-        })
-        .sum();
-    bytes[victim + 1..victim + 9].copy_from_slice(&(u64::MAX / 2).to_le_bytes());
+    let victim = &summary.chunk_indexes[3];
+    let lost: Vec<u64> = summary
+        .stream_chunk(&bytes, victim)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .filter(|m| m.channel.topic.ends_with("/pose"))
+        .map(|m| m.log_time)
+        .collect();
+    let at = victim.chunk_start_offset as usize;
+    bytes[at + 1..at + 9].copy_from_slice(&(u64::MAX / 2).to_le_bytes());
+    // Without the summary (a stream): the scan finds the next chunk.
     let (poses, report) = read(&bytes, ReaderOptions::default());
-    assert_eq!(poses, full[..before]);
-    let stop = report.stopped.as_ref().unwrap();
-    assert_eq!(stop.file_offset, victim as u64);
-    assert!(
-        stop.error.contains("length exceeds limit"),
-        "{}",
-        stop.error
-    );
-    assert!(
-        report
-            .to_string()
-            .contains(&format!("stopped at byte {victim}"))
-    );
+    let kept: Vec<_> = full
+        .iter()
+        .filter(|p| !lost.contains(&p.log_time.0))
+        .cloned()
+        .collect();
+    assert_eq!(poses, kept);
+    assert!(report.stopped.is_none());
+    assert_eq!(report.skips(SkipReason::DamagedBytes), 1, "{report}");
+    let range = &report.unread[0];
+    assert_eq!(range.file_offset, at as u64);
+    let next = summary.chunk_indexes[4].chunk_start_offset;
+    assert_eq!(range.file_offset + range.length, next, "{}", range.reason);
+    assert!(range.reason.contains("over the limit"), "{}", range.reason);
+    assert!(report.is_partial());
+    assert!(report.to_string().contains(&format!("at byte {at}")));
+    // With the summary, the chunk index gives the chunk's true length: nothing is lost.
+    let mut cursor = std::io::Cursor::new(&bytes);
+    let file_summary = quadtwin_ingest::read_summary(&mut cursor).unwrap();
+    let mut reader =
+        quadtwin_ingest::PoseReader::with_summary(cursor, ReaderOptions::default(), file_summary);
+    let mut indexed = Vec::new();
+    while let Some(pose) = reader.next_pose().unwrap() {
+        indexed.push(pose);
+    }
+    assert_eq!(indexed, full);
+    assert_eq!(reader.report().repaired_by_index, 1);
 }
 
 #[test]

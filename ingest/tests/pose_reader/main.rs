@@ -6,6 +6,8 @@
 mod bad_input;
 /// Flights with known values, MCAP writers, read and compare helpers.
 mod common;
+/// Damaged copies of the bundled sample, against the official reader's recovery.
+mod corruption;
 /// Pseudo-random and mutated files never panic.
 mod fuzz;
 /// Fixtures written by the official Python encoders (needs scripts/setup-test-tools.sh).
