@@ -139,3 +139,54 @@ pub(crate) fn non_negative(key: &str, value: f64) -> Result<f64, ModelError> {
         })
     }
 }
+
+/// The documented range of a numeric config key: `(lo, hi]` when `lo_open`, else `[lo, hi]`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Bounds {
+    /// Lower end.
+    pub lo: f64,
+    /// Whether the lower end is excluded.
+    pub lo_open: bool,
+    /// Upper end (included).
+    pub hi: f64,
+}
+
+impl Bounds {
+    /// `(lo, hi]`.
+    pub const fn above(lo: f64, hi: f64) -> Self {
+        Self {
+            lo,
+            lo_open: true,
+            hi,
+        }
+    }
+
+    /// `[lo, hi]`.
+    pub const fn closed(lo: f64, hi: f64) -> Self {
+        Self {
+            lo,
+            lo_open: false,
+            hi,
+        }
+    }
+
+    /// `value` if finite and within the bounds, else the error naming `key`, the value and the
+    /// range.
+    pub fn check(&self, key: &str, value: f64) -> Result<f64, ModelError> {
+        finite(key, value)?;
+        let above = if self.lo_open {
+            value > self.lo
+        } else {
+            value >= self.lo
+        };
+        if above && value <= self.hi {
+            return Ok(value);
+        }
+        let open = if self.lo_open { '(' } else { '[' };
+        Err(ModelError::OutOfRange {
+            key: key.to_owned(),
+            value,
+            range: format!("{open}{}, {}]", self.lo, self.hi),
+        })
+    }
+}

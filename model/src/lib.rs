@@ -17,6 +17,7 @@
 //! - [`onboard`]: the drones' outer loops, shared by the simulator and the twin.
 //! - [`mocap`], [`faults`], [`scenario`], [`sim`]: the flight simulator.
 //! - [`paper`]: the Section IV-A comparison of Table I.
+//! - [`config_bounds`]: the documented range of each physical config key.
 //!
 //! ```
 //! use quadtwin_model::{control::AxisController, graph::FormationGraph};
@@ -28,6 +29,7 @@
 
 pub mod altitude;
 pub mod attitude;
+pub mod config_bounds;
 pub mod control;
 pub mod dynamics;
 pub mod error;

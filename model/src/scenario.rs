@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::altitude::AltitudeController;
 use crate::attitude::{AttitudeGains, DesiredDerivatives};
+use crate::config_bounds as bounds;
 use crate::control::AxisController;
 use crate::dynamics::{PlantEffects, VehicleParams};
 use crate::error::{ModelError, finite, non_negative, positive};
@@ -559,14 +560,12 @@ impl ScenarioConfig {
         let vehicle_cfg = &self.vehicle;
         let vehicle = vehicle_cfg.resolve()?;
         let plant = PlantEffects {
-            motor_time_constant_s: non_negative(
+            motor_time_constant_s: bounds::MOTOR_TIME_CONSTANT_S.check(
                 "vehicle.motor_time_constant_s",
                 vehicle_cfg.motor_time_constant_s,
             )?,
-            linear_drag_n_s_m: non_negative(
-                "vehicle.linear_drag_n_s_m",
-                vehicle_cfg.linear_drag_n_s_m,
-            )?,
+            linear_drag_n_s_m: bounds::LINEAR_DRAG_N_S_M
+                .check("vehicle.linear_drag_n_s_m", vehicle_cfg.linear_drag_n_s_m)?,
         };
         let altitude = AltitudeController {
             k1: positive("altitude.k1", self.altitude.k1)?,
@@ -592,15 +591,9 @@ impl ScenarioConfig {
         }
 
         let sim = &self.sim;
-        let duration_s = positive("sim.duration_s", sim.duration_s)?;
-        let physics_rate_hz = finite("sim.physics_rate_hz", sim.physics_rate_hz)?;
-        if physics_rate_hz < 500.0 {
-            return Err(ModelError::OutOfRange {
-                key: "sim.physics_rate_hz".into(),
-                value: physics_rate_hz,
-                range: "[500, ∞)".into(),
-            });
-        }
+        let duration_s = bounds::SIM_DURATION_S.check("sim.duration_s", sim.duration_s)?;
+        let physics_rate_hz =
+            bounds::PHYSICS_RATE_HZ.check("sim.physics_rate_hz", sim.physics_rate_hz)?;
         let mocap = self.mocap.resolve(&index, physics_rate_hz)?;
 
         let mut faults = Vec::new();
@@ -907,17 +900,29 @@ impl VehicleConfig {
     pub fn resolve(&self) -> Result<VehicleParams, ModelError> {
         let mut inertia = Vector3::zeros();
         for i in 0..3 {
-            inertia[i] = positive(
+            inertia[i] = bounds::INERTIA_KG_M2.check(
                 &format!("vehicle.inertia_kg_m2[{i}]"),
                 self.inertia_kg_m2[i],
             )?;
         }
+        for i in 0..3 {
+            let others = inertia[(i + 1) % 3] + inertia[(i + 2) % 3];
+            if inertia[i] > others {
+                return Err(ModelError::OutOfRange {
+                    key: format!("vehicle.inertia_kg_m2[{i}]"),
+                    value: inertia[i],
+                    range: format!(
+                        "(0, {others}]: no rigid body has a principal moment larger than the sum of the other two"
+                    ),
+                });
+            }
+        }
         Ok(VehicleParams {
-            mass_kg: positive("vehicle.mass_kg", self.mass_kg)?,
+            mass_kg: bounds::MASS_KG.check("vehicle.mass_kg", self.mass_kg)?,
             inertia_kg_m2: Matrix3::from_diagonal(&inertia),
-            gravity_m_s2: positive("vehicle.gravity_m_s2", self.gravity_m_s2)?,
-            arm_length_m: positive("vehicle.arm_length_m", self.arm_length_m)?,
-            yaw_torque_per_thrust_m: non_negative(
+            gravity_m_s2: bounds::GRAVITY_M_S2.check("vehicle.gravity_m_s2", self.gravity_m_s2)?,
+            arm_length_m: bounds::ARM_LENGTH_M.check("vehicle.arm_length_m", self.arm_length_m)?,
+            yaw_torque_per_thrust_m: bounds::YAW_TORQUE_PER_THRUST_M.check(
                 "vehicle.yaw_torque_per_thrust_m",
                 self.yaw_torque_per_thrust_m,
             )?,
