@@ -45,7 +45,8 @@ impl Transport {
 /// Configuration of a [`NatNetClient`]. [`ClientConfig::new`] gives the defaults.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ClientConfig {
-    /// Motive's IP. Datagrams from other IPs are dropped.
+    /// Motive's IP. Datagrams from other IPs are dropped (and from its other ports, see
+    /// [`super::session::SessionConfig::command_port`]).
     pub server_ip: Ipv4Addr,
     /// Motive's command port (1510).
     pub command_port: u16,
@@ -88,6 +89,7 @@ impl ClientConfig {
         let ns = |s: f64| (s.max(0.001) * 1e9) as u64;
         SessionConfig {
             server_ip: self.server_ip,
+            command_port: self.command_port,
             up_axis: self.up_axis,
             unicast: matches!(self.transport, Transport::Unicast),
             keepalive_interval_ns: ns(self.keepalive_interval_s),

@@ -79,3 +79,26 @@ pub const DEFAULT_COMMAND_PORT: u16 = 1510;
 pub const DEFAULT_DATA_PORT: u16 = 1511;
 /// Default multicast group of Motive.
 pub const DEFAULT_MULTICAST_GROUP: std::net::Ipv4Addr = std::net::Ipv4Addr::new(239, 255, 42, 99);
+
+/// `text` from the network made safe to print: control characters (terminal escape codes
+/// among them) are shown escaped (`\u{1b}`), everything else as it is.
+pub fn printable(text: &str) -> String {
+    text.chars()
+        .map(|c| {
+            if c.is_control() {
+                c.escape_unicode().to_string()
+            } else {
+                c.to_string()
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn escape_codes_are_shown_not_sent_to_the_terminal() {
+        assert_eq!(super::printable("Motive"), "Motive");
+        assert_eq!(super::printable("M\u{1b}[2Jx\n"), "M\\u{1b}[2Jx\\u{a}");
+    }
+}

@@ -30,6 +30,8 @@ use super::codec::{
 use crate::error::NatNetError;
 use crate::frame_convention::{UpAxis, to_z_up};
 
+mod source;
+
 /// A frame this many numbers below the newest is taken as a restart of the numbering (Motive's
 /// playback looping, a server restart), not as a stale datagram.
 pub const FRAME_NUMBER_RESTART_WINDOW: i32 = 1000;
@@ -39,6 +41,9 @@ pub const FRAME_NUMBER_RESTART_WINDOW: i32 = 1000;
 pub struct SessionConfig {
     /// Datagrams from any other IP are dropped and counted.
     pub server_ip: Ipv4Addr,
+    /// The server's command port: replies to commands from any other port are dropped and
+    /// counted (see `session::source`).
+    pub command_port: u16,
     /// The up axis of the server's world; poses are converted to Z up.
     pub up_axis: UpAxis,
     /// Unicast: frames come to the command socket and keep-alives are sent.
@@ -61,6 +66,7 @@ impl SessionConfig {
     pub fn new(server_ip: Ipv4Addr) -> Self {
         SessionConfig {
             server_ip,
+            command_port: super::DEFAULT_COMMAND_PORT,
             up_axis: UpAxis::Y,
             unicast: true,
             keepalive_interval_ns: 1_000_000_000,
@@ -184,6 +190,12 @@ pub struct ClientStats {
     pub datagrams_received: u64,
     /// Datagrams from an address other than the server's IP, dropped.
     pub foreign_datagrams: u64,
+    /// Datagrams from the server's IP but not from the port their kind comes from (command
+    /// replies: the command port; frames: the port of the session's first frame), dropped.
+    pub foreign_port_datagrams: u64,
+    /// NAT_SERVERINFO contradicting the session's (another application, version or bitstream)
+    /// while connected, ignored: only a reconnect takes a new server.
+    pub contradicting_server_info: u64,
     /// Datagrams from the server that did not decode, by kind.
     pub decode_errors: DecodeErrorCounts,
     /// Frame datagrams from the server that decoded.
@@ -262,13 +274,16 @@ pub struct Session {
     bitstream_pending: Option<Version>,
     /// The server's tick frequency, from NAT_SERVERINFO.
     clock_hz: Option<u64>,
+    /// Which datagrams come from the server.
+    source: source::SourceFilter,
+    /// The NAT_SERVERINFO of the current connection.
+    server_info: Option<ServerInfo>,
 }
 
 impl Session {
     /// A session that starts connecting at `now_ns`.
     pub fn new(config: SessionConfig, now_ns: u64) -> Self {
         Session {
-            config,
             state: State::Connecting { last_sent_ns: None },
             names: HashMap::new(),
             stats: ClientStats::default(),
@@ -279,6 +294,9 @@ impl Session {
             modeldef_pending_since_ns: None,
             bitstream_pending: None,
             clock_hz: None,
+            source: source::SourceFilter::new(config.server_ip, config.command_port),
+            server_info: None,
+            config,
         }
     }
 
@@ -360,6 +378,7 @@ impl Session {
         self.state = State::Connecting {
             last_sent_ns: Some(now_ns),
         };
+        self.source.reset();
     }
 
     fn request_modeldef(&mut self, now_ns: u64) {
@@ -421,9 +440,16 @@ impl Session {
     /// counted in [`ClientStats`].
     pub fn handle_datagram(&mut self, from: SocketAddr, bytes: &[u8], now_ns: u64) {
         self.stats.datagrams_received += 1;
-        if from.ip() != self.config.server_ip {
-            self.stats.foreign_datagrams += 1;
-            return;
+        match self.source.admit(from, bytes) {
+            source::Source::Server => {}
+            source::Source::ForeignIp => {
+                self.stats.foreign_datagrams += 1;
+                return;
+            }
+            source::Source::ForeignPort => {
+                self.stats.foreign_port_datagrams += 1;
+                return;
+            }
         }
         self.last_rx_ns = self.last_rx_ns.max(now_ns);
         let version = match self.state {
@@ -457,6 +483,16 @@ impl Session {
     }
 
     fn on_server_info(&mut self, info: ServerInfo, now_ns: u64) {
+        let same_server = |a: &ServerInfo| {
+            a.app_name == info.app_name
+                && a.app_version == info.app_version
+                && a.natnet_version == info.natnet_version
+        };
+        if self.is_connected() && self.server_info.as_ref().is_some_and(|s| !same_server(s)) {
+            self.stats.contradicting_server_info += 1;
+            return;
+        }
+        self.server_info = Some(info.clone());
         let version = info.bitstream();
         self.stats.connects += 1;
         self.stats.version = Some(version);

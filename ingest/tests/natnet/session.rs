@@ -479,3 +479,51 @@ fn a_requested_bitstream_is_asked_for_and_used_once_accepted() {
     s.handle_datagram(server(), &frame_bytes(1, &[1], 0, Version::V3_1), 4 * MS);
     assert!(matches!(events(&mut s).last(), Some(ClientEvent::Frame(_))));
 }
+
+#[test]
+fn a_spoofed_server_info_and_100_000_random_datagrams_from_another_port_change_nothing() {
+    use rand::{Rng, SeedableRng};
+    let mut s = connected(SessionConfig::new(Ipv4Addr::LOCALHOST), Version::V4_1);
+    // Frames come from the server's data-sending port; the first pins it.
+    let frames_from = SocketAddr::from((Ipv4Addr::LOCALHOST, 1510));
+    s.handle_datagram(
+        frames_from,
+        &frame_bytes(1, &[1, 2], 0, Version::V4_1),
+        30 * MS,
+    );
+    assert!(matches!(events(&mut s)[..], [ClientEvent::Frame(_)]));
+    let attacker = SocketAddr::from((Ipv4Addr::LOCALHOST, 40_001));
+    // A NAT_SERVERINFO announcing bitstream 3.0, from the server's IP but another port.
+    s.handle_datagram(attacker, &info(Version::V3_0), 31 * MS);
+    // One from the command port that contradicts the session (another bitstream): ignored.
+    s.handle_datagram(server(), &info(Version::V3_0), 32 * MS);
+    assert_eq!(s.stats().version, Some(Version::V4_1));
+    assert_eq!(s.stats().contradicting_server_info, 1);
+    // 100 000 random datagrams, a tenth of them with a frame's message id.
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(13);
+    for k in 0..100_000u64 {
+        let len = rng.random_range(0..600);
+        let mut bytes: Vec<u8> = (0..len).map(|_| rng.random()).collect();
+        if k % 10 == 0 && bytes.len() >= 2 {
+            bytes[..2].copy_from_slice(&7u16.to_le_bytes());
+        }
+        s.handle_datagram(attacker, &bytes, 33 * MS);
+    }
+    assert!(events(&mut s).is_empty());
+    let stats = s.stats().clone();
+    assert_eq!(stats.foreign_port_datagrams, 100_001);
+    assert_eq!(stats.decode_errors.total(), 0);
+    assert_eq!(stats.connects, 1);
+    // The server's frames go on decoding with the session's bitstream.
+    s.handle_datagram(
+        frames_from,
+        &frame_bytes(2, &[1, 2], 0, Version::V4_1),
+        40 * MS,
+    );
+    assert!(matches!(&events(&mut s)[..], [ClientEvent::Frame(f)] if f.frame_number == 2));
+    // After a reconnect, a new server (another version) is taken.
+    let _ = sent(&mut s, 3 * S);
+    assert!(events(&mut s).contains(&ClientEvent::Disconnected));
+    s.handle_datagram(server(), &info(Version::V3_0), 3 * S + MS);
+    assert_eq!(s.stats().version, Some(Version::V3_0));
+}

@@ -26,6 +26,7 @@ pub mod assemble;
 pub mod metrics;
 pub mod offload;
 pub mod recorder;
+mod stall;
 
 use std::collections::{BTreeMap, VecDeque};
 use std::io::{IsTerminal as _, Write};
@@ -88,6 +89,8 @@ pub struct LiveSessionReport {
     /// Frames left out of the Rerun output because its thread was too far behind (the twin
     /// processed them; see [`offload`]). Filled in by the caller that owns the Rerun sink.
     pub rerun_frames_skipped: u64,
+    /// Times no frame came for `tracking_loss_s` after frames had come ("stream stalled").
+    pub stream_stalls: u64,
 }
 
 /// The NatNet client's counters ([`ClientStats`]), with the decode errors' total.
@@ -126,6 +129,8 @@ struct Network {
     capacity: usize,
     /// Frames dropped because the backlog was full.
     dropped: u64,
+    /// The "stream stalled" alert.
+    stall: stall::StallWatch,
 }
 
 impl Network {
@@ -144,6 +149,9 @@ impl Network {
                 let waited = now_ns.saturating_sub(frame.received_ns);
                 let now = Instant::now();
                 let received = now.checked_sub(Duration::from_nanos(waited)).unwrap_or(now);
+                if let Some(resumed) = self.stall.frame(now) {
+                    notes.push(resumed);
+                }
                 let wall = frame.received_ns;
                 let Some(assembled) = self.assembler.accept(&frame, wall) else {
                     return Ok(());
@@ -166,7 +174,7 @@ impl Network {
                 let v = server_info.app_version;
                 notes.push(format!(
                     "connected: {} {}.{}.{}, NatNet {}",
-                    server_info.app_name,
+                    quadtwin_ingest::natnet::printable(&server_info.app_name),
                     v[0],
                     v[1],
                     v[2],
@@ -174,7 +182,8 @@ impl Network {
                 ));
             }
             ClientEvent::ModelsUpdated { names } => {
-                notes.push(format!("rigid bodies: {}", names.join(", ")));
+                let names = quadtwin_ingest::natnet::printable(&names.join(", "));
+                notes.push(format!("rigid bodies: {names}"));
             }
             ClientEvent::Disconnected => notes.push("server silent: reconnecting".to_owned()),
         }
@@ -322,6 +331,7 @@ pub fn run(
         backlog: VecDeque::new(),
         capacity: options.queue_frames.max(1),
         dropped: 0,
+        stall: stall::StallWatch::new(config.params.tracking_loss_s),
     };
     let mut twin = Twin {
         engine: Engine::new(config.scenario.clone(), config.params.clone())?,
@@ -400,6 +410,9 @@ pub fn run(
             if let Err(e) = processed {
                 break Err(e);
             }
+            if let Some(alert) = network.stall.check(Instant::now()) {
+                notes.push(alert);
+            }
             twin.update_status(&network.counts_text());
         };
         // Stopped: the frames already received still go through the twin.
@@ -467,6 +480,7 @@ fn finish(
         meter: twin.session.summary(),
         poses_recorded,
         connections: client.connects,
+        stream_stalls: network.stall.stalls,
         rerun_frames_skipped: 0,
     })
 }
@@ -724,6 +738,7 @@ mod tests {
             backlog: VecDeque::new(),
             capacity: 3,
             dropped: 0,
+            stall: stall::StallWatch::new(0.5),
         };
         let mut notes = Vec::new();
         for k in 1..=5 {
