@@ -28,6 +28,9 @@ mod connect;
 /// Bad scenario files: clear errors naming key and value, exit code 3, never a panic.
 mod bad_input;
 
+/// Damaged recordings (partial reads, no false deviation) and output errors (exit codes).
+mod damage;
+
 /// `quadtwin check` and `quadtwin paper`: the reports users read.
 mod reports;
 

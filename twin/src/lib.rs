@@ -7,6 +7,7 @@
 //! - [`twin_config`]: the twin's formation config (`--config`, default the paper's circle).
 //! - [`engine`]: the lockstep twin, its detectors and its output types.
 //! - [`replay`]: a recording through the twin into the sinks.
+//! - [`input_status`]: how much of a recording a replay read (`complete` / `partial`).
 //! - [`onboard`]: the optional onboard attitude channels, paired with the twin's frames.
 //! - [`report`]: the summary table, JSON report and JUnit file.
 //! - [`rerun_sink`]: the Rerun output (entity tree, columnar batches, blueprint);
@@ -17,6 +18,7 @@
 pub mod check;
 pub mod emulator;
 pub mod engine;
+pub mod input_status;
 pub mod live;
 pub mod onboard;
 pub mod record;

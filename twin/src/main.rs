@@ -2,6 +2,7 @@
 
 use std::fs::File;
 use std::io::BufWriter;
+use std::io::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -21,6 +22,21 @@ const EXIT_INPUT: u8 = 3;
 const EXIT_RUNTIME: u8 = 1;
 /// Exit code of `replay --fail-on-deviation` when a deviation event occurred.
 const EXIT_DEVIATION: u8 = 4;
+/// Exit code of `replay --fail-on-partial` when part of the recording could not be read.
+const EXIT_PARTIAL: u8 = 5;
+/// Exit code when stdout is a closed pipe (`quadtwin … | head -1`): 128 + SIGPIPE, what a shell
+/// reports for a program that SIGPIPE ended, and nothing more is written.
+const EXIT_CLOSED_PIPE: u8 = 141;
+
+/// `print!` that hands a failed write (disk full, closed pipe) to the caller as a [`Failure`].
+macro_rules! say {
+    ($($arg:tt)*) => { write_stdout(format_args!($($arg)*))? };
+}
+
+/// `println!` that hands a failed write to the caller as a [`Failure`].
+macro_rules! sayln {
+    ($($arg:tt)*) => { write_stdout(format_args!("{}\n", format_args!($($arg)*)))? };
+}
 
 #[derive(Parser)]
 #[command(
@@ -122,6 +138,9 @@ enum Command {
         /// Override the pitch/roll deviation threshold, degrees.
         #[arg(long)]
         threshold_deg: Option<f64>,
+        /// Exit with code 5 when part of the recording could not be read (damaged or cut).
+        #[arg(long)]
+        fail_on_partial: bool,
         #[command(flatten)]
         report: ReportArgs,
         #[command(flatten)]
@@ -277,6 +296,21 @@ fn runtime(error: impl Into<anyhow::Error>) -> Failure {
     }
 }
 
+/// Writes to stdout, flushed; a closed pipe ends the command quietly with
+/// [`EXIT_CLOSED_PIPE`], any other failure (e.g. `> /dev/full`) is an output error.
+fn write_stdout(text: std::fmt::Arguments<'_>) -> Result<(), Failure> {
+    let mut out = std::io::stdout().lock();
+    out.write_fmt(text)
+        .and_then(|()| out.flush())
+        .map_err(|e| match e.kind() {
+            std::io::ErrorKind::BrokenPipe => Failure {
+                code: EXIT_CLOSED_PIPE,
+                error: anyhow::anyhow!("stdout is a closed pipe"),
+            },
+            _ => runtime(anyhow::Error::from(e).context("writing to stdout")),
+        })
+}
+
 fn main() -> ExitCode {
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
@@ -288,7 +322,10 @@ fn main() -> ExitCode {
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(Failure { code, error }) => {
-            eprintln!("error: {error:#}");
+            if code != EXIT_CLOSED_PIPE {
+                // Nowhere left to say it if stderr fails too: the exit code says it.
+                let _ = writeln!(std::io::stderr(), "error: {error:#}");
+            }
             ExitCode::from(code)
         }
     }
@@ -358,22 +395,30 @@ fn run(cli: Cli) -> Result<(), Failure> {
         ),
         Command::Check { scenario } => {
             let loaded = scenario_file::load(&scenario).map_err(input)?;
-            print!("{}", check::formation_report(&loaded.scenario));
+            say!("{}", check::formation_report(&loaded.scenario));
             Ok(())
         }
         Command::Replay {
             flight,
             config,
             threshold_deg,
+            fail_on_partial,
             report,
             rerun,
-        } => replay_command(&flight, config.as_deref(), threshold_deg, &report, &rerun),
+        } => {
+            let options = ReplayOptions {
+                config: config.as_deref(),
+                threshold_deg,
+                fail_on_partial,
+            };
+            replay_command(&flight, &options, &report, &rerun)
+        }
         Command::Blueprint { out, drones } => {
             create_parent(&out).map_err(runtime)?;
             quadtwin_blueprints::write_rbl(&out, &drones)
                 .with_context(|| format!("writing {}", out.display()))
                 .map_err(runtime)?;
-            println!(
+            sayln!(
                 "wrote {} (open it in the viewer next to a quadtwin .rrd)",
                 out.display()
             );
@@ -381,7 +426,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
         }
         Command::Paper => {
             let rows = quadtwin_model::paper::reproduce_table_i().map_err(runtime)?;
-            print!("{}", quadtwin_model::paper::format_table(&rows));
+            say!("{}", quadtwin_model::paper::format_table(&rows));
             Ok(())
         }
     }
@@ -422,15 +467,21 @@ fn create_output_parents(
     Ok(())
 }
 
+/// The options of `replay` besides the output groups.
+struct ReplayOptions<'a> {
+    config: Option<&'a std::path::Path>,
+    threshold_deg: Option<f64>,
+    fail_on_partial: bool,
+}
+
 fn replay_command(
     flight: &std::path::Path,
-    config: Option<&std::path::Path>,
-    threshold_deg: Option<f64>,
+    options: &ReplayOptions<'_>,
     report_args: &ReportArgs,
     rerun_args: &RerunArgs,
 ) -> Result<(), Failure> {
     use quadtwin_twin::{replay, report};
-    let config = twin_config(config, threshold_deg)?;
+    let config = twin_config(options.config, options.threshold_deg)?;
     create_output_parents(report_args, rerun_args, None)?;
     let mut report_sink = report::ReportSink::new(flight.display().to_string());
     let mut rerun_sink = rerun_sink(&recording_name(flight), rerun_args).map_err(runtime)?;
@@ -449,7 +500,21 @@ fn replay_command(
             1,
         );
     }
-    write_summary(&summary, report_args, rerun_args)
+    summary.input_read = Some(stats.input_read.clone());
+    write_summary(&summary, report_args, rerun_args)?;
+    say!("{}", stats.input_read.terminal_lines());
+    if options.fail_on_partial && stats.input_read.is_partial() {
+        return Err(Failure {
+            code: EXIT_PARTIAL,
+            error: anyhow::anyhow!(
+                "{}: only part of the recording could be read ({} range(s), {} bytes not read)",
+                flight.display(),
+                stats.input_read.unread.len(),
+                stats.input_read.unread_bytes
+            ),
+        });
+    }
+    Ok(())
 }
 
 /// Prints the summary table, writes the report files, and maps deviations to the exit code.
@@ -459,22 +524,22 @@ fn write_summary(
     rerun_args: &RerunArgs,
 ) -> Result<(), Failure> {
     use quadtwin_twin::report;
-    print!("{}", report::terminal_table(summary));
+    say!("{}", report::terminal_table(summary));
     if let Some(path) = &report_args.report {
         let json = serde_json::to_string_pretty(summary).map_err(runtime)?;
         std::fs::write(path, json)
             .with_context(|| format!("writing {}", path.display()))
             .map_err(runtime)?;
-        println!("wrote {}", path.display());
+        sayln!("wrote {}", path.display());
     }
     if let Some(path) = &report_args.junit {
         std::fs::write(path, report::junit_xml(summary))
             .with_context(|| format!("writing {}", path.display()))
             .map_err(runtime)?;
-        println!("wrote {}", path.display());
+        sayln!("wrote {}", path.display());
     }
     if let Some(path) = &rerun_args.save {
-        println!(
+        sayln!(
             "wrote {} — open it with: rerun {} (pip install rerun-sdk==0.36.3)",
             path.display(),
             path.display()
@@ -560,9 +625,9 @@ fn live_command(
         .as_ref()
         .map_or(0, live::offload::OffloadedSink::frames_skipped);
     let mut summary = report_sink.report();
-    print!("{}", live::session_table(&session));
+    say!("{}", live::session_table(&session));
     if let Some(path) = &record {
-        println!(
+        sayln!(
             "wrote {} ({} poses) — replay it with: quadtwin replay {}",
             path.display(),
             session.poses_recorded,
@@ -648,11 +713,11 @@ fn serve_natnet(
     };
     let summary = rt
         .block_on(emulator::serve(scenario, options, |addr| {
-            println!(
-                "NatNet server (emulated Motive) on {addr}, NatNet {}.{}, {mode}; waiting for a client",
+            // A failed write here shows at the summary's, after the flight.
+            let _ = write_stdout(format_args!(
+                "NatNet server (emulated Motive) on {addr}, NatNet {}.{}, {mode}; waiting for a client\n",
                 version.major, version.minor
-            );
-            let _ = std::io::Write::flush(&mut std::io::stdout());
+            ));
         }))
         .map_err(runtime)?;
     let s = &summary.server;
@@ -668,11 +733,12 @@ fn serve_natnet(
         "connects": s.connects,
         "modeldefs_sent": s.modeldefs_sent,
     });
-    println!(
+    sayln!(
         "streamed {:.1} s of flight, {} frames",
-        summary.duration_s, summary.frames
+        summary.duration_s,
+        summary.frames
     );
-    println!("emulator summary: {json}");
+    sayln!("emulator summary: {json}");
     Ok(())
 }
 
@@ -695,7 +761,7 @@ fn sim_to_file(
         .map_err(|e| runtime(e.into_error()))?
         .sync_all()
         .map_err(runtime)?;
-    print_sim_summary(&summary, out, started.elapsed().as_secs_f64());
+    print_sim_summary(&summary, out, started.elapsed().as_secs_f64())?;
     Ok(())
 }
 
@@ -731,20 +797,30 @@ fn rerun_sink(
     quadtwin_twin::rerun_sink::RerunSink::new(&sinks, name).map(Some)
 }
 
-fn print_sim_summary(summary: &record::RecordSummary, out: &std::path::Path, wall_s: f64) {
-    println!(
+fn print_sim_summary(
+    summary: &record::RecordSummary,
+    out: &std::path::Path,
+    wall_s: f64,
+) -> Result<(), Failure> {
+    sayln!(
         "simulated {:.1} s, {} mocap frames, in {:.2} s ({:.0}x real time)",
         summary.duration_s,
         summary.frames,
         wall_s,
         summary.duration_s / wall_s.max(1e-9)
     );
-    println!(
+    sayln!(
         "{:<8} {:>7} {:>7} {:>7} {:>13} {:>12} {:>12}",
-        "drone", "poses", "missing", "glitch", "max |pitch|", "max |roll|", "|e| rms/max"
+        "drone",
+        "poses",
+        "missing",
+        "glitch",
+        "max |pitch|",
+        "max |roll|",
+        "|e| rms/max"
     );
     for d in &summary.drones {
-        println!(
+        sayln!(
             "{:<8} {:>7} {:>7} {:>7} {:>12.1}° {:>11.1}° {:>5.3}/{:.3} m",
             d.name,
             d.poses,
@@ -756,5 +832,6 @@ fn print_sim_summary(summary: &record::RecordSummary, out: &std::path::Path, wal
             d.formation_error_max_m
         );
     }
-    println!("wrote {}", out.display());
+    sayln!("wrote {}", out.display());
+    Ok(())
 }

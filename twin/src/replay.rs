@@ -19,8 +19,10 @@ use crate::engine::{
 use crate::onboard::{OnboardMatcher, RawOnboard};
 use crate::twin_config::TwinConfig;
 
-/// Poses closer in time than this belong to one frame, ns.
-const FRAME_TOLERANCE_NS: u64 = 1_000_000;
+mod frames;
+
+use frames::{FrameGrouping, Placement};
+
 /// Poses the reading thread hands over at once, and batches it may have in flight: the
 /// decoding runs beside the twin, a bounded few thousand poses ahead.
 const POSE_BATCH: usize = 1024;
@@ -81,6 +83,8 @@ pub struct ReplayStats {
     pub skips: BTreeMap<String, u64>,
     /// Set when the file ended in the middle of a record (what came before was replayed).
     pub truncated_at_offset: Option<u64>,
+    /// How much of the file was read: complete or partial, and what was not.
+    pub input_read: crate::input_status::InputRead,
 }
 
 /// Counts the bytes read, for the progress bar.
@@ -105,8 +109,14 @@ pub fn replay(
     progress: bool,
 ) -> anyhow::Result<ReplayStats> {
     let mut matcher = OnboardMatcher::new(sink, config.params.latency_s);
-    let file = File::open(path).with_context(|| format!("opening {}", path.display()))?;
+    let mut file = File::open(path).with_context(|| format!("opening {}", path.display()))?;
     let len = file.metadata().map(|m| m.len()).unwrap_or(0);
+    let summary = quadtwin_ingest::read_summary(&mut file)
+        .with_context(|| format!("reading the summary of {}", path.display()))?;
+    let recording_start_ns = match &summary {
+        quadtwin_ingest::SummaryRead::Found(s) => s.statistics.map(|s| s.message_start_time),
+        quadtwin_ingest::SummaryRead::Missing { .. } => None,
+    };
     // Hidden until the replay has taken a second; indicatif also stays silent off a terminal.
     let bar = ProgressBar::with_draw_target(Some(len), ProgressDrawTarget::hidden());
     bar.set_style(
@@ -119,7 +129,10 @@ pub fn replay(
         inner: BufReader::with_capacity(1 << 16, file),
         bar: bar.clone(),
     };
-    let poses = PoseReader::new(reader, config.reader.clone());
+    let poses = PoseReader::with_summary(reader, config.reader.clone(), summary);
+    // The log time of the first pose read, set by the reading thread before it hands it over.
+    let first_log_time = std::sync::OnceLock::new();
+    let first_log_time = &first_log_time;
 
     let names: Vec<String> = config
         .scenario
@@ -145,7 +158,7 @@ pub fn replay(
         }
     };
     let mut frame: Vec<Option<MeasuredPose>> = vec![None; names.len()];
-    let mut frame_time: Option<u64> = None;
+    let mut grouping = FrameGrouping::new(names.len());
     let mut set_up = false;
     let mut onboard_unknown: BTreeMap<String, u64> = BTreeMap::new();
     let mut reference_samples = 0u64;
@@ -164,6 +177,7 @@ pub fn replay(
                 let incoming = match poses.next_item()? {
                     None => break,
                     Some(ReadItem::Pose(pose)) => {
+                        first_log_time.get_or_init(|| pose.log_time.0);
                         let time_ns = time_of(pose.stamp, pose.log_time);
                         match index.get(&*pose.body) {
                             Some(&drone) => Incoming::Pose {
@@ -235,12 +249,19 @@ pub fn replay(
                 }
                 None => None,
             };
-            // A pose beyond the tolerance (or the end of the file) closes the current frame.
-            if let Some(t0) = frame_time
-                && time.is_none_or(|t| t > t0 + FRAME_TOLERANCE_NS)
+            // A pose of the next capture (or the end of the file) closes the current frame.
+            let drone = match &next {
+                Some(Incoming::Pose { drone, .. }) => Some(*drone),
+                _ => None,
+            };
+            let placement = time.map_or(Placement::CloseThenJoin, |t| grouping.place(drone, t));
+            if let Some(t0) = grouping.frame_time_ns()
+                && placement == Placement::CloseThenJoin
             {
                 if !set_up {
-                    let epoch_ns = t0;
+                    let epoch_ns =
+                        time_origin(t0, first_log_time.get().copied(), recording_start_ns);
+                    engine.set_time_origin(epoch_ns);
                     matcher.setup(&engine.setup(
                         config.toml.clone(),
                         formation_report(&config.scenario),
@@ -252,7 +273,7 @@ pub fn replay(
                     stats.frames += 1;
                 }
                 frame.iter_mut().for_each(|f| *f = None);
-                frame_time = None;
+                grouping.closed();
             }
             for raw in onboard.drain(..) {
                 matcher.sample(raw)?;
@@ -269,11 +290,11 @@ pub fn replay(
                 }) => (time_ns, drone, pose),
                 _ => break,
             };
-            frame_time.get_or_insert(time_ns);
-            if frame[i].is_some() {
+            if placement == Placement::Duplicate {
                 duplicates += 1;
                 continue;
             }
+            grouping.joined(Some(i), time_ns);
             frame[i] = Some(pose);
             // The clock is read once per 256 frames, not per pose (it was ~1 % of the twin's CPU).
             if !shown
@@ -350,5 +371,21 @@ pub fn replay(
     }
     stats.onboard_samples = onboard_samples;
     stats.truncated_at_offset = report.truncated_at_offset;
+    stats.input_read = crate::input_status::InputRead::new(&report, stats.frames);
     Ok(stats)
+}
+
+/// Flight time 0 on the clock of the frames: the first frame's time `first_frame_ns`, moved back
+/// by however much later than the recording's own start (the summary's statistics) the first
+/// pose read was logged — so that a lost first chunk does not shift flight time, and with it
+/// the reference's phase. Without the statistics, the first frame.
+fn time_origin(
+    first_frame_ns: u64,
+    first_log_ns: Option<u64>,
+    recording_start_ns: Option<u64>,
+) -> u64 {
+    match (first_log_ns, recording_start_ns) {
+        (Some(first), Some(start)) if first > start => first_frame_ns.saturating_sub(first - start),
+        _ => first_frame_ns,
+    }
 }

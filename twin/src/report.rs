@@ -189,6 +189,9 @@ pub struct Report {
     /// For `quadtwin live`: what the session received, dropped and measured.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub live: Option<crate::live::LiveSessionReport>,
+    /// For `quadtwin replay`: how much of the recording was read (`complete` or `partial`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub input_read: Option<crate::input_status::InputRead>,
 }
 
 impl Report {
@@ -326,6 +329,7 @@ impl ReportSink {
             events,
             input_skips: Default::default(),
             live: None,
+            input_read: None,
         }
     }
 }

@@ -15,6 +15,7 @@ use std::collections::VecDeque;
 use nalgebra::{UnitQuaternion, Vector2, Vector3};
 use quadtwin_model::ModelError;
 use quadtwin_model::attitude::{euler_zyx, wrap_angle};
+use quadtwin_model::config_bounds as bounds;
 use quadtwin_model::estimator::VelocityEstimator;
 use quadtwin_model::formation::ReferenceSample;
 use quadtwin_model::onboard::OuterLoops;
@@ -86,15 +87,7 @@ impl TwinParams {
                 Ok(v)
             }
         };
-        let latency_s = if t.latency_s.is_finite() && t.latency_s >= 0.0 {
-            t.latency_s
-        } else {
-            return Err(ModelError::OutOfRange {
-                key: "twin.latency_s".into(),
-                value: t.latency_s,
-                range: "[0, ∞)".into(),
-            });
-        };
+        let latency_s = bounds::LATENCY_S.check("twin.latency_s", t.latency_s)?;
         let release_fraction = positive("release_fraction", t.release_fraction)?;
         if release_fraction > 1.0 {
             return Err(ModelError::OutOfRange {
@@ -105,15 +98,18 @@ impl TwinParams {
         }
         Ok(Self {
             latency_s,
-            model_rate_hz: positive("model_rate_hz", t.model_rate_hz)?,
-            threshold_rad: positive("threshold_deg", t.threshold_deg)?.to_radians(),
+            model_rate_hz: bounds::MODEL_RATE_HZ.check("twin.model_rate_hz", t.model_rate_hz)?,
+            threshold_rad: bounds::THRESHOLD_DEG
+                .check("twin.threshold_deg", t.threshold_deg)?
+                .to_radians(),
             release_fraction,
-            persistence_s: positive("persistence_s", t.persistence_s)?,
+            persistence_s: bounds::TWIN_DURATION_S.check("twin.persistence_s", t.persistence_s)?,
             warmup_s: positive("warmup_s", t.warmup_s)?,
             glitch_speed_m_s: positive("glitch_speed_m_s", t.glitch_speed_m_s)?,
             glitch_min_jump_m: positive("glitch_min_jump_m", t.glitch_min_jump_m)?,
             dropout_min_frames: t.dropout_min_frames.max(1),
-            tracking_loss_s: positive("tracking_loss_s", t.tracking_loss_s)?,
+            tracking_loss_s: bounds::TWIN_DURATION_S
+                .check("twin.tracking_loss_s", t.tracking_loss_s)?,
             disturbance_threshold_n: positive(
                 "disturbance_threshold_n",
                 t.disturbance_threshold_n,
@@ -299,6 +295,12 @@ impl Engine {
                 }
             }
         }
+    }
+
+    /// Puts flight time 0 at recording time `origin_ns` (the recording's own start) rather than
+    /// at the first frame; to be called before the first frame.
+    pub fn set_time_origin(&mut self, origin_ns: u64) {
+        self.first_ns.get_or_insert(origin_ns);
     }
 
     /// The static facts sinks need; `config_toml` and `formation_report` are passed through.
