@@ -18,6 +18,10 @@ requirements=("mcap==1.6.0" "mcap-ros2-support==0.6.0" "rerun-sdk==0.36.3")
 requirements+=("mcap-protobuf-support==0.6.0" "foxglove-schemas-protobuf==0.4.0" "protobuf==7.37.0")
 # OptiTrack's own NatNet depacketizer (scripts/pytools/natnet_decode.py; ingest/tests/natnet).
 requirements+=("natnetsdk==4.1.1")
+# The writers of the rosbag2 and Foxglove recordings the replay is tested on (scripts/pytools/
+# write_rosbag2.py: rosbags' rosbag2 writer, mcap storage, split and compressed bags;
+# write_foxglove_sdk.py: Foxglove's own SDK).
+requirements+=("rosbags==0.11.9" "foxglove-sdk==0.30.3")
 
 log="$(mktemp)"
 trap 'rm -f "$log"' EXIT

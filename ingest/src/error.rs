@@ -242,6 +242,16 @@ pub enum IngestError {
         /// The I/O error.
         source: std::io::Error,
     },
+
+    /// A rosbag2 bag directory (its `metadata.yaml`) or a set of files given as one flight
+    /// cannot be read as one: what and where, with what to do about it.
+    #[error("{}: {detail}", path.display())]
+    Flight {
+        /// The bag directory, `metadata.yaml` or file concerned.
+        path: std::path::PathBuf,
+        /// What is wrong.
+        detail: String,
+    },
 }
 
 /// Why a NatNet datagram could not be decoded (or a message not encoded). Offsets count bytes

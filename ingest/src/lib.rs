@@ -16,6 +16,8 @@
 //! - [`pose_reader`]: [`PoseReader`], the streaming pose reader behind `quadtwin replay`: poses
 //!   of any supported schema out of any MCAP byte stream, time-ordered, in the Z-up world
 //!   frame, with an [`IngestReport`] of everything skipped.
+//! - [`bag`]: rosbag2 bag directories (`metadata.yaml`), several files as one flight
+//!   ([`FlightReader`]), file- and message-mode compression.
 //! - [`decode`]: the sans-IO pose decoders (ROS 2 CDR, Foxglove JSON and protobuf) and
 //!   onboard attitude decoders.
 //! - [`onboard`]: the optional onboard channels (attitude estimate and set-point per drone):
@@ -51,6 +53,7 @@
 //! # }
 //! ```
 
+pub mod bag;
 pub mod decode;
 pub mod discovery;
 pub mod error;
@@ -66,6 +69,7 @@ pub mod ros2;
 pub mod time;
 pub mod truth;
 
+pub use bag::{BagMetadata, Compression, FlightFile, FlightReader, FlightSource};
 pub use decode::reference::DEFAULT_REFERENCE_TOPIC;
 pub use decode::{DecodedPose, PoseSchema};
 pub use error::{IngestError, NatNetError, Result};

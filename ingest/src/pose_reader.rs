@@ -60,6 +60,7 @@ use mcap::records::{MessageHeader, Record, op};
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use nalgebra::{Point3, UnitQuaternion};
 
+use crate::bag::Compression;
 use crate::decode::attitude::{AttitudeSchema, AttitudeValue};
 use crate::decode::reference::ReferenceSchema;
 use crate::decode::{PoseRef, PoseSchema, SchemaMatch};
@@ -90,6 +91,8 @@ pub const MAX_BODIES: usize = 4096;
 pub const QUATERNION_NORM_TOLERANCE: f64 = 1e-3;
 /// Norm deviations up to this are round-off, not counted as renormalisations.
 const NORM_ROUND_OFF: f64 = 1e-9;
+/// Static transforms (fixed frames, published once): never motion, so never poses.
+pub const TF_STATIC_TOPIC: &str = "/tf_static";
 /// MCAP magic length: the first record starts after it.
 const MAGIC_LEN: u64 = 8;
 /// Opcode and length prefix of every record.
@@ -185,6 +188,9 @@ pub struct ReaderOptions {
     /// The topic of a recorded formation reference (`geometry_msgs/msg/PointStamped` or
     /// `PoseStamped`), yielded as [`ReadItem::Reference`]; `None`: no such channel is read.
     pub reference_topic: Option<String>,
+    /// Compression of each message's data (rosbag2 `compression_mode: message`): undone
+    /// before decoding; a message that does not decompress is a decode error.
+    pub message_compression: Compression,
 }
 
 impl Default for ReaderOptions {
@@ -198,6 +204,7 @@ impl Default for ReaderOptions {
             max_buffered_poses: DEFAULT_MAX_BUFFERED_POSES,
             onboard: BTreeMap::new(),
             reference_topic: None,
+            message_compression: Compression::None,
         }
     }
 }
@@ -774,6 +781,13 @@ impl Core {
                 None => {}
             }
         }
+        if channel.topic == TF_STATIC_TOPIC {
+            return (
+                schema_name,
+                schema_encoding,
+                Found::Other(SchemaMatch::NotPose),
+            );
+        }
         let found = PoseSchema::identify(
             &schema_name,
             &schema_encoding,
@@ -928,6 +942,7 @@ impl Core {
         let decoder = channel.decoder;
         let onboard = channel.onboard.clone();
         let reference = channel.reference;
+        let decoded_here = decoder.is_some() || onboard.is_some() || reference.is_some();
         // Looked up before inserting: no allocation per message for a known topic.
         match self.report.topics.get_mut(&*topic) {
             Some(topic_report) => topic_report.messages += 1,
@@ -942,6 +957,22 @@ impl Core {
                 );
             }
         }
+        let decompressed;
+        let data = match self.options.message_compression {
+            Compression::None => data,
+            _ if !decoded_here => data,
+            compression => match compression.decompress(data, self.options.max_record_bytes) {
+                Ok(plain) => {
+                    decompressed = plain;
+                    &decompressed[..]
+                }
+                Err(error) => {
+                    let schema = channel_schema(decoder, onboard.as_ref(), reference);
+                    self.decode_failed(schema, data, &error, &topic, log_time, offset);
+                    return;
+                }
+            },
+        };
         if let Some(schema) = reference {
             match schema.decode(data) {
                 Ok(sample) => self.admit_reference(&topic, log_time, sample, offset),
@@ -1011,6 +1042,10 @@ impl Core {
         offset: u64,
     ) {
         let detail = format!("{schema} of {} bytes: {error}", data.len());
+        if let Some(t) = self.report.topics.get_mut(topic) {
+            t.decode_errors += 1;
+            t.first_decode_error.get_or_insert_with(|| detail.clone());
+        }
         self.skip(
             SkipReason::DecodeError,
             topic,
@@ -1313,6 +1348,20 @@ impl Core {
             ),
         };
         self.skip(reason, topic, Some(log_time), offset, detail);
+    }
+}
+
+/// The schema name of a decoded channel's messages.
+fn channel_schema(
+    decoder: Option<PoseSchema>,
+    onboard: Option<&(AttitudeSchema, OnboardChannel)>,
+    reference: Option<ReferenceSchema>,
+) -> &'static str {
+    match (decoder, onboard, reference) {
+        (Some(schema), _, _) => schema.schema_name(),
+        (_, Some((schema, _)), _) => schema.schema_name(),
+        (_, _, Some(schema)) => schema.schema_name(),
+        _ => "",
     }
 }
 

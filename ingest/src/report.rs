@@ -115,6 +115,10 @@ pub struct TopicReport {
     pub poses_emitted: u64,
     /// Messages or poses skipped.
     pub skipped: u64,
+    /// Messages that did not decode.
+    pub decode_errors: u64,
+    /// The first decode error, in full.
+    pub first_decode_error: Option<String>,
 }
 
 /// A channel whose messages are not poses: ignored, listed here.

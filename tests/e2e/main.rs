@@ -39,3 +39,8 @@ mod samples;
 
 /// `quadtwin live` against the Motive emulator over NatNet on loopback.
 mod live;
+
+/// Recordings as ROS 2 and Foxglove users have them: rosbag2 bags (split, compressed) by
+/// `rosbags`, Foxglove's SDK files, several files as one flight, and the errors that say what
+/// happened.
+mod inputs;

@@ -7,6 +7,8 @@
 //! - [`twin_config`]: the twin's formation config (`--config`, default the paper's circle).
 //! - [`engine`]: the lockstep twin, its detectors and its output types.
 //! - [`replay`]: a recording through the twin into the sinks.
+//! - [`flight_input`]: the flight's files opened for the replay, the configured drones without
+//!   a pose (`--allow-missing-drones`), and the verdicts on channels that gave nothing.
 //! - [`onboard`]: the optional onboard attitude channels, paired with the twin's frames.
 //! - [`report`]: the summary table, JSON report and JUnit file.
 //! - [`rerun_sink`]: the Rerun output (entity tree, columnar batches, blueprint);
@@ -17,6 +19,7 @@
 pub mod check;
 pub mod emulator;
 pub mod engine;
+pub mod flight_input;
 pub mod live;
 pub mod onboard;
 pub mod record;

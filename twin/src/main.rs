@@ -114,8 +114,14 @@ enum Command {
     /// Replay a recorded flight through the lockstep twin: predicted vs measured pitch/roll,
     /// deviation, mocap and disturbance events, a summary, and Rerun output.
     Replay {
-        /// The recording (MCAP).
-        flight: PathBuf,
+        /// The recording: an MCAP file, several MCAP files of one flight in time order
+        /// (`.mcap.zstd`/`.lz4` decompressed on the fly), or a rosbag2 bag directory.
+        #[arg(required = true, num_args = 1..)]
+        flight: Vec<PathBuf>,
+        /// Leave configured drones without a pose in the recording out of the twin (its
+        /// formation without them) instead of failing; every output says so.
+        #[arg(long)]
+        allow_missing_drones: bool,
         /// Formation config (TOML, as in data/formation/); default: the paper's circle set-up.
         #[arg(long)]
         config: Option<PathBuf>,
@@ -363,11 +369,25 @@ fn run(cli: Cli) -> Result<(), Failure> {
         }
         Command::Replay {
             flight,
+            allow_missing_drones,
             config,
             threshold_deg,
             report,
             rerun,
-        } => replay_command(&flight, config.as_deref(), threshold_deg, &report, &rerun),
+        } => {
+            let options = quadtwin_twin::replay::ReplayOptions {
+                progress: true,
+                allow_missing_drones,
+            };
+            replay_command(
+                &flight,
+                options,
+                config.as_deref(),
+                threshold_deg,
+                &report,
+                &rerun,
+            )
+        }
         Command::Blueprint { out, drones } => {
             create_parent(&out).map_err(runtime)?;
             quadtwin_blueprints::write_rbl(&out, &drones)
@@ -423,26 +443,33 @@ fn create_output_parents(
 }
 
 fn replay_command(
-    flight: &std::path::Path,
+    flight: &[PathBuf],
+    options: quadtwin_twin::replay::ReplayOptions,
     config: Option<&std::path::Path>,
     threshold_deg: Option<f64>,
     report_args: &ReportArgs,
     rerun_args: &RerunArgs,
 ) -> Result<(), Failure> {
-    use quadtwin_twin::{replay, report};
+    use quadtwin_twin::{flight_input, replay, report};
     let config = twin_config(config, threshold_deg)?;
+    let source = quadtwin_ingest::FlightSource::resolve(flight).map_err(input)?;
     create_output_parents(report_args, rerun_args, None)?;
-    let mut report_sink = report::ReportSink::new(flight.display().to_string());
-    let mut rerun_sink = rerun_sink(&recording_name(flight), rerun_args).map_err(runtime)?;
+    let mut report_sink = report::ReportSink::new(source.label());
+    let name = flight
+        .first()
+        .map_or_else(|| "flight".to_owned(), |f| recording_name(f));
+    let mut rerun_sink = rerun_sink(&name, rerun_args).map_err(runtime)?;
     let mut sinks: Vec<&mut dyn quadtwin_twin::engine::TwinSink> = vec![&mut report_sink];
     if let Some(s) = rerun_sink.as_mut() {
         sinks.push(s);
     }
     let mut fanout = replay::Fanout(sinks);
-    let stats = replay::replay(flight, &config, &mut fanout, true).map_err(input)?;
+    let stats = replay::replay(&source, &config, &mut fanout, options).map_err(input)?;
     drop(fanout);
     let mut summary = report_sink.report();
     summary.input_skips = stats.skips.clone();
+    summary.missing_drones = stats.missing_drones.clone();
+    summary.recording = flight_input::recording_info(&source);
     if let Some(offset) = stats.truncated_at_offset {
         summary.input_skips.insert(
             format!("truncated file: the last record, at byte {offset}, is cut off"),

@@ -2,20 +2,18 @@
 //! the sinks.
 
 use std::collections::{BTreeMap, HashMap};
-use std::fs::File;
-use std::io::{BufReader, Read};
-use std::path::Path;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use quadtwin_ingest::{IngestReport, PoseReader, ReadItem, TimeSource};
+use quadtwin_ingest::{FlightSource, IngestReport, ReadItem, TimeSource};
 
 use crate::check::formation_report;
 use crate::engine::{
     Engine, MeasuredPose, OnboardSample, TwinEvent, TwinFrame, TwinSetup, TwinSink,
 };
+use crate::flight_input;
 use crate::onboard::{OnboardMatcher, RawOnboard};
 use crate::twin_config::TwinConfig;
 
@@ -81,45 +79,55 @@ pub struct ReplayStats {
     pub skips: BTreeMap<String, u64>,
     /// Set when the file ended in the middle of a record (what came before was replayed).
     pub truncated_at_offset: Option<u64>,
+    /// Configured drones without a pose in the recording, left out of the twin
+    /// (`--allow-missing-drones`).
+    pub missing_drones: Vec<String>,
 }
 
-/// Counts the bytes read, for the progress bar.
-struct Counting<R> {
-    inner: R,
-    bar: ProgressBar,
+/// How a replay treats its input.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ReplayOptions {
+    /// Show a progress bar (on a terminal, once the replay takes a second).
+    pub progress: bool,
+    /// Leave configured drones without a pose out of the twin instead of failing
+    /// (see [`crate::flight_input`]).
+    pub allow_missing_drones: bool,
 }
 
-impl<R: Read> Read for Counting<R> {
-    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
-        let n = self.inner.read(buf)?;
-        self.bar.inc(n as u64);
-        Ok(n)
-    }
-}
-
-/// Replays the MCAP file at `path` through the twin of `config` into `sink`.
+/// Replays the flight of `source` (one MCAP file, several, or a rosbag2 bag) through the twin
+/// of `config` into `sink`.
 pub fn replay(
-    path: &Path,
+    source: &FlightSource,
     config: &TwinConfig,
     sink: &mut dyn TwinSink,
-    progress: bool,
+    options: ReplayOptions,
 ) -> anyhow::Result<ReplayStats> {
+    let label = source.label();
+    let missing = if options.allow_missing_drones {
+        flight_input::scan_for_missing(source, config)?
+    } else {
+        Vec::new()
+    };
+    let reduced;
+    let config = if missing.is_empty() {
+        config
+    } else {
+        reduced = flight_input::without_drones(config, &missing)
+            .with_context(|| format!("{label}: --allow-missing-drones"))?;
+        &reduced
+    };
+    let progress = options.progress;
     let mut matcher = OnboardMatcher::new(sink, config.params.latency_s);
-    let file = File::open(path).with_context(|| format!("opening {}", path.display()))?;
-    let len = file.metadata().map(|m| m.len()).unwrap_or(0);
     // Hidden until the replay has taken a second; indicatif also stays silent off a terminal.
-    let bar = ProgressBar::with_draw_target(Some(len), ProgressDrawTarget::hidden());
+    let bar =
+        ProgressBar::with_draw_target(Some(source.bytes_on_disk()), ProgressDrawTarget::hidden());
     bar.set_style(
         ProgressStyle::with_template("{spinner} replaying {bar:40} {bytes}/{total_bytes} ({eta})")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     let started = Instant::now();
     let mut shown = false;
-    let reader = Counting {
-        inner: BufReader::with_capacity(1 << 16, file),
-        bar: bar.clone(),
-    };
-    let poses = PoseReader::new(reader, config.reader.clone());
+    let poses = flight_input::open(source, &flight_input::reader_options(source, config), &bar)?;
 
     let names: Vec<String> = config
         .scenario
@@ -293,9 +301,9 @@ pub fn replay(
     })?;
     if !set_up {
         anyhow::bail!(
-            "{}: no pose of a configured drone ({}) found{}",
-            path.display(),
+            "{label}: no pose of a configured drone ({}) found{}{}",
             names.join(", "),
+            flight_input::why_no_pose(&report),
             if unknown.is_empty() {
                 String::new()
             } else {
@@ -314,17 +322,24 @@ pub fn replay(
             |c| format!("its channel is not read: {}", c.reason),
         );
         anyhow::bail!(
-            "{}: reference.kind = \"channel\": no sample of the reference topic {:?} ({why})",
-            path.display(),
+            "{label}: reference.kind = \"channel\": no sample of the reference topic {:?} ({why})",
             r.topic
         );
+    }
+    let never_seen = flight_input::missing_drones(config, &report);
+    if !never_seen.is_empty() {
+        return Err(flight_input::missing_error(
+            &label,
+            config,
+            &never_seen,
+            &report,
+        ));
     }
     engine.finish(&mut matcher)?;
     bar.finish_and_clear();
 
-    for (reason, n) in &report.skip_counts {
-        stats.skips.insert(reason.to_string(), *n);
-    }
+    stats.skips = flight_input::input_skips(&report);
+    stats.missing_drones = missing;
     for (body, n) in unknown {
         stats.skips.insert(
             format!("pose of unknown body {body:?} (not a configured drone)"),

@@ -186,6 +186,13 @@ pub struct Report {
     pub events: Vec<EventReport>,
     /// Counted skips of the input (reason → count).
     pub input_skips: std::collections::BTreeMap<String, u64>,
+    /// Configured drones without a pose in the recording, left out of the twin
+    /// (`--allow-missing-drones`).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub missing_drones: Vec<String>,
+    /// A rosbag2 bag's own description (its `metadata.yaml`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub recording: Option<crate::flight_input::RecordingInfo>,
     /// For `quadtwin live`: what the session received, dropped and measured.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub live: Option<crate::live::LiveSessionReport>,
@@ -325,6 +332,8 @@ impl ReportSink {
             drones,
             events,
             input_skips: Default::default(),
+            missing_drones: Vec::new(),
+            recording: None,
             live: None,
         }
     }
@@ -498,7 +507,42 @@ pub fn terminal_table(report: &Report) -> String {
     for (reason, n) in &report.input_skips {
         let _ = writeln!(out, "  input: skipped {n} × {reason}");
     }
+    write_input_notes(&mut out, report);
     out
+}
+
+/// The missing drones and the bag's own description, under the table.
+fn write_input_notes(out: &mut String, report: &Report) {
+    for drone in &report.missing_drones {
+        let _ = writeln!(
+            out,
+            "  input: {drone} has no pose in the recording: left out of the twin \
+             (--allow-missing-drones), its neighbours' formation errors computed without it"
+        );
+    }
+    if let Some(bag) = &report.recording {
+        let _ = writeln!(
+            out,
+            "  recording: rosbag2 v{} {} bag, {} file(s){}, {} messages over {:.1} s",
+            bag.rosbag2_version,
+            bag.storage,
+            bag.files.len(),
+            if bag.compression.is_empty() {
+                String::new()
+            } else {
+                format!(" ({} compression)", bag.compression)
+            },
+            bag.message_count,
+            bag.duration_s
+        );
+        for t in &bag.topics {
+            let _ = writeln!(
+                out,
+                "    {} ({}): {} messages",
+                t.name, t.message_type, t.message_count
+            );
+        }
+    }
 }
 
 /// A JUnit XML file for CI: one test case per drone and angle (fails on a deviation event)
@@ -561,6 +605,15 @@ pub fn junit_xml(report: &Report) -> String {
             );
         }
         cases.push_str("</testcase>\n");
+    }
+    for drone in &report.missing_drones {
+        tests += 1;
+        let _ = writeln!(
+            cases,
+            "    <testcase classname=\"quadtwin.input\" name=\"{} has poses\" time=\"0\"><skipped \
+             message=\"no pose in the recording: left out of the twin (--allow-missing-drones)\"/></testcase>",
+            xml_escape(drone)
+        );
     }
     let mocap: Vec<String> = report
         .events

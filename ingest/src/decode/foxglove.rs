@@ -1,5 +1,5 @@
 //! Foxglove pose schemas — `foxglove.PoseInFrame`, `foxglove.PosesInFrame`,
-//! `foxglove.FrameTransform` — in JSON (`jsonschema`/`json`) and protobuf
+//! `foxglove.FrameTransform`, `foxglove.FrameTransforms` (the SDK's usual `/tf` type) — in JSON (`jsonschema`/`json`) and protobuf
 //! (`protobuf`/`protobuf`), decoded to [`DecodedPose`]s.
 //!
 //! The protobuf structs are written by hand after foxglove's `.proto` files (field numbers as
@@ -10,6 +10,7 @@
 //! PosesInFrame   { google.protobuf.Timestamp timestamp = 1; string frame_id = 2; repeated Pose poses = 3; }
 //! FrameTransform { google.protobuf.Timestamp timestamp = 1; string parent_frame_id = 2;
 //!                  string child_frame_id = 3; Vector3 translation = 4; Quaternion rotation = 5; }
+//! FrameTransforms { repeated FrameTransform transforms = 1; }
 //! Pose           { Vector3 position = 1; Quaternion orientation = 2; }
 //! Vector3        { double x = 1; double y = 2; double z = 3; }
 //! Quaternion     { double x = 1; double y = 2; double z = 3; double w = 4; }
@@ -19,6 +20,10 @@
 //! JSON uses the same field names, with `timestamp` as `{ "sec", "nsec" }`. A JSON
 //! `FrameTransform` may also carry its translation and rotation in a nested `transform` object,
 //! as the first published version of the schema did.
+//!
+//! A `PosesInFrame` of a single pose gives it no index: it is then named as a `PoseInFrame` is,
+//! by its topic (`/drone1/poses` → `drone1`, see [`crate::discovery`]); the poses of a message of
+//! several are told apart by their index.
 //!
 //! An absent position is the origin and an absent orientation the identity (protobuf's rule
 //! for unset fields, and Foxglove's); an absent pose is an error.
@@ -36,6 +41,8 @@ pub const POSE_IN_FRAME_SCHEMA_NAME: &str = "foxglove.PoseInFrame";
 pub const POSES_IN_FRAME_SCHEMA_NAME: &str = "foxglove.PosesInFrame";
 /// Schema name of `foxglove.FrameTransform`.
 pub const FRAME_TRANSFORM_SCHEMA_NAME: &str = "foxglove.FrameTransform";
+/// Schema name of `foxglove.FrameTransforms`.
+pub const FRAME_TRANSFORMS_SCHEMA_NAME: &str = "foxglove.FrameTransforms";
 
 // ---- protobuf ----
 
@@ -140,6 +147,19 @@ pub struct ProtoFrameTransform {
     pub rotation: Option<ProtoQuaternion>,
 }
 
+/// `foxglove.FrameTransforms`.
+#[derive(Clone, PartialEq, prost::Message)]
+pub struct ProtoFrameTransforms {
+    /// The transforms, each with its own timestamp.
+    #[prost(message, repeated, tag = "1")]
+    pub transforms: Vec<ProtoFrameTransform>,
+}
+
+/// The index of pose `i` of a message of `len` unnamed poses: none when it is the only one.
+fn index_among(i: usize, len: usize) -> Option<usize> {
+    (len > 1).then_some(i)
+}
+
 fn proto_stamp(t: Option<ProtoTimestamp>) -> Option<Nanos> {
     let t = t?;
     let seconds = u64::try_from(t.seconds).ok()?;
@@ -191,13 +211,14 @@ pub fn decode_pose_in_frame_protobuf(bytes: &[u8]) -> Result<Vec<DecodedPose>> {
 pub fn decode_poses_in_frame_protobuf(bytes: &[u8]) -> Result<Vec<DecodedPose>> {
     let msg: ProtoPosesInFrame = prost_decode(bytes, POSES_IN_FRAME_SCHEMA_NAME)?;
     let stamp = proto_stamp(msg.timestamp);
+    let len = msg.poses.len();
     Ok(msg
         .poses
         .iter()
         .enumerate()
         .map(|(i, pose)| DecodedPose {
             name: None,
-            array_index: Some(i),
+            array_index: index_among(i, len),
             stamp,
             frame_id: msg.frame_id.clone(),
             position_m: proto_position(pose.position),
@@ -210,14 +231,29 @@ pub fn decode_poses_in_frame_protobuf(bytes: &[u8]) -> Result<Vec<DecodedPose>> 
 /// `parent_frame_id`.
 pub fn decode_frame_transform_protobuf(bytes: &[u8]) -> Result<Vec<DecodedPose>> {
     let msg: ProtoFrameTransform = prost_decode(bytes, FRAME_TRANSFORM_SCHEMA_NAME)?;
-    Ok(vec![DecodedPose {
+    Ok(vec![proto_transform_pose(msg)])
+}
+
+/// Decodes a protobuf `foxglove.FrameTransforms`: one pose per transform, each named by its
+/// `child_frame_id`.
+pub fn decode_frame_transforms_protobuf(bytes: &[u8]) -> Result<Vec<DecodedPose>> {
+    let msg: ProtoFrameTransforms = prost_decode(bytes, FRAME_TRANSFORMS_SCHEMA_NAME)?;
+    Ok(msg
+        .transforms
+        .into_iter()
+        .map(proto_transform_pose)
+        .collect())
+}
+
+fn proto_transform_pose(msg: ProtoFrameTransform) -> DecodedPose {
+    DecodedPose {
         name: (!msg.child_frame_id.is_empty()).then_some(msg.child_frame_id),
         array_index: None,
         stamp: proto_stamp(msg.timestamp),
         frame_id: msg.parent_frame_id,
         position_m: proto_position(msg.translation),
         orientation: proto_orientation(msg.rotation),
-    }])
+    }
 }
 
 // ---- JSON ----
@@ -285,6 +321,12 @@ struct JsonFrameTransform {
     transform: Option<JsonTransform>,
 }
 
+#[derive(Debug, Deserialize)]
+struct JsonFrameTransforms {
+    #[serde(default)]
+    transforms: Vec<JsonFrameTransform>,
+}
+
 fn json_stamp(t: Option<JsonTime>) -> Option<Nanos> {
     let t = t?;
     if t.nsec >= 1_000_000_000 {
@@ -328,13 +370,14 @@ pub fn decode_poses_in_frame_json(bytes: &[u8]) -> Result<Vec<DecodedPose>> {
     let msg: JsonPosesInFrame = serde_json::from_slice(bytes)?;
     let stamp = json_stamp(msg.timestamp);
     let frame_id = msg.frame_id;
+    let len = msg.poses.len();
     Ok(msg
         .poses
         .into_iter()
         .enumerate()
         .map(|(i, pose)| DecodedPose {
             name: None,
-            array_index: Some(i),
+            array_index: index_among(i, len),
             stamp,
             frame_id: frame_id.clone(),
             position_m: json_position(pose.position),
@@ -346,20 +389,34 @@ pub fn decode_poses_in_frame_json(bytes: &[u8]) -> Result<Vec<DecodedPose>> {
 /// Decodes a JSON `foxglove.FrameTransform` (top-level or nested `transform`).
 pub fn decode_frame_transform_json(bytes: &[u8]) -> Result<Vec<DecodedPose>> {
     let msg: JsonFrameTransform = serde_json::from_slice(bytes)?;
+    Ok(vec![json_transform_pose(msg)])
+}
+
+/// Decodes a JSON `foxglove.FrameTransforms` (`{"transforms": [...]}`).
+pub fn decode_frame_transforms_json(bytes: &[u8]) -> Result<Vec<DecodedPose>> {
+    let msg: JsonFrameTransforms = serde_json::from_slice(bytes)?;
+    Ok(msg
+        .transforms
+        .into_iter()
+        .map(json_transform_pose)
+        .collect())
+}
+
+fn json_transform_pose(msg: JsonFrameTransform) -> DecodedPose {
     let (translation, rotation) = match msg.transform {
         Some(nested) if msg.translation.is_none() && msg.rotation.is_none() => {
             (nested.translation, nested.rotation)
         }
         _ => (msg.translation, msg.rotation),
     };
-    Ok(vec![DecodedPose {
+    DecodedPose {
         name: (!msg.child_frame_id.is_empty()).then_some(msg.child_frame_id),
         array_index: None,
         stamp: json_stamp(msg.timestamp),
         frame_id: msg.parent_frame_id,
         position_m: json_position(translation),
         orientation: json_orientation(rotation),
-    }])
+    }
 }
 
 #[cfg(test)]
@@ -514,6 +571,52 @@ mod tests {
     }
 
     #[test]
+    fn frame_transforms_give_one_named_pose_per_transform() -> Result<()> {
+        let tf = |child: &str, x: f64| ProtoFrameTransform {
+            timestamp: Some(ProtoTimestamp {
+                seconds: 2,
+                nanos: 9,
+            }),
+            parent_frame_id: "world".to_owned(),
+            child_frame_id: child.to_owned(),
+            translation: vec3(x, 0.0, 1.0),
+            rotation: quat(0.0, 0.0, 0.0, 1.0),
+        };
+        let msg = ProtoFrameTransforms {
+            transforms: vec![tf("uav1", 1.0), tf("uav2", 2.0)],
+        };
+        let poses = decode_frame_transforms_protobuf(&msg.encode_to_vec())?;
+        let names: Vec<_> = poses.iter().map(|p| p.name.as_deref()).collect();
+        assert_eq!(names, [Some("uav1"), Some("uav2")]);
+        assert_eq!(poses[1].position_m, Point3::new(2.0, 0.0, 1.0));
+        assert_eq!(poses[1].stamp, Some(Nanos(2_000_000_009)));
+
+        let json = br#"{"transforms":[{"timestamp":{"sec":2,"nsec":9},"parent_frame_id":"world",
+            "child_frame_id":"uav1","translation":{"x":1,"y":0,"z":1},
+            "rotation":{"x":0,"y":0,"z":0,"w":1}}]}"#;
+        let from_json = decode_frame_transforms_json(json)?;
+        assert_eq!(from_json[0], poses[0]);
+        assert!(decode_frame_transforms_json(br#"{"transforms":[{"child_frame_id":3}]}"#).is_err());
+        Ok(())
+    }
+
+    #[test]
+    fn a_poses_in_frame_of_one_pose_has_no_index() -> Result<()> {
+        let one = br#"{"frame_id":"world","poses":[{"position":{"x":1,"y":0,"z":0}}]}"#;
+        assert_eq!(decode_poses_in_frame_json(one)?[0].array_index, None);
+        let msg = ProtoPosesInFrame {
+            timestamp: None,
+            frame_id: "world".to_owned(),
+            poses: vec![ProtoPose::default()],
+        };
+        assert_eq!(
+            decode_poses_in_frame_protobuf(&msg.encode_to_vec())?[0].array_index,
+            None
+        );
+        Ok(())
+    }
+
+    #[test]
     fn garbage_never_panics() {
         let mut state: u64 = 0xDEAD_BEEF_CAFE_F00D;
         let mut next = move || {
@@ -531,6 +634,8 @@ mod tests {
             let _ = decode_pose_in_frame_json(&bytes);
             let _ = decode_poses_in_frame_json(&bytes);
             let _ = decode_frame_transform_json(&bytes);
+            let _ = decode_frame_transforms_protobuf(&bytes);
+            let _ = decode_frame_transforms_json(&bytes);
         }
     }
 }

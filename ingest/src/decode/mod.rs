@@ -12,9 +12,11 @@
 //! | `tf2_msgs/msg/TFMessage` | `ros2msg` / `cdr` | one per transform | `child_frame_id` |
 //! | `nav_msgs/msg/Odometry` | `ros2msg` / `cdr` | 1 | `child_frame_id` |
 //! | `motion_capture_tracking_interfaces/msg/NamedPoseArray` | `ros2msg` / `cdr` | one per body | `name` |
+//! | `geometry_msgs/msg/PoseWithCovarianceStamped` | `ros2msg` / `cdr` | 1 | — |
 //! | `foxglove.PoseInFrame` | `jsonschema` / `json`, `protobuf` / `protobuf` | 1 | — |
-//! | `foxglove.PosesInFrame` | same | one per element | its index |
+//! | `foxglove.PosesInFrame` | same | one per element | its index (none when it is alone) |
 //! | `foxglove.FrameTransform` | same | 1 | `child_frame_id` |
+//! | `foxglove.FrameTransforms` | same | one per transform | `child_frame_id` |
 
 pub mod attitude;
 pub mod foxglove;
@@ -96,6 +98,8 @@ pub enum PoseSchema {
     TfMessage,
     /// `nav_msgs/msg/Odometry`, CDR.
     Odometry,
+    /// `geometry_msgs/msg/PoseWithCovarianceStamped`, CDR.
+    PoseWithCovarianceStamped,
     /// `motion_capture_tracking_interfaces/msg/NamedPoseArray`, CDR, in the schema's layout.
     NamedPoseArray(NamedPoseLayout),
     /// `foxglove.PoseInFrame`.
@@ -104,6 +108,8 @@ pub enum PoseSchema {
     PosesInFrame(FoxgloveEncoding),
     /// `foxglove.FrameTransform`.
     FrameTransform(FoxgloveEncoding),
+    /// `foxglove.FrameTransforms`.
+    FrameTransforms(FoxgloveEncoding),
 }
 
 /// What a channel's schema is, as far as poses go.
@@ -140,6 +146,7 @@ impl PoseSchema {
             "geometry_msgs/TransformStamped" => Some(Ok(Self::TransformStamped)),
             "tf2_msgs/TFMessage" => Some(Ok(Self::TfMessage)),
             "nav_msgs/Odometry" => Some(Ok(Self::Odometry)),
+            "geometry_msgs/PoseWithCovarianceStamped" => Some(Ok(Self::PoseWithCovarianceStamped)),
             "motion_capture_tracking_interfaces/NamedPoseArray" => Some(
                 ros2::named_pose_layout(&String::from_utf8_lossy(schema_data))
                     .map(Self::NamedPoseArray),
@@ -165,6 +172,7 @@ impl PoseSchema {
             foxglove::POSE_IN_FRAME_SCHEMA_NAME => Some(Self::PoseInFrame),
             foxglove::POSES_IN_FRAME_SCHEMA_NAME => Some(Self::PosesInFrame),
             foxglove::FRAME_TRANSFORM_SCHEMA_NAME => Some(Self::FrameTransform),
+            foxglove::FRAME_TRANSFORMS_SCHEMA_NAME => Some(Self::FrameTransforms),
             _ => None,
         };
         if let Some(kind) = foxglove {
@@ -193,10 +201,12 @@ impl PoseSchema {
             Self::TransformStamped => ros2::TRANSFORM_STAMPED_SCHEMA_NAME,
             Self::TfMessage => ros2::TF_MESSAGE_SCHEMA_NAME,
             Self::Odometry => ros2::ODOMETRY_SCHEMA_NAME,
+            Self::PoseWithCovarianceStamped => ros2::POSE_WITH_COVARIANCE_STAMPED_SCHEMA_NAME,
             Self::NamedPoseArray(_) => ros2::NAMED_POSE_ARRAY_SCHEMA_NAME,
             Self::PoseInFrame(_) => foxglove::POSE_IN_FRAME_SCHEMA_NAME,
             Self::PosesInFrame(_) => foxglove::POSES_IN_FRAME_SCHEMA_NAME,
             Self::FrameTransform(_) => foxglove::FRAME_TRANSFORM_SCHEMA_NAME,
+            Self::FrameTransforms(_) => foxglove::FRAME_TRANSFORMS_SCHEMA_NAME,
         }
     }
 
@@ -208,6 +218,7 @@ impl PoseSchema {
             Self::TransformStamped => ros2::decode_transform_stamped(bytes),
             Self::TfMessage => ros2::decode_tf_message(bytes),
             Self::Odometry => ros2::decode_odometry(bytes),
+            Self::PoseWithCovarianceStamped => ros2::decode_pose_with_covariance_stamped(bytes),
             Self::NamedPoseArray(layout) => ros2::decode_named_pose_array(bytes, layout),
             Self::PoseInFrame(Json) => foxglove::decode_pose_in_frame_json(bytes),
             Self::PoseInFrame(Protobuf) => foxglove::decode_pose_in_frame_protobuf(bytes),
@@ -215,6 +226,8 @@ impl PoseSchema {
             Self::PosesInFrame(Protobuf) => foxglove::decode_poses_in_frame_protobuf(bytes),
             Self::FrameTransform(Json) => foxglove::decode_frame_transform_json(bytes),
             Self::FrameTransform(Protobuf) => foxglove::decode_frame_transform_protobuf(bytes),
+            Self::FrameTransforms(Json) => foxglove::decode_frame_transforms_json(bytes),
+            Self::FrameTransforms(Protobuf) => foxglove::decode_frame_transforms_protobuf(bytes),
         }
     }
 }

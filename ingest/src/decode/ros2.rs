@@ -34,6 +34,9 @@ pub const TRANSFORM_STAMPED_SCHEMA_NAME: &str = "geometry_msgs/msg/TransformStam
 pub const TF_MESSAGE_SCHEMA_NAME: &str = "tf2_msgs/msg/TFMessage";
 /// ROS type name of [`Odometry`].
 pub const ODOMETRY_SCHEMA_NAME: &str = "nav_msgs/msg/Odometry";
+/// ROS type name of [`PoseWithCovarianceStamped`].
+pub const POSE_WITH_COVARIANCE_STAMPED_SCHEMA_NAME: &str =
+    "geometry_msgs/msg/PoseWithCovarianceStamped";
 /// ROS type name of [`NamedPoseArray`].
 pub const NAMED_POSE_ARRAY_SCHEMA_NAME: &str =
     "motion_capture_tracking_interfaces/msg/NamedPoseArray";
@@ -159,6 +162,15 @@ pub struct Odometry {
     pub pose: PoseWithCovariance,
     /// Velocity (ignored by the reader, parsed past).
     pub twist: TwistWithCovariance,
+}
+
+/// `geometry_msgs/PoseWithCovarianceStamped` (what `robot_localization` and AMCL publish).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct PoseWithCovarianceStamped {
+    /// Time and the pose's frame.
+    pub header: Header,
+    /// The pose and its covariance (ignored by the reader).
+    pub pose: PoseWithCovariance,
 }
 
 /// `motion_capture_tracking_interfaces/NamedPose`, the original layout.
@@ -302,6 +314,17 @@ pub fn decode_odometry(bytes: &[u8]) -> Result<Vec<DecodedPose>> {
         non_empty(&msg.child_frame_id),
         &msg.pose.pose,
     )])
+}
+
+/// Decodes `geometry_msgs/msg/PoseWithCovarianceStamped`: `pose.pose`, no per-pose name
+/// (the covariance is parsed past and dropped).
+pub fn decode_pose_with_covariance_stamped(bytes: &[u8]) -> Result<Vec<DecodedPose>> {
+    let msg: PoseWithCovarianceStamped = decode_cdr(
+        bytes,
+        POSE_WITH_COVARIANCE_STAMPED,
+        POSE_WITH_COVARIANCE_STAMPED_SCHEMA_NAME,
+    )?;
+    Ok(vec![pose_in_header(&msg.header, None, &msg.pose.pose)])
 }
 
 /// Decodes `motion_capture_tracking_interfaces/msg/NamedPoseArray` in the given layout: one
@@ -503,6 +526,8 @@ const TRANSFORM_STAMPED: &[Field] = &[Field::Time, Str, Str, F64s(POSE_F64S)];
 const TF_MESSAGE: &[Field] = &[Seq(TRANSFORM_STAMPED)];
 /// header, child_frame_id, pose (7) + covariance (36), twist (6) + covariance (36).
 const ODOMETRY: &[Field] = &[Field::Time, Str, Str, F64s(POSE_F64S + 36 + 6 + 36)];
+/// header, pose (7) + covariance (36).
+const POSE_WITH_COVARIANCE_STAMPED: &[Field] = &[Field::Time, Str, F64s(POSE_F64S + 36)];
 const NAMED_POSE: &[Field] = &[Str, F64s(POSE_F64S)];
 const NAMED_POSE_ARRAY: &[Field] = &[Field::Time, Str, Seq(NAMED_POSE)];
 const NAMED_POSE_V2: &[Field] = &[Str, F64s(POSE_F64S + 6)];
@@ -768,6 +793,27 @@ mod tests {
         // The twist and covariances decode to what was written: the walk is aligned.
         let back: Odometry = decode_cdr(&bytes, ODOMETRY, ODOMETRY_SCHEMA_NAME)?;
         assert_eq!(back, msg);
+        Ok(())
+    }
+
+    #[test]
+    fn pose_with_covariance_stamped_parses_past_the_covariance() -> Result<()> {
+        let mut msg = PoseWithCovarianceStamped {
+            header: header(7, 3, "world"),
+            ..Default::default()
+        };
+        msg.pose.pose = pose(0.5, -1.5, 2.0, [0.0, 0.6, 0.0, 0.8]);
+        msg.pose.covariance.0[35] = 4.0;
+        let bytes = encode_cdr(&msg, POSE_WITH_COVARIANCE_STAMPED_SCHEMA_NAME)?;
+        // "world\0" ends at data offset 18, f64s from 24: pose (7) + covariance (36).
+        assert_eq!(bytes.len(), 4 + 24 + 8 * 43);
+        let poses = decode_pose_with_covariance_stamped(&bytes)?;
+        assert_eq!(poses[0].name, None);
+        assert_eq!(poses[0].frame_id, "world");
+        assert_eq!(poses[0].stamp, Some(Nanos(7_000_000_003)));
+        assert_pose(&poses[0], [0.5, -1.5, 2.0], [0.0, 0.6, 0.0, 0.8]);
+        // Without the covariance the message is too short.
+        assert!(decode_pose_with_covariance_stamped(&bytes[..bytes.len() - 8]).is_err());
         Ok(())
     }
 
