@@ -12,7 +12,11 @@ Then the bad messages a reader must count and skip: a QuaternionStamped with a N
 Prints a JSON manifest: {"onboard": [{"topic", "drone", "kind", "stamp_ns", "rpy"}],
 "bad": {"decode_error": n, "nan": n, "non_unit": n}}, the samples in file order.
 
-Usage: write_onboard_fixture.py OUT.mcap   (needs scripts/setup-test-tools.sh)
+With `--poses-of-all-drones`, also `/uav2/pose` … `/uav4/pose` each step, so that every drone of
+a four-drone formation config has poses (a configured drone without any is an input error of
+the replay).
+
+Usage: write_onboard_fixture.py OUT.mcap [--poses-of-all-drones]   (needs scripts/setup-test-tools.sh)
 """
 
 import json
@@ -53,7 +57,7 @@ def xyzw(q):
     return {"x": x, "y": y, "z": z, "w": w}
 
 
-def main(path):
+def main(path, all_drones=False):
     onboard = []
     with open(path, "wb") as out:
         writer = Writer(out)
@@ -71,18 +75,19 @@ def main(path):
             stamp_ns = START_NS + i * STEP_NS
             log_time = stamp_ns + 2_000_000
             header = {"stamp": stamp(stamp_ns), "frame_id": "world"}
-            writer.write_message(
-                "/uav1/pose",
-                pose_schema,
-                {
-                    "header": header,
-                    "pose": {
-                        "position": {"x": 0.1 * i, "y": 0.0, "z": 1.0},
-                        "orientation": xyzw(quaternion(0.0, 0.0, 0.0)),
+            for k in range(1, 5 if all_drones else 2):
+                writer.write_message(
+                    f"/uav{k}/pose",
+                    pose_schema,
+                    {
+                        "header": header,
+                        "pose": {
+                            "position": {"x": 0.1 * i, "y": float(k - 1), "z": 1.0},
+                            "orientation": xyzw(quaternion(0.0, 0.0, 0.0)),
+                        },
                     },
-                },
-                log_time=log_time,
-            )
+                    log_time=log_time,
+                )
             rpy = [0.011 * (i + 1), -0.023 * (i + 1), 0.5 - 0.01 * i]
             writer.write_message(
                 "/uav1/onboard/attitude", quat, {"header": header, "quaternion": xyzw(quaternion(*rpy))},
@@ -155,6 +160,6 @@ def main(path):
 
 
 if __name__ == "__main__":
-    if len(sys.argv) != 2:
+    if len(sys.argv) not in (2, 3) or sys.argv[2:] not in ([], ["--poses-of-all-drones"]):
         sys.exit(__doc__)
-    main(sys.argv[1])
+    main(sys.argv[1], all_drones=len(sys.argv) == 3)

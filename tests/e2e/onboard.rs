@@ -161,6 +161,7 @@ fn onboard_channels_from_the_python_ros2_writer_are_read_and_bad_messages_are_co
     let output = Command::new(python())
         .arg(root().join("scripts/pytools/write_onboard_fixture.py"))
         .arg(&flight)
+        .arg("--poses-of-all-drones")
         .output()
         .unwrap();
     assert!(
