@@ -96,6 +96,29 @@ pub enum ModelError {
         /// What is wrong, in words.
         reason: String,
     },
+    /// A trajectory has fewer samples or pieces than it needs.
+    #[error("needs at least {needed} {what}, found {found}")]
+    TrajectoryTooShort {
+        /// `samples` or `pieces`.
+        what: String,
+        /// The minimum.
+        needed: usize,
+        /// What was given.
+        found: usize,
+    },
+    /// A sample or piece of a trajectory is wrong.
+    #[error("{what} {index}: {reason}")]
+    TrajectoryEntry {
+        /// `sample` or `piece`.
+        what: String,
+        /// Its index, from 0.
+        index: usize,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A spline could not be fitted to a trajectory table.
+    #[error("spline fit: {0}")]
+    SplineFit(String),
     /// The scenario text is not valid TOML or does not fit the schema (unknown key, wrong type).
     #[error("scenario: {0}")]
     Parse(String),

@@ -12,11 +12,13 @@
 //! - [`attitude`]: desired attitude (eq. 12), attitude controller (eqs. 7–8), Euler kinematics.
 //! - [`dynamics`]: rigid-body quadrotor with motor lag, drag and disturbances.
 //! - [`integrate`]: the fixed-step RK4 integrator.
-//! - [`reference`]: r(t) with analytic derivatives.
+//! - [`reference`]: r(t) with analytic derivatives; [`reference_config`]: the `[reference]`
+//!   section (kinds, trajectory files, segments, start).
 //! - [`estimator`]: velocity from mocap positions.
 //! - [`onboard`]: the drones' outer loops, shared by the simulator and the twin.
 //! - [`mocap`], [`faults`], [`scenario`], [`sim`]: the flight simulator.
 //! - [`paper`]: the Section IV-A comparison of Table I.
+//! - [`alignment`]: when a reference started, from the leaders' measured positions.
 //!
 //! ```
 //! use quadtwin_model::{control::AxisController, graph::FormationGraph};
@@ -26,6 +28,7 @@
 //! assert!(u < 0.0 && u.abs() <= 6.0); // bounded by 2M (Proposition 4)
 //! ```
 
+pub mod alignment;
 pub mod altitude;
 pub mod attitude;
 pub mod control;
@@ -41,6 +44,7 @@ pub mod mocap;
 pub mod onboard;
 pub mod paper;
 pub mod reference;
+pub mod reference_config;
 pub mod scenario;
 pub mod sim;
 

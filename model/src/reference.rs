@@ -1,8 +1,18 @@
 //! Reference formation trajectories r(t) with analytic ṙ and r̈.
+//!
+//! [`Reference`] is what the drones and the twin follow: analytic kinds (a fixed point, a
+//! circle, a figure-eight, rest-to-rest waypoints), piecewise polynomials (Crazyswarm
+//! trajectories, splines through sampled tables: [`piecewise`]) and sequences of those, shifted
+//! in time when the trajectory starts later than the recording.
+
+pub mod piecewise;
+pub mod profile;
 
 use nalgebra::Vector2;
 
 use crate::formation::ReferenceSample;
+pub use piecewise::{PiecewisePolynomial, PolynomialPiece, TableSample};
+pub use profile::{PhaseProfile, SpeedProfile, Stop};
 
 /// A planar reference trajectory of the formation.
 #[derive(Debug, Clone, PartialEq)]
@@ -12,22 +22,30 @@ pub enum Reference {
         /// The point, m.
         point_m: Vector2<f64>,
     },
-    /// A circle run counter-clockwise, whose speed ramps from 0 to `speed_m_s` with a quintic
-    /// smooth step (zero acceleration and jerk at both ends) over `ramp_s`, starting at
-    /// `start_s`. Before `start_s` the reference rests at the starting phase.
+    /// A circle run counter-clockwise at the phase φ(t) of `phase` (a speed ramp from rest to
+    /// the cruise, optionally a ramp-down and hold). Before the start it rests at the starting
+    /// phase.
     Circle {
         /// Centre, m.
         centre_m: Vector2<f64>,
         /// Radius, m.
         radius_m: f64,
-        /// Cruise speed, m/s.
-        speed_m_s: f64,
-        /// Duration of the speed ramp, s (0 = start at full speed).
-        ramp_s: f64,
-        /// Time at which the motion starts, s.
-        start_s: f64,
         /// Angle of the starting point on the circle, rad.
         phase_rad: f64,
+        /// φ(t): cruise rate = speed / radius.
+        phase: PhaseProfile,
+    },
+    /// A figure-eight (lemniscate of Gerono) x = a sin φ, y = b sin 2φ about the centre, from
+    /// the centre towards +x, φ(t) from `phase` (cruise rate 2π / period).
+    Lemniscate {
+        /// Centre (where it starts and crosses itself), m.
+        centre_m: Vector2<f64>,
+        /// a: half its extent along x, m.
+        half_length_m: f64,
+        /// b: half its extent along y, m.
+        half_width_m: f64,
+        /// φ(t).
+        phase: PhaseProfile,
     },
     /// Rest-to-rest segments between waypoints, each with a quintic smooth step (zero velocity
     /// and acceleration at every waypoint).
@@ -37,25 +55,27 @@ pub enum Reference {
         /// Time of each waypoint, s, strictly increasing.
         times_s: Vec<f64>,
     },
+    /// A piecewise polynomial (a Crazyswarm trajectory or a spline through a table).
+    Piecewise(PiecewisePolynomial),
+    /// References one after the other: segment k from its `start_s` on, run in its own time
+    /// t − start_s (the first also before its start).
+    Segments(Vec<Segment>),
+    /// `inner` started `offset_s` later: r(t) = inner(t − offset_s) (`reference.start`).
+    Shifted {
+        /// Flight time of the inner reference's time 0, s.
+        offset_s: f64,
+        /// The reference.
+        inner: Box<Reference>,
+    },
 }
 
-/// Quintic smooth step s(τ) = 10τ³ − 15τ⁴ + 6τ⁵ on [0, 1], with s′ and s″ (per unit τ).
-fn smoothstep(tau: f64) -> (f64, f64, f64) {
-    let t = tau.clamp(0.0, 1.0);
-    let t2 = t * t;
-    let t3 = t2 * t;
-    (
-        t3 * (10.0 - 15.0 * t + 6.0 * t2),
-        30.0 * t2 * (1.0 - 2.0 * t + t2),
-        60.0 * t * (1.0 - 3.0 * t + 2.0 * t2),
-    )
-}
-
-/// ∫₀^τ s(σ) dσ = 2.5τ⁴ − 3τ⁵ + τ⁶ for τ ∈ [0, 1].
-fn smoothstep_integral(tau: f64) -> f64 {
-    let t = tau.clamp(0.0, 1.0);
-    let t4 = t * t * t * t;
-    t4 * (2.5 - 3.0 * t + t * t)
+/// One segment of [`Reference::Segments`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Segment {
+    /// When the segment takes over, s.
+    pub start_s: f64,
+    /// Its reference, in its own time (0 at `start_s`).
+    pub reference: Reference,
 }
 
 impl Reference {
@@ -69,27 +89,10 @@ impl Reference {
             Self::Circle {
                 centre_m,
                 radius_m,
-                speed_m_s,
-                ramp_s,
-                start_s,
                 phase_rad,
+                phase,
             } => {
-                let omega = speed_m_s / radius_m;
-                let t = (t_s - start_s).max(0.0);
-                // Phase φ(t), angular rate φ̇ = ω s(t/T), angular acceleration φ̈ = ω s′/T.
-                let (phi, phi_dot, phi_ddot) = if *ramp_s <= 0.0 {
-                    (omega * t, omega, 0.0)
-                } else if t < *ramp_s {
-                    let tau = t / ramp_s;
-                    let (s, ds, _) = smoothstep(tau);
-                    (
-                        omega * ramp_s * smoothstep_integral(tau),
-                        omega * s,
-                        omega * ds / ramp_s,
-                    )
-                } else {
-                    (omega * (ramp_s / 2.0 + (t - ramp_s)), omega, 0.0)
-                };
+                let (phi, phi_dot, phi_ddot) = phase.phase(t_s);
                 let angle = phase_rad + phi;
                 let (sin, cos) = angle.sin_cos();
                 let radial = Vector2::new(cos, sin);
@@ -101,8 +104,67 @@ impl Reference {
                         - radial * (radius_m * phi_dot * phi_dot),
                 }
             }
+            Self::Lemniscate {
+                centre_m,
+                half_length_m: a,
+                half_width_m: b,
+                phase,
+            } => lemniscate_sample(centre_m, *a, *b, phase.phase(t_s)),
             Self::Waypoints { points_m, times_s } => waypoint_sample(points_m, times_s, t_s),
+            Self::Piecewise(p) => p.sample(t_s),
+            Self::Segments(segments) => {
+                let k = segments
+                    .partition_point(|s| s.start_s <= t_s)
+                    .saturating_sub(1);
+                segments.get(k).map_or_else(ReferenceSample::default, |s| {
+                    s.reference.sample(t_s - s.start_s)
+                })
+            }
+            Self::Shifted { offset_s, inner } => inner.sample(t_s - offset_s),
         }
+    }
+
+    /// One line on the reference (for `quadtwin check` and the viewer's config page): the
+    /// analytic kinds in full, piecewise ones by their span.
+    pub fn describe(&self) -> String {
+        match self {
+            Self::Piecewise(p) => format!(
+                "Piecewise {{ pieces: {}, from {:.3} s to {:.3} s }}",
+                p.len(),
+                p.start_s(),
+                p.end_s()
+            ),
+            Self::Segments(segments) => {
+                let parts: Vec<String> = segments
+                    .iter()
+                    .map(|s| format!("from {:.3} s: {}", s.start_s, s.reference.describe()))
+                    .collect();
+                format!("Segments [{}]", parts.join("; "))
+            }
+            Self::Shifted { offset_s, inner } => {
+                format!("{}, started at {offset_s:.3} s", inner.describe())
+            }
+            other => format!("{other:?}"),
+        }
+    }
+}
+
+/// x = a sin φ, y = b sin 2φ about `centre` with its two derivatives.
+fn lemniscate_sample(
+    centre: &Vector2<f64>,
+    a: f64,
+    b: f64,
+    (phi, dphi, ddphi): (f64, f64, f64),
+) -> ReferenceSample {
+    let (s1, c1) = phi.sin_cos();
+    let (s2, c2) = (2.0 * phi).sin_cos();
+    ReferenceSample {
+        position_m: centre + Vector2::new(a * s1, b * s2),
+        velocity_m_s: Vector2::new(a * c1 * dphi, 2.0 * b * c2 * dphi),
+        acceleration_m_s2: Vector2::new(
+            a * (c1 * ddphi - s1 * dphi * dphi),
+            b * (2.0 * c2 * ddphi - 4.0 * s2 * dphi * dphi),
+        ),
     }
 }
 
@@ -225,7 +287,7 @@ fn waypoint_sample(points: &[Vector2<f64>], times: &[f64], t_s: f64) -> Referenc
     let (t0, t1) = (times[segment], times[segment + 1]);
     let (p0, p1) = (points[segment], points[segment + 1]);
     let span = t1 - t0;
-    let (s, ds, dds) = smoothstep((t_s - t0) / span);
+    let (s, ds, dds) = SpeedProfile::Quintic.step((t_s - t0) / span);
     let delta = p1 - p0;
     ReferenceSample {
         position_m: p0 + delta * s,
@@ -242,10 +304,14 @@ mod tests {
         Reference::Circle {
             centre_m: Vector2::new(0.5, -0.5),
             radius_m: 2.0,
-            speed_m_s: 2.7,
-            ramp_s: 6.0,
-            start_s: 1.0,
             phase_rad: 0.3,
+            phase: PhaseProfile {
+                omega_rad_s: 2.7 / 2.0,
+                ramp_s: 6.0,
+                start_s: 1.0,
+                profile: SpeedProfile::Quintic,
+                stop: None,
+            },
         }
     }
 
@@ -315,6 +381,95 @@ mod tests {
         assert!((s.position_m - Vector2::new(0.02, 0.0)).norm() < 1e-12);
         assert!((s.velocity_m_s - Vector2::new(1.0, 0.0)).norm() < 1e-9);
         assert!(s.acceleration_m_s2.norm() < 1e-12);
+    }
+
+    #[test]
+    fn circle_with_ramp_down_holds_at_rest() {
+        let Reference::Circle { phase, .. } = circle() else {
+            unreachable!()
+        };
+        for profile in [SpeedProfile::Cubic, SpeedProfile::Quintic] {
+            let r = Reference::Circle {
+                centre_m: Vector2::new(0.5, -0.5),
+                radius_m: 2.0,
+                phase_rad: 0.3,
+                phase: PhaseProfile {
+                    profile,
+                    stop: Some(Stop {
+                        stop_s: 10.0,
+                        ramp_down_s: 4.0,
+                    }),
+                    ..phase
+                },
+            };
+            assert_derivatives_consistent(&r, &[3.0, 9.0, 10.5, 12.0, 13.9, 15.0]);
+            let held = r.sample(20.0);
+            assert!(held.velocity_m_s.norm() < 1e-12 && held.acceleration_m_s2.norm() < 1e-12);
+            assert!((held.position_m - r.sample(14.0).position_m).norm() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn lemniscate_is_a_figure_eight_through_its_centre() {
+        let r = Reference::Lemniscate {
+            centre_m: Vector2::new(1.0, 2.0),
+            half_length_m: 1.5,
+            half_width_m: 0.5,
+            phase: PhaseProfile {
+                omega_rad_s: std::f64::consts::TAU / 8.0,
+                ramp_s: 2.0,
+                start_s: 0.5,
+                profile: SpeedProfile::Quintic,
+                stop: None,
+            },
+        };
+        assert_derivatives_consistent(&r, &[0.2, 1.0, 2.4, 5.0, 9.7]);
+        assert!((r.sample(0.0).position_m - Vector2::new(1.0, 2.0)).norm() < 1e-12);
+        let (mut max_x, mut max_y) = (0.0_f64, 0.0_f64);
+        for k in 0..2000 {
+            let p = r.sample(3.0 + k as f64 * 0.005).position_m - Vector2::new(1.0, 2.0);
+            max_x = max_x.max(p.x.abs());
+            max_y = max_y.max(p.y.abs());
+        }
+        assert!((max_x - 1.5).abs() < 1e-3 && (max_y - 0.5).abs() < 1e-3);
+    }
+
+    #[test]
+    fn segments_and_shifts_run_in_their_own_time() {
+        let first = Reference::Waypoints {
+            points_m: vec![Vector2::new(0.0, 0.0), Vector2::new(1.0, 0.0)],
+            times_s: vec![0.0, 2.0],
+        };
+        let second = Reference::Waypoints {
+            points_m: vec![Vector2::new(1.0, 0.0), Vector2::new(1.0, 3.0)],
+            times_s: vec![0.0, 3.0],
+        };
+        let r = Reference::Shifted {
+            offset_s: 7.3,
+            inner: Box::new(Reference::Segments(vec![
+                Segment {
+                    start_s: 0.0,
+                    reference: first.clone(),
+                },
+                Segment {
+                    start_s: 2.0,
+                    reference: second.clone(),
+                },
+            ])),
+        };
+        let close = |a: ReferenceSample, b: ReferenceSample| {
+            (a.position_m - b.position_m).norm() < 1e-12
+                && (a.velocity_m_s - b.velocity_m_s).norm() < 1e-12
+                && (a.acceleration_m_s2 - b.acceleration_m_s2).norm() < 1e-12
+        };
+        assert!(close(r.sample(8.3), first.sample(1.0)));
+        assert!(close(r.sample(10.8), second.sample(1.5)));
+        assert_eq!(r.sample(0.0).position_m, Vector2::new(0.0, 0.0));
+        assert!(
+            r.describe().contains("started at 7.300 s"),
+            "{}",
+            r.describe()
+        );
     }
 
     #[test]

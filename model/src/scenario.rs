@@ -301,23 +301,24 @@ impl Default for VehicleConfig {
     }
 }
 
-/// The reference formation trajectory.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// The reference formation trajectory (resolved by [`crate::reference_config`]).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ReferenceConfig {
-    /// `fixed`, `circle` or `waypoints`.
+    /// `fixed`, `circle`, `lemniscate`, `waypoints`, `table`, `polynomial`, `segments`, or
+    /// (the twin only) `channel`.
     pub kind: String,
     /// `fixed`: the point, m.
     pub point_m: Option<[f64; 2]>,
-    /// `circle`: centre, m.
+    /// `circle`, `lemniscate`: centre, m.
     pub centre_m: Option<[f64; 2]>,
     /// `circle`: radius, m.
     pub radius_m: Option<f64>,
     /// `circle`: cruise speed, m/s.
     pub speed_m_s: Option<f64>,
-    /// `circle`: speed ramp duration, s.
+    /// `circle`, `lemniscate`: speed ramp duration, s.
     pub ramp_s: Option<f64>,
-    /// `circle`: motion start, s.
+    /// `circle`, `lemniscate`: motion start, s.
     pub start_s: Option<f64>,
     /// `circle`: starting angle, degrees.
     pub phase_deg: Option<f64>,
@@ -331,6 +332,45 @@ pub struct ReferenceConfig {
     /// `channel`: the window of the causal fit of r, ṙ, r̈ to the samples, s (default 0.05).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub window_s: Option<f64>,
+    /// `circle`, `lemniscate`: `"cubic"` or `"quintic"` (default) smooth step of the ramps.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub speed_profile: Option<String>,
+    /// `circle`, `lemniscate`: when the ramp-down starts, s (then held at rest).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stop_s: Option<f64>,
+    /// `circle`, `lemniscate`: duration of the ramp-down, s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ramp_down_s: Option<f64>,
+    /// `lemniscate`: half its extent along x, m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub half_length_m: Option<f64>,
+    /// `lemniscate`: half its extent along y, m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub half_width_m: Option<f64>,
+    /// `lemniscate`: time of one loop at cruise, s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub period_s: Option<f64>,
+    /// `table`, `polynomial`: the trajectory file, relative to the config file.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub file: Option<String>,
+    /// `table`, `polynomial`: added to the file's positions, m (default [0, 0]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub origin_m: Option<[f64; 2]>,
+    /// `table`: smoothing parameter p ∈ (0, 1] of the cubic spline (1 = interpolate).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub smoothing: Option<f64>,
+    /// `segments`: the trajectories one after the other.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub segments: Option<Vec<ReferenceConfig>>,
+    /// A segment's duration, s (every segment but the last).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub duration_s: Option<f64>,
+    /// When the reference's time 0 is: `"first-frame"` (default), `{ offset_s = … }`, `"auto"`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start: Option<crate::reference_config::StartConfig>,
+    /// The contents of `file`, filled by the caller that reads it (the model reads no files).
+    #[serde(skip)]
+    pub loaded: Option<crate::reference_config::TrajectoryData>,
 }
 
 /// Velocity estimator of the drones (and of the twin).
@@ -690,7 +730,7 @@ fn rename(error: ModelError, names: &[String]) -> ModelError {
     }
 }
 
-fn vec2(key: &str, v: [f64; 2]) -> Result<Vector2<f64>, ModelError> {
+pub(crate) fn vec2(key: &str, v: [f64; 2]) -> Result<Vector2<f64>, ModelError> {
     Ok(Vector2::new(
         finite(&format!("{key}[0]"), v[0])?,
         finite(&format!("{key}[1]"), v[1])?,
@@ -705,7 +745,11 @@ fn vec3(key: &str, v: [f64; 3]) -> Result<Vector3<f64>, ModelError> {
     Ok(out)
 }
 
-fn required<T: Copy>(key: &str, value: Option<T>, context: &str) -> Result<T, ModelError> {
+pub(crate) fn required<T: Copy>(
+    key: &str,
+    value: Option<T>,
+    context: &str,
+) -> Result<T, ModelError> {
     value.ok_or_else(|| ModelError::Invalid {
         key: key.to_owned(),
         reason: format!("required {context}"),
@@ -931,96 +975,13 @@ impl ReferenceConfig {
         Self {
             kind: "fixed".to_owned(),
             point_m: Some(point_m),
-            centre_m: None,
-            radius_m: None,
-            speed_m_s: None,
-            ramp_s: None,
-            start_s: None,
-            phase_deg: None,
-            points_m: None,
-            times_s: None,
-            topic: None,
-            window_s: None,
+            ..Self::default()
         }
     }
 
-    /// The reference trajectory.
+    /// The reference trajectory (with its `start` offset).
     pub fn resolve(&self) -> Result<Reference, ModelError> {
-        let ctx = format!("for reference.kind = {:?}", self.kind);
-        match self.kind.as_str() {
-            "fixed" => Ok(Reference::Fixed {
-                point_m: vec2(
-                    "reference.point_m",
-                    required("reference.point_m", self.point_m, &ctx)?,
-                )?,
-            }),
-            "circle" => Ok(Reference::Circle {
-                centre_m: vec2("reference.centre_m", self.centre_m.unwrap_or([0.0, 0.0]))?,
-                radius_m: positive(
-                    "reference.radius_m",
-                    required("reference.radius_m", self.radius_m, &ctx)?,
-                )?,
-                speed_m_s: positive(
-                    "reference.speed_m_s",
-                    required("reference.speed_m_s", self.speed_m_s, &ctx)?,
-                )?,
-                ramp_s: non_negative("reference.ramp_s", self.ramp_s.unwrap_or(0.0))?,
-                start_s: non_negative("reference.start_s", self.start_s.unwrap_or(0.0))?,
-                phase_rad: finite("reference.phase_deg", self.phase_deg.unwrap_or(0.0))?
-                    .to_radians(),
-            }),
-            "waypoints" => {
-                let points = self.points_m.clone().ok_or_else(|| ModelError::Invalid {
-                    key: "reference.points_m".into(),
-                    reason: format!("required {ctx}"),
-                })?;
-                let times = self.times_s.clone().ok_or_else(|| ModelError::Invalid {
-                    key: "reference.times_s".into(),
-                    reason: format!("required {ctx}"),
-                })?;
-                if times.len() != points.len() {
-                    return Err(ModelError::WrongLength {
-                        key: "reference.times_s".into(),
-                        expected: points.len(),
-                        found: times.len(),
-                    });
-                }
-                if points.is_empty() {
-                    return Err(ModelError::Invalid {
-                        key: "reference.points_m".into(),
-                        reason: "needs at least one point".into(),
-                    });
-                }
-                let mut pts = Vec::new();
-                for (k, p) in points.iter().enumerate() {
-                    pts.push(vec2(&format!("reference.points_m[{k}]"), *p)?);
-                }
-                for (k, t) in times.iter().enumerate() {
-                    let key = format!("reference.times_s[{k}]");
-                    finite(&key, *t)?;
-                    if k > 0 && *t <= times[k - 1] {
-                        return Err(ModelError::Invalid {
-                            key,
-                            reason: format!("{t} must be after {}", times[k - 1]),
-                        });
-                    }
-                }
-                Ok(Reference::Waypoints {
-                    points_m: pts,
-                    times_s: times,
-                })
-            }
-            "channel" => Err(ModelError::Invalid {
-                key: "reference.kind".into(),
-                reason: "\"channel\" (a recorded reference) is read by the twin from a \
-                         recording; a simulation needs an analytic one (fixed, circle, waypoints)"
-                    .into(),
-            }),
-            other => Err(ModelError::Invalid {
-                key: "reference.kind".into(),
-                reason: format!("unknown kind {other:?} (fixed, circle, waypoints, channel)"),
-            }),
-        }
+        crate::reference_config::resolve(self, "reference")
     }
 }
 
