@@ -25,6 +25,7 @@
 //! - [`natnet`]: OptiTrack NatNet: the sans-IO codec and session, the tokio client and the
 //!   Motive emulator's network side.
 //! - [`report`]: [`IngestReport`], [`Skip`] and their counters.
+//! - [`reference_stream`]: the live reference datagram (r(t) from a ground station), sans-IO.
 //!
 //! ```
 //! use nalgebra::{Point3, UnitQuaternion};
@@ -60,6 +61,7 @@ pub mod onboard;
 pub mod pose_reader;
 pub mod read;
 pub mod recording;
+pub mod reference_stream;
 mod reorder;
 pub mod report;
 pub mod ros2;

@@ -46,6 +46,13 @@ impl VelocityEstimator {
         self.velocity_m_s
     }
 
+    /// Restarts the estimate from the position `position_m` measured at `t_s` and the velocity
+    /// `velocity_m_s` (a second twin started from a perturbed state, see the twin's judging).
+    pub fn restart(&mut self, t_s: f64, position_m: Vector3<f64>, velocity_m_s: Vector3<f64>) {
+        self.last = Some((t_s, position_m));
+        self.velocity_m_s = velocity_m_s;
+    }
+
     /// The latest velocity estimate, m/s.
     pub fn velocity_m_s(&self) -> Vector3<f64> {
         self.velocity_m_s

@@ -124,6 +124,27 @@ impl OuterLoops {
         self.heights[drone] = (position_m.z, v.z);
     }
 
+    /// Restarts the velocity estimate every drone keeps of body `drone` from the position
+    /// measured at `t_s` and `velocity_m_s` (the twin's judging starts a second twin so).
+    pub fn restart_estimate(
+        &mut self,
+        drone: usize,
+        t_s: f64,
+        position_m: Vector3<f64>,
+        velocity_m_s: Vector3<f64>,
+    ) {
+        self.estimators[drone].restart(t_s, position_m, velocity_m_s);
+        self.heights[drone] = (position_m.z, velocity_m_s.z);
+    }
+
+    /// Restarts what drone `drone`'s feed-forward remembers: its broadcast command becomes
+    /// `command_m_s2` and its feed-forward low-pass starts again from its next input (the
+    /// twin's judging starts a second twin so).
+    pub fn restart_feed_forward(&mut self, drone: usize, command_m_s2: Vector2<f64>) {
+        self.broadcast_commands[drone] = command_m_s2;
+        self.lowpass[drone] = [None, None];
+    }
+
     /// What the broadcast says of body `j` now: last measured position (its start position
     /// before any) and estimated velocity.
     pub fn broadcast_state(&self, j: usize) -> PlanarState {

@@ -83,9 +83,18 @@ pub struct TwinSection {
     pub release_fraction: f64,
     /// How long |residual| must stay over the threshold to raise a deviation, s.
     pub persistence_s: f64,
-    /// After the start and after a tracking gap, residuals are not judged for this long while
-    /// the attitude model settles from its measured initial state, s.
+    /// After the start and after an input gap, residuals are not judged for at least this long
+    /// (the judging rule decides when they are judged again: the twin's convergence), s.
     pub warmup_s: f64,
+    /// The judging rule's two twins agree when they differ by less than this fraction of the
+    /// threshold…
+    pub judge_agree_fraction: f64,
+    /// …for this long, s.
+    pub judge_agree_s: f64,
+    /// An input (a drone's pose) missing this long makes the drones it reaches not judged, s;
+    /// absent: the velocity estimator's plus the attitude loop's time constant.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stale_input_s: Option<f64>,
     /// An implied speed above this between accepted samples is a mocap glitch, m/s.
     pub glitch_speed_m_s: f64,
     /// ...and only if the jump is larger than this, m.
@@ -127,7 +136,10 @@ impl Default for TwinSection {
             threshold_deg: 1.5,
             release_fraction: 0.6,
             persistence_s: 0.2,
-            warmup_s: 0.5,
+            warmup_s: 0.0,
+            judge_agree_fraction: 0.2,
+            judge_agree_s: 0.1,
+            stale_input_s: None,
             glitch_speed_m_s: 10.0,
             glitch_min_jump_m: 0.05,
             dropout_min_frames: 1,

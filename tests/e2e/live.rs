@@ -18,7 +18,7 @@ use crate::support::{
 };
 
 /// A process of ours, killed (by its PID, through the handle) when dropped.
-struct Proc {
+pub(crate) struct Proc {
     child: Child,
     stdout: Option<BufReader<std::process::ChildStdout>>,
 }
@@ -93,7 +93,7 @@ impl Drop for Proc {
 }
 
 /// A free UDP port on loopback (for a multicast data port).
-fn free_udp_port() -> u16 {
+pub(crate) fn free_udp_port() -> u16 {
     std::net::UdpSocket::bind("127.0.0.1:0")
         .unwrap()
         .local_addr()
@@ -102,7 +102,7 @@ fn free_udp_port() -> u16 {
 }
 
 /// Starts the emulator on an ephemeral command port; returns it and the port.
-fn emulator(scenario_file: &str, extra: &[&str]) -> (Proc, u16) {
+pub(crate) fn emulator(scenario_file: &str, extra: &[&str]) -> (Proc, u16) {
     emulator_on(scenario_file, 0, extra)
 }
 
@@ -129,7 +129,7 @@ fn emulator_on(scenario_file: &str, port: u16, extra: &[&str]) -> (Proc, u16) {
 }
 
 /// The emulator's closing JSON summary.
-fn emulator_summary(proc: Proc) -> Value {
+pub(crate) fn emulator_summary(proc: Proc) -> Value {
     let (ok, stdout, stderr) = proc.finish(Duration::from_secs(120));
     assert!(ok, "emulator failed:\n{stderr}");
     let line = stdout
@@ -139,7 +139,7 @@ fn emulator_summary(proc: Proc) -> Value {
     serde_json::from_str(line).unwrap()
 }
 
-fn live_args(port: u16, dir: &Path, extra: &[&str]) -> Vec<String> {
+pub(crate) fn live_args(port: u16, dir: &Path, extra: &[&str]) -> Vec<String> {
     let mut args: Vec<String> = vec![
         "live".into(),
         "--command-port".into(),
@@ -152,7 +152,7 @@ fn live_args(port: u16, dir: &Path, extra: &[&str]) -> Vec<String> {
 }
 
 /// Starts `quadtwin live`; returns its report path and the process.
-fn spawn_live(args: &[String]) -> (String, Proc) {
+pub(crate) fn spawn_live(args: &[String]) -> (String, Proc) {
     let refs: Vec<&str> = args.iter().map(String::as_str).collect();
     let proc = Proc::spawn(&refs);
     let report_path = args
@@ -164,7 +164,7 @@ fn spawn_live(args: &[String]) -> (String, Proc) {
 }
 
 /// Stops the monitor as a user would, with Ctrl-C, once the last datagrams are in.
-fn stop_live(live: Proc) -> String {
+pub(crate) fn stop_live(live: Proc) -> String {
     std::thread::sleep(Duration::from_millis(300));
     live.signal("INT");
     let (ok, stdout, stderr) = live.finish(Duration::from_secs(30));
@@ -172,7 +172,7 @@ fn stop_live(live: Proc) -> String {
     stdout
 }
 
-fn deviations(report: &Value) -> Vec<&Value> {
+pub(crate) fn deviations(report: &Value) -> Vec<&Value> {
     report["events"]
         .as_array()
         .unwrap()
@@ -182,7 +182,7 @@ fn deviations(report: &Value) -> Vec<&Value> {
 }
 
 /// Events as comparable tuples: kind, drone, detail, start and end to the millisecond.
-fn event_keys(report: &Value) -> Vec<(String, String, String, i64, i64)> {
+pub(crate) fn event_keys(report: &Value) -> Vec<(String, String, String, i64, i64)> {
     let ms = |v: &Value| (v.as_f64().unwrap() * 1000.0).round() as i64;
     let mut keys: Vec<_> = report["events"]
         .as_array()

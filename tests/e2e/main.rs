@@ -21,6 +21,9 @@ mod onboard;
 /// The twin's reference read from a recorded reference channel.
 mod reference;
 
+/// Judging only what can be judged: joining mid-manoeuvre, gaps in the inputs.
+mod judging;
+
 /// `replay --connect` and `--spawn`: streamed over gRPC to a Rerun server on loopback (and
 /// with `--save`).
 mod connect;
@@ -39,3 +42,6 @@ mod samples;
 
 /// `quadtwin live` against the Motive emulator over NatNet on loopback.
 mod live;
+
+/// `quadtwin live --reference-udp`: the live reference stream.
+mod live_reference;

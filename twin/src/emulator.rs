@@ -37,6 +37,9 @@ pub struct EmulatorOptions {
     pub up_axis: UpAxis,
     /// Wait this long for a client before the flight starts (`None`: start at once).
     pub wait_for_client_s: Option<f64>,
+    /// Send r(t) as live reference datagrams (mocap clock, [`quadtwin_ingest::reference_stream`])
+    /// to this address, before each frame of the same capture time.
+    pub reference_to: Option<SocketAddr>,
 }
 
 /// What the emulator sent.
@@ -141,6 +144,10 @@ pub async fn serve(
             tokio::time::sleep(Duration::from_millis(10)).await;
         }
     }
+    let reference = match options.reference_to {
+        Some(to) => Some(ReferenceSender::bind(to, &scenario).await?),
+        None => None,
+    };
     let mut sim = Simulation::new(scenario.clone())?;
     let mut last = vec![None; scenario.drones.len()];
     let mut summary = EmulatorSummary::default();
@@ -149,6 +156,9 @@ pub async fn serve(
         let due = started + Duration::from_secs_f64(frame.mocap.delivery_time_s / options.speed);
         // The server answers commands on its own task meanwhile.
         tokio::time::sleep_until(due).await;
+        if let Some(r) = reference.as_ref() {
+            r.send(frame.mocap.capture_time_s).await;
+        }
         let natnet = natnet_frame(&frame.mocap, &mut last, options.up_axis, clock_hz);
         server.send_frame(natnet).await?;
         summary.frames += 1;
@@ -156,4 +166,44 @@ pub async fn serve(
     }
     summary.server = server.stats();
     Ok(summary)
+}
+
+/// The emulator's live reference stream: r(t) of the scenario, one datagram per frame.
+struct ReferenceSender {
+    socket: tokio::net::UdpSocket,
+    to: SocketAddr,
+    reference: quadtwin_model::reference::Reference,
+    altitude_m: f64,
+}
+
+impl ReferenceSender {
+    async fn bind(to: SocketAddr, scenario: &Scenario) -> anyhow::Result<Self> {
+        let local: SocketAddr = if to.is_ipv4() {
+            (std::net::Ipv4Addr::UNSPECIFIED, 0).into()
+        } else {
+            (std::net::Ipv6Addr::UNSPECIFIED, 0).into()
+        };
+        let socket = tokio::net::UdpSocket::bind(local)
+            .await
+            .context("binding the reference stream's socket")?;
+        Ok(Self {
+            socket,
+            to,
+            reference: scenario.reference.clone(),
+            altitude_m: scenario.altitude.target_m,
+        })
+    }
+
+    /// Sends r at capture time `t_s` (mocap clock: the frames' timestamp).
+    async fn send(&self, t_s: f64) {
+        use quadtwin_ingest::reference_stream::{ReferenceClock, ReferenceDatagram, encode};
+        let r = self.reference.sample(t_s).position_m;
+        let datagram = encode(&ReferenceDatagram {
+            clock: ReferenceClock::Mocap,
+            time_ns: (t_s.max(0.0) * 1e9).round() as u64,
+            position_m: nalgebra::Vector3::new(r.x, r.y, self.altitude_m),
+        });
+        // Best effort, as a ground station's: a receiver not listening yet is no error.
+        let _ = self.socket.send_to(&datagram, self.to).await;
+    }
 }

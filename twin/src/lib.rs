@@ -22,6 +22,7 @@ pub mod onboard;
 pub mod record;
 pub mod replay;
 pub mod report;
+pub mod rerun_judging;
 pub mod rerun_onboard;
 pub mod rerun_sink;
 pub mod scenario_file;

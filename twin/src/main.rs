@@ -86,6 +86,10 @@ enum Command {
         /// Frames queued between the network and the twin before new ones are dropped.
         #[arg(long, default_value_t = quadtwin_twin::live::DEFAULT_QUEUE_FRAMES)]
         queue_frames: usize,
+        /// Receive the reference r(t) as UDP datagrams on this address (IP:PORT; see the
+        /// README's "Live reference stream"); for a config with reference.kind = "channel".
+        #[arg(long, value_name = "IP:PORT")]
+        reference_udp: Option<std::net::SocketAddr>,
         /// Override the pitch/roll deviation threshold, degrees.
         #[arg(long)]
         threshold_deg: Option<f64>,
@@ -166,6 +170,10 @@ struct NatNetServeArgs {
     /// Wait this long for a client to connect before the flight starts, s (0: start at once).
     #[arg(long, default_value_t = 30.0)]
     wait_for_client_s: f64,
+    /// Also send the reference r(t) as live reference datagrams (mocap clock) to this address,
+    /// before each frame (for `quadtwin live --reference-udp`).
+    #[arg(long, value_name = "IP:PORT")]
+    reference_udp_to: Option<std::net::SocketAddr>,
     /// Packet faults: probability that a frame datagram is lost.
     #[arg(long, default_value_t = 0.0)]
     loss: f64,
@@ -343,6 +351,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             duration_s,
             record,
             queue_frames,
+            reference_udp,
             threshold_deg,
             report,
             rerun,
@@ -351,7 +360,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             &natnet,
             duration_s,
             record,
-            queue_frames,
+            (queue_frames, reference_udp),
             threshold_deg,
             &report,
             &rerun,
@@ -495,7 +504,7 @@ fn live_command(
     natnet_args: &NatNetClientArgs,
     duration_s: Option<f64>,
     record: Option<PathBuf>,
-    queue_frames: usize,
+    (queue_frames, reference_udp): (usize, Option<std::net::SocketAddr>),
     threshold_deg: Option<f64>,
     report_args: &ReportArgs,
     rerun_args: &RerunArgs,
@@ -505,6 +514,26 @@ fn live_command(
         return Err(input(anyhow::anyhow!("--duration-s {d}: must be > 0")));
     }
     let config = twin_config(config, threshold_deg)?;
+    let reference_udp = match (&config.reference_channel, reference_udp) {
+        (Some(channel), Some(address)) => Some((address, channel.window_s)),
+        (Some(channel), None) => {
+            return Err(input(anyhow::anyhow!(
+                "{}: reference.kind = \"channel\" (topic {}) needs the reference live: start \
+                 quadtwin live with --reference-udp IP:PORT and publish r(t) there (see the \
+                 README's \"Live reference stream\"), or use an analytic reference kind",
+                config.origin,
+                channel.topic
+            )));
+        }
+        (None, Some(address)) => {
+            return Err(input(anyhow::anyhow!(
+                "--reference-udp {address}: {} has an analytic reference; set reference.kind = \
+                 \"channel\" in the config to take r(t) from the stream",
+                config.origin
+            )));
+        }
+        (None, None) => None,
+    };
     create_output_parents(report_args, rerun_args, record.as_deref())?;
     let client = natnet::ClientConfig {
         server_ip: natnet_args.server,
@@ -528,6 +557,7 @@ fn live_command(
         queue_frames,
         record: record.clone(),
         status_line: true,
+        reference_udp,
     };
     let source = format!("NatNet {}:{}", natnet_args.server, natnet_args.command_port);
     let mut report_sink = report::ReportSink::new(source);
@@ -632,6 +662,7 @@ fn serve_natnet(
         speed: args.speed,
         up_axis: args.up_axis,
         wait_for_client_s: (args.wait_for_client_s > 0.0).then_some(args.wait_for_client_s),
+        reference_to: args.reference_udp_to,
     };
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()

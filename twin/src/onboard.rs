@@ -209,6 +209,7 @@ mod tests {
                 command_u_m_s2: Vector2::zeros(),
                 slot_m: zero,
                 disturbance_force_n: zero,
+                judgement: Default::default(),
             }],
             edge_distances_m: Vec::new(),
             edge_desired_distances_m: Vec::new(),

@@ -4,6 +4,8 @@
 //! Memory is bounded whatever the flight length: percentiles come from a fine histogram of
 //! |residual| (0.01° bins), everything else from running sums.
 
+mod judging;
+
 use std::fmt::Write as _;
 
 use serde::Serialize;
@@ -11,6 +13,7 @@ use serde::Serialize;
 use quadtwin_model::attitude::wrap_angle;
 
 use crate::engine::{Axis, OnboardSample, TwinEvent, TwinFrame, TwinSetup, TwinSink};
+pub use judging::NotJudgedSpan;
 
 /// Histogram bin width of |residual|, degrees.
 const BIN_DEG: f64 = 0.01;
@@ -79,6 +82,7 @@ struct DroneTotals {
     frames: u64,
     measured: u64,
     setpoint: SetpointTotals,
+    judging: judging::JudgingTotals,
 }
 
 /// Running sums of onboard set-point − twin desired.
@@ -146,6 +150,10 @@ pub struct DroneReport {
     /// drone's set-point channel.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub onboard_setpoint: Option<SetpointAgreement>,
+    /// Flight time of the first frame whose residuals were judged, s (`null`: never judged).
+    pub judged_from_s: Option<f64>,
+    /// The intervals the drone was not judged: joining, and input gaps until re-convergence.
+    pub not_judged: Vec<NotJudgedSpan>,
 }
 
 /// An event in the report, degrees and newtons at the edge.
@@ -256,6 +264,8 @@ impl ReportSink {
                 mocap_events: count(i, "mocap"),
                 disturbances: count(i, "disturbance"),
                 onboard_setpoint: d.setpoint.agreement(),
+                judged_from_s: d.judging.judged_from_s(),
+                not_judged: d.judging.spans(self.duration_s, &names),
             })
             .collect();
         let events = self
@@ -345,6 +355,7 @@ impl TwinSink for ReportSink {
             let e = d.formation_error_m.norm();
             totals.formation_sum_sq += e * e;
             totals.formation_max_m = totals.formation_max_m.max(e);
+            totals.judging.frame(frame.time_s, d.judgement);
             if d.measured {
                 totals.measured += 1;
                 totals.roll.add(d.residual_rad.x);
@@ -463,6 +474,13 @@ pub fn terminal_table(report: &Report) -> String {
             );
         }
     }
+    for d in &report.drones {
+        let _ = writeln!(
+            out,
+            "  [judging] {}",
+            judging::describe(&d.name, d.judged_from_s, &d.not_judged)
+        );
+    }
     // Dropouts can be many short gaps: counted per drone, the rest listed in time order.
     let mut events: Vec<&EventReport> = report
         .events
@@ -525,7 +543,12 @@ pub fn junit_xml(report: &Report) -> String {
                 "    <testcase classname=\"quadtwin.deviation\" name=\"{}\" time=\"0\">",
                 xml_escape(&name)
             );
-            if !failing.is_empty() {
+            if d.judged_from_s.is_none() {
+                let _ = write!(
+                    cases,
+                    "<skipped message=\"never judged: the twin did not converge\"/>"
+                );
+            } else if !failing.is_empty() {
                 failures += 1;
                 let text: Vec<String> = failing.iter().map(|e| e.text.clone()).collect();
                 let _ = write!(
@@ -567,6 +590,12 @@ pub fn junit_xml(report: &Report) -> String {
         .iter()
         .filter(|e| e.kind == "mocap")
         .map(|e| e.text.clone())
+        .chain(
+            report
+                .drones
+                .iter()
+                .map(|d| judging::describe(&d.name, d.judged_from_s, &d.not_judged)),
+        )
         .collect();
     format!(
         "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<testsuites>\n  <testsuite name=\"quadtwin replay {}\" tests=\"{tests}\" failures=\"{failures}\" errors=\"0\" time=\"{:.3}\">\n{cases}    <system-out>{}</system-out>\n  </testsuite>\n</testsuites>\n",

@@ -37,6 +37,7 @@
 //! | `plots/<drone>/disturbance_n` | Scalars | per frame | \|estimated external force\|, N |
 //! | `plots/formation/distance` | Scalars × edges | per frame | distance between the drones of each edge, in `TwinSetup::edges` order, m |
 //! | `events` | TextLog | at each event's start | `TwinEvent::describe`; deviation and disturbance WARN, mocap INFO |
+//! | `judging` | TextLog | when a drone starts or stops being judged | INFO, see [`crate::rerun_judging`] |
 //! | `config` | TextDocument | static | the config TOML and the formation report (G, eigenvalues), markdown |
 //!
 //! "Scalars ×k" is one entity with k scalars per row (one series each): related series share a
@@ -101,6 +102,8 @@ pub struct RerunSink {
     /// File only: wait for the writer every this many batches (see [`FILE_FLUSH_EVERY`]).
     flush_every: Option<u32>,
     batches_sent: u32,
+    /// The `judging` entries ([`crate::rerun_judging`]).
+    judging: crate::rerun_judging::JudgingLog,
 }
 
 /// When only a file is written, the replay waits for Rerun's writer thread every this many
@@ -200,6 +203,7 @@ impl RerunSink {
             onboard: Default::default(),
             flush_every: None,
             batches_sent: 0,
+            judging: Default::default(),
         }
     }
 
@@ -249,6 +253,7 @@ impl TwinSink for RerunSink {
         self.batch = Batch::for_layout(&layout);
         self.layout = Some(layout);
         self.onboard.setup(setup);
+        self.judging.setup(setup.drones.len());
         Ok(())
     }
 
@@ -281,6 +286,12 @@ impl TwinSink for RerunSink {
             .as_ref()
             .ok_or_else(|| anyhow!("frame before setup"))?;
         self.batch.push(frame, layout);
+        if let Some(rec) = self.rec.as_ref() {
+            self.judging
+                .frame(rec, frame, &layout.drones, &layout.drone_colors, |t| {
+                    layout.times(t)
+                })?;
+        }
         if self.batch.time_s.len() >= self.limits.max_frames {
             self.flush_batch()?;
         }

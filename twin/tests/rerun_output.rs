@@ -14,7 +14,7 @@ use std::time::Instant;
 use nalgebra::{UnitQuaternion, Vector2, Vector3};
 use quadtwin_test_support::{pytool_json, venv_tool, workspace_root};
 use quadtwin_twin::engine::output::{
-    Axis, DroneFrame, MocapIssue, TwinEvent, TwinFrame, TwinSetup, TwinSink,
+    Axis, DroneFrame, Judgement, MocapIssue, TwinEvent, TwinFrame, TwinSetup, TwinSink,
 };
 use quadtwin_twin::rerun_sink::{BatchLimits, RerunSink, RerunSinks};
 use serde_json::Value;
@@ -113,6 +113,7 @@ fn frame(k: usize) -> TwinFrame {
                 command_u_m_s2: accel,
                 slot_m: slot,
                 disturbance_force_n: Vector3::new(0.02 * wobble, 0.0, 0.0),
+                judgement: Judgement::Judged,
             }
         })
         .collect();

@@ -115,6 +115,21 @@ impl ThresholdDetector {
         out
     }
 
+    /// Stops judging from `at_s`: an event under way since before `at_s` is returned, ended
+    /// there; one pending, or one that started at or after `at_s`, is dropped.
+    pub fn cut(&mut self, at_s: f64) -> Option<Span> {
+        let out = match self.state {
+            State::Active { since_s, peak } if since_s < at_s => Some(Span {
+                start_s: since_s,
+                end_s: at_s,
+                peak,
+            }),
+            _ => None,
+        };
+        self.state = State::Idle;
+        out
+    }
+
     /// Forgets a pending or active excursion without reporting it (e.g. during warm-up).
     pub fn reset(&mut self) {
         self.state = State::Idle;
@@ -154,6 +169,21 @@ mod tests {
         let span = d.update(1.4, 0.4).unwrap();
         assert!((span.start_s - 1.0).abs() < 1e-12 && (span.end_s - 1.4).abs() < 1e-12);
         assert!((span.peak + 1.49).abs() < 1e-12, "{span:?}");
+    }
+
+    #[test]
+    fn a_cut_ends_an_event_begun_before_it_and_drops_one_begun_after() {
+        let mut d = ThresholdDetector::new(1.0, 0.5, 0.1);
+        d.update(1.0, 2.0);
+        d.update(1.2, 2.5);
+        let span = d.cut(1.5).unwrap();
+        assert!((span.end_s - 1.5).abs() < 1e-12 && (span.peak - 2.5).abs() < 1e-12);
+        assert!(d.is_idle());
+        d.update(2.0, 2.0);
+        d.update(2.2, 2.0);
+        assert!(d.is_active());
+        assert_eq!(d.cut(1.9), None, "began after the cut");
+        assert!(d.is_idle());
     }
 
     #[test]

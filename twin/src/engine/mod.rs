@@ -8,25 +8,29 @@
 
 pub mod attitude_model;
 pub mod detect;
+mod disturbance;
+pub mod judging;
 pub mod output;
+pub mod pipeline;
 
 use std::collections::VecDeque;
 
 use nalgebra::{UnitQuaternion, Vector2, Vector3};
 use quadtwin_model::ModelError;
 use quadtwin_model::attitude::{euler_zyx, wrap_angle};
-use quadtwin_model::estimator::VelocityEstimator;
 use quadtwin_model::formation::ReferenceSample;
-use quadtwin_model::onboard::OuterLoops;
 use quadtwin_model::reference::SampledReference;
 use quadtwin_model::scenario::{Scenario, TwinSection};
 
-use self::attitude_model::{AttitudeModel, AttitudeModelParams};
+use self::attitude_model::AttitudeModelParams;
 use self::detect::{MissingRun, ThresholdDetector};
+use self::disturbance::{DisturbanceEstimator, disturbance_update};
+use self::judging::{InputState, Judging, JudgingParams};
 pub use self::output::{
-    ActiveAlert, Axis, DroneFrame, MocapIssue, OnboardSample, TwinEvent, TwinFrame, TwinSetup,
-    TwinSink,
+    ActiveAlert, Axis, DroneFrame, Judgement, MocapIssue, NotJudgedReason, OnboardSample,
+    TwinEvent, TwinFrame, TwinSetup, TwinSink,
 };
+use self::pipeline::Pipeline;
 
 /// A measured pose, world frame (Z up).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -50,8 +54,16 @@ pub struct TwinParams {
     pub release_fraction: f64,
     /// Deviation persistence, s.
     pub persistence_s: f64,
-    /// Warm-up after (re)initialization, s.
+    /// Least time a drone is not judged after (re)initialization, s (the judging rule decides
+    /// when after that).
     pub warmup_s: f64,
+    /// The judging rule's twins agree within this fraction of the threshold…
+    pub judge_agree_fraction: f64,
+    /// …for this long, s.
+    pub judge_agree_s: f64,
+    /// Inputs missing this long make the drones they reach not judged, s (`None`: from the
+    /// estimator and attitude-loop time constants, see [`judging`]).
+    pub stale_input_s: Option<f64>,
     /// Glitch speed, m/s.
     pub glitch_speed_m_s: f64,
     /// Glitch minimum jump, m.
@@ -95,21 +107,39 @@ impl TwinParams {
                 range: "[0, ∞)".into(),
             });
         };
-        let release_fraction = positive("release_fraction", t.release_fraction)?;
-        if release_fraction > 1.0 {
-            return Err(ModelError::OutOfRange {
-                key: "twin.release_fraction".into(),
-                value: release_fraction,
-                range: "(0, 1]".into(),
-            });
-        }
+        let fraction = |key: &str, v: f64| -> Result<f64, ModelError> {
+            let v = positive(key, v)?;
+            if v > 1.0 {
+                return Err(ModelError::OutOfRange {
+                    key: format!("twin.{key}"),
+                    value: v,
+                    range: "(0, 1]".into(),
+                });
+            }
+            Ok(v)
+        };
+        let release_fraction = fraction("release_fraction", t.release_fraction)?;
         Ok(Self {
             latency_s,
             model_rate_hz: positive("model_rate_hz", t.model_rate_hz)?,
             threshold_rad: positive("threshold_deg", t.threshold_deg)?.to_radians(),
             release_fraction,
             persistence_s: positive("persistence_s", t.persistence_s)?,
-            warmup_s: positive("warmup_s", t.warmup_s)?,
+            warmup_s: if t.warmup_s.is_finite() && t.warmup_s >= 0.0 {
+                t.warmup_s
+            } else {
+                return Err(ModelError::OutOfRange {
+                    key: "twin.warmup_s".into(),
+                    value: t.warmup_s,
+                    range: "[0, ∞)".into(),
+                });
+            },
+            judge_agree_fraction: fraction("judge_agree_fraction", t.judge_agree_fraction)?,
+            judge_agree_s: positive("judge_agree_s", t.judge_agree_s)?,
+            stale_input_s: t
+                .stale_input_s
+                .map(|v| positive("stale_input_s", v))
+                .transpose()?,
             glitch_speed_m_s: positive("glitch_speed_m_s", t.glitch_speed_m_s)?,
             glitch_min_jump_m: positive("glitch_min_jump_m", t.glitch_min_jump_m)?,
             dropout_min_frames: t.dropout_min_frames.max(1),
@@ -127,36 +157,16 @@ impl TwinParams {
     }
 }
 
-/// Estimates the external force on one drone: measured velocity change against the velocity
-/// change the model's thrust gives at the measured attitude, over a sliding window.
-#[derive(Debug, Clone)]
-struct DisturbanceEstimator {
-    velocity: VelocityEstimator,
-    thrust_n: Option<f64>,
-    filtered_acceleration: Option<Vector3<f64>>,
-    integral: Vector3<f64>,
-    last_t: Option<f64>,
-    history: VecDeque<(f64, Vector3<f64>, Vector3<f64>)>,
-    detector: ThresholdDetector,
-    peak_force_n: Vector3<f64>,
-    force_n: Vector3<f64>,
-}
-
 /// Per-drone bookkeeping of the engine.
 #[derive(Debug, Clone)]
 struct DroneState {
-    model: Option<AttitudeModel>,
     last_accepted: Option<(f64, Vector3<f64>)>,
     last_pose: Option<MeasuredPose>,
     missing: Option<MissingRun>,
     glitch: Option<(f64, f64)>,
-    warmup_until_s: f64,
     detectors: [ThresholdDetector; 2],
     disturbance: DisturbanceEstimator,
 }
-
-/// A drone's attitude set-point Θ^d (rad) and altitude command u^Z (m/s²).
-type Setpoint = (Vector3<f64>, f64);
 
 /// The lockstep twin of a formation.
 #[derive(Debug)]
@@ -164,12 +174,11 @@ pub struct Engine {
     scenario: Scenario,
     params: TwinParams,
     model_params: AttitudeModelParams,
-    outer: OuterLoops,
+    /// The twin's models: outer loops, set-points in flight, attitude models.
+    primary: Pipeline,
+    judging: Judging,
     drones: Vec<DroneState>,
-    /// Set-points on their way to the drones: (time they act, per drone (Θ^d, u^Z)).
-    pending: VecDeque<(f64, Vec<Setpoint>)>,
     first_ns: Option<u64>,
-    model_time_s: Option<f64>,
     last_frame_s: Option<f64>,
     period_s: Option<f64>,
     last_time_s: f64,
@@ -178,10 +187,11 @@ pub struct Engine {
     /// The reference read from the recording (`reference.kind = "channel"`), when used.
     recorded_reference: Option<RecordedReference>,
     /// Buffers reused from frame to frame, so that a frame allocates nothing once warm: the
-    /// frame handed to the sink, its events, and emptied set-point lists for `pending`.
+    /// frame handed to the sink, its events, the drones' inputs and the detector cuts.
     frame: TwinFrame,
     events: Vec<TwinEvent>,
-    spare_commands: Vec<Vec<Setpoint>>,
+    inputs: Vec<InputState>,
+    cuts: Vec<(usize, f64)>,
 }
 
 /// The recorded reference: samples waiting for their frame, and the causal fit of those up to
@@ -195,7 +205,21 @@ struct RecordedReference {
 impl Engine {
     /// A twin of the formation of `scenario` (its simulator sections are not used).
     pub fn new(scenario: Scenario, params: TwinParams) -> Result<Self, ModelError> {
-        let outer = OuterLoops::new(&scenario)?;
+        let primary = Pipeline::new(&scenario)?;
+        let judging = Judging::new(
+            &scenario,
+            JudgingParams {
+                agree_rad: params.judge_agree_fraction * params.threshold_rad,
+                agree_s: params.judge_agree_s,
+                // A tracking loss restarts the drone's model: always a stale input.
+                stale_input_s: params
+                    .stale_input_s
+                    .unwrap_or_else(|| JudgingParams::default_stale_input_s(&scenario))
+                    .min(params.tracking_loss_s),
+                perturbation_rad: params.threshold_rad,
+                min_not_judged_s: params.warmup_s,
+            },
+        );
         let model_params = AttitudeModelParams::new(&scenario, params.model_rate_hz);
         let n = scenario.drones.len();
         let detector = ThresholdDetector::new(
@@ -203,28 +227,12 @@ impl Engine {
             params.release_fraction,
             params.persistence_s,
         );
-        let disturbance = DisturbanceEstimator {
-            velocity: VelocityEstimator::new(scenario.velocity_cutoff_hz),
-            thrust_n: None,
-            filtered_acceleration: None,
-            integral: Vector3::zeros(),
-            last_t: None,
-            history: VecDeque::new(),
-            detector: ThresholdDetector::new(
-                params.disturbance_threshold_n,
-                params.release_fraction,
-                params.disturbance_persistence_s,
-            ),
-            peak_force_n: Vector3::zeros(),
-            force_n: Vector3::zeros(),
-        };
+        let disturbance = DisturbanceEstimator::new(scenario.velocity_cutoff_hz, &params);
         let state = DroneState {
-            model: None,
             last_accepted: None,
             last_pose: None,
             missing: None,
             glitch: None,
-            warmup_until_s: 0.0,
             detectors: [detector.clone(), detector],
             disturbance,
         };
@@ -242,14 +250,13 @@ impl Engine {
             edge_desired_distances_m,
         };
         Ok(Self {
-            outer,
+            primary,
+            judging,
             model_params,
             drones: vec![state; n],
             scenario,
             params,
-            pending: VecDeque::new(),
             first_ns: None,
-            model_time_s: None,
             last_frame_s: None,
             period_s: None,
             last_time_s: 0.0,
@@ -257,7 +264,8 @@ impl Engine {
             recorded_reference: None,
             frame,
             events: Vec::new(),
-            spare_commands: Vec::new(),
+            inputs: Vec::with_capacity(n),
+            cuts: Vec::new(),
         })
     }
 
@@ -284,7 +292,7 @@ impl Engine {
     /// r(t), ṙ, r̈ at flight time `t_s`: analytic, or from the recorded samples.
     fn reference_at(&self, t_s: f64) -> ReferenceSample {
         match &self.recorded_reference {
-            None => self.outer.reference().sample(t_s),
+            None => self.primary.outer().reference().sample(t_s),
             Some(r) => r.fit.sample(t_s).unwrap_or_default(),
         }
     }
@@ -337,13 +345,15 @@ impl Engine {
         if self.last_frame_s.is_some_and(|last| t <= last) {
             return Ok(false);
         }
-        self.advance_models_to(t);
+        self.primary.advance_to(&self.model_params, t);
+        self.judging.advance_to(&self.model_params, t);
         self.note_frame_gap(t);
         self.take_reference_samples(time_ns, first);
 
         let n = self.drones.len();
         let mut events = std::mem::take(&mut self.events);
         events.clear();
+        self.judge_inputs(t, poses, &mut events);
         let mut frame = std::mem::replace(&mut self.frame, empty_frame());
         frame.drones.clear();
         for i in 0..n {
@@ -353,26 +363,28 @@ impl Engine {
         }
         // The drones' outer loops ran on this broadcast once it reached them, glitches
         // included: the twin does the same so that it commands what they commanded.
-        for (i, pose) in poses.iter().enumerate().take(n) {
+        let poses = poses.get(..n).unwrap_or(poses);
+        for (i, pose) in poses.iter().enumerate() {
             if let Some(p) = pose {
-                self.outer.measure(i, t, p.position_m);
+                self.primary.outer_mut().measure(i, t, p.position_m);
             }
         }
         let act_s = t + self.params.latency_s;
         let reference_act = self.reference_at(act_s);
-        self.outer.round_as_broadcast(act_s, &reference_act);
-        let mut commands = self.spare_commands.pop().unwrap_or_default();
-        commands.clear();
-        commands.extend((0..n).map(|i| {
-            let o = self.outer.output(i);
-            (o.desired_rpy_rad, o.u_z_m_s2)
-        }));
-        self.pending.push_back((act_s, commands));
+        self.primary.round(act_s, &reference_act);
+        self.judging.end_frame(
+            t,
+            act_s,
+            &reference_act,
+            poses,
+            &self.primary,
+            &self.model_params,
+        );
 
         let reference = self.reference_at(t);
         let z_ref = self.scenario.altitude.target_m;
         for (i, drone) in frame.drones.iter_mut().enumerate() {
-            let o = self.outer.output(i);
+            let o = self.primary.output(i);
             drone.desired_rpy_rad = o.desired_rpy_rad;
             drone.command_u_m_s2 = o.command_u_m_s2;
             drone.formation_error_m = o.formation_error_m;
@@ -467,35 +479,48 @@ impl Engine {
         sink.finish()
     }
 
-    /// Advances the attitude models to `t`, applying set-points when they reach the drones.
-    fn advance_models_to(&mut self, t: f64) {
-        let mut now = self.model_time_s.unwrap_or(t);
-        while let Some((apply_s, _)) = self.pending.front() {
-            if *apply_s > t {
-                break;
-            }
-            let apply_s = apply_s.max(now);
-            self.step_models(apply_s - now);
-            now = apply_s;
-            if let Some((_, commands)) = self.pending.pop_front() {
-                for (d, &(desired, u_z)) in self.drones.iter_mut().zip(&commands) {
-                    if let Some(m) = d.model.as_mut() {
-                        m.command(desired, u_z);
-                    }
+    /// Tells the judging rule which inputs are missing at `t`; the excursions of the drones
+    /// it stops judging are ended at the gap's start (or dropped if they began in it).
+    fn judge_inputs(
+        &mut self,
+        t: f64,
+        poses: &[Option<MeasuredPose>],
+        events: &mut Vec<TwinEvent>,
+    ) {
+        self.inputs.clear();
+        for (i, d) in self.drones.iter().enumerate() {
+            let present = poses.get(i).copied().flatten().is_some();
+            self.inputs.push(InputState {
+                gap_start_s: d.missing.map(|run| run.start_s).or((!present).then_some(t)),
+                present,
+            });
+        }
+        let mut cuts = std::mem::take(&mut self.cuts);
+        cuts.clear();
+        self.judging.note_inputs(t, &self.inputs, &mut cuts);
+        for &(i, at_s) in &cuts {
+            let d = &mut self.drones[i];
+            for (axis_index, axis) in [Axis::Roll, Axis::Pitch].into_iter().enumerate() {
+                if let Some(span) = d.detectors[axis_index].cut(at_s) {
+                    events.push(TwinEvent::Deviation {
+                        drone: i,
+                        axis,
+                        start_s: span.start_s,
+                        end_s: span.end_s,
+                        peak_rad: span.peak,
+                    });
                 }
-                self.spare_commands.push(commands);
+            }
+            if let Some(span) = d.disturbance.detector.cut(at_s) {
+                events.push(TwinEvent::Disturbance {
+                    drone: i,
+                    start_s: span.start_s,
+                    end_s: span.end_s,
+                    peak_force_n: d.disturbance.peak_force_n,
+                });
             }
         }
-        self.step_models(t - now);
-        self.model_time_s = Some(t);
-    }
-
-    fn step_models(&mut self, dt_s: f64) {
-        for d in &mut self.drones {
-            if let Some(m) = d.model.as_mut() {
-                m.advance(&self.model_params, dt_s);
-            }
-        }
+        self.cuts = cuts;
     }
 
     /// A whole frame missing (a gap much longer than the frame period) counts as missing
@@ -549,10 +574,10 @@ impl Engine {
                     ..
                 }
             ) {
-                if let Some(m) = d.model.as_mut() {
-                    m.reset(model_params, pose.world_from_body);
+                if self.primary.has_model(i) {
+                    self.primary
+                        .start_model(i, model_params, pose.world_from_body);
                 }
-                d.warmup_until_s = t + params.warmup_s;
             }
             if run.frames >= params.dropout_min_frames
                 || matches!(
@@ -585,20 +610,18 @@ impl Engine {
             }
             d.last_accepted = Some((t, pose.position_m));
         }
-        if d.model.is_none() {
-            d.warmup_until_s = t + params.warmup_s;
-            d.model = Some(AttitudeModel::new(model_params, pose.world_from_body));
+        if !self.primary.has_model(i) {
+            self.primary
+                .start_model(i, model_params, pose.world_from_body);
         }
         let measured_rpy = euler_zyx(&pose.world_from_body);
-        let predicted_rpy = d
-            .model
-            .as_ref()
-            .map_or(measured_rpy, |m| euler_zyx(&m.attitude()));
+        let predicted_rpy = self.primary.predicted_rpy_rad(i).unwrap_or(measured_rpy);
         let residual = Vector2::new(
             wrap_angle(measured_rpy.x - predicted_rpy.x),
             wrap_angle(measured_rpy.y - predicted_rpy.y),
         );
-        if t < d.warmup_until_s {
+        let judged = self.judging.judgement(i).is_judged();
+        if !judged {
             d.detectors.iter_mut().for_each(ThresholdDetector::reset);
         } else if !glitch {
             for (axis_index, axis) in [Axis::Roll, Axis::Pitch].into_iter().enumerate() {
@@ -614,7 +637,7 @@ impl Engine {
             }
         }
         if !glitch {
-            let u_z = self.outer.output(i).u_z_m_s2;
+            let u_z = self.primary.output(i).u_z_m_s2;
             let d = &mut self.drones[i];
             if let Some(span) = disturbance_update(
                 &mut d.disturbance,
@@ -625,7 +648,7 @@ impl Engine {
                 u_z,
                 mass_kg,
                 params,
-                t >= d.warmup_until_s,
+                judged,
             ) {
                 events.push(TwinEvent::Disturbance {
                     drone: i,
@@ -646,10 +669,10 @@ impl Engine {
             position_m: self.scenario.drones[i].initial_position_m,
             world_from_body: UnitQuaternion::identity(),
         });
-        let predicted = d
-            .model
-            .as_ref()
-            .map_or(Vector3::zeros(), |m| euler_zyx(&m.attitude()));
+        let predicted = self
+            .primary
+            .predicted_rpy_rad(i)
+            .unwrap_or_else(Vector3::zeros);
         let measured = euler_zyx(&pose.world_from_body);
         self.drone_frame(i, pose, false, measured, predicted, Vector2::zeros())
     }
@@ -669,7 +692,7 @@ impl Engine {
             measured,
             position_m: pose.position_m,
             world_from_body: pose.world_from_body,
-            velocity_m_s: self.outer.velocity_m_s(i),
+            velocity_m_s: self.primary.outer().velocity_m_s(i),
             measured_rpy_rad,
             predicted_rpy_rad,
             desired_rpy_rad: Vector3::zeros(),
@@ -678,6 +701,7 @@ impl Engine {
             command_u_m_s2: Vector2::zeros(),
             slot_m: Vector3::zeros(),
             disturbance_force_n: self.drones[i].disturbance.force_n,
+            judgement: self.judging.judgement(i),
         }
     }
 }
@@ -707,73 +731,4 @@ fn missing_event(drone: usize, run: MissingRun, t: f64, params: &TwinParams) -> 
         start_s: run.start_s,
         end_s: t,
     }
-}
-
-/// One step of the disturbance estimate; returns a finished disturbance event.
-#[allow(clippy::too_many_arguments)]
-fn disturbance_update(
-    est: &mut DisturbanceEstimator,
-    scenario: &Scenario,
-    t: f64,
-    pose: &MeasuredPose,
-    measured_rpy_rad: &Vector3<f64>,
-    u_z_m_s2: f64,
-    mass_kg: f64,
-    params: &TwinParams,
-    judge: bool,
-) -> Option<detect::Span> {
-    let vehicle = &scenario.vehicle;
-    let v = est.velocity.update(t, pose.position_m);
-    let dt = est.last_t.map_or(0.0, |t0| t - t0);
-    est.last_t = Some(t);
-    let rpy = measured_rpy_rad;
-    let command_n =
-        quadtwin_model::altitude::thrust(mass_kg, vehicle.gravity_m_s2, u_z_m_s2, rpy.x, rpy.y);
-    let tau = scenario.plant.motor_time_constant_s;
-    let thrust = est.thrust_n.get_or_insert(command_n);
-    if tau > 0.0 {
-        *thrust += (1.0 - (-dt / tau).exp()) * (command_n - *thrust);
-    } else {
-        *thrust = command_n;
-    }
-    let body_z = pose.world_from_body * Vector3::z();
-    let a_model = body_z * (*thrust / mass_kg)
-        - Vector3::new(0.0, 0.0, vehicle.gravity_m_s2)
-        - v * (scenario.plant.linear_drag_n_s_m / mass_kg);
-    // The same first-order lag as the velocity estimator, so both sides carry it.
-    let tau_v = 1.0 / (std::f64::consts::TAU * scenario.velocity_cutoff_hz);
-    let previous = est.filtered_acceleration.unwrap_or(a_model);
-    let alpha = if dt > 0.0 { dt / (tau_v + dt) } else { 1.0 };
-    let filtered = previous + (a_model - previous) * alpha;
-    est.filtered_acceleration = Some(filtered);
-    est.integral += (previous + filtered) * (0.5 * dt);
-    est.history.push_back((t, v, est.integral));
-    while est.history.len() > 2
-        && est
-            .history
-            .get(1)
-            .is_some_and(|h| h.0 <= t - params.disturbance_window_s)
-    {
-        est.history.pop_front();
-    }
-    let &(t0, v0, a0) = est.history.front()?;
-    if t - t0 < 0.9 * params.disturbance_window_s {
-        return None;
-    }
-    let force = ((v - v0) - (est.integral - a0)) * (mass_kg / (t - t0));
-    // A thrust error acts along body z; what is left across it is an external push.
-    let lateral = force - body_z * force.dot(&body_z);
-    est.force_n = lateral;
-    if !judge {
-        est.detector.reset();
-        return None;
-    }
-    let magnitude = lateral.norm();
-    if est.detector.is_idle() {
-        est.peak_force_n = Vector3::zeros();
-    }
-    if magnitude >= params.disturbance_threshold_n && magnitude > est.peak_force_n.norm() {
-        est.peak_force_n = lateral;
-    }
-    est.detector.update(t, magnitude)
 }

@@ -53,6 +53,56 @@ pub struct DroneFrame {
     pub slot_m: Vector3<f64>,
     /// Estimated external force (measured − modelled acceleration, times mass), world frame, N.
     pub disturbance_force_n: Vector3<f64>,
+    /// Whether the drone's residuals were judged at this frame (see `engine::judging`).
+    pub judgement: Judgement,
+}
+
+/// Whether a drone's residuals are judged: only once the twin's prediction no longer depends
+/// on its initial state, and not while its inputs are missing.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum Judgement {
+    /// Residuals are compared with the threshold.
+    #[default]
+    Judged,
+    /// Residuals are not judged (no deviation or disturbance can start).
+    NotJudged {
+        /// Flight time from which the drone is not judged, s (the start of the gap for an input
+        /// gap, found only once the gap has lasted the stale-input time).
+        since_s: f64,
+        /// Why.
+        reason: NotJudgedReason,
+    },
+}
+
+impl Judgement {
+    /// Whether residuals are judged.
+    pub fn is_judged(self) -> bool {
+        matches!(self, Self::Judged)
+    }
+}
+
+/// Why a drone is not judged.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum NotJudgedReason {
+    /// The twin has just started (or the drone was first seen): its prediction still depends
+    /// on its initial state.
+    Joining,
+    /// The input of drone `drone` (itself or one whose state reaches its commands) was missing
+    /// longer than the stale-input time; then the twin re-converges.
+    InputGap {
+        /// The drone whose input was missing.
+        drone: usize,
+    },
+}
+
+impl NotJudgedReason {
+    /// `"joining"` or `"input-gap"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Joining => "joining",
+            Self::InputGap { .. } => "input-gap",
+        }
+    }
 }
 
 /// One frame of the twin: every drone at one measurement time.

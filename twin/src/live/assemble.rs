@@ -104,6 +104,15 @@ impl FrameAssembler {
         &self.counts
     }
 
+    /// The twin time of a time on the stream's clock (Motive's timestamp, in ns), on the
+    /// mapping in force (the live reference stream's mocap-clock samples); `None` before the
+    /// first frame.
+    pub fn mocap_to_twin_ns(&self, mocap_ns: u64) -> Option<u64> {
+        let (epoch_ts, epoch_wall_ns) = self.epoch?;
+        let mapped_s = mocap_ns as f64 * 1e-9 - epoch_ts + self.offset_s;
+        Some(epoch_wall_ns.saturating_add((mapped_s.max(0.0) * 1e9).round() as u64))
+    }
+
     /// Maps `frame`, received at wall-clock `wall_ns`, or drops it (counted).
     pub fn accept(&mut self, frame: &LiveFrame, wall_ns: u64) -> Option<AssembledFrame> {
         self.counts.frames_in += 1;

@@ -26,6 +26,7 @@ pub mod assemble;
 pub mod metrics;
 pub mod offload;
 pub mod recorder;
+pub mod reference;
 
 use std::collections::{BTreeMap, VecDeque};
 use std::io::{IsTerminal as _, Write};
@@ -40,6 +41,7 @@ use serde::Serialize;
 use self::assemble::{AssembledFrame, AssemblyCounts, FrameAssembler};
 use self::metrics::{Meter, MeterSummary};
 use self::recorder::{LiveRecorder, RecorderThread};
+use self::reference::{ReferenceReceiver, ReferenceStreamReport};
 use crate::check::formation_report;
 use crate::engine::{ActiveAlert, Engine, TwinEvent, TwinFrame, TwinSetup, TwinSink};
 use crate::twin_config::TwinConfig;
@@ -66,6 +68,9 @@ pub struct LiveOptions {
     pub record: Option<PathBuf>,
     /// Show the status line (on a terminal only).
     pub status_line: bool,
+    /// Receive the reference r(t) on this UDP address ([`reference`]); `window_s` of the
+    /// causal fit of r, ṙ, r̈ (`reference.window_s`).
+    pub reference_udp: Option<(std::net::SocketAddr, f64)>,
 }
 
 /// What a live session saw, for the report and the terminal.
@@ -88,6 +93,9 @@ pub struct LiveSessionReport {
     /// Frames left out of the Rerun output because its thread was too far behind (the twin
     /// processed them; see [`offload`]). Filled in by the caller that owns the Rerun sink.
     pub rerun_frames_skipped: u64,
+    /// The reference stream, with `--reference-udp`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reference: Option<ReferenceStreamReport>,
 }
 
 /// The NatNet client's counters ([`ClientStats`]), with the decode errors' total.
@@ -342,6 +350,10 @@ pub fn run(
         set_up: false,
         frames_processed: 0,
     };
+    if let Some((_, window_s)) = options.reference_udp {
+        twin.engine.use_recorded_reference(window_s);
+    }
+    let mut reference_report = None;
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
@@ -354,6 +366,10 @@ pub fn run(
         let mut client = NatNetClient::start(client_config.clone())
             .await
             .context("starting the NatNet client")?;
+        let mut reference = match options.reference_udp {
+            Some((address, _)) => Some(ReferenceReceiver::bind(address).await?),
+            None => None,
+        };
         let mut notes = vec![format!(
             "connecting to NatNet server {}:{} ({})",
             client_config.server_ip,
@@ -379,6 +395,7 @@ pub fn run(
                         break Err(e);
                     }
                 }
+                () = readable(reference.as_ref()) => {}
                 // Frames wait: do not wait for the next event before running the twin.
                 () = std::future::ready(()), if !network.backlog.is_empty() => {}
             }
@@ -389,6 +406,7 @@ pub fn run(
             // for a stop and refreshing the status line when the twin cannot keep up.
             let processed = (|| -> anyhow::Result<()> {
                 for _ in 0..PROCESS_BATCH {
+                    pass_reference(&mut reference, &mut network, &mut twin.engine, &client)?;
                     let Some(pending) = network.backlog.pop_front() else {
                         break;
                     };
@@ -405,12 +423,14 @@ pub fn run(
         // Stopped: the frames already received still go through the twin.
         let result = result.and_then(|()| {
             while let Some(pending) = network.backlog.pop_front() {
+                pass_reference(&mut reference, &mut network, &mut twin.engine, &client)?;
                 twin.process(pending, sink)?;
             }
             Ok(())
         });
         twin.print(&mut notes);
         client_stats = client.stats();
+        reference_report = reference.as_ref().map(ReferenceReceiver::report);
         result
     });
     twin.status.finish();
@@ -442,7 +462,44 @@ pub fn run(
     // The loop's error first: a recorder that failed gave its error there too.
     looped?;
     let poses_recorded = recorded.transpose()?.unwrap_or(0);
-    finish(twin, network, sink, client_stats, poses_recorded)
+    let mut report = finish(twin, network, sink, client_stats, poses_recorded)?;
+    report.reference = reference_report;
+    Ok(report)
+}
+
+/// Completes when the reference stream has a datagram (never without one).
+async fn readable(reference: Option<&ReferenceReceiver>) {
+    match reference {
+        Some(r) => r.readable().await,
+        None => std::future::pending().await,
+    }
+}
+
+/// Hands the reference samples received so far to the twin and the raw recording (before each
+/// frame, so that the twin has every sample up to the frame's time that was sent before it).
+fn pass_reference(
+    reference: &mut Option<ReferenceReceiver>,
+    network: &mut Network,
+    engine: &mut Engine,
+    client: &NatNetClient,
+) -> anyhow::Result<()> {
+    let Some(r) = reference.as_mut() else {
+        return Ok(());
+    };
+    r.take_ready();
+    let assembler = &network.assembler;
+    let recorder = &mut network.recorder;
+    let now_ns = client.now_ns();
+    r.drain(
+        |ns| assembler.mocap_to_twin_ns(ns),
+        |time_ns, position_m| {
+            if let Some(rec) = recorder.as_mut() {
+                rec.write_reference(time_ns, now_ns, nalgebra::Point3::from(position_m))?;
+            }
+            engine.push_reference(time_ns, position_m.xy());
+            Ok(())
+        },
+    )
 }
 
 /// Ends the engine and the sinks; the session's report.
@@ -468,6 +525,7 @@ fn finish(
         poses_recorded,
         connections: client.connects,
         rerun_frames_skipped: 0,
+        reference: None,
     })
 }
 

@@ -9,6 +9,10 @@
 //! milliseconds for 100 drones, which the live twin would otherwise wait for (it raised the
 //! 100-drone latency p99 from ~0.35 ms to ~1.7 ms).
 //!
+//! With a live reference stream (`--reference-udp`), each accepted reference sample is written
+//! on `/formation/reference` (`geometry_msgs/msg/PointStamped`) at the twin time it was used
+//! at, so that a replay with `reference.kind = "channel"` sees the same reference.
+//!
 //! Header stamp = the twin's frame time (see [`super::assemble`]), log time = wall-clock time
 //! of receipt: a replay with the default `time_source = "header-stamp"` sees exactly the frames
 //! the live twin saw.
@@ -42,6 +46,7 @@ pub struct LiveRecorder {
     last_flush: Instant,
     unflushed: bool,
     poses: u64,
+    reference_channel: bool,
 }
 
 impl LiveRecorder {
@@ -62,6 +67,7 @@ impl LiveRecorder {
             last_flush: Instant::now(),
             unflushed: false,
             poses: 0,
+            reference_channel: false,
         })
     }
 
@@ -96,6 +102,24 @@ impl LiveRecorder {
         self.flush_if_due()
     }
 
+    /// Writes a reference sample r (m, Z up) at twin time `time_ns`, received at `wall_ns`.
+    pub fn write_reference(
+        &mut self,
+        time_ns: u64,
+        wall_ns: u64,
+        position_m: nalgebra::Point3<f64>,
+    ) -> anyhow::Result<()> {
+        if !self.reference_channel {
+            self.writer
+                .add_reference_channel(quadtwin_ingest::DEFAULT_REFERENCE_TOPIC)?;
+            self.reference_channel = true;
+        }
+        self.writer
+            .write_reference(Nanos(wall_ns), Nanos(time_ns), position_m)?;
+        self.unflushed = true;
+        self.flush_if_due()
+    }
+
     /// Flushes when [`FLUSH_INTERVAL`] has passed since the last flush and something is
     /// waiting; call it on a timer too, so that a quiet stream is flushed as well.
     pub fn flush_if_due(&mut self) -> anyhow::Result<()> {
@@ -127,11 +151,18 @@ pub struct RecorderThread {
     worker: Option<JoinHandle<anyhow::Result<LiveRecorder>>>,
 }
 
-/// A frame to record: twin time and wall-clock time of receipt, ns.
-struct Received {
-    frame: LiveFrame,
-    time_ns: u64,
-    wall_ns: u64,
+/// Something to record at twin time `time_ns`, received at wall-clock time `wall_ns`.
+enum Received {
+    Frame {
+        frame: LiveFrame,
+        time_ns: u64,
+        wall_ns: u64,
+    },
+    Reference {
+        time_ns: u64,
+        wall_ns: u64,
+        position_m: nalgebra::Point3<f64>,
+    },
 }
 
 impl RecorderThread {
@@ -148,7 +179,16 @@ impl RecorderThread {
                 let mut recorder = recorder;
                 loop {
                     match rx.recv_timeout(FLUSH_CHECK) {
-                        Ok(r) => recorder.write(&r.frame, r.time_ns, r.wall_ns)?,
+                        Ok(Received::Frame {
+                            frame,
+                            time_ns,
+                            wall_ns,
+                        }) => recorder.write(&frame, time_ns, wall_ns)?,
+                        Ok(Received::Reference {
+                            time_ns,
+                            wall_ns,
+                            position_m,
+                        }) => recorder.write_reference(time_ns, wall_ns, position_m)?,
                         Err(RecvTimeoutError::Timeout) => recorder.flush_if_due()?,
                         Err(RecvTimeoutError::Disconnected) => return Ok(recorder),
                     }
@@ -165,11 +205,28 @@ impl RecorderThread {
     /// only when [`RECORDER_QUEUE_FRAMES`] frames are still unwritten. A write error of the
     /// thread comes back here (or from [`Self::stop`]).
     pub fn write(&mut self, frame: LiveFrame, time_ns: u64, wall_ns: u64) -> anyhow::Result<()> {
-        let received = Received {
+        self.send(Received::Frame {
             frame,
             time_ns,
             wall_ns,
-        };
+        })
+    }
+
+    /// Hands a reference sample over, like [`Self::write`].
+    pub fn write_reference(
+        &mut self,
+        time_ns: u64,
+        wall_ns: u64,
+        position_m: nalgebra::Point3<f64>,
+    ) -> anyhow::Result<()> {
+        self.send(Received::Reference {
+            time_ns,
+            wall_ns,
+            position_m,
+        })
+    }
+
+    fn send(&mut self, received: Received) -> anyhow::Result<()> {
         match self.tx.as_ref().map(|tx| tx.send(received)) {
             Some(Ok(())) => Ok(()),
             // The thread ended early: it failed; its error is the one to report.

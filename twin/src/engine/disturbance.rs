@@ -1,0 +1,117 @@
+//! The external-force estimate of one drone: the measured velocity change against the one the
+//! model's thrust (eq. 9 with motor lag, at the measured attitude, with drag) gives, over a
+//! sliding window; the part across body z is an external push.
+
+use std::collections::VecDeque;
+
+use nalgebra::Vector3;
+use quadtwin_model::estimator::VelocityEstimator;
+use quadtwin_model::scenario::Scenario;
+
+use super::detect::{self, ThresholdDetector};
+use super::{MeasuredPose, TwinParams};
+
+/// Estimates the external force on one drone: measured velocity change against the velocity
+/// change the model's thrust gives at the measured attitude, over a sliding window.
+#[derive(Debug, Clone)]
+pub(super) struct DisturbanceEstimator {
+    velocity: VelocityEstimator,
+    thrust_n: Option<f64>,
+    filtered_acceleration: Option<Vector3<f64>>,
+    integral: Vector3<f64>,
+    last_t: Option<f64>,
+    history: VecDeque<(f64, Vector3<f64>, Vector3<f64>)>,
+    pub(super) detector: ThresholdDetector,
+    pub(super) peak_force_n: Vector3<f64>,
+    pub(super) force_n: Vector3<f64>,
+}
+
+impl DisturbanceEstimator {
+    /// An estimator before any sample, with the detector of `params`.
+    pub(super) fn new(velocity_cutoff_hz: f64, params: &TwinParams) -> Self {
+        Self {
+            velocity: VelocityEstimator::new(velocity_cutoff_hz),
+            thrust_n: None,
+            filtered_acceleration: None,
+            integral: Vector3::zeros(),
+            last_t: None,
+            history: VecDeque::new(),
+            detector: ThresholdDetector::new(
+                params.disturbance_threshold_n,
+                params.release_fraction,
+                params.disturbance_persistence_s,
+            ),
+            peak_force_n: Vector3::zeros(),
+            force_n: Vector3::zeros(),
+        }
+    }
+}
+
+/// One step of the disturbance estimate; returns a finished disturbance event.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn disturbance_update(
+    est: &mut DisturbanceEstimator,
+    scenario: &Scenario,
+    t: f64,
+    pose: &MeasuredPose,
+    measured_rpy_rad: &Vector3<f64>,
+    u_z_m_s2: f64,
+    mass_kg: f64,
+    params: &TwinParams,
+    judge: bool,
+) -> Option<detect::Span> {
+    let vehicle = &scenario.vehicle;
+    let v = est.velocity.update(t, pose.position_m);
+    let dt = est.last_t.map_or(0.0, |t0| t - t0);
+    est.last_t = Some(t);
+    let rpy = measured_rpy_rad;
+    let command_n =
+        quadtwin_model::altitude::thrust(mass_kg, vehicle.gravity_m_s2, u_z_m_s2, rpy.x, rpy.y);
+    let tau = scenario.plant.motor_time_constant_s;
+    let thrust = est.thrust_n.get_or_insert(command_n);
+    if tau > 0.0 {
+        *thrust += (1.0 - (-dt / tau).exp()) * (command_n - *thrust);
+    } else {
+        *thrust = command_n;
+    }
+    let body_z = pose.world_from_body * Vector3::z();
+    let a_model = body_z * (*thrust / mass_kg)
+        - Vector3::new(0.0, 0.0, vehicle.gravity_m_s2)
+        - v * (scenario.plant.linear_drag_n_s_m / mass_kg);
+    // The same first-order lag as the velocity estimator, so both sides carry it.
+    let tau_v = 1.0 / (std::f64::consts::TAU * scenario.velocity_cutoff_hz);
+    let previous = est.filtered_acceleration.unwrap_or(a_model);
+    let alpha = if dt > 0.0 { dt / (tau_v + dt) } else { 1.0 };
+    let filtered = previous + (a_model - previous) * alpha;
+    est.filtered_acceleration = Some(filtered);
+    est.integral += (previous + filtered) * (0.5 * dt);
+    est.history.push_back((t, v, est.integral));
+    while est.history.len() > 2
+        && est
+            .history
+            .get(1)
+            .is_some_and(|h| h.0 <= t - params.disturbance_window_s)
+    {
+        est.history.pop_front();
+    }
+    let &(t0, v0, a0) = est.history.front()?;
+    if t - t0 < 0.9 * params.disturbance_window_s {
+        return None;
+    }
+    let force = ((v - v0) - (est.integral - a0)) * (mass_kg / (t - t0));
+    // A thrust error acts along body z; what is left across it is an external push.
+    let lateral = force - body_z * force.dot(&body_z);
+    est.force_n = lateral;
+    if !judge {
+        est.detector.reset();
+        return None;
+    }
+    let magnitude = lateral.norm();
+    if est.detector.is_idle() {
+        est.peak_force_n = Vector3::zeros();
+    }
+    if magnitude >= params.disturbance_threshold_n && magnitude > est.peak_force_n.norm() {
+        est.peak_force_n = lateral;
+    }
+    est.detector.update(t, magnitude)
+}

@@ -1,0 +1,191 @@
+//! `quadtwin live --reference-udp ADDR`: the reference r(t) a ground station publishes, one
+//! datagram per sample ([`quadtwin_ingest::reference_stream`] has the layout and the checks),
+//! received on a UDP socket of its own and fed to the twin as a recorded reference channel is
+//! in a replay.
+//!
+//! Time: a sample on the mocap clock is mapped to twin time as the frames are
+//! ([`super::assemble`]); one on Unix time is used as it is (the twin's clock is the wall clock
+//! at the first frame, following Motive's clock). Samples wait (at most
+//! [`MAX_WAITING_SAMPLES`], the oldest dropped and counted) until they can be mapped, i.e. until
+//! the first frame. Before each frame the twin takes every sample received so far, so that a
+//! sender that publishes r(t) before the frame of time t (the emulator does) gives the twin the
+//! same samples a replay of the raw recording gives it.
+
+use std::collections::VecDeque;
+use std::net::SocketAddr;
+
+use anyhow::Context as _;
+use nalgebra::Vector3;
+use quadtwin_ingest::reference_stream::{
+    ReferenceClock, ReferenceDatagram, ReferenceStream, ReferenceStreamCounts,
+};
+use serde::Serialize;
+
+/// Samples that may wait for the first frame before the oldest is dropped.
+pub const MAX_WAITING_SAMPLES: usize = 4096;
+
+/// Datagrams taken at most per call, so that a flood leaves the twin its turn.
+const TAKE_BATCH: usize = 256;
+
+/// What the reference stream received, for the live report.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct ReferenceStreamReport {
+    /// The address the stream was received on.
+    pub address: String,
+    /// Accepted and skipped datagrams (by reason).
+    #[serde(flatten)]
+    pub counts: ReferenceStreamCounts,
+    /// Samples dropped while waiting for the first frame.
+    pub dropped_waiting: u64,
+    /// Samples handed to the twin.
+    pub samples_used: u64,
+}
+
+/// The socket side of the reference stream.
+pub struct ReferenceReceiver {
+    socket: tokio::net::UdpSocket,
+    stream: ReferenceStream,
+    waiting: VecDeque<ReferenceDatagram>,
+    buf: Vec<u8>,
+    report: ReferenceStreamReport,
+}
+
+impl ReferenceReceiver {
+    /// Binds `address` (inside a tokio runtime).
+    pub async fn bind(address: SocketAddr) -> anyhow::Result<Self> {
+        let socket = tokio::net::UdpSocket::bind(address)
+            .await
+            .with_context(|| format!("binding the reference stream's socket {address}"))?;
+        let address = socket.local_addr()?.to_string();
+        Ok(Self {
+            socket,
+            stream: ReferenceStream::new(),
+            waiting: VecDeque::new(),
+            // Larger than a datagram, so that an oversized one is seen (and skipped) as such.
+            buf: vec![0; 2048],
+            report: ReferenceStreamReport {
+                address,
+                ..Default::default()
+            },
+        })
+    }
+
+    /// Completes when a datagram can be read.
+    pub async fn readable(&self) {
+        let _ = self.socket.readable().await;
+    }
+
+    /// Takes the datagrams ready now, without waiting; the accepted ones wait for
+    /// [`Self::drain`].
+    pub fn take_ready(&mut self) {
+        for _ in 0..TAKE_BATCH {
+            let n = match self.socket.try_recv_from(&mut self.buf) {
+                Ok((n, _)) => n,
+                // WouldBlock: nothing more now; another error (an ICMP report) ends this turn.
+                Err(_) => break,
+            };
+            if let Some(sample) = self.stream.accept(&self.buf[..n]) {
+                if self.waiting.len() >= MAX_WAITING_SAMPLES {
+                    self.waiting.pop_front();
+                    self.report.dropped_waiting += 1;
+                }
+                self.waiting.push_back(sample);
+            }
+        }
+    }
+
+    /// Hands every waiting sample that `mocap_to_twin_ns` can map (mocap-clock samples; Unix
+    /// ones always) to `use_sample(twin time ns, r)`, in order.
+    pub fn drain(
+        &mut self,
+        mocap_to_twin_ns: impl Fn(u64) -> Option<u64>,
+        mut use_sample: impl FnMut(u64, Vector3<f64>) -> anyhow::Result<()>,
+    ) -> anyhow::Result<()> {
+        while let Some(sample) = self.waiting.front() {
+            let time_ns = match sample.clock {
+                ReferenceClock::Unix => Some(sample.time_ns),
+                ReferenceClock::Mocap => mocap_to_twin_ns(sample.time_ns),
+            };
+            let Some(time_ns) = time_ns else {
+                break;
+            };
+            let position_m = sample.position_m;
+            self.waiting.pop_front();
+            self.report.samples_used += 1;
+            use_sample(time_ns, position_m)?;
+        }
+        Ok(())
+    }
+
+    /// What was received so far.
+    pub fn report(&self) -> ReferenceStreamReport {
+        ReferenceStreamReport {
+            counts: self.stream.counts().clone(),
+            ..self.report.clone()
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use quadtwin_ingest::reference_stream::encode;
+
+    use super::*;
+
+    #[test]
+    fn samples_wait_for_the_clock_mapping_and_bad_datagrams_are_counted() {
+        let runtime = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .unwrap();
+        runtime.block_on(async {
+            let mut rx = ReferenceReceiver::bind("127.0.0.1:0".parse().unwrap())
+                .await
+                .unwrap();
+            let to: SocketAddr = rx.report().address.parse().unwrap();
+            let tx = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+            for k in 0..3u64 {
+                let d = ReferenceDatagram {
+                    clock: ReferenceClock::Mocap,
+                    time_ns: 1_000 + k,
+                    position_m: Vector3::new(k as f64, 0.0, 1.0),
+                };
+                tx.send_to(&encode(&d), to).unwrap();
+            }
+            tx.send_to(b"not a reference", to).unwrap();
+            tokio::time::timeout(std::time::Duration::from_secs(5), rx.readable())
+                .await
+                .unwrap();
+            std::thread::sleep(std::time::Duration::from_millis(50));
+            rx.take_ready();
+            let mut used = Vec::new();
+            // No mapping yet (no frame): everything waits.
+            rx.drain(
+                |_| None,
+                |t, _| {
+                    used.push(t);
+                    Ok(())
+                },
+            )
+            .unwrap();
+            assert!(used.is_empty());
+            let mut xs = Vec::new();
+            rx.drain(
+                |ns| Some(ns + 5),
+                |t, r| {
+                    used.push(t);
+                    xs.push(r.x);
+                    Ok(())
+                },
+            )
+            .unwrap();
+            assert_eq!(used, [1_005, 1_006, 1_007]);
+            assert_eq!(xs, [0.0, 1.0, 2.0]);
+            let report = rx.report();
+            assert_eq!(report.counts.accepted, 3);
+            assert_eq!(report.counts.skipped.get("wrong-size"), Some(&1));
+            assert_eq!(report.samples_used, 3);
+        });
+    }
+}
