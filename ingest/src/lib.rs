@@ -30,6 +30,7 @@
 //!   read first so that the pose reader can resynchronise after damage; the framing
 //!   (`mcap_framing`) and chunk walking (`mcap_chunk`) behind the reader survive damaged records.
 //! - [`report`]: [`IngestReport`], [`Skip`] and their counters.
+//! - [`reference_stream`]: the live reference datagram (r(t) from a ground station), sans-IO.
 //!
 //! ```
 //! use nalgebra::{Point3, UnitQuaternion};
@@ -69,6 +70,7 @@ pub mod onboard;
 pub mod pose_reader;
 pub mod read;
 pub mod recording;
+pub mod reference_stream;
 mod reorder;
 pub mod report;
 pub mod ros2;

@@ -21,6 +21,9 @@ mod onboard;
 /// The twin's reference read from a recorded reference channel.
 mod reference;
 
+/// Judging only what can be judged: joining mid-manoeuvre, gaps in the inputs.
+mod judging;
+
 /// `replay --connect` and `--spawn`: streamed over gRPC to a Rerun server on loopback (and
 /// with `--save`).
 mod connect;
@@ -47,3 +50,6 @@ mod live;
 /// `rosbags`, Foxglove's SDK files, several files as one flight, and the errors that say what
 /// happened.
 mod inputs;
+
+/// `quadtwin live --reference-udp`: the live reference stream.
+mod live_reference;
