@@ -290,6 +290,80 @@ mod tests {
     }
 
     #[test]
+    fn file_compressed_recordings_are_read_as_streams() -> Result<()> {
+        use crate::recording::{RecordingOptions, RecordingWriter};
+        use crate::time::Nanos;
+        use nalgebra::{Point3, UnitQuaternion};
+        use std::io::Write;
+
+        let mut writer = RecordingWriter::new(
+            std::io::Cursor::new(Vec::new()),
+            RecordingOptions::default(),
+        )?;
+        writer.add_drone("uav1")?;
+        for i in 0..50u64 {
+            let t = Nanos(1_000_000_000 + i * 4_000_000);
+            let p = Point3::new(i as f64, 0.0, 1.0);
+            writer.write_pose("uav1", t, t, "world", p, UnitQuaternion::identity())?;
+        }
+        let mcap = writer.finish()?.into_inner();
+        let dir = tempfile::tempdir()?;
+        let zstd_path = dir.path().join("flight.mcap.zstd");
+        std::fs::write(&zstd_path, zstd::bulk::compress(&mcap, 3)?)?;
+        let lz4_path = dir.path().join("flight.mcap.lz4");
+        let mut encoder = lz4::EncoderBuilder::new().build(std::fs::File::create(&lz4_path)?)?;
+        encoder.write_all(&mcap)?;
+        let (_, finished) = encoder.finish();
+        finished?;
+        for path in [zstd_path, lz4_path] {
+            let source = FlightSource::resolve(std::slice::from_ref(&path))?;
+            let mut reader = FlightReader::open(&source, &crate::ReaderOptions::default())?;
+            let mut poses = 0;
+            while reader.next_item()?.is_some() {
+                poses += 1;
+            }
+            assert_eq!(poses, 50, "{}", path.display());
+        }
+        Ok(())
+    }
+
+    #[test]
+    fn a_bag_directory_names_what_is_wrong_with_it() -> Result<()> {
+        let dir = tempfile::tempdir()?;
+        let resolve = || {
+            FlightSource::resolve(&[dir.path().to_owned()])
+                .err()
+                .map(|e| e.to_string())
+                .unwrap_or_default()
+        };
+        assert!(resolve().ends_with("a directory without metadata.yaml is not a rosbag2 bag (`ros2 bag reindex DIR` writes one; or give its .mcap files in time order)"), "{}", resolve());
+        let yaml = |mode: &str| {
+            format!(
+                "rosbag2_bagfile_information:\n  version: 9\n  storage_identifier: mcap\n  \
+                 relative_file_paths: [b_0.mcap.zstd]\n  compression_format: zstd\n  \
+                 compression_mode: {mode}\n"
+            )
+        };
+        std::fs::write(dir.path().join("metadata.yaml"), yaml("file"))?;
+        assert!(
+            resolve().contains("metadata.yaml: lists b_0.mcap.zstd, which is not in "),
+            "{}",
+            resolve()
+        );
+        std::fs::write(dir.path().join("b_0.mcap.zstd"), b"")?;
+        let source = FlightSource::resolve(&[dir.path().to_owned()])?;
+        assert_eq!(source.files[0].compression, Compression::Zstd);
+        assert_eq!(source.message_compression, Compression::None);
+        std::fs::write(dir.path().join("metadata.yaml"), yaml("storage"))?;
+        assert!(
+            resolve().ends_with("compression_mode \"storage\" is not one of file, message"),
+            "{}",
+            resolve()
+        );
+        Ok(())
+    }
+
+    #[test]
     fn compression_is_told_by_the_last_extension() {
         for (name, c) in [
             ("b/rosbag2_0.mcap.zstd", Compression::Zstd),
