@@ -167,8 +167,10 @@ fn name_file(path: &std::path::Path, error: IngestError, several: bool) -> Inges
 pub fn merged_report(reports: impl IntoIterator<Item = (PathBuf, IngestReport)>) -> IngestReport {
     let mut total = IngestReport::default();
     let mut first = true;
-    for (path, r) in reports {
+    for (path, mut r) in reports {
         let file = path.display().to_string();
+        merge_damage(&mut total, &mut r, &file, first);
+        first = false;
         total.bytes_read += r.bytes_read;
         total.messages_read += r.messages_read;
         total.poses_decoded += r.poses_decoded;
@@ -234,19 +236,22 @@ pub fn merged_report(reports: impl IntoIterator<Item = (PathBuf, IngestReport)>)
             });
         }
         total.max_buffered_poses = total.max_buffered_poses.max(r.max_buffered_poses);
-        merge_damage(&mut total, r, &file, first);
-        first = false;
     }
     total
 }
 
 /// Adds one file's account of what it could not read (and of its summary) to `total`.
-fn merge_damage(total: &mut IngestReport, r: IngestReport, file: &str, first: bool) {
+fn merge_damage(total: &mut IngestReport, r: &mut IngestReport, file: &str, first: bool) {
     let room = MAX_KEPT.saturating_sub(total.unread.len());
-    total.unread.extend(r.unread.into_iter().take(room).map(|mut u| {
-        u.reason = format!("{file}: {}", u.reason);
-        u
-    }));
+    total.unread.extend(
+        std::mem::take(&mut r.unread)
+            .into_iter()
+            .take(room)
+            .map(|mut u| {
+                u.reason = format!("{file}: {}", u.reason);
+                u
+            }),
+    );
     total.unread_count += r.unread_count;
     total.lossy_unread += r.lossy_unread;
     total.unread_bytes = total.unread_bytes.saturating_add(r.unread_bytes);
@@ -258,14 +263,14 @@ fn merge_damage(total: &mut IngestReport, r: IngestReport, file: &str, first: bo
         other => other,
     };
     if first {
-        total.summary = named(r.summary);
+        total.summary = named(std::mem::take(&mut r.summary));
         total.recording_start = r.recording_start;
         total.messages_in_file = r.messages_in_file;
         return;
     }
     // Used only when every file's summary was; else the first reason it was not.
     if total.summary == SummaryUse::Used {
-        total.summary = named(r.summary);
+        total.summary = named(std::mem::take(&mut r.summary));
     }
     total.recording_start = match (total.recording_start, r.recording_start) {
         (Some(a), Some(b)) => Some(a.min(b)),
