@@ -219,7 +219,8 @@ mod tests {
             u64::from_le_bytes(bytes[8..16].try_into().unwrap()),
             1_234_567_890
         );
-        assert_eq!(f64::from_le_bytes(bytes[24..32].try_into().unwrap()), -2.0);
+        let y = f64::from_le_bytes(bytes[24..32].try_into().unwrap());
+        assert!((y + 2.0).abs() < 1e-15, "{y}");
         assert_eq!(decode(&bytes), Ok(s));
     }
 

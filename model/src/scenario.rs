@@ -87,9 +87,12 @@ pub struct TwinSection {
     /// (the judging rule decides when they are judged again: the twin's convergence), s.
     pub warmup_s: f64,
     /// The judging rule's two twins agree when they differ by less than this fraction of the
-    /// threshold…
+    /// threshold… (Left out of the written TOML at its default, like the two keys below, so
+    /// that the scenario a recording carries reads as before these keys existed.)
+    #[serde(skip_serializing_if = "is_default_agree_fraction")]
     pub judge_agree_fraction: f64,
     /// …for this long, s.
+    #[serde(skip_serializing_if = "is_default_agree_s")]
     pub judge_agree_s: f64,
     /// An input (a drone's pose) missing this long makes the drones it reaches not judged, s;
     /// absent: the velocity estimator's plus the attitude loop's time constant.
@@ -126,6 +129,21 @@ pub struct OnboardTopicConfig {
     pub kind: String,
 }
 
+/// Default `twin.judge_agree_fraction`.
+const DEFAULT_JUDGE_AGREE_FRACTION: f64 = 0.2;
+/// Default `twin.judge_agree_s`, s.
+const DEFAULT_JUDGE_AGREE_S: f64 = 0.1;
+
+#[allow(clippy::trivially_copy_pass_by_ref)] // serde's skip_serializing_if passes a reference
+fn is_default_agree_fraction(v: &f64) -> bool {
+    v.to_bits() == DEFAULT_JUDGE_AGREE_FRACTION.to_bits()
+}
+
+#[allow(clippy::trivially_copy_pass_by_ref)]
+fn is_default_agree_s(v: &f64) -> bool {
+    v.to_bits() == DEFAULT_JUDGE_AGREE_S.to_bits()
+}
+
 impl Default for TwinSection {
     fn default() -> Self {
         Self {
@@ -137,8 +155,8 @@ impl Default for TwinSection {
             release_fraction: 0.6,
             persistence_s: 0.2,
             warmup_s: 0.0,
-            judge_agree_fraction: 0.2,
-            judge_agree_s: 0.1,
+            judge_agree_fraction: DEFAULT_JUDGE_AGREE_FRACTION,
+            judge_agree_s: DEFAULT_JUDGE_AGREE_S,
             stale_input_s: None,
             glitch_speed_m_s: 10.0,
             glitch_min_jump_m: 0.05,

@@ -11,6 +11,7 @@ use quadtwin_ingest::{
 };
 use serde_json::Value;
 
+use crate::reference::channel_config;
 use crate::support::{quadtwin_ok, replay_report, root, scenario};
 
 /// What [`rewrite`] does with a pose.
@@ -245,25 +246,11 @@ fn circle_with_reference() -> &'static PathBuf {
         .1
 }
 
-fn channel_config(dir: &Path) -> PathBuf {
-    let path = dir.join("channel.toml");
-    let base = root().join("data/formation/paper-circle.toml");
-    std::fs::write(
-        &path,
-        format!(
-            "extends = {:?}\n\n[reference]\nkind = \"channel\"\n",
-            base.to_str().unwrap()
-        ),
-    )
-    .unwrap();
-    path
-}
-
 #[test]
 fn a_file_cut_2_10_and_100_frames_into_a_manoeuvre_is_judged_within_a_second_without_false_alarm() {
     let flight = circle_with_reference();
     let dir = tempfile::tempdir().unwrap();
-    let config = channel_config(dir.path());
+    let config = channel_config(dir.path(), "");
     let t0 = first_stamp_ns(flight);
     // The circle starts at 2 s (speed ramp); at 12 s the drones fly at 2.7 m/s, ~22° tilt.
     for manoeuvre_s in [2.0, 12.0] {

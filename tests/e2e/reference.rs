@@ -7,7 +7,8 @@ use serde_json::Value;
 
 use crate::support::{quadtwin, quadtwin_ok, replay_report, root, scenario};
 
-fn channel_config(dir: &Path, extra: &str) -> PathBuf {
+/// A config extending the paper's circle with `reference.kind = "channel"` (+ `extra`).
+pub(crate) fn channel_config(dir: &Path, extra: &str) -> PathBuf {
     let path = dir.join("channel.toml");
     let base = root().join("data/formation/paper-circle.toml");
     std::fs::write(

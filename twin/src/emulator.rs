@@ -40,6 +40,9 @@ pub struct EmulatorOptions {
     /// Send r(t) as live reference datagrams (mocap clock, [`quadtwin_ingest::reference_stream`])
     /// to this address, before each frame of the same capture time.
     pub reference_to: Option<SocketAddr>,
+    /// Stream only the frames from this flight time on, s (a monitor joining mid-flight: the
+    /// flight is simulated from its start, the earlier frames are not sent).
+    pub skip_s: f64,
 }
 
 /// What the emulator sent.
@@ -153,7 +156,11 @@ pub async fn serve(
     let mut summary = EmulatorSummary::default();
     let started = tokio::time::Instant::now();
     while let Some(frame) = sim.next_frame() {
-        let due = started + Duration::from_secs_f64(frame.mocap.delivery_time_s / options.speed);
+        if frame.mocap.capture_time_s < options.skip_s {
+            continue;
+        }
+        let streamed_s = (frame.mocap.delivery_time_s - options.skip_s).max(0.0);
+        let due = started + Duration::from_secs_f64(streamed_s / options.speed);
         // The server answers commands on its own task meanwhile.
         tokio::time::sleep_until(due).await;
         if let Some(r) = reference.as_ref() {

@@ -174,6 +174,10 @@ struct NatNetServeArgs {
     /// before each frame (for `quadtwin live --reference-udp`).
     #[arg(long, value_name = "IP:PORT")]
     reference_udp_to: Option<std::net::SocketAddr>,
+    /// Start streaming this far into the flight, s (the flight is simulated from its start):
+    /// a monitor that joins mid-flight.
+    #[arg(long, default_value_t = 0.0)]
+    skip_s: f64,
     /// Packet faults: probability that a frame datagram is lost.
     #[arg(long, default_value_t = 0.0)]
     loss: f64,
@@ -622,6 +626,12 @@ fn serve_natnet(
             args.speed
         )));
     }
+    if !(args.skip_s.is_finite() && args.skip_s >= 0.0) {
+        return Err(input(anyhow::anyhow!(
+            "--skip-s {}: must be ≥ 0",
+            args.skip_s
+        )));
+    }
     for (name, p) in [
         ("--loss", faults.loss),
         ("--duplicate", faults.duplicate),
@@ -663,6 +673,7 @@ fn serve_natnet(
         up_axis: args.up_axis,
         wait_for_client_s: (args.wait_for_client_s > 0.0).then_some(args.wait_for_client_s),
         reference_to: args.reference_udp_to,
+        skip_s: args.skip_s,
     };
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()

@@ -15,9 +15,10 @@ pub(crate) struct JudgingLog {
 }
 
 impl JudgingLog {
-    /// `n` drones, none judged yet.
+    /// `n` drones. Taken as judged before the first frame: a replay's first frame says they
+    /// are not (joining), and a stream judged throughout logs nothing.
     pub(crate) fn setup(&mut self, n: usize) {
-        self.judged = vec![false; n];
+        self.judged = vec![true; n];
     }
 
     /// Logs the drones whose judgement changed at `frame`; `times` makes the time columns.

@@ -72,6 +72,23 @@ struct DroneJudging {
     seed_velocity: bool,
 }
 
+/// What the engine's twin did with a frame, for [`Judging::end_frame`].
+#[derive(Debug, Clone, Copy)]
+pub struct EngineRound<'a> {
+    /// Flight time of the frame, s.
+    pub t: f64,
+    /// When the frame's set-points act at the drones, s.
+    pub act_s: f64,
+    /// r, ṙ, r̈ at `act_s`.
+    pub reference: &'a ReferenceSample,
+    /// The frame's poses, per drone.
+    pub poses: &'a [Option<MeasuredPose>],
+    /// The engine's twin after its round.
+    pub primary: &'a Pipeline,
+    /// The attitude models' parameters.
+    pub model_params: &'a AttitudeModelParams,
+}
+
 /// A drone's inputs this frame, as the engine saw them.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct InputState {
@@ -150,6 +167,9 @@ impl Judging {
                 self.returned = true;
             }
         }
+        if !self.stale.contains(&true) {
+            return;
+        }
         for i in 0..self.drones.len() {
             let Some(&j) = self.inputs_of[i].iter().find(|&&j| self.stale[j]) else {
                 continue;
@@ -167,25 +187,23 @@ impl Judging {
         }
     }
 
-    /// After the engine's round at `t` (set-points acting at `act_s`, with `reference`): feeds
-    /// the shadow this frame's `poses`, (re)starts it from `primary` (the engine's twin) when
-    /// needed, and judges again the drones whose two twins agree.
-    pub fn end_frame(
-        &mut self,
-        t: f64,
-        act_s: f64,
-        reference: &ReferenceSample,
-        poses: &[Option<MeasuredPose>],
-        primary: &Pipeline,
-        model_params: &AttitudeModelParams,
-    ) {
+    /// After the engine's round: feeds the shadow the frame's poses, (re)starts it from the
+    /// engine's twin when needed, and judges again the drones whose two twins agree.
+    pub fn end_frame(&mut self, round: &EngineRound<'_>) {
+        let &EngineRound {
+            t,
+            poses,
+            primary,
+            model_params,
+            ..
+        } = round;
         let any_not_judged = self.drones.iter().any(|d| !d.judgement.is_judged());
         if !any_not_judged {
             self.shadow = None;
             self.note_samples(t, poses);
             return;
         }
-        self.feed_shadow(t, act_s, reference, poses, primary, model_params);
+        self.feed_shadow(round);
         let no_stale = !self.stale.iter().any(|&s| s);
         if self.returned || (self.shadow.is_none() && no_stale) {
             self.restart_shadow(poses, primary, model_params);
@@ -219,15 +237,15 @@ impl Judging {
 
     /// Runs the shadow on this frame as the engine's twin ran: measurements, models of drones
     /// first seen (perturbed), the velocity restarts due, the round.
-    fn feed_shadow(
-        &mut self,
-        t: f64,
-        act_s: f64,
-        reference: &ReferenceSample,
-        poses: &[Option<MeasuredPose>],
-        primary: &Pipeline,
-        model_params: &AttitudeModelParams,
-    ) {
+    fn feed_shadow(&mut self, round: &EngineRound<'_>) {
+        let &EngineRound {
+            t,
+            act_s,
+            reference,
+            poses,
+            primary,
+            model_params,
+        } = round;
         let Some(shadow) = self.shadow.as_mut() else {
             return;
         };

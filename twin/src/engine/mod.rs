@@ -25,7 +25,7 @@ use quadtwin_model::scenario::{Scenario, TwinSection};
 use self::attitude_model::AttitudeModelParams;
 use self::detect::{MissingRun, ThresholdDetector};
 use self::disturbance::{DisturbanceEstimator, disturbance_update};
-use self::judging::{InputState, Judging, JudgingParams};
+use self::judging::{EngineRound, InputState, Judging, JudgingParams};
 pub use self::output::{
     ActiveAlert, Axis, DroneFrame, Judgement, MocapIssue, NotJudgedReason, OnboardSample,
     TwinEvent, TwinFrame, TwinSetup, TwinSink,
@@ -98,15 +98,18 @@ impl TwinParams {
                 Ok(v)
             }
         };
-        let latency_s = if t.latency_s.is_finite() && t.latency_s >= 0.0 {
-            t.latency_s
-        } else {
-            return Err(ModelError::OutOfRange {
-                key: "twin.latency_s".into(),
-                value: t.latency_s,
-                range: "[0, ∞)".into(),
-            });
+        let non_negative = |key: &str, v: f64| -> Result<f64, ModelError> {
+            if v.is_finite() && v >= 0.0 {
+                Ok(v)
+            } else {
+                Err(ModelError::OutOfRange {
+                    key: format!("twin.{key}"),
+                    value: v,
+                    range: "[0, ∞)".into(),
+                })
+            }
         };
+        let latency_s = non_negative("latency_s", t.latency_s)?;
         let fraction = |key: &str, v: f64| -> Result<f64, ModelError> {
             let v = positive(key, v)?;
             if v > 1.0 {
@@ -125,15 +128,7 @@ impl TwinParams {
             threshold_rad: positive("threshold_deg", t.threshold_deg)?.to_radians(),
             release_fraction,
             persistence_s: positive("persistence_s", t.persistence_s)?,
-            warmup_s: if t.warmup_s.is_finite() && t.warmup_s >= 0.0 {
-                t.warmup_s
-            } else {
-                return Err(ModelError::OutOfRange {
-                    key: "twin.warmup_s".into(),
-                    value: t.warmup_s,
-                    range: "[0, ∞)".into(),
-                });
-            },
+            warmup_s: non_negative("warmup_s", t.warmup_s)?,
             judge_agree_fraction: fraction("judge_agree_fraction", t.judge_agree_fraction)?,
             judge_agree_s: positive("judge_agree_s", t.judge_agree_s)?,
             stale_input_s: t
@@ -166,6 +161,37 @@ struct DroneState {
     glitch: Option<(f64, f64)>,
     detectors: [ThresholdDetector; 2],
     disturbance: DisturbanceEstimator,
+}
+
+impl DroneState {
+    /// Ends the deviation and disturbance detectors of drone `i` with `close` (the end of the
+    /// flight, or a cut where judging stops), pushing the events that were under way.
+    fn close_detectors(
+        &mut self,
+        i: usize,
+        events: &mut Vec<TwinEvent>,
+        close: impl Fn(&mut ThresholdDetector) -> Option<detect::Span>,
+    ) {
+        for (axis_index, axis) in [Axis::Roll, Axis::Pitch].into_iter().enumerate() {
+            if let Some(span) = close(&mut self.detectors[axis_index]) {
+                events.push(TwinEvent::Deviation {
+                    drone: i,
+                    axis,
+                    start_s: span.start_s,
+                    end_s: span.end_s,
+                    peak_rad: span.peak,
+                });
+            }
+        }
+        if let Some(span) = close(&mut self.disturbance.detector) {
+            events.push(TwinEvent::Disturbance {
+                drone: i,
+                start_s: span.start_s,
+                end_s: span.end_s,
+                peak_force_n: self.disturbance.peak_force_n,
+            });
+        }
+    }
 }
 
 /// The lockstep twin of a formation.
@@ -372,14 +398,14 @@ impl Engine {
         let act_s = t + self.params.latency_s;
         let reference_act = self.reference_at(act_s);
         self.primary.round(act_s, &reference_act);
-        self.judging.end_frame(
+        self.judging.end_frame(&EngineRound {
             t,
             act_s,
-            &reference_act,
+            reference: &reference_act,
             poses,
-            &self.primary,
-            &self.model_params,
-        );
+            primary: &self.primary,
+            model_params: &self.model_params,
+        });
 
         let reference = self.reference_at(t);
         let z_ref = self.scenario.altitude.target_m;
@@ -442,25 +468,7 @@ impl Engine {
         let t = self.last_time_s;
         let mut events = Vec::new();
         for (i, d) in self.drones.iter_mut().enumerate() {
-            for (axis_index, axis) in [Axis::Roll, Axis::Pitch].into_iter().enumerate() {
-                if let Some(span) = d.detectors[axis_index].finish(t) {
-                    events.push(TwinEvent::Deviation {
-                        drone: i,
-                        axis,
-                        start_s: span.start_s,
-                        end_s: span.end_s,
-                        peak_rad: span.peak,
-                    });
-                }
-            }
-            if let Some(span) = d.disturbance.detector.finish(t) {
-                events.push(TwinEvent::Disturbance {
-                    drone: i,
-                    start_s: span.start_s,
-                    end_s: span.end_s,
-                    peak_force_n: d.disturbance.peak_force_n,
-                });
-            }
+            d.close_detectors(i, &mut events, |detector| detector.finish(t));
             if let Some(run) = d.missing.take() {
                 events.push(missing_event(i, run, t, &self.params));
             }
@@ -499,26 +507,7 @@ impl Engine {
         cuts.clear();
         self.judging.note_inputs(t, &self.inputs, &mut cuts);
         for &(i, at_s) in &cuts {
-            let d = &mut self.drones[i];
-            for (axis_index, axis) in [Axis::Roll, Axis::Pitch].into_iter().enumerate() {
-                if let Some(span) = d.detectors[axis_index].cut(at_s) {
-                    events.push(TwinEvent::Deviation {
-                        drone: i,
-                        axis,
-                        start_s: span.start_s,
-                        end_s: span.end_s,
-                        peak_rad: span.peak,
-                    });
-                }
-            }
-            if let Some(span) = d.disturbance.detector.cut(at_s) {
-                events.push(TwinEvent::Disturbance {
-                    drone: i,
-                    start_s: span.start_s,
-                    end_s: span.end_s,
-                    peak_force_n: d.disturbance.peak_force_n,
-                });
-            }
+            self.drones[i].close_detectors(i, events, |detector| detector.cut(at_s));
         }
         self.cuts = cuts;
     }
@@ -567,27 +556,18 @@ impl Engine {
         };
         if let Some(run) = d.missing.take() {
             let event = missing_event(i, run, t, params);
-            if matches!(
+            let lost = matches!(
                 event,
                 TwinEvent::Mocap {
                     issue: MocapIssue::TrackingLoss,
                     ..
                 }
-            ) {
-                if self.primary.has_model(i) {
-                    self.primary
-                        .start_model(i, model_params, pose.world_from_body);
-                }
+            );
+            if lost && self.primary.has_model(i) {
+                self.primary
+                    .start_model(i, model_params, pose.world_from_body);
             }
-            if run.frames >= params.dropout_min_frames
-                || matches!(
-                    event,
-                    TwinEvent::Mocap {
-                        issue: MocapIssue::TrackingLoss,
-                        ..
-                    }
-                )
-            {
+            if run.frames >= params.dropout_min_frames || lost {
                 events.push(event);
             }
         }

@@ -134,6 +134,12 @@ struct Network {
     capacity: usize,
     /// Frames dropped because the backlog was full.
     dropped: u64,
+    /// The live reference stream (`--reference-udp`), and its samples mapped to twin time
+    /// and recorded, waiting for the twin.
+    reference: Option<ReferenceReceiver>,
+    reference_ready: VecDeque<(u64, nalgebra::Vector2<f64>)>,
+    /// Twin time of the last frame taken, ns.
+    last_frame_ns: u64,
 }
 
 impl Network {
@@ -156,10 +162,13 @@ impl Network {
                 let Some(assembled) = self.assembler.accept(&frame, wall) else {
                     return Ok(());
                 };
+                self.last_frame_ns = assembled.time_ns;
                 let system_latency_s = frame.latency_s;
                 if let Some(r) = self.recorder.as_mut() {
                     r.write(frame, assembled.time_ns, wall)?;
                 }
+                // The reference samples sent before this frame, recorded right after its poses.
+                self.take_reference(now_ns)?;
                 if self.backlog.len() >= self.capacity {
                     self.dropped += 1;
                 } else {
@@ -207,6 +216,29 @@ impl Network {
             self.take(event?, client.now_ns(), notes)?;
         }
         Ok(())
+    }
+
+    /// Takes the reference datagrams received so far: those that can be mapped to twin time
+    /// are recorded and wait for the twin in `reference_ready`.
+    fn take_reference(&mut self, now_ns: u64) -> anyhow::Result<()> {
+        let Some(r) = self.reference.as_mut() else {
+            return Ok(());
+        };
+        r.take_ready();
+        let assembler = &self.assembler;
+        let recorder = &mut self.recorder;
+        let ready = &mut self.reference_ready;
+        r.drain(
+            self.last_frame_ns,
+            |ns| assembler.mocap_to_twin_ns(ns),
+            |time_ns, position_m| {
+                if let Some(rec) = recorder.as_mut() {
+                    rec.write_reference(time_ns, now_ns, nalgebra::Point3::from(position_m))?;
+                }
+                ready.push_back((time_ns, position_m.xy()));
+                Ok(())
+            },
+        )
     }
 
     fn counts_text(&self) -> String {
@@ -330,6 +362,9 @@ pub fn run(
         backlog: VecDeque::new(),
         capacity: options.queue_frames.max(1),
         dropped: 0,
+        reference: None,
+        reference_ready: VecDeque::new(),
+        last_frame_ns: 0,
     };
     let mut twin = Twin {
         engine: Engine::new(config.scenario.clone(), config.params.clone())?,
@@ -366,7 +401,7 @@ pub fn run(
         let mut client = NatNetClient::start(client_config.clone())
             .await
             .context("starting the NatNet client")?;
-        let mut reference = match options.reference_udp {
+        network.reference = match options.reference_udp {
             Some((address, _)) => Some(ReferenceReceiver::bind(address).await?),
             None => None,
         };
@@ -395,7 +430,11 @@ pub fn run(
                         break Err(e);
                     }
                 }
-                () = readable(reference.as_ref()) => {}
+                () = readable(network.reference.as_ref()) => {
+                    if let Err(e) = network.take_reference(client.now_ns()) {
+                        break Err(e);
+                    }
+                }
                 // Frames wait: do not wait for the next event before running the twin.
                 () = std::future::ready(()), if !network.backlog.is_empty() => {}
             }
@@ -406,7 +445,7 @@ pub fn run(
             // for a stop and refreshing the status line when the twin cannot keep up.
             let processed = (|| -> anyhow::Result<()> {
                 for _ in 0..PROCESS_BATCH {
-                    pass_reference(&mut reference, &mut network, &mut twin.engine, &client)?;
+                    pass_reference(&mut network, &mut twin.engine);
                     let Some(pending) = network.backlog.pop_front() else {
                         break;
                     };
@@ -423,14 +462,14 @@ pub fn run(
         // Stopped: the frames already received still go through the twin.
         let result = result.and_then(|()| {
             while let Some(pending) = network.backlog.pop_front() {
-                pass_reference(&mut reference, &mut network, &mut twin.engine, &client)?;
+                pass_reference(&mut network, &mut twin.engine);
                 twin.process(pending, sink)?;
             }
             Ok(())
         });
         twin.print(&mut notes);
         client_stats = client.stats();
-        reference_report = reference.as_ref().map(ReferenceReceiver::report);
+        reference_report = network.reference.as_ref().map(ReferenceReceiver::report);
         result
     });
     twin.status.finish();
@@ -475,31 +514,12 @@ async fn readable(reference: Option<&ReferenceReceiver>) {
     }
 }
 
-/// Hands the reference samples received so far to the twin and the raw recording (before each
-/// frame, so that the twin has every sample up to the frame's time that was sent before it).
-fn pass_reference(
-    reference: &mut Option<ReferenceReceiver>,
-    network: &mut Network,
-    engine: &mut Engine,
-    client: &NatNetClient,
-) -> anyhow::Result<()> {
-    let Some(r) = reference.as_mut() else {
-        return Ok(());
-    };
-    r.take_ready();
-    let assembler = &network.assembler;
-    let recorder = &mut network.recorder;
-    let now_ns = client.now_ns();
-    r.drain(
-        |ns| assembler.mocap_to_twin_ns(ns),
-        |time_ns, position_m| {
-            if let Some(rec) = recorder.as_mut() {
-                rec.write_reference(time_ns, now_ns, nalgebra::Point3::from(position_m))?;
-            }
-            engine.push_reference(time_ns, position_m.xy());
-            Ok(())
-        },
-    )
+/// Hands the reference samples taken so far to the twin (before each frame: the socket is read
+/// after each frame is taken, so the twin has every sample sent before the frame).
+fn pass_reference(network: &mut Network, engine: &mut Engine) {
+    for (time_ns, xy_m) in network.reference_ready.drain(..) {
+        engine.push_reference(time_ns, xy_m);
+    }
 }
 
 /// Ends the engine and the sinks; the session's report.
@@ -782,6 +802,9 @@ mod tests {
             backlog: VecDeque::new(),
             capacity: 3,
             dropped: 0,
+            reference: None,
+            reference_ready: VecDeque::new(),
+            last_frame_ns: 0,
         };
         let mut notes = Vec::new();
         for k in 1..=5 {

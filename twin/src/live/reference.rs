@@ -7,9 +7,12 @@
 //! ([`super::assemble`]); one on Unix time is used as it is (the twin's clock is the wall clock
 //! at the first frame, following Motive's clock). Samples wait (at most
 //! [`MAX_WAITING_SAMPLES`], the oldest dropped and counted) until they can be mapped, i.e. until
-//! the first frame. Before each frame the twin takes every sample received so far, so that a
-//! sender that publishes r(t) before the frame of time t (the emulator does) gives the twin the
-//! same samples a replay of the raw recording gives it.
+//! the first frame, and those later than the last frame taken wait for their frame. The socket
+//! is read after each frame is taken from the NatNet client, and the samples up to its time are
+//! recorded then (right after that frame's poses, so that the raw recording keeps them in time
+//! order) and handed to the twin before it processes the frame: a sender
+//! that publishes r(t) before the frame of time t (the emulator does) gives the live twin the
+//! samples a replay of the raw recording gives it.
 
 use std::collections::VecDeque;
 use std::net::SocketAddr;
@@ -95,9 +98,11 @@ impl ReferenceReceiver {
     }
 
     /// Hands every waiting sample that `mocap_to_twin_ns` can map (mocap-clock samples; Unix
-    /// ones always) to `use_sample(twin time ns, r)`, in order.
+    /// ones always) to a twin time not after `up_to_ns` (the last frame's) to
+    /// `use_sample(twin time ns, r)`, in order; later ones wait for their frame.
     pub fn drain(
         &mut self,
+        up_to_ns: u64,
         mocap_to_twin_ns: impl Fn(u64) -> Option<u64>,
         mut use_sample: impl FnMut(u64, Vector3<f64>) -> anyhow::Result<()>,
     ) -> anyhow::Result<()> {
@@ -106,7 +111,7 @@ impl ReferenceReceiver {
                 ReferenceClock::Unix => Some(sample.time_ns),
                 ReferenceClock::Mocap => mocap_to_twin_ns(sample.time_ns),
             };
-            let Some(time_ns) = time_ns else {
+            let Some(time_ns) = time_ns.filter(|&t| t <= up_to_ns) else {
                 break;
             };
             let position_m = sample.position_m;
@@ -162,6 +167,7 @@ mod tests {
             let mut used = Vec::new();
             // No mapping yet (no frame): everything waits.
             rx.drain(
+                u64::MAX,
                 |_| None,
                 |t, _| {
                     used.push(t);
@@ -171,7 +177,20 @@ mod tests {
             .unwrap();
             assert!(used.is_empty());
             let mut xs = Vec::new();
+            // Samples after the last frame wait for it.
             rx.drain(
+                1_005,
+                |ns| Some(ns + 5),
+                |t, _| {
+                    used.push(t);
+                    Ok(())
+                },
+            )
+            .unwrap();
+            assert_eq!(used, [1_005]);
+            used.clear();
+            rx.drain(
+                u64::MAX,
                 |ns| Some(ns + 5),
                 |t, r| {
                     used.push(t);
@@ -180,8 +199,8 @@ mod tests {
                 },
             )
             .unwrap();
-            assert_eq!(used, [1_005, 1_006, 1_007]);
-            assert_eq!(xs, [0.0, 1.0, 2.0]);
+            assert_eq!(used, [1_006, 1_007]);
+            assert_eq!(xs, [1.0, 2.0]);
             let report = rx.report();
             assert_eq!(report.counts.accepted, 3);
             assert_eq!(report.counts.skipped.get("wrong-size"), Some(&1));
