@@ -55,4 +55,26 @@ mod tests {
         assert!(LATENCY_S.check("twin.latency_s", 0.0).is_ok());
         assert!(MASS_KG.check("vehicle.mass_kg", f64::NAN).is_err());
     }
+
+    #[test]
+    fn an_implausible_vehicle_is_refused_naming_the_key() {
+        use crate::scenario::VehicleConfig;
+        let heavy = VehicleConfig {
+            mass_kg: 1e308,
+            ..VehicleConfig::default()
+        };
+        let e = heavy.resolve().unwrap_err().to_string();
+        assert!(e.starts_with("vehicle.mass_kg = "), "{e}");
+        // No rigid body has J_z > J_x + J_y.
+        let flat = VehicleConfig {
+            inertia_kg_m2: [1e-3, 1e-3, 3e-3],
+            ..VehicleConfig::default()
+        };
+        let e = flat.resolve().unwrap_err().to_string();
+        assert!(
+            e.contains("vehicle.inertia_kg_m2[2]") && e.contains("rigid body"),
+            "{e}"
+        );
+        assert!(VehicleConfig::default().resolve().is_ok());
+    }
 }
