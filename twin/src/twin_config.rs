@@ -185,3 +185,36 @@ fn onboard_channels(
         })
         .collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_unbounded_model_rate_or_mass_is_refused_naming_the_key() {
+        for (section, key, named) in [
+            (
+                "[twin]\n",
+                "model_rate_hz = 1e9",
+                "twin.model_rate_hz = 1000000000: must be in [1, 20000]",
+            ),
+            ("[vehicle]\n", "mass_kg = 1e308", "vehicle.mass_kg = "),
+        ] {
+            let name = key.split(' ').next().unwrap_or_default();
+            // The key replaces the file's own line, if it has one.
+            let text: String = DEFAULT_CONFIG
+                .lines()
+                .filter(|l| !l.starts_with(&format!("{name} ")))
+                .map(|l| format!("{l}\n"))
+                .collect::<String>()
+                .replace(section, &format!("{section}{key}\n"));
+            let config = ScenarioConfig::from_toml(&text);
+            let error = match config {
+                Ok(c) => from_config("test".to_owned(), c).map(|_| ()).unwrap_err(),
+                Err(e) => anyhow::Error::from(e),
+            };
+            let text = format!("{error:#}");
+            assert!(text.contains(named), "{key}: {text}");
+        }
+    }
+}
