@@ -107,6 +107,9 @@ fn onboard_channels_of_a_simulated_circle_are_plotted_and_agree_with_the_twin() 
 /// The report without what is expected to differ (the input path, the onboard agreement).
 fn comparable(mut report: Value) -> Value {
     report["input"] = Value::Null;
+    // The onboard channels are more messages in the file; what was read is complete either way.
+    report["input_read"]["messages_read"] = Value::Null;
+    report["input_read"]["messages_in_file"] = Value::Null;
     for d in report["drones"].as_array_mut().unwrap() {
         d.as_object_mut().unwrap().remove("onboard_setpoint");
     }

@@ -130,7 +130,8 @@ pub fn replay(
         bar: bar.clone(),
     };
     let poses = PoseReader::with_summary(reader, config.reader.clone(), summary);
-    // The log time of the first pose read, set by the reading thread before it hands it over.
+    // The log time of the first pose read, set by the reading thread before it hands it over,
+    // when part of the file before it could not be read (else the first frame is the start).
     let first_log_time = std::sync::OnceLock::new();
     let first_log_time = &first_log_time;
 
@@ -177,7 +178,12 @@ pub fn replay(
                 let incoming = match poses.next_item()? {
                     None => break,
                     Some(ReadItem::Pose(pose)) => {
-                        first_log_time.get_or_init(|| pose.log_time.0);
+                        first_log_time.get_or_init(|| {
+                            let report = poses.report();
+                            let lost = report.unread_count > 0
+                                || report.skips(quadtwin_ingest::SkipReason::CorruptChunk) > 0;
+                            lost.then_some(pose.log_time.0)
+                        });
                         let time_ns = time_of(pose.stamp, pose.log_time);
                         match index.get(&*pose.body) {
                             Some(&drone) => Incoming::Pose {
@@ -259,8 +265,11 @@ pub fn replay(
                 && placement == Placement::CloseThenJoin
             {
                 if !set_up {
-                    let epoch_ns =
-                        time_origin(t0, first_log_time.get().copied(), recording_start_ns);
+                    let epoch_ns = time_origin(
+                        t0,
+                        first_log_time.get().copied().flatten(),
+                        recording_start_ns,
+                    );
                     engine.set_time_origin(epoch_ns);
                     matcher.setup(&engine.setup(
                         config.toml.clone(),
@@ -377,8 +386,9 @@ pub fn replay(
 
 /// Flight time 0 on the clock of the frames: the first frame's time `first_frame_ns`, moved back
 /// by however much later than the recording's own start (the summary's statistics) the first
-/// pose read was logged — so that a lost first chunk does not shift flight time, and with it
-/// the reference's phase. Without the statistics, the first frame.
+/// pose read was logged, when `first_log_ns` is given (part of the file before it was lost) —
+/// so that a lost first chunk does not shift flight time, and with it the reference's phase.
+/// Otherwise (or without the statistics) the first frame.
 fn time_origin(
     first_frame_ns: u64,
     first_log_ns: Option<u64>,
