@@ -124,6 +124,14 @@ impl FlightReader {
         Ok(std::mem::replace(&mut part.head, refill))
     }
 
+    /// Whether any file has so far lost data: a range not read, or a corrupt chunk.
+    pub fn lost_data(&self) -> bool {
+        self.parts.iter().any(|p| {
+            let report = p.reader.report();
+            report.unread_count > 0 || report.skips(crate::report::SkipReason::CorruptChunk) > 0
+        })
+    }
+
     /// The report of everything read: one file's own report, or the files' reports added up.
     pub fn into_report(self) -> IngestReport {
         let several = self.parts.len() > 1;
