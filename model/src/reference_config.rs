@@ -262,14 +262,6 @@ fn file_reference(c: &ReferenceConfig, prefix: &str, ctx: &str) -> Result<Refere
             });
         }
         ("table", Some(TrajectoryData::Table(samples))) => {
-            let smoothing = c.smoothing.unwrap_or(1.0);
-            if !(smoothing > 0.0 && smoothing <= 1.0) {
-                return Err(ModelError::OutOfRange {
-                    key: key("smoothing"),
-                    value: smoothing,
-                    range: "(0, 1]".into(),
-                });
-            }
             let shifted: Vec<TableSample> = samples
                 .iter()
                 .map(|s| TableSample {
@@ -277,7 +269,7 @@ fn file_reference(c: &ReferenceConfig, prefix: &str, ctx: &str) -> Result<Refere
                     ..*s
                 })
                 .collect();
-            PiecewisePolynomial::from_table(&shifted, smoothing).map_err(fit_error)?
+            PiecewisePolynomial::from_table(&shifted).map_err(fit_error)?
         }
         ("polynomial", Some(TrajectoryData::Polynomial(pieces))) => {
             let shifted = pieces
@@ -298,12 +290,6 @@ fn file_reference(c: &ReferenceConfig, prefix: &str, ctx: &str) -> Result<Refere
             });
         }
     };
-    if c.smoothing.is_some() && c.kind != "table" {
-        return Err(ModelError::Invalid {
-            key: key("smoothing"),
-            reason: "only for kind = \"table\"".into(),
-        });
-    }
     Ok(Reference::Piecewise(polynomial))
 }
 

@@ -356,9 +356,6 @@ pub struct ReferenceConfig {
     /// `table`, `polynomial`: added to the file's positions, m (default [0, 0]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub origin_m: Option<[f64; 2]>,
-    /// `table`: smoothing parameter p ∈ (0, 1] of the cubic spline (1 = interpolate).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub smoothing: Option<f64>,
     /// `segments`: the trajectories one after the other.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub segments: Option<Vec<ReferenceConfig>>,

@@ -21,6 +21,9 @@ mod onboard;
 /// The twin's reference read from a recorded reference channel.
 mod reference;
 
+/// Reference trajectories: every kind flown and replayed, tables, malformed trajectory files.
+mod trajectories;
+
 /// `replay --connect` and `--spawn`: streamed over gRPC to a Rerun server on loopback (and
 /// with `--save`).
 mod connect;

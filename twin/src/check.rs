@@ -78,7 +78,7 @@ pub fn formation_report(scenario: &Scenario) -> String {
         "desired-attitude derivatives: {:?}",
         scenario.desired_derivatives
     );
-    let _ = writeln!(out, "reference: {:?}", scenario.reference);
+    let _ = writeln!(out, "reference: {}", scenario.reference.describe());
     let _ = writeln!(
         out,
         "mocap: {:.0} Hz, latency {:.1} ms, {} glitch(es), {} tracking loss(es)",

@@ -2,11 +2,13 @@
 //! the commands of the `quadtwin` CLI (which only parses arguments and calls in here).
 //!
 //! - [`scenario_file`]: reads a scenario TOML file, resolving `extends = "base.toml"`.
+//! - [`trajectory_file`]: the trajectory files of `reference.file` (tables, Crazyswarm CSV).
 //! - [`record`]: runs a simulation and writes what a lab would record to MCAP.
 //! - [`check`]: the formation report of `quadtwin check` (G, eigenvalues, Proposition 5).
 //! - [`twin_config`]: the twin's formation config (`--config`, default the paper's circle).
 //! - [`engine`]: the lockstep twin, its detectors and its output types.
-//! - [`replay`]: a recording through the twin into the sinks.
+//! - [`replay`]: a recording through the twin into the sinks; [`align`]: its
+//!   `reference.start = "auto"`.
 //! - [`onboard`]: the optional onboard attitude channels, paired with the twin's frames.
 //! - [`report`]: the summary table, JSON report and JUnit file.
 //! - [`rerun_sink`]: the Rerun output (entity tree, columnar batches, blueprint);
@@ -14,6 +16,7 @@
 //! - [`live`]: `quadtwin live`, the twin fed frame by frame from Motive over NatNet.
 //! - [`emulator`]: `quadtwin sim --natnet-serve`, a simulated flight streamed as Motive would.
 
+pub mod align;
 pub mod check;
 pub mod emulator;
 pub mod engine;
@@ -25,4 +28,5 @@ pub mod report;
 pub mod rerun_onboard;
 pub mod rerun_sink;
 pub mod scenario_file;
+pub mod trajectory_file;
 pub mod twin_config;

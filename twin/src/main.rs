@@ -443,6 +443,7 @@ fn replay_command(
     drop(fanout);
     let mut summary = report_sink.report();
     summary.input_skips = stats.skips.clone();
+    summary.reference_alignment = stats.alignment;
     if let Some(offset) = stats.truncated_at_offset {
         summary.input_skips.insert(
             format!("truncated file: the last record, at byte {offset}, is cut off"),
@@ -505,6 +506,14 @@ fn live_command(
         return Err(input(anyhow::anyhow!("--duration-s {d}: must be > 0")));
     }
     let config = twin_config(config, threshold_deg)?;
+    if config.auto_start {
+        return Err(input(anyhow::anyhow!(
+            "{}: reference.start = \"auto\" is estimated by replay only for now; for live, give \
+             \"first-frame\" or {{ offset_s = … }} (e.g. the offset a replay of a rehearsal \
+             reported)",
+            config.origin
+        )));
+    }
     create_output_parents(report_args, rerun_args, record.as_deref())?;
     let client = natnet::ClientConfig {
         server_ip: natnet_args.server,

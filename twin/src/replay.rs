@@ -81,6 +81,8 @@ pub struct ReplayStats {
     pub skips: BTreeMap<String, u64>,
     /// Set when the file ended in the middle of a record (what came before was replayed).
     pub truncated_at_offset: Option<u64>,
+    /// The estimated start of the reference (`reference.start = "auto"`).
+    pub alignment: Option<crate::align::AlignmentReport>,
 }
 
 /// Counts the bytes read, for the progress bar.
@@ -132,8 +134,14 @@ pub fn replay(
         .enumerate()
         .map(|(i, n)| (n.as_str(), i))
         .collect();
-    let mut engine = Engine::new(config.scenario.clone(), config.params.clone())?;
     let mut stats = ReplayStats::default();
+    let mut scenario = config.scenario.clone();
+    if config.auto_start {
+        let (shifted, alignment) = crate::align::align_replay(path, config)?;
+        scenario.reference = shifted;
+        stats.alignment = Some(alignment);
+    }
+    let mut engine = Engine::new(scenario, config.params.clone())?;
     let mut unknown: BTreeMap<Arc<str>, u64> = BTreeMap::new();
     let mut duplicates = 0u64;
 

@@ -189,6 +189,9 @@ pub struct Report {
     /// For `quadtwin live`: what the session received, dropped and measured.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub live: Option<crate::live::LiveSessionReport>,
+    /// The estimated start of the reference (`reference.start = "auto"`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reference_alignment: Option<crate::align::AlignmentReport>,
 }
 
 impl Report {
@@ -326,6 +329,7 @@ impl ReportSink {
             events,
             input_skips: Default::default(),
             live: None,
+            reference_alignment: None,
         }
     }
 }
@@ -416,6 +420,18 @@ pub fn terminal_table(report: &Report) -> String {
         "{} frames, {:.1} s; pitch/roll threshold {:.2}°",
         report.frames, report.duration_s, report.threshold_deg
     );
+    if let Some(a) = &report.reference_alignment {
+        let _ = writeln!(
+            out,
+            "reference start (auto): {:.4} s after the first frame ± {:.1} ms (leaders moved at \
+             {:.2} s; {} samples, reference error {:.3} m rms)",
+            a.offset_s,
+            a.sigma_s * 1e3,
+            a.onset_s,
+            a.samples,
+            a.rms_error_m
+        );
+    }
     let _ = writeln!(
         out,
         "{:<8} {:>22} {:>22} {:>14} {:>5} {:>5} {:>5}",

@@ -40,6 +40,14 @@ pub enum ScenarioFileError {
         /// What is wrong.
         reason: String,
     },
+    /// A trajectory file of `reference.file` is unreadable or malformed.
+    #[error("{path}: {error}")]
+    Trajectory {
+        /// The scenario file.
+        path: PathBuf,
+        /// What is wrong with the trajectory file (naming its line and column).
+        error: crate::trajectory_file::TrajectoryFileError,
+    },
     /// The merged scenario does not fit the schema or fails validation.
     #[error("{path}: {error}")]
     Invalid {
@@ -73,15 +81,45 @@ pub fn load(path: &Path) -> Result<LoadedScenario, ScenarioFileError> {
     Ok(LoadedScenario { config, scenario })
 }
 
-/// Loads the configuration at `path` (with its `extends`), checking its keys but not
-/// validating it as a simulation (the twin's config does that itself: its reference may be a
-/// recorded channel).
+/// Loads the configuration at `path` (with its `extends`) and the trajectory files its
+/// reference names, checking its keys but not validating it as a simulation (the twin's config
+/// does that itself: its reference may be a recorded channel).
 pub fn load_config(path: &Path) -> Result<ScenarioConfig, ScenarioFileError> {
     let table = load_table(path, 0)?;
-    ScenarioConfig::from_table(table).map_err(|error| ScenarioFileError::Invalid {
-        path: path.to_owned(),
-        error,
-    })
+    let mut config =
+        ScenarioConfig::from_table(table).map_err(|error| ScenarioFileError::Invalid {
+            path: path.to_owned(),
+            error,
+        })?;
+    // Paths were made relative to the files that name them while loading (below).
+    crate::trajectory_file::load_into(&mut config, Path::new("")).map_err(|error| {
+        ScenarioFileError::Trajectory {
+            path: path.to_owned(),
+            error,
+        }
+    })?;
+    Ok(config)
+}
+
+/// Makes `reference.file` (and its segments') relative to the folder of the file naming it.
+fn resolve_trajectory_paths(table: &mut toml::Table, dir: &Path) {
+    let Some(toml::Value::Table(reference)) = table.get_mut("reference") else {
+        return;
+    };
+    let rebase = |t: &mut toml::Table| {
+        if let Some(toml::Value::String(file)) = t.get_mut("file")
+            && Path::new(file.as_str()).is_relative()
+        {
+            *file = dir.join(&*file).to_string_lossy().into_owned();
+        }
+    };
+    rebase(reference);
+    if let Some(toml::Value::Array(segments)) = reference.get_mut("segments") {
+        segments
+            .iter_mut()
+            .filter_map(toml::Value::as_table_mut)
+            .for_each(rebase);
+    }
 }
 
 fn load_table(path: &Path, depth: usize) -> Result<toml::Table, ScenarioFileError> {
@@ -95,6 +133,7 @@ fn load_table(path: &Path, depth: usize) -> Result<toml::Table, ScenarioFileErro
                 path: path.to_owned(),
                 message: e.to_string(),
             })?;
+    resolve_trajectory_paths(&mut table, path.parent().unwrap_or(Path::new("")));
     let Some(base) = table.remove("extends") else {
         return Ok(table);
     };

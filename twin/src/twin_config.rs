@@ -7,6 +7,7 @@ use std::path::Path;
 
 use anyhow::Context as _;
 use quadtwin_ingest::{OnboardChannel, OnboardKind, ReaderOptions, TimeSource, UpAxis};
+use quadtwin_model::reference_config::ReferenceStart;
 use quadtwin_model::scenario::{ReferenceConfig, Scenario, ScenarioConfig};
 
 use crate::engine::TwinParams;
@@ -30,6 +31,9 @@ pub struct TwinConfig {
     pub reader: ReaderOptions,
     /// The recorded reference channel, when `reference.kind = "channel"`.
     pub reference_channel: Option<ReferenceChannel>,
+    /// `reference.start = "auto"`: the reference's start is estimated from the recording
+    /// ([`crate::align`]); `scenario.reference` is then the unshifted trajectory.
+    pub auto_start: bool,
 }
 
 /// `reference.kind = "channel"`: r(t) read from the recording.
@@ -59,6 +63,7 @@ pub fn load(path: Option<&Path>) -> anyhow::Result<TwinConfig> {
 fn from_config(origin: String, config: ScenarioConfig) -> anyhow::Result<TwinConfig> {
     // A recorded reference is validated here; the rest with a placeholder in its place.
     let mut checked = config.clone();
+    let auto_start = take_auto_start(&origin, &mut checked)?;
     let reference_channel = reference_channel(&origin, &mut checked)?;
     if !config.faults.is_empty() {
         anyhow::bail!(
@@ -111,7 +116,31 @@ fn from_config(origin: String, config: ScenarioConfig) -> anyhow::Result<TwinCon
         params,
         reader,
         reference_channel,
+        auto_start,
     })
+}
+
+/// Takes `reference.start = "auto"` out of `config` (the model resolves the other starts);
+/// a recorded channel has its own clock and takes no start.
+fn take_auto_start(origin: &str, config: &mut ScenarioConfig) -> anyhow::Result<bool> {
+    let r = &mut config.reference;
+    let Some(start) = &r.start else {
+        return Ok(false);
+    };
+    if r.kind == "channel" {
+        anyhow::bail!(
+            "{origin}: reference.start: not for kind = \"channel\" (its samples carry their own \
+             times)"
+        );
+    }
+    let start = start
+        .resolve("reference.start")
+        .with_context(|| origin.to_owned())?;
+    if start == ReferenceStart::Auto {
+        r.start = None;
+        return Ok(true);
+    }
+    Ok(false)
 }
 
 /// Takes `reference.kind = "channel"` out of `config` (leaving a fixed placeholder, which the

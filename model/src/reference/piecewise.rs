@@ -1,13 +1,11 @@
 //! Piecewise-polynomial references: Crazyswarm / uav_trajectories polynomials as uploaded, and
 //! sampled tables turned into splines with continuous r̈.
 //!
-//! A table of positions alone becomes a cubic smoothing spline (de Boor's, via the `csaps`
-//! crate): with `smoothing = 1` it interpolates the samples (the natural cubic spline, r̈ = 0 at
-//! both ends), with `smoothing` < 1 it trades closeness for smoothness. Its r̈ is continuous
-//! and piecewise linear. Interpolation error on a smooth path sampled every h: at most
+//! A table of positions alone becomes the natural cubic spline through the samples (r̈ = 0 at
+//! both ends; r̈ continuous and piecewise linear). Interpolation error on a smooth path sampled every h: at most
 //! (3/8)·h²·max|r⁽⁴⁾| in r̈ away from the ends (and (5/384)·h⁴·max|r⁽⁴⁾| in r). Noise of
-//! σ on the samples reaches r̈ at the knots as [`NOISE_GAIN_ACCELERATION`]·σ/h² (interpolating
-//! spline, uniform h): a noisy table wants `smoothing` < 1 or a coarser sampling. A table with
+//! σ on the samples reaches r̈ at the knots as [`NOISE_GAIN_ACCELERATION`]·σ/h² (uniform h): a
+//! noisy table wants a coarser sampling or its ṙ, r̈ columns. A table with
 //! velocities and accelerations becomes a quintic Hermite spline through r, ṙ, r̈ at every
 //! sample (exact there, C² everywhere); with velocities only, the accelerations at the samples
 //! are those of the interpolating cubic spline through the velocities.
@@ -86,28 +84,22 @@ impl PiecewisePolynomial {
         Ok(Self { breaks_s, pieces })
     }
 
-    /// A spline through a table (see the module's documentation); `smoothing` ∈ (0, 1] applies
-    /// to a table of positions alone (1 = interpolate).
-    pub fn from_table(samples: &[TableSample], smoothing: f64) -> Result<Self, ModelError> {
+    /// A spline through a table (see the module's documentation).
+    pub fn from_table(samples: &[TableSample]) -> Result<Self, ModelError> {
         check_samples(samples)?;
-        if !(smoothing > 0.0 && smoothing <= 1.0) {
-            return Err(ModelError::SplineFit(format!(
-                "smoothing = {smoothing}: must be in (0, 1]"
-            )));
-        }
         let with_velocity = samples.iter().all(|s| s.velocity_m_s.is_some());
         let with_acceleration = samples.iter().all(|s| s.acceleration_m_s2.is_some());
         let pieces = if !with_velocity {
             let t: Vec<f64> = samples.iter().map(|s| s.t_s).collect();
             let p: Vec<Vector2<f64>> = samples.iter().map(|s| s.position_m).collect();
-            cubic_spline_pieces(&t, &p, smoothing)?
+            cubic_spline_pieces(&t, &p)
         } else {
             let v: Vec<Vector2<f64>> = samples.iter().filter_map(|s| s.velocity_m_s).collect();
             let a: Vec<Vector2<f64>> = if with_acceleration {
                 samples.iter().filter_map(|s| s.acceleration_m_s2).collect()
             } else {
                 let t: Vec<f64> = samples.iter().map(|s| s.t_s).collect();
-                knot_derivatives(&t, &cubic_spline_pieces(&t, &v, 1.0)?)
+                knot_derivatives(&t, &cubic_spline_pieces(&t, &v))
             };
             samples
                 .windows(2)
@@ -223,44 +215,49 @@ fn check_samples(samples: &[TableSample]) -> Result<(), ModelError> {
     Ok(())
 }
 
-/// The cubic smoothing spline of `values` at `t`, as pieces in ascending local powers.
-fn cubic_spline_pieces(
-    t: &[f64],
-    values: &[Vector2<f64>],
-    smoothing: f64,
-) -> Result<Vec<PolynomialPiece>, ModelError> {
+/// The natural cubic spline through `values` at `t` (r̈ = 0 at both ends), as pieces in
+/// ascending local powers: the knots' second derivatives M from the tridiagonal system
+/// h₋M₋ + 2(h₋ + h)M + hM₊ = 6(Δ/h − Δ₋/h₋), solved by the Thomas algorithm.
+fn cubic_spline_pieces(t: &[f64], values: &[Vector2<f64>]) -> Vec<PolynomialPiece> {
     let n = t.len();
-    let mut data = Vec::with_capacity(2 * n);
-    data.extend(values.iter().map(|v| v.x));
-    data.extend(values.iter().map(|v| v.y));
-    let y = ndarray::Array2::from_shape_vec((2, n), data)
-        .map_err(|e| ModelError::SplineFit(e.to_string()))?;
-    let x = ndarray::Array1::from(t.to_vec());
-    let fitted = csaps::CubicSmoothingSpline::new(&x, &y)
-        .with_smooth(smoothing)
-        .make()
-        .map_err(|e| ModelError::SplineFit(e.to_string()))?;
-    let spline = fitted
-        .spline()
-        .ok_or_else(|| ModelError::SplineFit("no spline made".into()))?;
-    let (order, pieces, coeffs) = (spline.order(), spline.pieces(), spline.coeffs());
-    // csaps keeps the pp-form of MATLAB: coefficient k (highest power first) of piece j of
-    // dimension d at coeffs[(d, k·pieces + j)], in powers of (t − breaks[j]).
-    Ok((0..pieces)
-        .map(|j| {
+    let h: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
+    let slope: Vec<Vector2<f64>> = (0..n - 1)
+        .map(|i| (values[i + 1] - values[i]) / h[i])
+        .collect();
+    let mut m = vec![Vector2::zeros(); n];
+    if n > 2 {
+        // Forward sweep over the interior knots 1..n−1, then back substitution.
+        let mut diag = vec![0.0; n];
+        let mut rhs = vec![Vector2::zeros(); n];
+        for i in 1..n - 1 {
+            diag[i] = 2.0 * (h[i - 1] + h[i]);
+            rhs[i] = (slope[i] - slope[i - 1]) * 6.0;
+            if i > 1 {
+                let w = h[i - 1] / diag[i - 1];
+                diag[i] -= w * h[i - 1];
+                rhs[i] = rhs[i] - rhs[i - 1] * w;
+            }
+        }
+        for i in (1..n - 1).rev() {
+            m[i] = (rhs[i] - m[i + 1] * h[i]) / diag[i];
+        }
+    }
+    (0..n - 1)
+        .map(|i| {
+            let b = slope[i] - (m[i] * 2.0 + m[i + 1]) * (h[i] / 6.0);
+            let c3 = (m[i + 1] - m[i]) / (6.0 * h[i]);
             let mut piece = PolynomialPiece {
-                duration_s: t[j + 1] - t[j],
+                duration_s: h[i],
                 x: [0.0; MAX_COEFFICIENTS],
                 y: [0.0; MAX_COEFFICIENTS],
             };
-            for k in 0..order {
-                let power = order - 1 - k;
-                piece.x[power] = coeffs[(0, k * pieces + j)];
-                piece.y[power] = coeffs[(1, k * pieces + j)];
+            for (k, c) in [values[i], b, m[i] / 2.0, c3].into_iter().enumerate() {
+                piece.x[k] = c.x;
+                piece.y[k] = c.y;
             }
             piece
         })
-        .collect())
+        .collect()
 }
 
 /// The first derivative of a spline at each knot (the last piece's end for the last).

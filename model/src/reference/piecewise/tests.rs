@@ -87,7 +87,7 @@ fn quintic_hermite_meets_both_ends() {
 fn positions_table_interpolation_error_is_within_the_stated_bound() {
     let r = circle();
     let h = 0.02;
-    let table = PiecewisePolynomial::from_table(&table_of(&r, 1.0 / h, 16.0, false), 1.0).unwrap();
+    let table = PiecewisePolynomial::from_table(&table_of(&r, 1.0 / h, 16.0, false)).unwrap();
     // |r⁽⁴⁾| of the circle at cruise is R ω⁴; during the ramps the jerk terms add to it,
     // bounded here by 3× (checked numerically below with differences of r̈).
     let omega: f64 = 1.35;
@@ -123,7 +123,7 @@ fn tables_with_derivatives_are_exact_at_the_samples() {
     let r = circle();
     for derivatives in [true] {
         let table =
-            PiecewisePolynomial::from_table(&table_of(&r, 20.0, 16.0, derivatives), 1.0).unwrap();
+            PiecewisePolynomial::from_table(&table_of(&r, 20.0, 16.0, derivatives)).unwrap();
         for t in [3.0, 3.05, 8.5, 13.0] {
             let (exact, fit) = (r.sample(t), table.sample(t));
             assert!((exact.acceleration_m_s2 - fit.acceleration_m_s2).norm() < 1e-9);
@@ -135,7 +135,7 @@ fn tables_with_derivatives_are_exact_at_the_samples() {
     // Velocities only: accelerations from the spline through them.
     let mut only_v = table_of(&r, 50.0, 16.0, true);
     only_v.iter_mut().for_each(|s| s.acceleration_m_s2 = None);
-    let table = PiecewisePolynomial::from_table(&only_v, 1.0).unwrap();
+    let table = PiecewisePolynomial::from_table(&only_v).unwrap();
     let (exact, fit) = (r.sample(8.51), table.sample(8.51));
     assert!((exact.position_m - fit.position_m).norm() < 1e-7);
     assert!((exact.acceleration_m_s2 - fit.acceleration_m_s2).norm() < 1e-2);
@@ -155,35 +155,27 @@ fn noise_on_the_samples_reaches_the_acceleration_as_stated() {
             acceleration_m_s2: None,
         })
         .collect();
-    let table = PiecewisePolynomial::from_table(&samples, 1.0).unwrap();
+    let table = PiecewisePolynomial::from_table(&samples).unwrap();
     let interior: Vec<f64> = (100..3900)
         .map(|k| table.sample(k as f64 * h).acceleration_m_s2.x)
         .collect();
     let rms = (interior.iter().map(|a| a * a).sum::<f64>() / interior.len() as f64).sqrt();
     let stated = NOISE_GAIN_ACCELERATION * 1e-3 / (h * h);
     assert!((rms / stated - 1.0).abs() < 0.1, "{rms} vs {stated}");
-    // Smoothing (p < 1) brings it down.
-    let smooth = PiecewisePolynomial::from_table(&samples, 0.5).unwrap();
-    let rms_smooth = ((100..3900)
-        .map(|k| smooth.sample(k as f64 * h).acceleration_m_s2.x.powi(2))
-        .sum::<f64>()
-        / 3800.0)
-        .sqrt();
-    assert!(rms_smooth < rms / 10.0, "{rms_smooth} vs {rms}");
 }
 
 #[test]
 fn bad_tables_and_pieces_name_the_sample_or_piece() {
     let mut samples = table_of(&circle(), 10.0, 2.0, false);
     samples[5].t_s = samples[4].t_s;
-    let err = PiecewisePolynomial::from_table(&samples, 1.0).unwrap_err();
+    let err = PiecewisePolynomial::from_table(&samples).unwrap_err();
     assert!(
         matches!(err, ModelError::TrajectoryEntry { index: 5, .. }),
         "{err}"
     );
     samples[5].t_s = 0.45;
     samples[7].position_m.x = f64::NAN;
-    let err = PiecewisePolynomial::from_table(&samples, 1.0).unwrap_err();
+    let err = PiecewisePolynomial::from_table(&samples).unwrap_err();
     assert!(
         matches!(err, ModelError::TrajectoryEntry { index: 7, .. }),
         "{err}"
