@@ -24,6 +24,9 @@ mod reference;
 /// Judging only what can be judged: joining mid-manoeuvre, gaps in the inputs.
 mod judging;
 
+/// Reference trajectories: every kind flown and replayed, tables, malformed trajectory files.
+mod trajectories;
+
 /// `replay --connect` and `--spawn`: streamed over gRPC to a Rerun server on loopback (and
 /// with `--save`).
 mod connect;

@@ -526,6 +526,7 @@ fn replay_command(
     summary.input_skips = stats.skips.clone();
     summary.missing_drones = stats.missing_drones.clone();
     summary.recording = flight_input::recording_info(&source);
+    summary.reference_alignment = stats.alignment;
     if let Some(offset) = stats.truncated_at_offset {
         summary.input_skips.insert(
             format!("truncated file: the last record, at byte {offset}, is cut off"),
@@ -622,6 +623,14 @@ fn live_command(
         }
         (None, None) => None,
     };
+    if config.auto_start {
+        return Err(input(anyhow::anyhow!(
+            "{}: reference.start = \"auto\" is estimated by replay only for now; for live, give \
+             \"first-frame\" or {{ offset_s = … }} (e.g. the offset a replay of a rehearsal \
+             reported)",
+            config.origin
+        )));
+    }
     create_output_parents(report_args, rerun_args, record.as_deref())?;
     let client = natnet::ClientConfig {
         server_ip: natnet_args.server,

@@ -86,6 +86,8 @@ pub struct ReplayStats {
     /// Configured drones without a pose in the recording, left out of the twin
     /// (`--allow-missing-drones`).
     pub missing_drones: Vec<String>,
+    /// The estimated start of the reference (`reference.start = "auto"`).
+    pub alignment: Option<crate::align::AlignmentReport>,
 }
 
 /// How a replay treats its input.
@@ -149,8 +151,14 @@ pub fn replay(
         .enumerate()
         .map(|(i, n)| (n.as_str(), i))
         .collect();
-    let mut engine = Engine::new(config.scenario.clone(), config.params.clone())?;
     let mut stats = ReplayStats::default();
+    let mut scenario = config.scenario.clone();
+    if config.auto_start {
+        let (shifted, alignment) = crate::align::align_replay(path, config)?;
+        scenario.reference = shifted;
+        stats.alignment = Some(alignment);
+    }
+    let mut engine = Engine::new(scenario, config.params.clone())?;
     let mut unknown: BTreeMap<Arc<str>, u64> = BTreeMap::new();
     let mut duplicates = 0u64;
 

@@ -207,6 +207,9 @@ pub struct Report {
     /// For `quadtwin replay`: how much of the recording was read (`complete` or `partial`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub input_read: Option<crate::input_status::InputRead>,
+    /// The estimated start of the reference (`reference.start = "auto"`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reference_alignment: Option<crate::align::AlignmentReport>,
 }
 
 impl Report {
@@ -349,6 +352,7 @@ impl ReportSink {
             recording: None,
             live: None,
             input_read: None,
+            reference_alignment: None,
         }
     }
 }
@@ -440,6 +444,18 @@ pub fn terminal_table(report: &Report) -> String {
         "{} frames, {:.1} s; pitch/roll threshold {:.2}°",
         report.frames, report.duration_s, report.threshold_deg
     );
+    if let Some(a) = &report.reference_alignment {
+        let _ = writeln!(
+            out,
+            "reference start (auto): {:.4} s after the first frame ± {:.1} ms (leaders moved at \
+             {:.2} s; {} samples, reference error {:.3} m rms)",
+            a.offset_s,
+            a.sigma_s * 1e3,
+            a.onset_s,
+            a.samples,
+            a.rms_error_m
+        );
+    }
     let _ = writeln!(
         out,
         "{:<8} {:>22} {:>22} {:>14} {:>5} {:>5} {:>5}",
