@@ -2,13 +2,10 @@
 //! positions, and [`estimate_start`] fits when the reference started (the whole flight is used).
 
 use std::collections::HashMap;
-use std::fs::File;
-use std::io::BufReader;
-use std::path::Path;
 
 use anyhow::Context as _;
 use nalgebra::Vector2;
-use quadtwin_ingest::{PoseReader, ReadItem, TimeSource};
+use quadtwin_ingest::{FlightReader, FlightSource, ReadItem, TimeSource};
 use quadtwin_model::alignment::{LeaderTrack, TimeShift, estimate_start};
 use quadtwin_model::reference::Reference;
 use serde::Serialize;
@@ -42,10 +39,10 @@ impl From<TimeShift> for AlignmentReport {
     }
 }
 
-/// Reads the leaders of `config` from the recording at `path` and estimates the start of its
+/// Reads the leaders of `config` from the flight of `source` and estimates the start of its
 /// reference; returns the reference shifted accordingly and the estimate.
 pub fn align_replay(
-    path: &Path,
+    source: &FlightSource,
     config: &TwinConfig,
 ) -> anyhow::Result<(Reference, AlignmentReport)> {
     let scenario = &config.scenario;
@@ -69,11 +66,7 @@ pub fn align_replay(
         .enumerate()
         .map(|(k, i)| (i, k))
         .collect();
-    let file = File::open(path).with_context(|| format!("opening {}", path.display()))?;
-    let mut poses = PoseReader::new(
-        BufReader::with_capacity(1 << 16, file),
-        config.reader.clone(),
-    );
+    let mut poses = FlightReader::open(source, &config.reader)?;
     let mut first_ns: Option<u64> = None;
     let mut raw: Vec<(usize, u64, Vector2<f64>)> = Vec::new();
     while let Some(item) = poses.next_item()? {
@@ -100,7 +93,7 @@ pub fn align_replay(
         tracks[k].samples.push((t, p));
     }
     let shift = estimate_start(&scenario.reference, &tracks, None)
-        .with_context(|| format!("{}: {}", path.display(), config.origin))?;
+        .with_context(|| format!("{}: {}", source.label(), config.origin))?;
     let shifted = Reference::Shifted {
         offset_s: shift.offset_s,
         inner: Box::new(scenario.reference.clone()),

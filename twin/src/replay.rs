@@ -154,7 +154,7 @@ pub fn replay(
     let mut stats = ReplayStats::default();
     let mut scenario = config.scenario.clone();
     if config.auto_start {
-        let (shifted, alignment) = crate::align::align_replay(path, config)?;
+        let (shifted, alignment) = crate::align::align_replay(source, config)?;
         scenario.reference = shifted;
         stats.alignment = Some(alignment);
     }
