@@ -112,11 +112,22 @@ fn rejected(args: &[&str]) -> String {
 
 /// Asserts two reports tell the same flight: every number (residuals, formation errors, event
 /// times and peaks) within [`TOLERANCE`], every string equal; what names the input is not
-/// compared.
+/// compared, nor the input's message counts.
 fn assert_same_flight(a: &Value, b: &Value, what: &str, path: &str) {
     match (a, b) {
         (Value::Object(x), Value::Object(y)) => {
-            let skip = ["input", "input_skips", "recording", "text"];
+            // What names the input, and how many messages of what kind its files hold and
+            // whether a summary could be used (files of other writers differ there); the
+            // frames and the complete/partial status are compared.
+            let skip = [
+                "input",
+                "input_skips",
+                "recording",
+                "text",
+                "messages_read",
+                "messages_in_file",
+                "summary",
+            ];
             let keys = |m: &serde_json::Map<String, Value>| -> Vec<String> {
                 m.keys()
                     .filter(|k| !skip.contains(&k.as_str()))
