@@ -89,6 +89,7 @@ fn used_width(record: &Record) -> usize {
 }
 
 #[cfg(test)]
+#[allow(clippy::float_cmp)] // the numbers parsed from text are exact
 mod tests {
     use super::*;
 

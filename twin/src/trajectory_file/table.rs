@@ -105,6 +105,7 @@ fn columns(names: &[String], line: u64) -> Result<[Option<usize>; 7], ParseError
 }
 
 #[cfg(test)]
+#[allow(clippy::float_cmp)] // the numbers parsed from text are exact
 mod tests {
     use super::*;
 
