@@ -502,7 +502,7 @@ fn replay_command(
     report_args: &ReportArgs,
     rerun_args: &RerunArgs,
 ) -> Result<(), Failure> {
-    use quadtwin_twin::{flight_input, replay, report};
+    use quadtwin_twin::{replay, report};
     let config = twin_config(options.config, options.threshold_deg)?;
     let source = quadtwin_ingest::FlightSource::resolve(flight).map_err(input)?;
     let replay_options = replay::ReplayOptions {
@@ -523,17 +523,7 @@ fn replay_command(
     let stats = replay::replay(&source, &config, &mut fanout, replay_options).map_err(input)?;
     drop(fanout);
     let mut summary = report_sink.report();
-    summary.input_skips = stats.skips.clone();
-    summary.missing_drones = stats.missing_drones.clone();
-    summary.recording = flight_input::recording_info(&source);
-    summary.reference_alignment = stats.alignment;
-    if let Some(offset) = stats.truncated_at_offset {
-        summary.input_skips.insert(
-            format!("truncated file: the last record, at byte {offset}, is cut off"),
-            1,
-        );
-    }
-    summary.input_read = Some(stats.input_read.clone());
+    stats.fill_report(&mut summary, &source);
     write_summary(&summary, report_args, rerun_args)?;
     say!("{}", stats.input_read.terminal_lines());
     if options.fail_on_partial && stats.input_read.is_partial() {
@@ -603,34 +593,7 @@ fn live_command(
         return Err(input(anyhow::anyhow!("--duration-s {d}: must be > 0")));
     }
     let config = twin_config(config, threshold_deg)?;
-    let reference_udp = match (&config.reference_channel, reference_udp) {
-        (Some(channel), Some(address)) => Some((address, channel.window_s)),
-        (Some(channel), None) => {
-            return Err(input(anyhow::anyhow!(
-                "{}: reference.kind = \"channel\" (topic {}) needs the reference live: start \
-                 quadtwin live with --reference-udp IP:PORT and publish r(t) there (see the \
-                 README's \"Live reference stream\"), or use an analytic reference kind",
-                config.origin,
-                channel.topic
-            )));
-        }
-        (None, Some(address)) => {
-            return Err(input(anyhow::anyhow!(
-                "--reference-udp {address}: {} has an analytic reference; set reference.kind = \
-                 \"channel\" in the config to take r(t) from the stream",
-                config.origin
-            )));
-        }
-        (None, None) => None,
-    };
-    if config.auto_start {
-        return Err(input(anyhow::anyhow!(
-            "{}: reference.start = \"auto\" is estimated by replay only for now; for live, give \
-             \"first-frame\" or {{ offset_s = … }} (e.g. the offset a replay of a rehearsal \
-             reported)",
-            config.origin
-        )));
-    }
+    let reference_udp = live::reference::live_reference(&config, reference_udp).map_err(input)?;
     create_output_parents(report_args, rerun_args, record.as_deref())?;
     let client = natnet::ClientConfig {
         server_ip: natnet_args.server,

@@ -90,6 +90,25 @@ pub struct ReplayStats {
     pub alignment: Option<crate::align::AlignmentReport>,
 }
 
+impl ReplayStats {
+    /// Adds what the replay learnt of its input to `report` (made by the report sink): the
+    /// skips, a cut-off file, how much was read, the drones left out, the bag's description and
+    /// the estimated reference start.
+    pub fn fill_report(&self, report: &mut crate::report::Report, source: &FlightSource) {
+        report.input_skips = self.skips.clone();
+        if let Some(offset) = self.truncated_at_offset {
+            report.input_skips.insert(
+                format!("truncated file: the last record, at byte {offset}, is cut off"),
+                1,
+            );
+        }
+        report.missing_drones = self.missing_drones.clone();
+        report.recording = flight_input::recording_info(source);
+        report.reference_alignment = self.alignment;
+        report.input_read = Some(self.input_read.clone());
+    }
+}
+
 /// How a replay treats its input.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct ReplayOptions {

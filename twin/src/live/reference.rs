@@ -24,6 +24,43 @@ use quadtwin_ingest::reference_stream::{
 };
 use serde::Serialize;
 
+use crate::twin_config::TwinConfig;
+
+/// What the live monitor takes its reference from, checked against the config: the stream's
+/// address and the causal fit window when the config names a channel and `--reference-udp`
+/// gives one; `None` for an analytic reference. An error that says what to do for a channel
+/// without a stream, a stream without a channel, or `reference.start = "auto"` (replay only).
+pub fn live_reference(
+    config: &TwinConfig,
+    reference_udp: Option<SocketAddr>,
+) -> anyhow::Result<Option<(SocketAddr, f64)>> {
+    let stream = match (&config.reference_channel, reference_udp) {
+        (Some(channel), Some(address)) => Some((address, channel.window_s)),
+        (Some(channel), None) => anyhow::bail!(
+            "{}: reference.kind = \"channel\" (topic {}) needs the reference live: start \
+             quadtwin live with --reference-udp IP:PORT and publish r(t) there (see the \
+             README's \"Live reference stream\"), or use an analytic reference kind",
+            config.origin,
+            channel.topic
+        ),
+        (None, Some(address)) => anyhow::bail!(
+            "--reference-udp {address}: {} has an analytic reference; set reference.kind = \
+             \"channel\" in the config to take r(t) from the stream",
+            config.origin
+        ),
+        (None, None) => None,
+    };
+    if config.auto_start {
+        anyhow::bail!(
+            "{}: reference.start = \"auto\" is estimated by replay only for now; for live, give \
+             \"first-frame\" or {{ offset_s = … }} (e.g. the offset a replay of a rehearsal \
+             reported)",
+            config.origin
+        );
+    }
+    Ok(stream)
+}
+
 /// Samples that may wait for the first frame before the oldest is dropped.
 pub const MAX_WAITING_SAMPLES: usize = 4096;
 
