@@ -221,16 +221,11 @@ fn a_2_khz_recording_replays_every_frame() {
     )
     .unwrap();
     let flight = dir.path().join("fast.mcap");
-    quadtwin_ok(&[
-        "sim",
-        scenario.to_str().unwrap(),
-        "--out",
-        flight.to_str().unwrap(),
-        "--duration-s",
-        "1",
-        "--mocap-rate-hz",
-        "2000",
-    ]);
+    simulate(
+        &scenario,
+        &flight,
+        &["--duration-s", "1", "--mocap-rate-hz", "2000"],
+    );
     let (_, report) = replay_report(&flight, &[]);
     let frames = report["frames"].as_u64().unwrap();
     assert!(frames >= 1995, "{frames} of ~2001 frames at 2 kHz");

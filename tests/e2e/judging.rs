@@ -12,7 +12,7 @@ use quadtwin_ingest::{
 use serde_json::Value;
 
 use crate::reference::channel_config;
-use crate::support::{quadtwin_ok, replay_report, root, scenario};
+use crate::support::{replay_report, root, scenario, simulate};
 
 /// What [`rewrite`] does with a pose.
 enum Edit {
@@ -230,17 +230,17 @@ fn circle_with_reference() -> &'static PathBuf {
         .get_or_init(|| {
             let dir = tempfile::tempdir().unwrap();
             let flight = dir.path().join("circle-reference.mcap");
-            quadtwin_ok(&[
-                "sim",
-                scenario("paper-circle.toml").to_str().unwrap(),
-                "--out",
-                flight.to_str().unwrap(),
-                "--duration-s",
-                "16",
-                "--truth-every",
-                "240",
-                "--record-reference",
-            ]);
+            simulate(
+                &scenario("paper-circle.toml"),
+                &flight,
+                &[
+                    "--duration-s",
+                    "16",
+                    "--truth-every",
+                    "240",
+                    "--record-reference",
+                ],
+            );
             (dir, flight)
         })
         .1

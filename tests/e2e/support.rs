@@ -52,6 +52,18 @@ pub fn quadtwin_ok(args: &[&str]) -> String {
     String::from_utf8(out.stdout).unwrap()
 }
 
+/// `quadtwin sim SCENARIO --out OUT EXTRA…`, asserting success (the simulated flight is `out`).
+pub fn simulate(scenario: &Path, out: &Path, extra: &[&str]) {
+    let mut args = vec![
+        "sim",
+        scenario.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    quadtwin_ok(&args);
+}
+
 pub use quadtwin_test_support::python;
 
 /// The official Python reader's summary of an MCAP file (scripts/pytools/mcap_summary.py).

@@ -8,7 +8,7 @@ use std::sync::OnceLock;
 
 use serde_json::Value;
 
-use crate::support::{quadtwin, quadtwin_ok, replay_report, scenario};
+use crate::support::{quadtwin, replay_report, scenario, simulate};
 
 /// Mocap rate of these flights (the paper's 240 Hz would double the replay time).
 const RATE_HZ: &str = "120";
@@ -23,16 +23,11 @@ fn flights_dir() -> &'static Path {
 fn flight(name: &str, scenario_path: &Path, cell: &'static OnceLock<PathBuf>) -> &'static Path {
     cell.get_or_init(|| {
         let out = flights_dir().join(format!("{name}.mcap"));
-        quadtwin_ok(&[
-            "sim",
-            scenario_path.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--mocap-rate-hz",
-            RATE_HZ,
-            "--truth-every",
-            "16",
-        ]);
+        simulate(
+            scenario_path,
+            &out,
+            &["--mocap-rate-hz", RATE_HZ, "--truth-every", "16"],
+        );
         out
     })
 }
