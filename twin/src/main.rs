@@ -402,16 +402,17 @@ fn run(cli: Cli) -> Result<(), Failure> {
             threshold_deg,
             report,
             rerun,
-        } => live_command(
-            config.as_deref(),
-            &natnet,
-            duration_s,
-            record,
-            (queue_frames, reference_udp),
-            threshold_deg,
-            &report,
-            &rerun,
-        ),
+        } => {
+            let options = LiveOptions {
+                config: config.as_deref(),
+                duration_s,
+                record,
+                queue_frames,
+                reference_udp,
+                threshold_deg,
+            };
+            live_command(options, &natnet, &report, &rerun)
+        }
         Command::Check { scenario } => {
             let loaded = scenario_file::load(&scenario).map_err(input)?;
             say!("{}", check::formation_report(&loaded.scenario));
@@ -578,16 +579,30 @@ fn write_summary(
 }
 
 #[allow(clippy::too_many_arguments)] // one per command-line option group
-fn live_command(
-    config: Option<&std::path::Path>,
-    natnet_args: &NatNetClientArgs,
+/// The options of `live` besides the NatNet and output groups.
+struct LiveOptions<'a> {
+    config: Option<&'a std::path::Path>,
     duration_s: Option<f64>,
     record: Option<PathBuf>,
-    (queue_frames, reference_udp): (usize, Option<std::net::SocketAddr>),
+    queue_frames: usize,
+    reference_udp: Option<std::net::SocketAddr>,
     threshold_deg: Option<f64>,
+}
+
+fn live_command(
+    options: LiveOptions<'_>,
+    natnet_args: &NatNetClientArgs,
     report_args: &ReportArgs,
     rerun_args: &RerunArgs,
 ) -> Result<(), Failure> {
+    let LiveOptions {
+        config,
+        duration_s,
+        record,
+        queue_frames,
+        reference_udp,
+        threshold_deg,
+    } = options;
     use quadtwin_twin::{live, replay, report};
     if let Some(d) = duration_s.filter(|d| !(d.is_finite() && *d > 0.0)) {
         return Err(input(anyhow::anyhow!("--duration-s {d}: must be > 0")));
