@@ -1,6 +1,8 @@
-//! `reference.start = "auto"`: when did the reference start? The time shift τ that minimizes
-//! the leaders' reference error (the b_i term of eq. 5): J(τ) = Σ_k |x_k − d_i0 − r(t_k − τ)|²
-//! over the measured leader positions x_k from the motion's onset on.
+//! `reference.start = "auto"`, the first guess: the time shift τ that minimizes the leaders'
+//! reference error (the b_i term of eq. 5): J(τ) = Σ_k |x_k − d_i0 − r(t_k − τ)|² over the
+//! measured leader positions x_k from the motion's onset on. The leader's tracking lag is
+//! absorbed into τ (it comes out a few frames early); the twin refines it in closed loop
+//! (`quadtwin_twin::align`).
 //!
 //! τ is first placed by the onsets of motion (the reference's and the leader's first
 //! departure by more than [`ONSET_M`] from rest), then searched on a 10 ms grid ±2 s around

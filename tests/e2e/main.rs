@@ -56,3 +56,6 @@ mod inputs;
 
 /// `quadtwin live --reference-udp`: the live reference stream.
 mod live_reference;
+
+/// `reference.start = "auto"` in replay and live.
+mod auto_start;

@@ -1,13 +1,14 @@
 //! Reference trajectories as labs fly them: each kind of `data/scenarios/` flown by the
 //! simulator and replayed with the same file as the twin's config, a sampled table of an
-//! analytic circle against the circle itself, where `reference.start = "auto"` is refused, and
-//! malformed trajectory files.
+//! analytic circle against the circle itself, the simulator's refusal of
+//! `reference.start = "auto"`, and malformed trajectory files.
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use serde_json::Value;
 
+use crate::auto_start::circle_with_start;
 use crate::support::{quadtwin, replay_report, scenario, simulate};
 
 /// Mocap rate of these flights (the paper's 240 Hz would double the replay time).
@@ -131,23 +132,6 @@ fn a_sampled_table_of_the_circle_replays_its_flight_within_0_1_deg_rms_of_the_an
     }
 }
 
-/// A config: circle-stop's circle with `start` (a TOML value) after `extends`.
-fn circle_with_start(dir: &Path, name: &str, start: &str, duration_s: f64) -> PathBuf {
-    let path = dir.join(name);
-    let base = scenario("paper-circle.toml");
-    std::fs::write(
-        &path,
-        format!(
-            "extends = {:?}\n[sim]\nduration_s = {duration_s}\n[reference]\nkind = \"circle\"\n\
-             radius_m = 2.0\nspeed_m_s = 2.7\nramp_s = 4.0\nstart_s = 0.0\nstop_s = 9.0\n\
-             ramp_down_s = 3.0\nstart = {start}\n",
-            base.to_str().unwrap()
-        ),
-    )
-    .unwrap();
-    path
-}
-
 #[test]
 fn malformed_trajectory_files_exit_3_naming_line_and_column() {
     let dir = tempfile::tempdir().unwrap();
@@ -207,27 +191,14 @@ fn polynomial_header() -> String {
 }
 
 #[test]
-fn auto_start_is_refused_by_the_simulator_and_by_live_with_what_to_do() {
+fn auto_start_is_refused_by_the_simulator_with_what_to_do() {
     let dir = tempfile::tempdir().unwrap();
-    let auto = circle_with_start(dir.path(), "auto.toml", "\"auto\"", 5.0);
+    let auto = circle_with_start(dir.path(), "auto.toml", "\"auto\"");
     let out = quadtwin(&["check", auto.to_str().unwrap()]);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(3), "{stderr}");
     assert!(
         stderr.contains("reference.start") && stderr.contains("offset_s"),
-        "{stderr}"
-    );
-    let out = quadtwin(&[
-        "live",
-        "--config",
-        auto.to_str().unwrap(),
-        "--duration-s",
-        "1",
-    ]);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(3), "{stderr}");
-    assert!(
-        stderr.contains("\"auto\"") && stderr.contains("offset_s"),
         "{stderr}"
     );
 }

@@ -155,6 +155,10 @@ impl TwinSink for OnboardMatcher<'_> {
     fn onboard(&mut self, sample: &OnboardSample) -> anyhow::Result<()> {
         self.inner.onboard(sample)
     }
+
+    fn aligned(&mut self, alignment: &crate::align::AlignmentReport) -> anyhow::Result<()> {
+        self.inner.aligned(alignment)
+    }
 }
 
 #[cfg(test)]

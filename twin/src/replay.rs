@@ -68,6 +68,9 @@ impl TwinSink for Fanout<'_> {
     fn onboard(&mut self, sample: &OnboardSample) -> anyhow::Result<()> {
         self.0.iter_mut().try_for_each(|s| s.onboard(sample))
     }
+    fn aligned(&mut self, alignment: &crate::align::AlignmentReport) -> anyhow::Result<()> {
+        self.0.iter_mut().try_for_each(|s| s.aligned(alignment))
+    }
 }
 
 /// What a replay read and skipped.
@@ -86,14 +89,11 @@ pub struct ReplayStats {
     /// Configured drones without a pose in the recording, left out of the twin
     /// (`--allow-missing-drones`).
     pub missing_drones: Vec<String>,
-    /// The estimated start of the reference (`reference.start = "auto"`).
-    pub alignment: Option<crate::align::AlignmentReport>,
 }
 
 impl ReplayStats {
     /// Adds what the replay learnt of its input to `report` (made by the report sink): the
-    /// skips, a cut-off file, how much was read, the drones left out, the bag's description and
-    /// the estimated reference start.
+    /// skips, a cut-off file, how much was read, the drones left out and the bag's description.
     pub fn fill_report(&self, report: &mut crate::report::Report, source: &FlightSource) {
         report.input_skips = self.skips.clone();
         if let Some(offset) = self.truncated_at_offset {
@@ -104,7 +104,6 @@ impl ReplayStats {
         }
         report.missing_drones = self.missing_drones.clone();
         report.recording = flight_input::recording_info(source);
-        report.reference_alignment = self.alignment;
         report.input_read = Some(self.input_read.clone());
     }
 }
@@ -171,13 +170,10 @@ pub fn replay(
         .map(|(i, n)| (n.as_str(), i))
         .collect();
     let mut stats = ReplayStats::default();
-    let mut scenario = config.scenario.clone();
+    let mut engine = Engine::new(config.scenario.clone(), config.params.clone())?;
     if config.auto_start {
-        let (shifted, alignment) = crate::align::align_replay(source, config)?;
-        scenario.reference = shifted;
-        stats.alignment = Some(alignment);
+        engine.align_start_automatically();
     }
-    let mut engine = Engine::new(scenario, config.params.clone())?;
     let mut unknown: BTreeMap<Arc<str>, u64> = BTreeMap::new();
     let mut duplicates = 0u64;
 
@@ -382,7 +378,14 @@ pub fn replay(
             &report,
         ));
     }
-    engine.finish(&mut matcher)?;
+    if engine.is_aligning() {
+        // The flight ended within the estimate's window: estimated from what there is.
+        engine
+            .finish(&mut matcher)
+            .with_context(|| format!("{label}: {}", config.origin))?;
+    } else {
+        engine.finish(&mut matcher)?;
+    }
     bar.finish_and_clear();
 
     stats.skips = flight_input::input_skips(&report);

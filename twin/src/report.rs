@@ -228,6 +228,7 @@ pub struct ReportSink {
     events: Vec<TwinEvent>,
     frames: u64,
     duration_s: f64,
+    alignment: Option<crate::align::AlignmentReport>,
 }
 
 impl ReportSink {
@@ -352,12 +353,17 @@ impl ReportSink {
             recording: None,
             live: None,
             input_read: None,
-            reference_alignment: None,
+            reference_alignment: self.alignment,
         }
     }
 }
 
 impl TwinSink for ReportSink {
+    fn aligned(&mut self, alignment: &crate::align::AlignmentReport) -> anyhow::Result<()> {
+        self.alignment = Some(*alignment);
+        Ok(())
+    }
+
     fn setup(&mut self, setup: &TwinSetup) -> anyhow::Result<()> {
         self.drones = vec![DroneTotals::default(); setup.drones.len()];
         self.setup = Some(setup.clone());
@@ -445,16 +451,7 @@ pub fn terminal_table(report: &Report) -> String {
         report.frames, report.duration_s, report.threshold_deg
     );
     if let Some(a) = &report.reference_alignment {
-        let _ = writeln!(
-            out,
-            "reference start (auto): {:.4} s after the first frame ± {:.1} ms (leaders moved at \
-             {:.2} s; {} samples, reference error {:.3} m rms)",
-            a.offset_s,
-            a.sigma_s * 1e3,
-            a.onset_s,
-            a.samples,
-            a.rms_error_m
-        );
+        let _ = writeln!(out, "{}", a.describe());
     }
     let _ = writeln!(
         out,

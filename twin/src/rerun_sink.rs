@@ -321,6 +321,21 @@ impl TwinSink for RerunSink {
         Ok(())
     }
 
+    fn aligned(&mut self, alignment: &crate::align::AlignmentReport) -> anyhow::Result<()> {
+        let layout = self
+            .layout
+            .as_ref()
+            .ok_or_else(|| anyhow!("alignment before setup"))?;
+        let rec = self.rec()?;
+        let text_log = TextLog::new(alignment.describe()).with_level("INFO");
+        rec.send_columns(
+            "events",
+            layout.times(&[alignment.estimated_at_s]),
+            text_log.columns_of_unit_batches()?,
+        )?;
+        Ok(())
+    }
+
     fn onboard(&mut self, sample: &OnboardSample) -> anyhow::Result<()> {
         let rec = self
             .rec

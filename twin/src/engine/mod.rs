@@ -7,6 +7,7 @@
 //! live from the wire), and its output goes to a [`TwinSink`].
 
 pub mod attitude_model;
+mod auto_start;
 pub mod detect;
 mod disturbance;
 pub mod judging;
@@ -222,6 +223,10 @@ pub struct Engine {
     events: Vec<TwinEvent>,
     inputs: Vec<InputState>,
     cuts: Vec<(usize, f64)>,
+    /// Frames held for `reference.start = "auto"` until the estimate ([`auto_start`]).
+    auto_start: Option<Box<auto_start::AutoStart>>,
+    /// The estimated start, once made.
+    alignment: Option<crate::align::AlignmentReport>,
 }
 
 /// The recorded reference: samples waiting for their frame, and the causal fit of those up to
@@ -296,6 +301,8 @@ impl Engine {
             events: Vec::new(),
             inputs: Vec::with_capacity(n),
             cuts: Vec::new(),
+            auto_start: None,
+            alignment: None,
         })
     }
 
@@ -380,6 +387,9 @@ impl Engine {
         let t = offset as f64 * 1e-9;
         if self.last_frame_s.is_some_and(|last| t <= last) {
             return Ok(false);
+        }
+        if self.auto_start.is_some() {
+            return self.hold_for_alignment(time_ns, t, poses, sink);
         }
         self.primary.advance_to(&self.model_params, t);
         self.judging.advance_to(&self.model_params, t);
@@ -475,6 +485,7 @@ impl Engine {
 
     /// Closes every open event at the last frame's time and tells the sink the flight is over.
     pub fn finish(&mut self, sink: &mut dyn TwinSink) -> anyhow::Result<()> {
+        self.align_now(sink)?;
         let t = self.last_time_s;
         let mut events = Vec::new();
         for (i, d) in self.drones.iter_mut().enumerate() {

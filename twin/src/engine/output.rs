@@ -346,4 +346,10 @@ pub trait TwinSink {
         let _ = sample;
         Ok(())
     }
+    /// The reference's start was estimated (`reference.start = "auto"`) and the twin
+    /// re-initialized; the frames from the first on follow. Ignored unless a sink wants it.
+    fn aligned(&mut self, alignment: &crate::align::AlignmentReport) -> anyhow::Result<()> {
+        let _ = alignment;
+        Ok(())
+    }
 }

@@ -398,6 +398,10 @@ pub fn run(
     if let Some((_, window_s)) = options.reference_udp {
         twin.engine.use_recorded_reference(window_s);
     }
+    if config.auto_start {
+        // Frames are held until the leader has moved; then the twin re-initializes and says so.
+        twin.engine.align_start_automatically();
+    }
     let mut reference_report = None;
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
@@ -421,6 +425,14 @@ pub fn run(
             client_config.command_port,
             describe_transport(client_config)
         )];
+        if twin.engine.is_aligning() {
+            notes.push(format!(
+                "reference.start = \"auto\": the drones are not judged until the leader has moved \
+                 for {} s; then the start is estimated and the twin re-initialized from the first \
+                 frame",
+                crate::align::WINDOW_S
+            ));
+        }
         let stop = stop_signal(duration);
         tokio::pin!(stop);
         // Wakes the loop when no frames come, for the status line.
@@ -624,6 +636,11 @@ impl TwinSink for EventPrinter<'_> {
         )?;
         Ok(())
     }
+    fn aligned(&mut self, alignment: &crate::align::AlignmentReport) -> anyhow::Result<()> {
+        writeln!(self.out, "ALIGNED {}", alignment.describe())?;
+        self.out.flush()?;
+        Ok(())
+    }
     fn finish(&mut self) -> anyhow::Result<()> {
         self.out.flush()?;
         Ok(())
@@ -648,6 +665,10 @@ impl TwinSink for Both<'_, '_> {
     }
     fn onboard(&mut self, sample: &crate::engine::OnboardSample) -> anyhow::Result<()> {
         self.0.onboard(sample)
+    }
+    fn aligned(&mut self, alignment: &crate::align::AlignmentReport) -> anyhow::Result<()> {
+        self.0.aligned(alignment)?;
+        self.1.aligned(alignment)
     }
     fn finish(&mut self) -> anyhow::Result<()> {
         self.0.finish()?;

@@ -36,6 +36,7 @@ enum Message {
     Frame(Box<TwinFrame>),
     Event(TwinEvent),
     Onboard(OnboardSample),
+    Aligned(crate::align::AlignmentReport),
 }
 
 /// Runs an inner [`TwinSink`] on a thread of its own.
@@ -147,6 +148,7 @@ fn work(
             }
             Message::Event(event) => inner.event(&event)?,
             Message::Onboard(sample) => inner.onboard(&sample)?,
+            Message::Aligned(alignment) => inner.aligned(&alignment)?,
         }
     }
     inner.finish()
@@ -178,6 +180,9 @@ impl TwinSink for OffloadedSink {
     }
     fn onboard(&mut self, sample: &OnboardSample) -> anyhow::Result<()> {
         self.send(Message::Onboard(*sample))
+    }
+    fn aligned(&mut self, alignment: &crate::align::AlignmentReport) -> anyhow::Result<()> {
+        self.send(Message::Aligned(*alignment))
     }
     fn finish(&mut self) -> anyhow::Result<()> {
         self.join()

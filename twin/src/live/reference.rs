@@ -29,7 +29,7 @@ use crate::twin_config::TwinConfig;
 /// What the live monitor takes its reference from, checked against the config: the stream's
 /// address and the causal fit window when the config names a channel and `--reference-udp`
 /// gives one; `None` for an analytic reference. An error that says what to do for a channel
-/// without a stream, a stream without a channel, or `reference.start = "auto"` (replay only).
+/// without a stream or a stream without a channel.
 pub fn live_reference(
     config: &TwinConfig,
     reference_udp: Option<SocketAddr>,
@@ -50,14 +50,6 @@ pub fn live_reference(
         ),
         (None, None) => None,
     };
-    if config.auto_start {
-        anyhow::bail!(
-            "{}: reference.start = \"auto\" is estimated by replay only for now; for live, give \
-             \"first-frame\" or {{ offset_s = … }} (e.g. the offset a replay of a rehearsal \
-             reported)",
-            config.origin
-        );
-    }
     Ok(stream)
 }
 
