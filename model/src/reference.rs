@@ -7,6 +7,7 @@
 
 pub mod piecewise;
 pub mod profile;
+pub mod smoothing;
 
 use nalgebra::Vector2;
 

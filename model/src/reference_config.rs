@@ -95,6 +95,12 @@ pub fn resolve(config: &ReferenceConfig, prefix: &str) -> Result<Reference, Mode
 fn resolve_kind(c: &ReferenceConfig, prefix: &str) -> Result<Reference, ModelError> {
     let key = |name: &str| format!("{prefix}.{name}");
     let ctx = format!("for {prefix}.kind = {:?}", c.kind);
+    if c.noise_m.is_some() && c.kind != "table" {
+        return Err(ModelError::Invalid {
+            key: key("noise_m"),
+            reason: format!("only for kind = \"table\", not {:?}", c.kind),
+        });
+    }
     match c.kind.as_str() {
         "fixed" => Ok(Reference::Fixed {
             point_m: vec2(&key("point_m"), required(&key("point_m"), c.point_m, &ctx)?)?,
@@ -269,7 +275,15 @@ fn file_reference(c: &ReferenceConfig, prefix: &str, ctx: &str) -> Result<Refere
                     ..*s
                 })
                 .collect();
-            PiecewisePolynomial::from_table(&shifted).map_err(fit_error)?
+            match c.noise_m {
+                None => PiecewisePolynomial::from_table(&shifted).map_err(fit_error)?,
+                Some(noise) => {
+                    let noise = positive(&key("noise_m"), noise)?;
+                    PiecewisePolynomial::from_noisy_table(&shifted, noise)
+                        .map_err(fit_error)?
+                        .0
+                }
+            }
         }
         ("polynomial", Some(TrajectoryData::Polynomial(pieces))) => {
             let shifted = pieces
@@ -427,6 +441,11 @@ mod tests {
         assert!(e.contains("reference.start") && e.contains("twin"), "{e}");
         let e = err("kind = \"fixed\"\npoint_m = [0.0, 0.0]\nstart = \"later\"\n");
         assert!(e.contains("reference.start"), "{e}");
+        let e = err("kind = \"fixed\"\npoint_m = [0.0, 0.0]\nnoise_m = 0.001\n");
+        assert!(
+            e.contains("reference.noise_m") && e.contains("table"),
+            "{e}"
+        );
         let e = err("kind = \"table\"\nfile = \"x.csv\"\n");
         assert!(
             e.contains("reference.file") && e.contains("not loaded"),

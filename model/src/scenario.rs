@@ -387,6 +387,11 @@ pub struct ReferenceConfig {
     /// `table`, `polynomial`: added to the file's positions, m (default [0, 0]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub origin_m: Option<[f64; 2]>,
+    /// `table` of positions only: the samples' noise σ per axis, m; given, the table is fitted
+    /// by the cubic smoothing spline for that noise instead of interpolated
+    /// (`reference::smoothing`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise_m: Option<f64>,
     /// `segments`: the trajectories one after the other.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub segments: Option<Vec<ReferenceConfig>>,

@@ -9,7 +9,7 @@ use std::sync::OnceLock;
 use serde_json::Value;
 
 use crate::auto_start::circle_with_start;
-use crate::support::{quadtwin, replay_report, scenario, simulate};
+use crate::support::{quadtwin, replay_report, root, scenario, simulate};
 
 /// Mocap rate of these flights (the paper's 240 Hz would double the replay time).
 const RATE_HZ: &str = "120";
@@ -130,6 +130,66 @@ fn a_sampled_table_of_the_circle_replays_its_flight_within_0_1_deg_rms_of_the_an
             e(&a)
         );
     }
+}
+
+/// `data/trajectories/circle-stop.csv` with white noise of `sigma_m` on x and y.
+fn noisy_circle_table(path: &Path, sigma_m: f64) {
+    use rand::SeedableRng as _;
+    use rand_distr::Distribution as _;
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(3);
+    let noise = rand_distr::Normal::new(0.0, sigma_m).unwrap();
+    let clean = std::fs::read_to_string(root().join("data/trajectories/circle-stop.csv")).unwrap();
+    let mut out = String::new();
+    for line in clean.lines() {
+        let fields: Vec<f64> = line.split(',').filter_map(|f| f.parse().ok()).collect();
+        if let [t, x, y] = fields[..] {
+            let (nx, ny) = (noise.sample(&mut rng), noise.sample(&mut rng));
+            out.push_str(&format!("{t},{},{}\n", x + nx, y + ny));
+        } else {
+            out.push_str(line);
+            out.push('\n');
+        }
+    }
+    std::fs::write(path, out).unwrap();
+}
+
+#[test]
+fn a_table_with_1_mm_of_noise_and_noise_m_replays_the_circles_flight_without_false_deviation() {
+    let dir = tempfile::tempdir().unwrap();
+    noisy_circle_table(&dir.path().join("noisy.csv"), 1e-3);
+    let config = |name: &str, extra: &str| {
+        let path = dir.path().join(name);
+        std::fs::write(
+            &path,
+            format!(
+                "extends = {:?}\n[reference]\nkind = \"table\"\nfile = \"noisy.csv\"\n{extra}",
+                scenario("circle-stop.toml").to_str().unwrap()
+            ),
+        )
+        .unwrap();
+        path
+    };
+    let smoothed = config("smoothed.toml", "noise_m = 0.001\n");
+    let interpolated = config("interpolated.toml", "");
+    let flight = circle_stop_flight();
+    let (_, s) = replay_report(flight, &["--config", smoothed.to_str().unwrap()]);
+    assert_nominal("smoothed noisy table", &s);
+    let (_, a) = replay_report(
+        flight,
+        &["--config", scenario("circle-stop.toml").to_str().unwrap()],
+    );
+    for d in 0..4 {
+        for axis in ["roll", "pitch"] {
+            let (ra, rs) = (rms(&a, d, axis), rms(&s, d, axis));
+            assert!((ra - rs).abs() < 0.1, "drone {d} {axis}: {rs}° vs {ra}°");
+        }
+    }
+    // Interpolated, the same noise reaches r̈ as 6σ/h² = 15 m/s²: the twin is lost.
+    let (_, i) = replay_report(flight, &["--config", interpolated.to_str().unwrap()]);
+    assert!(
+        !false_alarms(&i).is_empty(),
+        "interpolating a noisy table gave no deviation"
+    );
 }
 
 #[test]

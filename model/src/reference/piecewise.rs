@@ -2,16 +2,18 @@
 //! sampled tables turned into splines with continuous r̈.
 //!
 //! A table of positions alone becomes the natural cubic spline through the samples (r̈ = 0 at
-//! both ends; r̈ continuous and piecewise linear). Interpolation error on a smooth path sampled every h: at most
-//! (3/8)·h²·max|r⁽⁴⁾| in r̈ away from the ends (and (5/384)·h⁴·max|r⁽⁴⁾| in r). Noise of
-//! σ on the samples reaches r̈ at the knots as [`NOISE_GAIN_ACCELERATION`]·σ/h² (uniform h): a
-//! noisy table wants a coarser sampling or its ṙ, r̈ columns. A table with
+//! both ends; r̈ continuous and piecewise linear). Interpolation error on a smooth path sampled
+//! every h: at most (3/8)·h²·max|r⁽⁴⁾| in r̈ away from the ends, (1/24)·h³·max|r⁽⁴⁾| in ṙ and
+//! (5/384)·h⁴·max|r⁽⁴⁾| in r. Noise of σ on the samples reaches r̈ at the knots as
+//! [`NOISE_GAIN_ACCELERATION`]·σ/h² (uniform h): a noisy table wants the smoothing spline
+//! ([`PiecewisePolynomial::from_noisy_table`], `reference.noise_m`) or its ṙ, r̈ columns. A table with
 //! velocities and accelerations becomes a quintic Hermite spline through r, ṙ, r̈ at every
 //! sample (exact there, C² everywhere); with velocities only, the accelerations at the samples
 //! are those of the interpolating cubic spline through the velocities.
 
 use nalgebra::Vector2;
 
+use super::smoothing::{SmoothingFit, smoothing_spline};
 use crate::error::ModelError;
 use crate::formation::ReferenceSample;
 
@@ -108,6 +110,34 @@ impl PiecewisePolynomial {
                 .collect()
         };
         Self::from_pieces(samples[0].t_s, pieces)
+    }
+
+    /// The cubic smoothing spline of a table of positions with white noise of `noise_m` per
+    /// axis ([`super::smoothing`]); with the fit's λ, bandwidth and residual.
+    pub fn from_noisy_table(
+        samples: &[TableSample],
+        noise_m: f64,
+    ) -> Result<(Self, SmoothingFit), ModelError> {
+        check_samples(samples)?;
+        if samples[0].velocity_m_s.is_some() || samples[0].acceleration_m_s2.is_some() {
+            return Err(ModelError::TrajectoryEntry {
+                what: "sample".into(),
+                index: 0,
+                reason: "a smoothed table (noise_m) takes positions only (t, x, y)".into(),
+            });
+        }
+        if samples.len() < 3 {
+            return Err(ModelError::TrajectoryTooShort {
+                what: "samples".into(),
+                needed: 3,
+                found: samples.len(),
+            });
+        }
+        let t: Vec<f64> = samples.iter().map(|s| s.t_s).collect();
+        let p: Vec<Vector2<f64>> = samples.iter().map(|s| s.position_m).collect();
+        let mut fit = smoothing_spline(&t, &p, noise_m);
+        let pieces = std::mem::take(&mut fit.pieces);
+        Ok((Self::from_pieces(samples[0].t_s, pieces)?, fit))
     }
 
     /// Start of the first piece, s.
@@ -242,9 +272,20 @@ fn cubic_spline_pieces(t: &[f64], values: &[Vector2<f64>]) -> Vec<PolynomialPiec
             m[i] = (rhs[i] - m[i + 1] * h[i]) / diag[i];
         }
     }
-    (0..n - 1)
+    pieces_from_knots(&h, values, &m)
+}
+
+/// The cubic pieces with knot values `values` and second derivatives `m` at the knots,
+/// spacings `h`.
+pub(super) fn pieces_from_knots(
+    h: &[f64],
+    values: &[Vector2<f64>],
+    m: &[Vector2<f64>],
+) -> Vec<PolynomialPiece> {
+    (0..h.len())
         .map(|i| {
-            let b = slope[i] - (m[i] * 2.0 + m[i + 1]) * (h[i] / 6.0);
+            let slope = (values[i + 1] - values[i]) / h[i];
+            let b = slope - (m[i] * 2.0 + m[i + 1]) * (h[i] / 6.0);
             let c3 = (m[i + 1] - m[i]) / (6.0 * h[i]);
             let mut piece = PolynomialPiece {
                 duration_s: h[i],

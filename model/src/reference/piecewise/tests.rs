@@ -82,7 +82,8 @@ fn quintic_hermite_meets_both_ends() {
 }
 
 /// The stated interpolation error: r̈ within (3/8)·h²·max|r⁽⁴⁾| of the circle's (away from the
-/// ends), r within (5/384)·h⁴·max|r⁽⁴⁾| (+ rounding), for a positions-only table at 50 Hz.
+/// ends), ṙ within (1/24)·h³·max|r⁽⁴⁾|, r within (5/384)·h⁴·max|r⁽⁴⁾| (+ rounding), for a
+/// positions-only table at 50 Hz.
 #[test]
 fn positions_table_interpolation_error_is_within_the_stated_bound() {
     let r = circle();
@@ -92,14 +93,16 @@ fn positions_table_interpolation_error_is_within_the_stated_bound() {
     // bounded here by 3× (checked numerically below with differences of r̈).
     let omega: f64 = 1.35;
     let r4 = 3.0 * 2.0 * omega.powi(4);
-    let (mut worst_p, mut worst_a) = (0.0_f64, 0.0_f64);
+    let (mut worst_p, mut worst_v, mut worst_a) = (0.0_f64, 0.0_f64, 0.0_f64);
     for k in 0..1400 {
         let t = 0.5 + k as f64 * 0.01 + 0.003;
         let (exact, fit) = (r.sample(t), table.sample(t));
         worst_p = worst_p.max((exact.position_m - fit.position_m).norm());
+        worst_v = worst_v.max((exact.velocity_m_s - fit.velocity_m_s).norm());
         worst_a = worst_a.max((exact.acceleration_m_s2 - fit.acceleration_m_s2).norm());
     }
     assert!(worst_a < 3.0 / 8.0 * h * h * r4, "r̈ error {worst_a}");
+    assert!(worst_v < h.powi(3) / 24.0 * r4, "ṙ error {worst_v}");
     assert!(
         worst_p < 5.0 / 384.0 * h.powi(4) * r4 + 1e-9,
         "r error {worst_p}"
