@@ -9,7 +9,9 @@ use crate::live::{
     stop_live,
 };
 use crate::reference::channel_config;
-use crate::support::{quadtwin, quadtwin_ok, read_json, root};
+use serde_json::Value;
+
+use crate::support::{quadtwin, quadtwin_ok, read_json, root, scenario};
 
 #[test]
 fn a_channel_config_without_the_stream_is_refused_with_what_to_do() {
@@ -28,20 +30,28 @@ fn a_channel_config_without_the_stream_is_refused_with_what_to_do() {
     assert!(stderr.contains("reference.kind = \"channel\""), "{stderr}");
 }
 
-#[test]
-fn the_streamed_reference_drives_the_live_twin_and_its_recording_replays_to_the_same_events() {
+/// What one live session gave and what the replay of its raw recording gave.
+struct Session {
+    live: Value,
+    replayed: Value,
+    stdout: String,
+    frames_sent: u64,
+}
+
+/// Streams `scenario_file` from the emulator with the reference stream at `speed`, monitors it
+/// live with the channel config and `--record`, then replays the raw recording.
+fn stream_and_replay(scenario_file: &str, speed: &str, duration_s: &str) -> Session {
     let dir = tempfile::tempdir().unwrap();
     let config = channel_config(dir.path(), "");
     let raw = dir.path().join("raw.mcap");
-    let reference_port = free_udp_port().to_string();
-    let to = format!("127.0.0.1:{reference_port}");
+    let to = format!("127.0.0.1:{}", free_udp_port());
     let (emu, port) = emulator(
-        "paper-circle-faults.toml",
+        scenario_file,
         &[
             "--speed",
-            "4",
+            speed,
             "--duration-s",
-            "16",
+            duration_s,
             "--reference-udp-to",
             &to,
         ],
@@ -61,27 +71,7 @@ fn the_streamed_reference_drives_the_live_twin_and_its_recording_replays_to_the_
     let (report_path, live) = spawn_live(&args);
     let summary = emulator_summary(emu);
     let stdout = stop_live(live);
-    let report = read_json(Path::new(&report_path));
-    let sent = summary["frames"].as_u64().unwrap();
-    let stream = &report["live"]["reference"];
-    assert_eq!(stream["accepted"].as_u64().unwrap(), sent, "{stream:#}");
-    assert!(
-        stream["skipped"].as_object().unwrap().is_empty(),
-        "{stream:#}"
-    );
-    // The only deviations are uav2's motor fault from 14 s: none before it, none elsewhere.
-    let devs = deviations(&report);
-    assert!(!devs.is_empty(), "{stdout}");
-    for e in &devs {
-        let start = e["start_s"].as_f64().unwrap();
-        assert!(
-            e["drone"] == "uav2" && (14.0..14.5).contains(&start),
-            "{devs:#?}"
-        );
-    }
-    assert!(stdout.contains("EVENT deviation uav2"), "{stdout}");
-    // The raw recording carries the reference: its replay with the same config gives the
-    // same events.
+    let live = read_json(Path::new(&report_path));
     let replayed = dir.path().join("replayed.json");
     quadtwin_ok(&[
         "replay",
@@ -91,13 +81,86 @@ fn the_streamed_reference_drives_the_live_twin_and_its_recording_replays_to_the_
         "--report",
         replayed.to_str().unwrap(),
     ]);
-    let replayed = read_json(&replayed);
+    Session {
+        live,
+        replayed: read_json(&replayed),
+        stdout,
+        frames_sent: summary["frames"].as_u64().unwrap(),
+    }
+}
+
+/// The stream was taken whole, and the raw recording (which carries the reference) replays
+/// with the same config to the same frames and events.
+fn assert_stream_whole_and_replay_agrees(s: &Session) {
+    let stream = &s.live["live"]["reference"];
     assert_eq!(
-        replayed["frames"], report["frames"],
-        "{:#} {:#}",
-        replayed["input_skips"], report["live"]
+        stream["accepted"].as_u64().unwrap(),
+        s.frames_sent,
+        "{stream:#}"
     );
-    assert_eq!(event_keys(&replayed), event_keys(&report));
+    assert!(
+        stream["skipped"].as_object().unwrap().is_empty(),
+        "{stream:#}"
+    );
+    assert_eq!(
+        s.replayed["frames"], s.live["frames"],
+        "{:#} {:#}",
+        s.replayed["input_skips"], s.live["live"]
+    );
+    assert_eq!(event_keys(&s.replayed), event_keys(&s.live));
+}
+
+/// Deviations only on `drone`, starting within `window_s` (and at least one).
+fn assert_deviations_only(s: &Session, drone: &str, window_s: std::ops::Range<f64>) {
+    let devs = deviations(&s.live);
+    assert!(!devs.is_empty(), "{}", s.stdout);
+    for e in &devs {
+        let start = e["start_s"].as_f64().unwrap();
+        assert!(
+            e["drone"] == drone && window_s.contains(&start),
+            "{devs:#?}"
+        );
+    }
+    assert!(
+        s.stdout.contains(&format!("EVENT deviation {drone}")),
+        "{}",
+        s.stdout
+    );
+}
+
+#[test]
+fn the_streamed_reference_drives_the_live_twin_and_its_recording_replays_to_the_same_events() {
+    let s = stream_and_replay("paper-circle-faults.toml", "4", "16");
+    // The only deviations are uav2's motor fault from 14 s: none before it, none elsewhere.
+    assert_deviations_only(&s, "uav2", 14.0..14.5);
+    assert_stream_whole_and_replay_agrees(&s);
+}
+
+#[test]
+fn a_ramp_down_circle_streamed_live_flags_only_its_motor_fault_and_replays_to_the_same_events() {
+    let dir = tempfile::tempdir().unwrap();
+    // circle-stop: up from 1 s, cruise 5–10 s, down 10–14 s, then held; uav3 loses half of
+    // rotor 2's thrust during the ramp-down.
+    let scenario_path = dir.path().join("circle-stop-fault.toml");
+    std::fs::write(
+        &scenario_path,
+        format!(
+            "extends = {:?}\n[[faults]]\ndrone = \"uav3\"\nkind = \"motor-thrust-loss\"\n\
+             start_s = 11.0\nend_s = 12.5\nmotor = 2\nloss_fraction = 0.5\n",
+            scenario("circle-stop.toml").to_str().unwrap()
+        ),
+    )
+    .unwrap();
+    let s = stream_and_replay(scenario_path.to_str().unwrap(), "4", "15");
+    assert_deviations_only(&s, "uav3", 11.0..11.5);
+    let others: Vec<_> = s.live["events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|e| e["kind"] != "mocap" && e["drone"] != "uav3")
+        .collect();
+    assert!(others.is_empty(), "{others:#?}");
+    assert_stream_whole_and_replay_agrees(&s);
 }
 
 #[test]
