@@ -8,7 +8,7 @@ use std::sync::OnceLock;
 use serde_json::Value;
 
 use crate::live::{emulator, emulator_summary, event_keys, live_args, spawn_live, stop_live};
-use crate::support::{read_json, replay_report, scenario, simulate};
+use crate::support::{read_json, replay_report, rrd_entities, scenario, simulate};
 
 /// The true start of the circle, s after the first frame.
 const START_S: f64 = 7.3;
@@ -35,8 +35,9 @@ struct Flight {
     /// The configs flown (offset 7.3 s) and replayed (auto).
     flown: PathBuf,
     auto: PathBuf,
-    /// Its replay with the auto config.
+    /// Its replay with the auto config, and the Rerun recording of that replay.
     report: Value,
+    rrd: PathBuf,
     _dir: tempfile::TempDir,
 }
 
@@ -49,11 +50,21 @@ fn flight() -> &'static Flight {
         let auto = circle_with_start(dir.path(), "auto.toml", "\"auto\"");
         let recording = dir.path().join("flight.mcap");
         simulate(&flown, &recording, &["--mocap-rate-hz", "240"]);
-        let (_, report) = replay_report(&recording, &["--config", auto.to_str().unwrap()]);
+        let rrd = dir.path().join("auto.rrd");
+        let (_, report) = replay_report(
+            &recording,
+            &[
+                "--config",
+                auto.to_str().unwrap(),
+                "--save",
+                rrd.to_str().unwrap(),
+            ],
+        );
         Flight {
             flown,
             auto,
             report,
+            rrd,
             _dir: dir,
         }
     })
@@ -87,6 +98,15 @@ fn replay_finds_a_start_7_3_s_into_the_recording_within_a_frame_its_uncertainty_
     let guess_error_s = a["first_guess_s"].as_f64().unwrap() - START_S;
     assert!(guess_error_s < -2.0 * FRAME_S, "{a:#}");
     assert_eq!(false_alarms(report), Vec::<Value>::new(), "{a:#}");
+    // The viewer's event log says so, at the time of the estimate (Rerun's own reader).
+    let entities = rrd_entities(&flight().rrd);
+    let log = entities["/events"]["text_log"].as_array().unwrap();
+    let line = log
+        .iter()
+        .find(|e| e["text"].as_str().unwrap().starts_with("reference start (auto)"))
+        .unwrap_or_else(|| panic!("{log:#?}"));
+    let at = line["flight_time_s"].as_f64().unwrap();
+    assert!((at - a["estimated_at_s"].as_f64().unwrap()).abs() < 1e-6, "{line:#}");
     for d in report["drones"].as_array().unwrap() {
         for axis in ["roll", "pitch"] {
             let max = d[axis]["max_deg"].as_f64().unwrap();
