@@ -9,6 +9,7 @@ use serde_json::Value;
 
 use crate::live::{emulator, emulator_summary, event_keys, live_args, spawn_live, stop_live};
 use crate::support::{read_json, replay_report, rrd_entities, scenario, simulate};
+use crate::trajectories::false_alarms;
 
 /// The true start of the circle, s after the first frame.
 const START_S: f64 = 7.3;
@@ -74,16 +75,6 @@ fn offset_s(report: &Value) -> f64 {
     report["reference_alignment"]["offset_s"].as_f64().unwrap()
 }
 
-fn false_alarms(report: &Value) -> Vec<Value> {
-    report["events"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .filter(|e| e["kind"] != "mocap")
-        .cloned()
-        .collect()
-}
-
 #[test]
 fn replay_finds_a_start_7_3_s_into_the_recording_within_a_frame_its_uncertainty_covering_the_error()
 {
@@ -103,10 +94,18 @@ fn replay_finds_a_start_7_3_s_into_the_recording_within_a_frame_its_uncertainty_
     let log = entities["/events"]["text_log"].as_array().unwrap();
     let line = log
         .iter()
-        .find(|e| e["text"].as_str().unwrap().starts_with("reference start (auto)"))
+        .find(|e| {
+            e["text"]
+                .as_str()
+                .unwrap()
+                .starts_with("reference start (auto)")
+        })
         .unwrap_or_else(|| panic!("{log:#?}"));
     let at = line["flight_time_s"].as_f64().unwrap();
-    assert!((at - a["estimated_at_s"].as_f64().unwrap()).abs() < 1e-6, "{line:#}");
+    assert!(
+        (at - a["estimated_at_s"].as_f64().unwrap()).abs() < 1e-6,
+        "{line:#}"
+    );
     for d in report["drones"].as_array().unwrap() {
         for axis in ["roll", "pitch"] {
             let max = d[axis]["max_deg"].as_f64().unwrap();

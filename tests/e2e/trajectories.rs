@@ -39,7 +39,7 @@ fn circle_stop_flight() -> &'static Path {
 }
 
 /// Events other than mocap events (deviations, disturbances).
-fn false_alarms(report: &Value) -> Vec<Value> {
+pub(crate) fn false_alarms(report: &Value) -> Vec<Value> {
     report["events"]
         .as_array()
         .unwrap()

@@ -5,6 +5,7 @@ use super::*;
 use crate::error::ModelError;
 use crate::reference::Reference;
 use crate::reference::profile::{PhaseProfile, SpeedProfile, Stop};
+use crate::reference::smoothing::NoiseGains;
 
 /// The circle of the paper (2 m, 2.7 m/s) ramping up over 3 s, down over 3 s from 12 s.
 fn circle() -> Reference {
@@ -198,4 +199,97 @@ fn bad_tables_and_pieces_name_the_sample_or_piece() {
         "{err}"
     );
     assert!(PiecewisePolynomial::from_pieces(0.0, vec![]).is_err());
+}
+
+/// RMS over the cruise (4.5–11.5 s, every 10 ms) of the error of r, ṙ, r̈.
+fn cruise_rms(fit: &PiecewisePolynomial, exact: &Reference) -> [f64; 3] {
+    let mut sums = [0.0; 3];
+    let times: Vec<f64> = (0..700).map(|k| 4.5 + k as f64 * 0.01 + 0.003).collect();
+    for &t in &times {
+        let (a, b) = (fit.sample(t), exact.sample(t));
+        sums[0] += (a.position_m - b.position_m).norm_squared() / 2.0;
+        sums[1] += (a.velocity_m_s - b.velocity_m_s).norm_squared() / 2.0;
+        sums[2] += (a.acceleration_m_s2 - b.acceleration_m_s2).norm_squared() / 2.0;
+    }
+    sums.map(|s| (s / times.len() as f64).sqrt())
+}
+
+/// 1 mm of noise on a 50 Hz table of the circle: the interpolating spline's r̈ noise is
+/// 6σ/h² = 15 m/s²; the smoothing spline's r, ṙ, r̈ errors are the stated noise and
+/// attenuation of its bandwidth (within a factor 1.3; measured: within 7 %), r̈ to
+/// 0.016 m/s² RMS per axis (b = 0.09 s).
+#[test]
+fn a_noisy_table_is_smoothed_with_the_stated_noise_and_bias() {
+    let exact = circle();
+    let (h, sigma) = (0.02, 1e-3);
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(11);
+    let noise = rand_distr::Normal::new(0.0, sigma).unwrap();
+    let samples: Vec<TableSample> = (0..=800)
+        .map(|k| {
+            let t_s = k as f64 * h;
+            let n = Vector2::new(noise.sample(&mut rng), noise.sample(&mut rng));
+            TableSample {
+                t_s,
+                position_m: exact.sample(t_s).position_m + n,
+                velocity_m_s: None,
+                acceleration_m_s2: None,
+            }
+        })
+        .collect();
+    let (smooth, fit) = PiecewisePolynomial::from_noisy_table(&samples, sigma).unwrap();
+    let interpolated = PiecewisePolynomial::from_table(&samples).unwrap();
+    let b = fit.bandwidth_s;
+    let attenuation = (b * 1.35_f64).powi(4) / (1.0 + (b * 1.35_f64).powi(4));
+    // |r|, |ṙ|, |r̈| at cruise: R, Rω, Rω² (per axis RMS: /√2).
+    let motion = [2.0, 2.7, 2.7 * 1.35].map(|m| m / 2.0_f64.sqrt());
+    let stated: Vec<f64> = [
+        NoiseGains::POSITION * h / b,
+        NoiseGains::VELOCITY * h / b.powi(3),
+        NoiseGains::ACCELERATION * h / b.powi(5),
+    ]
+    .iter()
+    .zip(motion)
+    .map(|(gain, m)| ((sigma * sigma * gain) + (attenuation * m).powi(2)).sqrt())
+    .collect();
+    let got = cruise_rms(&smooth, &exact);
+    for k in 0..3 {
+        assert!(
+            got[k] < 1.3 * stated[k] && got[k] > stated[k] / 1.3,
+            "derivative {k}: {} vs stated {} (b = {b} s, {fit:?})",
+            got[k],
+            stated[k]
+        );
+    }
+    assert!(got[2] < 0.05, "r̈ error {} m/s²", got[2]);
+    let raw = cruise_rms(&interpolated, &exact)[2];
+    assert!(
+        raw > 100.0 * got[2],
+        "interpolated {raw}, smoothed {}",
+        got[2]
+    );
+    assert!((fit.residual_rms_m / sigma - 1.0).abs() < 0.05, "{fit:?}");
+    // r̈ stays continuous.
+    let dt = 1e-7;
+    for t in [3.0, 7.33, 12.5] {
+        let jump =
+            smooth.sample(t + dt).acceleration_m_s2 - smooth.sample(t - dt).acceleration_m_s2;
+        assert!(jump.norm() < 1e-4, "r̈ jumps at {t}");
+    }
+}
+
+#[test]
+fn a_clean_straight_line_is_kept() {
+    let samples: Vec<TableSample> = (0..50)
+        .map(|k| TableSample {
+            t_s: k as f64 * 0.1,
+            position_m: Vector2::new(0.3 * k as f64, -0.1 * k as f64),
+            velocity_m_s: None,
+            acceleration_m_s2: None,
+        })
+        .collect();
+    let (line, fit) = PiecewisePolynomial::from_noisy_table(&samples, 1e-3).unwrap();
+    assert!(fit.residual_rms_m < 1e-9, "{fit:?}");
+    let s = line.sample(2.05);
+    assert!((s.velocity_m_s - Vector2::new(3.0, -1.0)).norm() < 1e-9);
+    assert!(s.acceleration_m_s2.norm() < 1e-9);
 }
