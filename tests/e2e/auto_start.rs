@@ -128,6 +128,10 @@ fn live_estimates_the_same_start_re_initializes_and_agrees_with_the_replay_of_it
             f.auto.to_str().unwrap(),
             "--record",
             raw.to_str().unwrap(),
+            // The frames that arrive during the estimate (~1 s of computing, the flight at 2×
+            // speed on a loaded CI machine) wait in the backlog rather than being dropped.
+            "--queue-frames",
+            "8192",
         ],
     );
     let (report_path, live) = spawn_live(&args);

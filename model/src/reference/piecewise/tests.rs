@@ -288,6 +288,13 @@ fn a_clean_straight_line_is_kept() {
         })
         .collect();
     let (line, fit) = PiecewisePolynomial::from_noisy_table(&samples, 1e-3).unwrap();
+    // Smoothing takes positions only.
+    let mut with_velocity = samples.clone();
+    with_velocity
+        .iter_mut()
+        .for_each(|s| s.velocity_m_s = Some(Vector2::zeros()));
+    let err = PiecewisePolynomial::from_noisy_table(&with_velocity, 1e-3).unwrap_err();
+    assert!(err.to_string().contains("positions only"), "{err}");
     assert!(fit.residual_rms_m < 1e-9, "{fit:?}");
     let s = line.sample(2.05);
     assert!((s.velocity_m_s - Vector2::new(3.0, -1.0)).norm() < 1e-9);
