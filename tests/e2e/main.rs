@@ -37,6 +37,9 @@ mod bad_input;
 /// Damaged recordings (partial reads, no false deviation) and output errors (exit codes).
 mod damage;
 
+/// `quadtwin calibrate`: the twin's unknown parameters fitted from a nominal flight.
+mod calibrate;
+
 /// `quadtwin check` and `quadtwin paper`: the reports users read.
 mod reports;
 

@@ -4,6 +4,7 @@
 //! - [`scenario_file`]: reads a scenario TOML file, resolving `extends = "base.toml"`.
 //! - [`trajectory_file`]: the trajectory files of `reference.file` (tables, Crazyswarm CSV).
 //! - [`record`]: runs a simulation and writes what a lab would record to MCAP.
+//! - [`calibrate`]: `quadtwin calibrate`, the twin's unknown parameters fitted from flights.
 //! - [`check`]: the formation report of `quadtwin check` (G, eigenvalues, Proposition 5).
 //! - [`twin_config`]: the twin's formation config (`--config`, default the paper's circle).
 //! - [`engine`]: the lockstep twin, its detectors and its output types.
@@ -20,6 +21,7 @@
 //! - [`emulator`]: `quadtwin sim --natnet-serve`, a simulated flight streamed as Motive would.
 
 pub mod align;
+pub mod calibrate;
 pub mod check;
 pub mod emulator;
 pub mod engine;

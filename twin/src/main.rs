@@ -121,6 +121,23 @@ enum Command {
     },
     /// Reproduce the paper's Section IV-A comparison of the Table I controllers.
     Paper,
+    /// Identify the parameters the twin cannot know (attitude-loop gains, motor lag, latency,
+    /// the firmware's g and filters) from nominal flights, and write a config that extends
+    /// the given one with them.
+    Calibrate {
+        /// Nominal flights (MCAP files or rosbag2 bags), each a flight of its own.
+        #[arg(required = true)]
+        flights: Vec<PathBuf>,
+        /// The formation config (TOML) the lab has: formation, gains, reference.
+        #[arg(long)]
+        config: PathBuf,
+        /// The calibrated config to write (it `extends` --config).
+        #[arg(long)]
+        out: PathBuf,
+        /// Also write what was fitted, and how well, as JSON.
+        #[arg(long)]
+        report: Option<PathBuf>,
+    },
     /// Write the quadtwin viewer layout as a Rerun blueprint file (.rbl), for people who open
     /// .rrd files in a stock viewer.
     Blueprint {
@@ -435,6 +452,12 @@ fn run(cli: Cli) -> Result<(), Failure> {
             };
             replay_command(&flight, &options, &report, &rerun)
         }
+        Command::Calibrate {
+            flights,
+            config,
+            out,
+            report,
+        } => calibrate_command(&flights, &config, &out, report.as_deref()),
         Command::Blueprint { out, drones } => {
             create_parent(&out).map_err(runtime)?;
             quadtwin_blueprints::write_rbl(&out, &drones)
@@ -452,6 +475,42 @@ fn run(cli: Cli) -> Result<(), Failure> {
             Ok(())
         }
     }
+}
+
+/// `quadtwin calibrate`: fits, prints the summary, writes the config (and the report). Nothing
+/// is written unless the fit succeeded.
+fn calibrate_command(
+    flights: &[PathBuf],
+    config_path: &std::path::Path,
+    out: &std::path::Path,
+    report: Option<&std::path::Path>,
+) -> Result<(), Failure> {
+    use quadtwin_twin::calibrate;
+    let started = std::time::Instant::now();
+    let config = quadtwin_twin::twin_config::load(Some(config_path)).map_err(input)?;
+    let bar = indicatif::ProgressBar::new_spinner();
+    bar.enable_steady_tick(std::time::Duration::from_millis(200));
+    bar.set_message("replaying the flights");
+    let recorded = calibrate::record_flights(flights, &config).map_err(input)?;
+    let calibration = calibrate::calibrate_flights(&recorded, &config, &bar).map_err(input)?;
+    bar.finish_and_clear();
+    say!("{}", calibration.summary());
+    create_parent(out).map_err(runtime)?;
+    std::fs::write(out, calibration.config_toml(config_path, out))
+        .with_context(|| format!("writing {}", out.display()))
+        .map_err(runtime)?;
+    sayln!("wrote {}", out.display());
+    if let Some(path) = report {
+        let json =
+            serde_json::to_string_pretty(&calibration.report(started.elapsed().as_secs_f64()))
+                .map_err(runtime)?;
+        create_parent(path).map_err(runtime)?;
+        std::fs::write(path, json)
+            .with_context(|| format!("writing {}", path.display()))
+            .map_err(runtime)?;
+        sayln!("wrote {}", path.display());
+    }
+    Ok(())
 }
 
 /// The twin config of `--config` (default built in), with `--threshold-deg` applied.

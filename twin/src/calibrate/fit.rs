@@ -1,0 +1,293 @@
+//! The least-squares fit: Levenberg–Marquardt (the `levenberg-marquardt` crate) over the twin's
+//! residuals, with a Huber loss so that a short anomaly does not bias the fit, a
+//! finite-difference Jacobian whose columns are evaluated in parallel, and the covariance of
+//! the estimate for the confidence intervals.
+
+use std::cell::RefCell;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt, TerminationReason};
+use nalgebra_lm::{DMatrix, DVector, Dyn, Owned};
+use quadtwin_model::scenario::Scenario;
+
+use super::knobs::{Knob, apply};
+use super::recorded::RecordedFlight;
+use super::residuals::{self, FlightResiduals};
+use crate::engine::TwinParams;
+
+/// The scaled residual given to a sample whose prediction is not finite.
+const NOT_FINITE_Z: f64 = 1e6;
+
+/// One residual sample: flight, drone and frame indices (both axes are used).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Sample {
+    /// Index into the flights.
+    pub flight: usize,
+    /// Drone index.
+    pub drone: usize,
+    /// Frame index.
+    pub frame: usize,
+}
+
+/// What every evaluation shares.
+#[derive(Debug)]
+pub struct Context<'a> {
+    /// The recorded flights.
+    pub flights: &'a [RecordedFlight],
+    /// The model the knobs are set in.
+    pub scenario: &'a Scenario,
+    /// The twin's settings the latency is set in.
+    pub params: &'a TwinParams,
+    /// What is fitted.
+    pub knobs: &'a [Knob],
+    /// The samples fitted.
+    pub samples: &'a [Sample],
+    /// Huber transition, rad: residuals beyond it count linearly.
+    pub huber_rad: f64,
+    /// Evaluations so far (each is a run of the twin over every flight).
+    pub evaluations: &'a AtomicUsize,
+}
+
+impl Context<'_> {
+    /// The model with the knobs at the internal values `x`.
+    pub fn model(&self, x: &[f64]) -> (Scenario, TwinParams) {
+        let mut scenario = self.scenario.clone();
+        let mut params = self.params.clone();
+        apply(self.knobs, x, &mut scenario, &mut params);
+        (scenario, params)
+    }
+
+    /// The twin's raw residuals of every flight at `x`.
+    pub fn raw(&self, x: &[f64]) -> Option<Vec<FlightResiduals>> {
+        self.evaluations.fetch_add(1, Ordering::Relaxed);
+        let (scenario, params) = self.model(x);
+        self.flights
+            .iter()
+            .map(|f| residuals::run(f, &scenario, &params))
+            .collect()
+    }
+
+    /// The fit's residual vector at `x`: per sample and axis ψ(r/δ) with the Huber ψ.
+    pub fn vector(&self, x: &[f64]) -> Option<DVector<f64>> {
+        let raw = self.raw(x)?;
+        let mut out = Vec::with_capacity(self.samples.len() * 2);
+        for s in self.samples {
+            let r = raw[s.flight][s.drone][s.frame];
+            for value in r {
+                // A candidate whose model blows up gets a large residual, not none: the
+                // optimizer then shrinks its step instead of giving up.
+                let z = if value.is_finite() {
+                    value / self.huber_rad
+                } else {
+                    NOT_FINITE_Z
+                };
+                out.push(huber_psi(z));
+            }
+        }
+        Some(DVector::from_vec(out))
+    }
+
+    /// Forward-difference Jacobian at `x` (given the residuals `r0` there), columns in parallel.
+    pub fn jacobian(&self, x: &[f64], r0: &DVector<f64>) -> Option<DMatrix<f64>> {
+        let n = x.len();
+        if n == 0 {
+            return Some(DMatrix::zeros(r0.len(), 0));
+        }
+        let workers = std::thread::available_parallelism()
+            .map_or(1, |p| p.get())
+            .min(n.max(1));
+        let column = |j: usize| -> Option<DVector<f64>> {
+            let h = self.knobs[j].step();
+            let mut xj = x.to_vec();
+            xj[j] += h;
+            Some((self.vector(&xj)? - r0) / h)
+        };
+        let columns: Vec<Option<DVector<f64>>> = std::thread::scope(|scope| {
+            let handles: Vec<_> = (0..workers)
+                .map(|w| {
+                    scope.spawn(move || {
+                        (w..n)
+                            .step_by(workers)
+                            .map(|j| (j, column(j)))
+                            .collect::<Vec<_>>()
+                    })
+                })
+                .collect();
+            let mut columns = vec![None; n];
+            for handle in handles {
+                for (j, c) in handle.join().unwrap_or_default() {
+                    columns[j] = c;
+                }
+            }
+            columns
+        });
+        let columns: Option<Vec<DVector<f64>>> = columns.into_iter().collect();
+        Some(DMatrix::from_columns(&columns?))
+    }
+}
+
+/// Huber's ψ written so that ψ(z)² is twice Huber's ρ(z): z inside ±1, √(2|z| − 1) outside.
+fn huber_psi(z: f64) -> f64 {
+    if z.abs() <= 1.0 {
+        z
+    } else {
+        z.signum() * (2.0 * z.abs() - 1.0).sqrt()
+    }
+}
+
+/// The fit as the optimizer sees it.
+struct Problem<'a> {
+    context: &'a Context<'a>,
+    x: DVector<f64>,
+    /// The residuals at `x`, kept for the Jacobian (the optimizer asks for both).
+    at_x: RefCell<Option<DVector<f64>>>,
+}
+
+impl LeastSquaresProblem<f64, Dyn, Dyn> for Problem<'_> {
+    type ResidualStorage = Owned<f64, Dyn>;
+    type JacobianStorage = Owned<f64, Dyn, Dyn>;
+    type ParameterStorage = Owned<f64, Dyn>;
+
+    fn set_params(&mut self, x: &DVector<f64>) {
+        self.x.copy_from(x);
+        self.at_x.replace(None);
+    }
+
+    fn params(&self) -> DVector<f64> {
+        self.x.clone()
+    }
+
+    fn residuals(&self) -> Option<DVector<f64>> {
+        if let Some(r) = self.at_x.borrow().as_ref() {
+            return Some(r.clone());
+        }
+        let r = self.context.vector(self.x.as_slice())?;
+        self.at_x.replace(Some(r.clone()));
+        Some(r)
+    }
+
+    fn jacobian(&self) -> Option<DMatrix<f64>> {
+        let r0 = self.residuals()?;
+        self.context.jacobian(self.x.as_slice(), &r0)
+    }
+}
+
+/// The result of one fit.
+#[derive(Debug)]
+pub struct Outcome {
+    /// The internal knob values at the end.
+    pub x: Vec<f64>,
+    /// Σψ² / 2 at the end.
+    pub cost: f64,
+    /// Why the optimizer stopped.
+    pub termination: TerminationReason,
+}
+
+impl Outcome {
+    /// Whether the optimizer ended at a usable point: a minimum, or the evaluation limit; not
+    /// a model that could not be evaluated (NaN) or a numerical failure.
+    pub fn usable(&self) -> bool {
+        let stopped_well = self.termination.was_successful()
+            || matches!(
+                self.termination,
+                TerminationReason::LostPatience | TerminationReason::NoImprovementPossible(_)
+            );
+        stopped_well && self.cost.is_finite() && self.x.iter().all(|v| v.is_finite())
+    }
+}
+
+/// Fits the knobs of `context` from the internal start `x0`, with at most `patience` × (knobs
+/// + 1) evaluations.
+pub fn fit(context: &Context<'_>, x0: &[f64], patience: usize) -> Outcome {
+    if x0.is_empty() {
+        let cost = context
+            .vector(x0)
+            .map_or(f64::NAN, |r| r.norm_squared() / 2.0);
+        return Outcome {
+            x: Vec::new(),
+            cost,
+            termination: TerminationReason::NoParameters,
+        };
+    }
+    let problem = Problem {
+        context,
+        x: DVector::from_column_slice(x0),
+        at_x: RefCell::new(None),
+    };
+    let (problem, report) = LevenbergMarquardt::new()
+        .with_patience(patience.max(1))
+        .with_xtol(1e-6)
+        .with_ftol(1e-7)
+        .minimize(problem);
+    Outcome {
+        x: problem.x.as_slice().to_vec(),
+        cost: report.objective_function,
+        termination: report.termination,
+    }
+}
+
+/// The covariance of the internal knob values at `x`: s² (JᵀJ)⁻¹, s² the residual variance per
+/// degree of freedom, inflated for the residuals' correlation in time (lag-one
+/// autocorrelation ρ: the effective sample count is n(1 − ρ)/(1 + ρ)); in units of the huber
+/// scale (ψ is linear near the optimum).
+pub fn covariance(context: &Context<'_>, x: &[f64]) -> Option<DMatrix<f64>> {
+    let r = context.vector(x)?;
+    let j = context.jacobian(x, &r)?;
+    let (m, n) = j.shape();
+    if m <= n {
+        return None;
+    }
+    let s2 = r.norm_squared() / (m - n) as f64;
+    let rho = lag_one_autocorrelation(r.as_slice()).clamp(0.0, 0.99);
+    let inflation = (1.0 + rho) / (1.0 - rho);
+    let information = j.transpose() * &j;
+    information
+        .try_inverse()
+        .map(|inverse| inverse * (s2 * inflation))
+}
+
+/// Lag-one autocorrelation of a residual series (samples alternate roll, pitch: lag 2).
+fn lag_one_autocorrelation(r: &[f64]) -> f64 {
+    let lag = 2;
+    if r.len() <= lag {
+        return 0.0;
+    }
+    let mean = r.iter().sum::<f64>() / r.len() as f64;
+    let var: f64 = r.iter().map(|v| (v - mean).powi(2)).sum();
+    if var <= 0.0 {
+        return 0.0;
+    }
+    let cov: f64 = r
+        .iter()
+        .zip(&r[lag..])
+        .map(|(a, b)| (a - mean) * (b - mean))
+        .sum();
+    cov / var
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn huber_psi_squared_is_twice_huber_rho() {
+        for z in [-3.0_f64, -1.0, -0.5, 0.0, 0.2, 1.0, 2.5] {
+            let rho = if z.abs() <= 1.0 {
+                0.5 * z * z
+            } else {
+                z.abs() - 0.5
+            };
+            assert!((huber_psi(z).powi(2) - 2.0 * rho).abs() < 1e-12, "{z}");
+        }
+    }
+
+    #[test]
+    fn autocorrelation_of_a_smooth_series_is_near_one_and_of_alternating_signs_negative() {
+        let smooth: Vec<f64> = (0..400).map(|k| ((k / 2) as f64 * 0.01).sin()).collect();
+        assert!(lag_one_autocorrelation(&smooth) > 0.9);
+        let alternating: Vec<f64> = (0..400)
+            .map(|k| if (k / 2) % 2 == 0 { 1.0 } else { -1.0 })
+            .collect();
+        assert!(lag_one_autocorrelation(&alternating) < -0.9);
+    }
+}

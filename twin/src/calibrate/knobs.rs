@@ -1,0 +1,174 @@
+//! The parameters `quadtwin calibrate` can identify, how each maps into the twin's model, and
+//! the config key each is written to.
+//!
+//! The attitude loop of eq. 8 closes as Θ̈ = −(k2Θ/ε)(Θ̇ − Θ̇^d) − (k1Θ/ε²)(Θ − Θ^d) + Θ̈^d: only
+//! the combinations k1Θ/ε² (ω_n²) and k2Θ/ε (2ζω_n) are identifiable, so those are fitted and ε
+//! keeps its configured value. Positive quantities are fitted as logarithms (scale-free steps,
+//! never negative); the latency as itself, clamped at 0.
+
+use quadtwin_model::attitude::DesiredDerivatives;
+use quadtwin_model::feedforward::FeedForward;
+use quadtwin_model::scenario::Scenario;
+
+use crate::engine::TwinParams;
+
+/// One identifiable parameter.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Knob {
+    /// k1Θ/ε² of an axis (0 roll, 1 pitch), 1/s² (eq. 8).
+    StiffnessPerEpsilonSq(usize),
+    /// k2Θ/ε of an axis, 1/s (eq. 8).
+    DampingPerEpsilon(usize),
+    /// First-order motor lag, s.
+    MotorTimeConstant,
+    /// Capture → drones acting, s.
+    Latency,
+    /// The g the firmware uses in eq. 12, m/s².
+    Gravity,
+    /// Cut-off of the velocity estimator, Hz.
+    VelocityCutoff,
+    /// Natural frequency of the Θ̇^d/Θ̈^d command filter, Hz.
+    DerivativeCutoff,
+    /// Cut-off of the feed-forward low-pass, Hz.
+    FeedForwardCutoff,
+}
+
+const AXES: [&str; 2] = ["roll", "pitch"];
+
+impl Knob {
+    /// The knobs that apply to a model with these discrete options.
+    pub fn applicable(scenario: &Scenario) -> Vec<Self> {
+        let mut knobs = vec![
+            Self::StiffnessPerEpsilonSq(0),
+            Self::StiffnessPerEpsilonSq(1),
+            Self::DampingPerEpsilon(0),
+            Self::DampingPerEpsilon(1),
+            Self::MotorTimeConstant,
+            Self::Latency,
+            Self::Gravity,
+            Self::VelocityCutoff,
+        ];
+        if matches!(
+            scenario.desired_derivatives,
+            DesiredDerivatives::Filtered { .. }
+        ) {
+            knobs.push(Self::DerivativeCutoff);
+        }
+        if matches!(
+            scenario.feed_forward,
+            FeedForward::NeighbourCommands {
+                lowpass_cutoff_hz: Some(_)
+            }
+        ) {
+            knobs.push(Self::FeedForwardCutoff);
+        }
+        knobs
+    }
+
+    /// A readable name with its unit, e.g. `roll k1Θ/ε² [1/s²]`.
+    pub fn name(self) -> String {
+        match self {
+            Self::StiffnessPerEpsilonSq(a) => format!("{} k1Θ/ε² [1/s²]", AXES[a]),
+            Self::DampingPerEpsilon(a) => format!("{} k2Θ/ε [1/s]", AXES[a]),
+            Self::MotorTimeConstant => "motor time constant [s]".into(),
+            Self::Latency => "latency capture → acting [s]".into(),
+            Self::Gravity => "firmware g (eq. 12) [m/s²]".into(),
+            Self::VelocityCutoff => "velocity estimator cut-off [Hz]".into(),
+            Self::DerivativeCutoff => "Θ^d derivative filter [Hz]".into(),
+            Self::FeedForwardCutoff => "feed-forward low-pass [Hz]".into(),
+        }
+    }
+
+    /// A short identifier for the JSON report, e.g. `roll_k1_per_eps2`.
+    pub fn id(self) -> String {
+        match self {
+            Self::StiffnessPerEpsilonSq(a) => format!("{}_k1_per_eps2", AXES[a]),
+            Self::DampingPerEpsilon(a) => format!("{}_k2_per_eps", AXES[a]),
+            Self::MotorTimeConstant => "motor_time_constant_s".into(),
+            Self::Latency => "latency_s".into(),
+            Self::Gravity => "gravity_m_s2".into(),
+            Self::VelocityCutoff => "velocity_cutoff_hz".into(),
+            Self::DerivativeCutoff => "derivative_cutoff_hz".into(),
+            Self::FeedForwardCutoff => "feed_forward_cutoff_hz".into(),
+        }
+    }
+
+    /// Whether the knob is fitted as its logarithm.
+    pub fn logarithmic(self) -> bool {
+        !matches!(self, Self::Latency | Self::Gravity)
+    }
+
+    /// Its value in the model.
+    pub fn value(self, scenario: &Scenario, params: &TwinParams) -> f64 {
+        let eps = scenario.attitude.epsilon;
+        match self {
+            Self::StiffnessPerEpsilonSq(a) => scenario.attitude.k1[a] / (eps * eps),
+            Self::DampingPerEpsilon(a) => scenario.attitude.k2[a] / eps,
+            Self::MotorTimeConstant => scenario.plant.motor_time_constant_s,
+            Self::Latency => params.latency_s,
+            Self::Gravity => scenario.vehicle.gravity_m_s2,
+            Self::VelocityCutoff => scenario.velocity_cutoff_hz,
+            Self::DerivativeCutoff => match scenario.desired_derivatives {
+                DesiredDerivatives::Filtered { cutoff_hz } => cutoff_hz,
+                DesiredDerivatives::Zero => f64::NAN,
+            },
+            Self::FeedForwardCutoff => match scenario.feed_forward {
+                FeedForward::NeighbourCommands {
+                    lowpass_cutoff_hz: Some(hz),
+                } => hz,
+                _ => f64::NAN,
+            },
+        }
+    }
+
+    /// Sets its value in the model.
+    pub fn set(self, scenario: &mut Scenario, params: &mut TwinParams, value: f64) {
+        let eps = scenario.attitude.epsilon;
+        match self {
+            Self::StiffnessPerEpsilonSq(a) => scenario.attitude.k1[a] = value * eps * eps,
+            Self::DampingPerEpsilon(a) => scenario.attitude.k2[a] = value * eps,
+            Self::MotorTimeConstant => scenario.plant.motor_time_constant_s = value,
+            Self::Latency => params.latency_s = value.max(0.0),
+            Self::Gravity => scenario.vehicle.gravity_m_s2 = value,
+            Self::VelocityCutoff => scenario.velocity_cutoff_hz = value,
+            Self::DerivativeCutoff => {
+                scenario.desired_derivatives = DesiredDerivatives::Filtered { cutoff_hz: value }
+            }
+            Self::FeedForwardCutoff => {
+                scenario.feed_forward = FeedForward::NeighbourCommands {
+                    lowpass_cutoff_hz: Some(value),
+                }
+            }
+        }
+    }
+
+    /// The value the optimizer works on.
+    pub fn to_internal(self, value: f64) -> f64 {
+        if self.logarithmic() {
+            value.ln()
+        } else {
+            value
+        }
+    }
+
+    /// Back from the optimizer's value.
+    pub fn from_internal(self, x: f64) -> f64 {
+        if self.logarithmic() { x.exp() } else { x }
+    }
+
+    /// The finite-difference step on the internal value.
+    pub fn step(self) -> f64 {
+        match self {
+            Self::Latency => 2e-4,
+            Self::Gravity => 0.02,
+            _ => 0.01,
+        }
+    }
+}
+
+/// Sets every knob of `knobs` from the internal vector `x`.
+pub fn apply(knobs: &[Knob], x: &[f64], scenario: &mut Scenario, params: &mut TwinParams) {
+    for (k, &xi) in knobs.iter().zip(x) {
+        k.set(scenario, params, k.from_internal(xi));
+    }
+}

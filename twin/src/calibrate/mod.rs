@@ -1,0 +1,92 @@
+//! `quadtwin calibrate`: identifies, from flights the lab believes nominal, the parameters the
+//! twin cannot know (the attitude loop's closed-loop gains, motor lag, latency, the firmware's
+//! g, filter cut-offs, the feed-forward source), and writes them as a config that `extends` the
+//! given one.
+//!
+//! - [`recorded`]: each flight replayed once with the given config, its frames kept in memory;
+//! - [`knobs`]: the identifiable parameters and where they live in the model;
+//! - [`residuals`]: one evaluation — the twin's own engine over the flights;
+//! - [`fit`]: Levenberg–Marquardt with a Huber loss, the covariance;
+//! - [`samples`]: which frames are fitted (warm-up, mocap events, gaps left out) and what the
+//!   flights excite;
+//! - [`outcome`]: the fitted values, the per-drone residuals before and after, the written
+//!   config and the JSON report.
+
+pub mod fit;
+pub mod knobs;
+pub mod outcome;
+pub mod recorded;
+pub mod residuals;
+pub mod samples;
+mod search;
+
+use std::path::{Path, PathBuf};
+
+use quadtwin_ingest::FlightSource;
+
+use crate::replay::{ReplayOptions, replay};
+use crate::twin_config::TwinConfig;
+
+pub use self::outcome::{Calibration, CalibrationReport};
+pub use self::search::calibrate_flights;
+
+/// Why a calibration gave no config.
+#[derive(Debug, thiserror::Error)]
+pub enum CalibrateError {
+    /// A flight could not be read or replayed.
+    #[error("{flight}: {error:#}")]
+    Flight {
+        /// The flight.
+        flight: String,
+        /// What went wrong.
+        error: anyhow::Error,
+    },
+    /// The flights cannot identify the twin's parameters (too short, no motion).
+    #[error("{0}")]
+    NotEnoughData(String),
+    /// The config uses something calibration does not handle yet.
+    #[error("{0}")]
+    Unsupported(String),
+    /// The fit did not converge or gave a non-finite value: no config is written.
+    #[error("the fit did not converge ({0}); no config written")]
+    NotConverged(String),
+}
+
+/// Replays each flight once with `config` and keeps its frames for the fit.
+pub fn record_flights(
+    flights: &[PathBuf],
+    config: &TwinConfig,
+) -> Result<Vec<recorded::RecordedFlight>, CalibrateError> {
+    if config.reference_channel.is_some() {
+        return Err(CalibrateError::Unsupported(
+            "calibrate does not take a recorded reference (reference.kind = \"channel\") yet: \
+             give the reference as a trajectory (reference.file or an analytic kind)"
+                .into(),
+        ));
+    }
+    flights
+        .iter()
+        .map(|path| record_flight(path, config))
+        .collect()
+}
+
+fn record_flight(
+    path: &Path,
+    config: &TwinConfig,
+) -> Result<recorded::RecordedFlight, CalibrateError> {
+    let label = path.display().to_string();
+    let failed = |error: anyhow::Error| CalibrateError::Flight {
+        flight: label.clone(),
+        error,
+    };
+    let source = FlightSource::resolve(&[path.to_owned()]).map_err(|e| failed(e.into()))?;
+    let mut recorder = recorded::Recorder::default();
+    replay(&source, config, &mut recorder, ReplayOptions::default()).map_err(failed)?;
+    let mut flight = recorder.flight;
+    flight.label = path.display().to_string();
+    if config.auto_start {
+        let (reference, _) = crate::align::align_replay(&source, config).map_err(failed)?;
+        flight.reference = Some(reference);
+    }
+    Ok(flight)
+}

@@ -1,0 +1,312 @@
+//! What a calibration found: the fitted values with their intervals, the residuals before and
+//! after per drone, the config it writes and the JSON report.
+
+use std::path::Path;
+
+use quadtwin_model::scenario::Scenario;
+use serde::Serialize;
+
+use super::knobs::Knob;
+use super::search::feed_forward_name;
+use crate::engine::TwinParams;
+
+/// Residual statistics of one drone and axis.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct AxisStats {
+    /// RMS, rad.
+    pub rms_rad: f64,
+    /// 99th percentile of |residual|, rad.
+    pub p99_rad: f64,
+    /// Median |residual|, rad.
+    pub median_abs_rad: f64,
+}
+
+impl AxisStats {
+    /// Of a set of residuals, rad.
+    pub fn of(values: &[f64]) -> Self {
+        if values.is_empty() {
+            return Self {
+                rms_rad: f64::NAN,
+                p99_rad: f64::NAN,
+                median_abs_rad: f64::NAN,
+            };
+        }
+        let mut abs: Vec<f64> = values.iter().map(|v| v.abs()).collect();
+        abs.sort_by(f64::total_cmp);
+        let at = |q: f64| abs[((abs.len() - 1) as f64 * q).round() as usize];
+        Self {
+            rms_rad: (values.iter().map(|v| v * v).sum::<f64>() / values.len() as f64).sqrt(),
+            p99_rad: at(0.99),
+            median_abs_rad: at(0.5),
+        }
+    }
+}
+
+/// One parameter's result.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FittedKnob {
+    /// Which.
+    pub knob: Knob,
+    /// The config's value.
+    pub prior: f64,
+    /// The calibrated value (the prior when not identifiable).
+    pub value: f64,
+    /// 95 % half-width, in the knob's unit, when fitted.
+    pub ci95: Option<f64>,
+    /// Why it was not fitted, if it was not.
+    pub note: Option<String>,
+}
+
+/// One drone's residuals before and after.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DroneFit {
+    /// Name.
+    pub name: String,
+    /// (roll, pitch) with the given config.
+    pub before: [AxisStats; 2],
+    /// (roll, pitch) with the calibrated config.
+    pub after: [AxisStats; 2],
+    /// Why the drone was left out of the fleet's parameters, if it was.
+    pub excluded: Option<String>,
+}
+
+/// A calibration's result.
+#[derive(Debug, Clone)]
+pub struct Calibration {
+    /// The calibrated model.
+    pub scenario: Scenario,
+    /// The calibrated twin settings.
+    pub params: TwinParams,
+    /// Each parameter.
+    pub knobs: Vec<FittedKnob>,
+    /// Each drone.
+    pub drones: Vec<DroneFit>,
+    /// The feed-forward sources compared, with their cost (the first is the config's).
+    pub feed_forward_compared: Vec<(String, f64)>,
+    /// Runs of the twin over the flights.
+    pub evaluations: usize,
+    /// (flight, length s).
+    pub flights: Vec<(String, f64)>,
+}
+
+/// The JSON report of `calibrate --report`.
+#[derive(Debug, Clone, Serialize)]
+pub struct CalibrationReport {
+    /// (flight, length s).
+    pub flights: Vec<(String, f64)>,
+    /// Each parameter.
+    pub parameters: Vec<ParameterReport>,
+    /// The feed-forward source chosen.
+    pub feed_forward: String,
+    /// The sources compared and their costs.
+    pub feed_forward_compared: Vec<(String, f64)>,
+    /// Each drone.
+    pub drones: Vec<DroneReport>,
+    /// Runs of the twin.
+    pub evaluations: usize,
+    /// Wall time, s.
+    pub elapsed_s: f64,
+}
+
+/// One parameter in the report.
+#[derive(Debug, Clone, Serialize)]
+pub struct ParameterReport {
+    /// Identifier, e.g. `roll_k1_per_eps2`.
+    pub id: String,
+    /// Name with unit.
+    pub name: String,
+    /// The config's value.
+    pub prior: f64,
+    /// The calibrated value.
+    pub value: f64,
+    /// 95 % half-width.
+    pub ci95: Option<f64>,
+    /// Whether it was fitted.
+    pub identified: bool,
+    /// Why not.
+    pub note: Option<String>,
+}
+
+/// One drone in the report, degrees.
+#[derive(Debug, Clone, Serialize)]
+pub struct DroneReport {
+    /// Name.
+    pub name: String,
+    /// Roll RMS before, °.
+    pub roll_rms_before_deg: f64,
+    /// Roll p99 before, °.
+    pub roll_p99_before_deg: f64,
+    /// Pitch RMS before, °.
+    pub pitch_rms_before_deg: f64,
+    /// Pitch p99 before, °.
+    pub pitch_p99_before_deg: f64,
+    /// Roll RMS after, °.
+    pub roll_rms_after_deg: f64,
+    /// Roll p99 after, °.
+    pub roll_p99_after_deg: f64,
+    /// Pitch RMS after, °.
+    pub pitch_rms_after_deg: f64,
+    /// Pitch p99 after, °.
+    pub pitch_p99_after_deg: f64,
+    /// Why it was excluded from the fleet parameters.
+    pub excluded: Option<String>,
+}
+
+impl Calibration {
+    /// The JSON report.
+    pub fn report(&self, elapsed_s: f64) -> CalibrationReport {
+        CalibrationReport {
+            flights: self.flights.clone(),
+            parameters: self
+                .knobs
+                .iter()
+                .map(|k| ParameterReport {
+                    id: k.knob.id(),
+                    name: k.knob.name(),
+                    prior: k.prior,
+                    value: k.value,
+                    ci95: k.ci95,
+                    identified: k.note.is_none(),
+                    note: k.note.clone(),
+                })
+                .collect(),
+            feed_forward: feed_forward_name(&self.scenario.feed_forward),
+            feed_forward_compared: self.feed_forward_compared.clone(),
+            drones: self
+                .drones
+                .iter()
+                .map(|d| DroneReport {
+                    name: d.name.clone(),
+                    roll_rms_before_deg: d.before[0].rms_rad.to_degrees(),
+                    roll_p99_before_deg: d.before[0].p99_rad.to_degrees(),
+                    pitch_rms_before_deg: d.before[1].rms_rad.to_degrees(),
+                    pitch_p99_before_deg: d.before[1].p99_rad.to_degrees(),
+                    roll_rms_after_deg: d.after[0].rms_rad.to_degrees(),
+                    roll_p99_after_deg: d.after[0].p99_rad.to_degrees(),
+                    pitch_rms_after_deg: d.after[1].rms_rad.to_degrees(),
+                    pitch_p99_after_deg: d.after[1].p99_rad.to_degrees(),
+                    excluded: d.excluded.clone(),
+                })
+                .collect(),
+            evaluations: self.evaluations,
+            elapsed_s,
+        }
+    }
+
+    /// The terminal summary: each parameter, each drone before → after.
+    pub fn summary(&self) -> String {
+        let mut out =
+            String::from("parameter                              prior        calibrated (95 %)\n");
+        for k in &self.knobs {
+            let fitted = match (&k.note, k.ci95) {
+                (None, Some(ci)) => format!("{:.5} ± {:.5}", k.value, ci),
+                (None, None) => format!("{:.5}", k.value),
+                (Some(note), _) => note.clone(),
+            };
+            out += &format!("{:<38} {:<12.5} {}\n", k.knob.name(), k.prior, fitted);
+        }
+        out += &format!(
+            "feed-forward: {}\n",
+            feed_forward_name(&self.scenario.feed_forward)
+        );
+        out += "drone      roll rms/p99 [°] before → after    pitch rms/p99 [°] before → after\n";
+        for d in &self.drones {
+            let axis = |a: usize| {
+                format!(
+                    "{:.2}/{:.2} → {:.2}/{:.2}",
+                    d.before[a].rms_rad.to_degrees(),
+                    d.before[a].p99_rad.to_degrees(),
+                    d.after[a].rms_rad.to_degrees(),
+                    d.after[a].p99_rad.to_degrees()
+                )
+            };
+            out += &format!("{:<10} {:<32} {}\n", d.name, axis(0), axis(1));
+            if let Some(why) = &d.excluded {
+                out += &format!("  {}: {why}\n", d.name);
+            }
+        }
+        out
+    }
+
+    /// The calibrated config: `extends` the formation config at `base` (written relative to
+    /// the folder of `out`), with the calibrated sections and a comment saying what was
+    /// fitted, on which flights, and how well.
+    pub fn config_toml(&self, base: &Path, out: &Path) -> String {
+        let mut text = String::from("# Calibrated by `quadtwin calibrate` from:\n");
+        for (flight, s) in &self.flights {
+            text += &format!("#   {flight} ({s:.1} s)\n");
+        }
+        text += "# Fitted by least squares (Huber loss) of the twin's pitch/roll residuals:\n";
+        for line in self.summary().lines() {
+            text += &format!("#   {line}\n");
+        }
+        text += "# Discrete forms assumed: the velocity estimator and feed-forward low-pass are\n\
+                 # first-order filters stepped at the mocap frame rate, the Θ^d derivative filter a\n\
+                 # critically damped second-order filter stepped by semi-implicit Euler at the\n\
+                 # attitude model's rate (see the README, \"Calibrating the twin\").\n";
+        text += &format!("extends = {:?}\n\n", relative_to(base, out));
+        text += &self.sections_toml();
+        text
+    }
+
+    fn sections_toml(&self) -> String {
+        let s = &self.scenario;
+        let a = &s.attitude;
+        let mut text = format!(
+            "[attitude]\nk1 = [{}, {}, {}]\nk2 = [{}, {}, {}]\n",
+            a.k1.x, a.k1.y, a.k1.z, a.k2.x, a.k2.y, a.k2.z
+        );
+        if let quadtwin_model::attitude::DesiredDerivatives::Filtered { cutoff_hz } =
+            s.desired_derivatives
+        {
+            text += &format!("derivative_cutoff_hz = {cutoff_hz}\n");
+        }
+        text += &format!(
+            "\n[vehicle]\ngravity_m_s2 = {}\nmotor_time_constant_s = {}\n",
+            s.vehicle.gravity_m_s2, s.plant.motor_time_constant_s
+        );
+        text += &format!(
+            "\n[estimator]\nvelocity_cutoff_hz = {}\n",
+            s.velocity_cutoff_hz
+        );
+        text += &match s.feed_forward {
+            quadtwin_model::feedforward::FeedForward::Zero => {
+                "\n[controller.feed_forward]\nsource = \"zero\"\n".to_owned()
+            }
+            quadtwin_model::feedforward::FeedForward::JointSolve => {
+                "\n[controller.feed_forward]\nsource = \"joint\"\n".to_owned()
+            }
+            quadtwin_model::feedforward::FeedForward::NeighbourCommands { lowpass_cutoff_hz } => {
+                let mut t =
+                    "\n[controller.feed_forward]\nsource = \"neighbour-commands\"\n".to_owned();
+                if let Some(hz) = lowpass_cutoff_hz {
+                    t += &format!("lowpass_cutoff_hz = {hz}\n");
+                }
+                t
+            }
+        };
+        text += &format!("\n[twin]\nlatency_s = {}\n", self.params.latency_s);
+        text
+    }
+}
+
+/// `base` as a path relative to the folder of `out` (absolute when they share no root).
+fn relative_to(base: &Path, out: &Path) -> String {
+    let absolute = |p: &Path| std::path::absolute(p).unwrap_or_else(|_| p.to_owned());
+    let base = absolute(base);
+    let dir = absolute(out.parent().unwrap_or(Path::new(".")));
+    let b: Vec<_> = base.components().collect();
+    let d: Vec<_> = dir.components().collect();
+    let common = b.iter().zip(&d).take_while(|(x, y)| x == y).count();
+    if common == 0 {
+        return base.display().to_string();
+    }
+    let mut rel = std::path::PathBuf::new();
+    for _ in common..d.len() {
+        rel.push("..");
+    }
+    for c in &b[common..] {
+        rel.push(c);
+    }
+    rel.display().to_string()
+}

@@ -1,0 +1,484 @@
+//! The calibration's course: the continuous knobs fitted with the config's discrete options,
+//! the feed-forward alternatives compared from there, drones that do not look nominal left
+//! out, knobs the flights do not pin down put back to their prior.
+
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use indicatif::ProgressBar;
+use quadtwin_model::feedforward::FeedForward;
+use quadtwin_model::scenario::Scenario;
+
+use super::CalibrateError;
+use super::fit::{self, Context, Outcome, Sample};
+use super::knobs::Knob;
+use super::outcome::{AxisStats, Calibration, DroneFit, FittedKnob};
+use super::recorded::RecordedFlight;
+use super::samples;
+use crate::engine::TwinParams;
+use crate::twin_config::TwinConfig;
+
+/// Knobs left at their prior, with why.
+type Notes = Vec<(Knob, String)>;
+
+/// Evaluations per knob (+1) of the main fit at most.
+const PATIENCE: usize = 12;
+/// …of a discrete alternative's fit from the main fit's values.
+const ALTERNATIVE_PATIENCE: usize = 3;
+/// An alternative replaces the config's option only if it lowers the cost by this fraction.
+const SWITCH_GAIN: f64 = 0.03;
+/// A drone whose RMS after the fit exceeds this multiple of the fleet's median…
+const NOT_NOMINAL_RATIO: f64 = 2.5;
+/// …and this, rad (0.3°), does not look nominal…
+const NOT_NOMINAL_FLOOR_RAD: f64 = 0.3 * std::f64::consts::PI / 180.0;
+/// …nor one whose 99th percentile stays over this fraction of the deviation threshold (a
+/// fault the fleet's parameters cannot explain).
+const NOT_NOMINAL_P99_FRACTION: f64 = 0.5;
+/// Least Huber transition, rad (0.02°).
+const MIN_HUBER_RAD: f64 = 0.02 * std::f64::consts::PI / 180.0;
+
+/// Fits the twin of `config` to `flights` (recorded with that config).
+pub fn calibrate_flights(
+    flights: &[RecordedFlight],
+    config: &TwinConfig,
+    progress: &ProgressBar,
+) -> Result<Calibration, CalibrateError> {
+    let scenario = &config.scenario;
+    let names: Vec<String> = scenario.drones.iter().map(|d| d.name.clone()).collect();
+    check_data(flights, &names)?;
+    let all: Vec<usize> = (0..names.len()).collect();
+    let evaluations = AtomicUsize::new(0);
+    let mut state = Search {
+        flights,
+        params: &config.params,
+        evaluations: &evaluations,
+        progress,
+        huber_rad: MIN_HUBER_RAD,
+    };
+    let mut samples_used = samples::select(flights, &all);
+    let (mut knobs, mut notes) = excited_knobs(scenario, flights, &samples_used)?;
+    let prior = prior_values(&knobs, scenario, &config.params);
+    let before = state.stats(scenario, &knobs, &prior, names.len());
+    state.huber_rad = huber_scale(&before).max(MIN_HUBER_RAD);
+
+    progress.set_message("fitting the attitude loop, latency and filters");
+    let mut model = scenario.clone();
+    let mut x = state.fit(&model, &knobs, &samples_used, &prior, PATIENCE)?;
+    let compared = state.compare_feed_forward(&mut model, &mut knobs, &samples_used, &mut x)?;
+
+    let after = state.stats(&model, &knobs, &x, names.len());
+    let excluded = not_nominal(&after, config.params.threshold_rad);
+    if excluded.iter().any(Option::is_some) {
+        progress.set_message("refitting without the drones that do not look nominal");
+        let kept: Vec<usize> = all
+            .iter()
+            .copied()
+            .filter(|&d| excluded[d].is_none())
+            .collect();
+        samples_used = samples::select(flights, &kept);
+        x = state.fit(&model, &knobs, &samples_used, &x, PATIENCE)?;
+    }
+
+    progress.set_message("confidence intervals");
+    let mut intervals = state.intervals(&model, &knobs, &samples_used, &x);
+    let weak: Vec<usize> = (0..knobs.len())
+        .filter(|&j| !pinned_down(knobs[j], knobs[j].from_internal(x[j]), intervals[j]))
+        .collect();
+    if !weak.is_empty() {
+        for &j in weak.iter().rev() {
+            let k = knobs.remove(j);
+            notes.push((
+                k,
+                format!(
+                    "not identifiable from these flights (±{}): kept at the prior",
+                    intervals[j].map_or("∞".into(), |ci| format!("{ci:.3}"))
+                ),
+            ));
+            x.remove(j);
+        }
+        apply_priors(&mut model, scenario, &config.params, &notes);
+        progress.set_message("refitting the identifiable parameters");
+        x = state.fit(&model, &knobs, &samples_used, &x, PATIENCE)?;
+        intervals = state.intervals(&model, &knobs, &samples_used, &x);
+    }
+    let after = state.stats(&model, &knobs, &x, names.len());
+    let mut params = config.params.clone();
+    super::knobs::apply(&knobs, &x, &mut model, &mut params);
+    let fitted = knobs
+        .iter()
+        .enumerate()
+        .map(|(j, &k)| FittedKnob {
+            knob: k,
+            prior: k.value(scenario, &config.params),
+            value: k.value(&model, &params),
+            ci95: intervals[j],
+            note: None,
+        })
+        .chain(notes.into_iter().map(|(k, note)| FittedKnob {
+            knob: k,
+            prior: k.value(scenario, &config.params),
+            value: k.value(&model, &params),
+            ci95: None,
+            note: Some(note),
+        }))
+        .collect();
+    let drones = names
+        .iter()
+        .enumerate()
+        .map(|(d, name)| DroneFit {
+            name: name.clone(),
+            before: before[d],
+            after: after[d],
+            excluded: excluded[d].clone(),
+        })
+        .collect();
+    Ok(Calibration {
+        scenario: model,
+        params,
+        knobs: fitted,
+        drones,
+        feed_forward_compared: compared,
+        evaluations: evaluations.load(Ordering::Relaxed),
+        flights: flights
+            .iter()
+            .map(|f| (f.label.clone(), f.duration_s()))
+            .collect(),
+    })
+}
+
+/// Refuses flights that cannot identify anything.
+fn check_data(flights: &[RecordedFlight], names: &[String]) -> Result<(), CalibrateError> {
+    let best = (0..names.len())
+        .map(|d| samples::fitted_time_s(flights, d))
+        .fold(0.0_f64, f64::max);
+    if best < samples::MIN_FITTED_S {
+        return Err(CalibrateError::NotEnoughData(format!(
+            "too little flight to calibrate from: {best:.1} s of judged, event-free data on the \
+             best drone, at least {} s needed (fly a nominal flight of 30–40 s)",
+            samples::MIN_FITTED_S
+        )));
+    }
+    Ok(())
+}
+
+/// The knobs of the config's model, minus the attitude gains of axes the flights do not tilt.
+fn excited_knobs(
+    scenario: &Scenario,
+    flights: &[RecordedFlight],
+    samples_used: &[Sample],
+) -> Result<(Vec<Knob>, Notes), CalibrateError> {
+    let tilt = samples::max_tilt_rad(flights, samples_used);
+    if tilt.iter().all(|&t| t < samples::MIN_TILT_RAD) {
+        return Err(CalibrateError::NotEnoughData(format!(
+            "no motion to calibrate from: roll and pitch stayed under {:.0}° (largest {:.2}°, \
+             {:.2}°); fly the formation's manoeuvre, not a hover",
+            samples::MIN_TILT_RAD.to_degrees(),
+            tilt[0].to_degrees(),
+            tilt[1].to_degrees()
+        )));
+    }
+    let mut notes = Vec::new();
+    let knobs = Knob::applicable(scenario)
+        .into_iter()
+        .filter(|k| match k {
+            Knob::StiffnessPerEpsilonSq(a) | Knob::DampingPerEpsilon(a)
+                if tilt[*a] < samples::MIN_TILT_RAD =>
+            {
+                notes.push((
+                    *k,
+                    format!(
+                        "not identifiable from these flights: {} stayed under {:.0}° ({:.2}°)",
+                        ["roll", "pitch"][*a],
+                        samples::MIN_TILT_RAD.to_degrees(),
+                        tilt[*a].to_degrees()
+                    ),
+                ));
+                false
+            }
+            _ => true,
+        })
+        .collect();
+    Ok((knobs, notes))
+}
+
+fn prior_values(knobs: &[Knob], scenario: &Scenario, params: &TwinParams) -> Vec<f64> {
+    knobs
+        .iter()
+        .map(|k| k.to_internal(k.value(scenario, params)))
+        .collect()
+}
+
+/// Puts the knobs of `notes` back to their value in `prior`.
+fn apply_priors(
+    model: &mut Scenario,
+    prior: &Scenario,
+    params: &TwinParams,
+    notes: &[(Knob, String)],
+) {
+    let mut scratch = params.clone();
+    for (k, _) in notes {
+        let v = k.value(prior, params);
+        if v.is_finite() {
+            k.set(model, &mut scratch, v);
+        }
+    }
+}
+
+/// Whether a fitted value is pinned down by the flights: its 95 % interval is narrow.
+fn pinned_down(knob: Knob, value: f64, ci95: Option<f64>) -> bool {
+    let Some(ci) = ci95 else {
+        return false;
+    };
+    match knob {
+        Knob::Latency => ci < 0.003,
+        Knob::Gravity => ci < 0.3,
+        _ => ci < 0.25 * value.abs(),
+    }
+}
+
+/// 1.4826 × the median |residual| of the fleet before the fit (a robust σ).
+fn huber_scale(before: &[[AxisStats; 2]]) -> f64 {
+    let mut medians: Vec<f64> = before
+        .iter()
+        .flatten()
+        .map(|s| s.median_abs_rad)
+        .filter(|m| m.is_finite())
+        .collect();
+    medians.sort_by(f64::total_cmp);
+    medians.get(medians.len() / 2).copied().unwrap_or(0.0) * 1.4826
+}
+
+/// The drones whose residuals stay large after the fit, with why.
+fn not_nominal(after: &[[AxisStats; 2]], threshold_rad: f64) -> Vec<Option<String>> {
+    let rms: Vec<f64> = after
+        .iter()
+        .map(|axes| axes.iter().map(|s| s.rms_rad).fold(0.0, f64::max))
+        .collect();
+    let p99: Vec<f64> = after
+        .iter()
+        .map(|axes| axes.iter().map(|s| s.p99_rad).fold(0.0, f64::max))
+        .collect();
+    let mut sorted: Vec<f64> = rms.iter().copied().filter(|v| v.is_finite()).collect();
+    sorted.sort_by(f64::total_cmp);
+    let median = sorted.get(sorted.len() / 2).copied().unwrap_or(0.0);
+    rms.iter()
+        .zip(&p99)
+        .map(|(&r, &p)| {
+            let outlier = r > NOT_NOMINAL_RATIO * median && r > NOT_NOMINAL_FLOOR_RAD;
+            let large = p > NOT_NOMINAL_P99_FRACTION * threshold_rad;
+            (outlier || large).then(|| {
+                format!(
+                    "does not look nominal (after the fit residual RMS {:.2}°, p99 {:.2}°; \
+                     fleet median RMS {:.2}°): excluded from the fleet parameters",
+                    r.to_degrees(),
+                    p.to_degrees(),
+                    median.to_degrees()
+                )
+            })
+        })
+        .collect()
+}
+
+/// The pieces every fit of one calibration shares.
+struct Search<'a> {
+    flights: &'a [RecordedFlight],
+    params: &'a TwinParams,
+    evaluations: &'a AtomicUsize,
+    progress: &'a ProgressBar,
+    huber_rad: f64,
+}
+
+impl Search<'_> {
+    fn context<'b>(
+        &'b self,
+        model: &'b Scenario,
+        knobs: &'b [Knob],
+        samples_used: &'b [Sample],
+    ) -> Context<'b> {
+        Context {
+            flights: self.flights,
+            scenario: model,
+            params: self.params,
+            knobs,
+            samples: samples_used,
+            huber_rad: self.huber_rad,
+            evaluations: self.evaluations,
+        }
+    }
+
+    fn fit(
+        &self,
+        model: &Scenario,
+        knobs: &[Knob],
+        samples_used: &[Sample],
+        x0: &[f64],
+        patience: usize,
+    ) -> Result<Vec<f64>, CalibrateError> {
+        let outcome = self.fit_outcome(model, knobs, samples_used, x0, patience);
+        if !outcome.usable() {
+            return Err(CalibrateError::NotConverged(format!(
+                "{:?}, cost {}",
+                outcome.termination, outcome.cost
+            )));
+        }
+        Ok(outcome.x)
+    }
+
+    fn fit_outcome(
+        &self,
+        model: &Scenario,
+        knobs: &[Knob],
+        samples_used: &[Sample],
+        x0: &[f64],
+        patience: usize,
+    ) -> Outcome {
+        self.progress.tick();
+        fit::fit(&self.context(model, knobs, samples_used), x0, patience)
+    }
+
+    /// Tries the other feed-forward sources from the fitted values; keeps the best.
+    fn compare_feed_forward(
+        &self,
+        model: &mut Scenario,
+        knobs: &mut Vec<Knob>,
+        samples_used: &[Sample],
+        x: &mut Vec<f64>,
+    ) -> Result<Vec<(String, f64)>, CalibrateError> {
+        self.progress.set_message("comparing feed-forward sources");
+        let current = fit::fit(&self.context(model, knobs, samples_used), x, 1);
+        let mut compared = vec![(feed_forward_name(&model.feed_forward), current.cost)];
+        let mut best: Option<(Scenario, Vec<Knob>, Outcome)> = None;
+        for alternative in feed_forward_alternatives(&model.feed_forward) {
+            let mut candidate = model.clone();
+            candidate.feed_forward = alternative;
+            let candidate_knobs: Vec<Knob> = Knob::applicable(&candidate)
+                .into_iter()
+                .filter(|k| knobs.contains(k) || *k == Knob::FeedForwardCutoff)
+                .collect();
+            let x0: Vec<f64> = candidate_knobs
+                .iter()
+                .map(|k| match knobs.iter().position(|o| o == k) {
+                    Some(j) => x[j],
+                    None => k.to_internal(k.value(&candidate, self.params)),
+                })
+                .collect();
+            let outcome = self.fit_outcome(
+                &candidate,
+                &candidate_knobs,
+                samples_used,
+                &x0,
+                ALTERNATIVE_PATIENCE,
+            );
+            compared.push((feed_forward_name(&alternative), outcome.cost));
+            if outcome.usable()
+                && outcome.cost < current.cost * (1.0 - SWITCH_GAIN)
+                && best.as_ref().is_none_or(|(_, _, b)| outcome.cost < b.cost)
+            {
+                best = Some((candidate, candidate_knobs, outcome));
+            }
+        }
+        if let Some((candidate, candidate_knobs, outcome)) = best {
+            *x = self.fit(
+                &candidate,
+                &candidate_knobs,
+                samples_used,
+                &outcome.x,
+                PATIENCE,
+            )?;
+            *model = candidate;
+            *knobs = candidate_knobs;
+        }
+        Ok(compared)
+    }
+
+    /// 95 % half-widths of the knobs in their own units (`None`: not determined).
+    fn intervals(
+        &self,
+        model: &Scenario,
+        knobs: &[Knob],
+        samples_used: &[Sample],
+        x: &[f64],
+    ) -> Vec<Option<f64>> {
+        let context = self.context(model, knobs, samples_used);
+        let covariance = fit::covariance(&context, x);
+        knobs
+            .iter()
+            .enumerate()
+            .map(|(j, k)| {
+                let sd_internal = covariance.as_ref()?[(j, j)].sqrt();
+                let value = k.from_internal(x[j]);
+                // Log knobs: d(value) = value · d(x).
+                let sd = if k.logarithmic() {
+                    value * sd_internal
+                } else {
+                    sd_internal
+                };
+                (sd.is_finite()).then_some(1.96 * sd)
+            })
+            .collect()
+    }
+
+    /// Per drone and axis, the residual statistics over the drone's usable frames.
+    fn stats(
+        &self,
+        model: &Scenario,
+        knobs: &[Knob],
+        x: &[f64],
+        drones: usize,
+    ) -> Vec<[AxisStats; 2]> {
+        let all: Vec<usize> = (0..drones).collect();
+        let every = samples::select(self.flights, &all);
+        let context = self.context(model, knobs, &every);
+        let raw = context.raw(x);
+        (0..drones)
+            .map(|d| {
+                [0, 1].map(|axis| {
+                    let values: Vec<f64> = every
+                        .iter()
+                        .filter(|s| s.drone == d)
+                        .filter_map(|s| raw.as_ref().map(|r| r[s.flight][s.drone][s.frame][axis]))
+                        .collect();
+                    AxisStats::of(&values)
+                })
+            })
+            .collect()
+    }
+}
+
+fn feed_forward_alternatives(current: &FeedForward) -> Vec<FeedForward> {
+    let all = [
+        FeedForward::Zero,
+        FeedForward::NeighbourCommands {
+            lowpass_cutoff_hz: None,
+        },
+        FeedForward::NeighbourCommands {
+            lowpass_cutoff_hz: Some(10.0),
+        },
+    ];
+    all.into_iter()
+        .filter(|f| {
+            std::mem::discriminant(f) != std::mem::discriminant(current) || {
+                matches!(
+                    (f, current),
+                    (
+                        FeedForward::NeighbourCommands { lowpass_cutoff_hz: a },
+                        FeedForward::NeighbourCommands { lowpass_cutoff_hz: b }
+                    ) if a.is_some() != b.is_some()
+                )
+            }
+        })
+        .collect()
+}
+
+/// The config's name of a feed-forward source, with its low-pass.
+pub fn feed_forward_name(f: &FeedForward) -> String {
+    match f {
+        FeedForward::Zero => "zero".into(),
+        FeedForward::JointSolve => "joint".into(),
+        FeedForward::NeighbourCommands {
+            lowpass_cutoff_hz: None,
+        } => "neighbour-commands".into(),
+        FeedForward::NeighbourCommands {
+            lowpass_cutoff_hz: Some(hz),
+        } => format!("neighbour-commands, low-pass {hz:.1} Hz"),
+    }
+}
