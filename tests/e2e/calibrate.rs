@@ -1,6 +1,6 @@
 //! `quadtwin calibrate`: a formation config with the default vehicle and firmware values,
 //! calibrated on a nominal flight of drones whose firmware differs, then replayed with the
-//! calibrated config; flights that cannot identify anything.
+//! calibrated config; flights that cannot identify anything; a drone with a fault.
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
@@ -198,4 +198,32 @@ fn a_flight_too_short_or_without_motion_is_refused_and_writes_no_config() {
     assert_eq!(output.status.code(), Some(3), "{stderr}");
     assert!(stderr.contains("no motion"), "{stderr}");
     assert!(!out.exists());
+}
+
+#[test]
+fn a_drone_with_a_fault_is_excluded_from_the_fleet_parameters_not_fitted_away() {
+    let faulty = dir().join("faulty.mcap");
+    let fault = "[[faults]]\ndrone = \"uav3\"\nkind = \"motor-thrust-loss\"\n\
+                 start_s = 12.0\nend_s = 18.0\nmotor = 1\nloss_fraction = 0.5\n";
+    simulate(&scenario("faulty", fault), &faulty, &[]);
+    let (output, _, report) = calibrate(&faulty, "faulty");
+    let text = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        output.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    assert!(text.contains("does not look nominal"), "{text}");
+    let report = read_json(&report);
+    for d in report["drones"].as_array().unwrap() {
+        let excluded = !d["excluded"].is_null();
+        assert_eq!(excluded, d["name"] == "uav3", "{d}");
+    }
+    for (axis, name) in ["roll", "pitch"].iter().enumerate() {
+        let k1 = parameter(&report, &format!("{name}_k1_per_eps2"));
+        assert!(
+            (k1 / TRUE_K1_PER_EPS2[axis] - 1.0).abs() < 0.10,
+            "{name} k1/ε² {k1}"
+        );
+    }
 }

@@ -15,7 +15,8 @@ use super::recorded::RecordedFlight;
 use super::residuals::{self, FlightResiduals};
 use crate::engine::TwinParams;
 
-/// The scaled residual given to a sample whose prediction is not finite.
+/// The scaled residual given to a sample whose prediction is not finite (and to every sample
+/// of a candidate out of bounds).
 const NOT_FINITE_Z: f64 = 1e6;
 
 /// One residual sample: flight, drone and frame indices (both axes are used).
@@ -67,8 +68,20 @@ impl Context<'_> {
             .collect()
     }
 
+    /// Whether every knob at `x` is within its bounds around its value in the base model.
+    fn within_bounds(&self, x: &[f64]) -> bool {
+        self.knobs.iter().zip(x).all(|(k, &xi)| {
+            let (lo, hi) = k.bounds(k.value(self.scenario, self.params));
+            (lo..=hi).contains(&k.from_internal(xi))
+        })
+    }
+
     /// The fit's residual vector at `x`: per sample and axis ψ(r/δ) with the Huber ψ.
     pub fn vector(&self, x: &[f64]) -> Option<DVector<f64>> {
+        if !self.within_bounds(x) {
+            let rejected = huber_psi(NOT_FINITE_Z);
+            return Some(DVector::from_element(self.samples.len() * 2, rejected));
+        }
         let raw = self.raw(x)?;
         let mut out = Vec::with_capacity(self.samples.len() * 2);
         for s in self.samples {

@@ -121,6 +121,18 @@ impl Knob {
         }
     }
 
+    /// The physically plausible range of its value around the config's `prior`: a candidate
+    /// outside it is rejected by the fit (a model that far off can become unstable, and no
+    /// firmware is that far from a lab's config).
+    pub fn bounds(self, prior: f64) -> (f64, f64) {
+        match self {
+            Self::Latency => (0.0, 0.05),
+            Self::Gravity => (9.0, 11.0),
+            Self::MotorTimeConstant => (0.002, 0.2),
+            _ => (prior / 5.0, prior * 5.0),
+        }
+    }
+
     /// Sets its value in the model.
     pub fn set(self, scenario: &mut Scenario, params: &mut TwinParams, value: f64) {
         let eps = scenario.attitude.epsilon;

@@ -55,7 +55,7 @@ pub fn calibrate_flights(
         huber_rad: MIN_HUBER_RAD,
     };
     let mut samples_used = samples::select(flights, &all);
-    let (mut knobs, mut notes) = excited_knobs(scenario, flights, &samples_used)?;
+    let (mut knobs, notes) = excited_knobs(scenario, flights, &samples_used)?;
     let prior = prior_values(&knobs, scenario, &config.params);
     let before = state.stats(scenario, &knobs, &prior, names.len());
     state.huber_rad = huber_scale(&before).max(MIN_HUBER_RAD);
@@ -65,62 +65,33 @@ pub fn calibrate_flights(
     let mut x = state.fit(&model, &knobs, &samples_used, &prior, PATIENCE)?;
     let compared = state.compare_feed_forward(&mut model, &mut knobs, &samples_used, &mut x)?;
 
-    let after = state.stats(&model, &knobs, &x, names.len());
-    let excluded = not_nominal(&after, config.params.threshold_rad);
-    if excluded.iter().any(Option::is_some) {
-        progress.set_message("refitting without the drones that do not look nominal");
-        let kept: Vec<usize> = all
-            .iter()
-            .copied()
-            .filter(|&d| excluded[d].is_none())
-            .collect();
-        samples_used = samples::select(flights, &kept);
-        x = state.fit(&model, &knobs, &samples_used, &x, PATIENCE)?;
-    }
+    let excluded = state.exclude_not_nominal(&model, &knobs, &mut x, &mut samples_used)?;
 
     progress.set_message("confidence intervals");
-    let mut intervals = state.intervals(&model, &knobs, &samples_used, &x);
-    let weak: Vec<usize> = (0..knobs.len())
-        .filter(|&j| !pinned_down(knobs[j], knobs[j].from_internal(x[j]), intervals[j]))
-        .collect();
-    if !weak.is_empty() {
-        for &j in weak.iter().rev() {
-            let k = knobs.remove(j);
-            notes.push((
-                k,
-                format!(
-                    "not identifiable from these flights (±{}): kept at the prior",
-                    intervals[j].map_or("∞".into(), |ci| format!("{ci:.3}"))
-                ),
-            ));
-            x.remove(j);
-        }
-        apply_priors(&mut model, scenario, &config.params, &notes);
-        progress.set_message("refitting the identifiable parameters");
-        x = state.fit(&model, &knobs, &samples_used, &x, PATIENCE)?;
-        intervals = state.intervals(&model, &knobs, &samples_used, &x);
-    }
+    let mut fitted = Fitted {
+        model,
+        knobs,
+        x,
+        notes,
+    };
+    let intervals = state.drop_weak(&mut fitted, scenario, &samples_used)?;
+    let Fitted {
+        mut model,
+        knobs,
+        x,
+        notes,
+    } = fitted;
     let after = state.stats(&model, &knobs, &x, names.len());
+    check_improved(&before, &after, &excluded)?;
     let mut params = config.params.clone();
     super::knobs::apply(&knobs, &x, &mut model, &mut params);
-    let fitted = knobs
-        .iter()
-        .enumerate()
-        .map(|(j, &k)| FittedKnob {
-            knob: k,
-            prior: k.value(scenario, &config.params),
-            value: k.value(&model, &params),
-            ci95: intervals[j],
-            note: None,
-        })
-        .chain(notes.into_iter().map(|(k, note)| FittedKnob {
-            knob: k,
-            prior: k.value(scenario, &config.params),
-            value: k.value(&model, &params),
-            ci95: None,
-            note: Some(note),
-        }))
-        .collect();
+    let fitted = results(
+        &knobs,
+        &intervals,
+        notes,
+        (scenario, &config.params),
+        (&model, &params),
+    );
     let drones = names
         .iter()
         .enumerate()
@@ -143,6 +114,64 @@ pub fn calibrate_flights(
             .map(|f| (f.label.clone(), f.duration_s()))
             .collect(),
     })
+}
+
+/// The knobs fitted, their intervals and the knobs left at the prior.
+struct Fitted {
+    model: Scenario,
+    knobs: Vec<Knob>,
+    x: Vec<f64>,
+    notes: Notes,
+}
+
+/// Each knob's prior (from `config`) and calibrated value (from `calibrated`).
+fn results(
+    knobs: &[Knob],
+    intervals: &[Option<f64>],
+    notes: Notes,
+    config: (&Scenario, &TwinParams),
+    calibrated: (&Scenario, &TwinParams),
+) -> Vec<FittedKnob> {
+    let knob = |k: Knob, ci95: Option<f64>, note: Option<String>| FittedKnob {
+        knob: k,
+        prior: k.value(config.0, config.1),
+        value: k.value(calibrated.0, calibrated.1),
+        ci95,
+        note,
+    };
+    knobs
+        .iter()
+        .zip(intervals)
+        .map(|(&k, &ci)| knob(k, ci, None))
+        .chain(notes.into_iter().map(|(k, note)| knob(k, None, Some(note))))
+        .collect()
+}
+
+/// Refuses a result that fits the nominal drones worse than the config did.
+fn check_improved(
+    before: &[[AxisStats; 2]],
+    after: &[[AxisStats; 2]],
+    excluded: &[Option<String>],
+) -> Result<(), CalibrateError> {
+    let fleet_rms = |stats: &[[AxisStats; 2]]| {
+        let kept: Vec<f64> = stats
+            .iter()
+            .zip(excluded)
+            .filter(|(_, e)| e.is_none())
+            .flat_map(|(axes, _)| axes.iter().map(|s| s.rms_rad.powi(2)))
+            .collect();
+        (kept.iter().sum::<f64>() / kept.len().max(1) as f64).sqrt()
+    };
+    let (b, a) = (fleet_rms(before), fleet_rms(after));
+    if a.is_finite() && a <= b {
+        Ok(())
+    } else {
+        Err(CalibrateError::NotConverged(format!(
+            "the nominal drones' residual RMS would go from {:.3}° to {:.3}°",
+            b.to_degrees(),
+            a.to_degrees()
+        )))
+    }
 }
 
 /// Refuses flights that cannot identify anything.
@@ -313,7 +342,8 @@ impl Search<'_> {
         x0: &[f64],
         patience: usize,
     ) -> Result<Vec<f64>, CalibrateError> {
-        let outcome = self.fit_outcome(model, knobs, samples_used, x0, patience);
+        self.progress.tick();
+        let outcome = fit::fit(&self.context(model, knobs, samples_used), x0, patience);
         if !outcome.usable() {
             return Err(CalibrateError::NotConverged(format!(
                 "{:?}, cost {}",
@@ -323,16 +353,71 @@ impl Search<'_> {
         Ok(outcome.x)
     }
 
-    fn fit_outcome(
+    /// Leaves out the drones that do not look nominal after the fit and refits without them
+    /// (from the config's values); returns why each drone was left out.
+    fn exclude_not_nominal(
         &self,
         model: &Scenario,
         knobs: &[Knob],
+        x: &mut Vec<f64>,
+        samples_used: &mut Vec<Sample>,
+    ) -> Result<Vec<Option<String>>, CalibrateError> {
+        let drones = model.drones.len();
+        let after = self.stats(model, knobs, x, drones);
+        let excluded = not_nominal(&after, self.params.threshold_rad);
+        if excluded.iter().all(Option::is_none) {
+            return Ok(excluded);
+        }
+        self.progress
+            .set_message("refitting without the drones that do not look nominal");
+        let kept: Vec<usize> = (0..drones).filter(|&d| excluded[d].is_none()).collect();
+        if kept.is_empty() {
+            return Err(CalibrateError::NotEnoughData(
+                "no drone looks nominal after the fit: calibrate from a nominal flight".into(),
+            ));
+        }
+        *samples_used = samples::select(self.flights, &kept);
+        // The fit with the faulty drone may sit anywhere.
+        let restart = prior_values(knobs, model, self.params);
+        *x = self.fit(model, knobs, samples_used, &restart, PATIENCE)?;
+        Ok(excluded)
+    }
+
+    /// Puts the knobs the flights do not pin down back to their prior (noted) and refits the
+    /// others; returns the intervals of those.
+    fn drop_weak(
+        &self,
+        fitted: &mut Fitted,
+        prior: &Scenario,
         samples_used: &[Sample],
-        x0: &[f64],
-        patience: usize,
-    ) -> Outcome {
-        self.progress.tick();
-        fit::fit(&self.context(model, knobs, samples_used), x0, patience)
+    ) -> Result<Vec<Option<f64>>, CalibrateError> {
+        let Fitted {
+            model,
+            knobs,
+            x,
+            notes,
+        } = fitted;
+        let intervals = self.intervals(model, knobs, samples_used, x);
+        let weak: Vec<usize> = (0..knobs.len())
+            .filter(|&j| !pinned_down(knobs[j], knobs[j].from_internal(x[j]), intervals[j]))
+            .collect();
+        if weak.is_empty() {
+            return Ok(intervals);
+        }
+        for &j in weak.iter().rev() {
+            let k = knobs.remove(j);
+            let ci = intervals[j].map_or("∞".into(), |ci| format!("{ci:.3}"));
+            notes.push((
+                k,
+                format!("not identifiable from these flights (±{ci}): kept at the prior"),
+            ));
+            x.remove(j);
+        }
+        apply_priors(model, prior, self.params, notes);
+        self.progress
+            .set_message("refitting the identifiable parameters");
+        *x = self.fit(model, knobs, samples_used, x, PATIENCE)?;
+        Ok(self.intervals(model, knobs, samples_used, x))
     }
 
     /// Tries the other feed-forward sources from the fitted values; keeps the best.
@@ -361,13 +446,8 @@ impl Search<'_> {
                     None => k.to_internal(k.value(&candidate, self.params)),
                 })
                 .collect();
-            let outcome = self.fit_outcome(
-                &candidate,
-                &candidate_knobs,
-                samples_used,
-                &x0,
-                ALTERNATIVE_PATIENCE,
-            );
+            let context = self.context(&candidate, &candidate_knobs, samples_used);
+            let outcome = fit::fit(&context, &x0, ALTERNATIVE_PATIENCE);
             compared.push((feed_forward_name(&alternative), outcome.cost));
             if outcome.usable()
                 && outcome.cost < current.cost * (1.0 - SWITCH_GAIN)
