@@ -84,9 +84,5 @@ fn record_flight(
     replay(&source, config, &mut recorder, ReplayOptions::default()).map_err(failed)?;
     let mut flight = recorder.flight;
     flight.label = path.display().to_string();
-    if config.auto_start {
-        let (reference, _) = crate::align::align_replay(&source, config).map_err(failed)?;
-        flight.reference = Some(reference);
-    }
     Ok(flight)
 }

@@ -32,8 +32,8 @@ pub struct RecordedFlight {
     pub measured_rp_rad: Vec<Vec<[f64; 2]>>,
     /// Deviation events of the replay with the given config, per drone.
     pub deviations: Vec<usize>,
-    /// The reference shifted to this flight's start (`reference.start = "auto"`), if estimated.
-    pub reference: Option<quadtwin_model::reference::Reference>,
+    /// The reference's start estimated by the replay (`reference.start = "auto"`), flight s.
+    pub start_offset_s: Option<f64>,
 }
 
 impl RecordedFlight {
@@ -115,6 +115,17 @@ impl TwinSink for Recorder {
     }
 
     fn finish(&mut self) -> anyhow::Result<()> {
+        Ok(())
+    }
+
+    fn aligned(&mut self, alignment: &crate::align::AlignmentReport) -> anyhow::Result<()> {
+        // The replay estimated the start and starts over: the frames from the first follow.
+        self.flight.frames.clear();
+        self.flight.judged.iter_mut().for_each(Vec::clear);
+        self.flight.measured_rp_rad.iter_mut().for_each(Vec::clear);
+        self.flight.excluded.iter_mut().for_each(Vec::clear);
+        self.flight.deviations.iter_mut().for_each(|d| *d = 0);
+        self.flight.start_offset_s = Some(alignment.offset_s);
         Ok(())
     }
 }

@@ -1,6 +1,7 @@
 //! One evaluation of the fit: the twin's own engine re-run over the recorded flights with a
 //! candidate model, giving each drone's pitch/roll residual (measured − predicted) per frame.
 
+use quadtwin_model::reference::Reference;
 use quadtwin_model::scenario::Scenario;
 
 use super::recorded::RecordedFlight;
@@ -17,8 +18,11 @@ pub fn run(
     params: &TwinParams,
 ) -> Option<FlightResiduals> {
     let mut scenario = scenario.clone();
-    if let Some(reference) = &flight.reference {
-        scenario.reference = reference.clone();
+    if let Some(offset_s) = flight.start_offset_s {
+        scenario.reference = Reference::Shifted {
+            offset_s,
+            inner: Box::new(scenario.reference.clone()),
+        };
     }
     let n = scenario.drones.len();
     let mut engine = Engine::new(scenario, params.clone()).ok()?;
