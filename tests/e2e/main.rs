@@ -40,6 +40,9 @@ mod damage;
 /// `quadtwin calibrate`: the twin's unknown parameters fitted from a nominal flight.
 mod calibrate;
 
+/// What each deviation is: fault hypotheses fitted over the event (diagnosis).
+mod diagnosis;
+
 /// `quadtwin check` and `quadtwin paper`: the reports users read.
 mod reports;
 

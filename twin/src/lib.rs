@@ -5,6 +5,7 @@
 //! - [`trajectory_file`]: the trajectory files of `reference.file` (tables, Crazyswarm CSV).
 //! - [`record`]: runs a simulation and writes what a lab would record to MCAP.
 //! - [`calibrate`]: `quadtwin calibrate`, the twin's unknown parameters fitted from flights.
+//! - [`diagnosis`]: what each deviation is (fault hypotheses fitted over the event).
 //! - [`check`]: the formation report of `quadtwin check` (G, eigenvalues, Proposition 5).
 //! - [`twin_config`]: the twin's formation config (`--config`, default the paper's circle).
 //! - [`engine`]: the lockstep twin, its detectors and its output types.
@@ -23,6 +24,7 @@
 pub mod align;
 pub mod calibrate;
 pub mod check;
+pub mod diagnosis;
 pub mod emulator;
 pub mod engine;
 pub mod flight_input;

@@ -159,6 +159,14 @@ impl TwinSink for OnboardMatcher<'_> {
     fn aligned(&mut self, alignment: &crate::align::AlignmentReport) -> anyhow::Result<()> {
         self.inner.aligned(alignment)
     }
+
+    fn diagnosis(
+        &mut self,
+        event: &TwinEvent,
+        diagnosis: &crate::diagnosis::Diagnosis,
+    ) -> anyhow::Result<()> {
+        self.inner.diagnosis(event, diagnosis)
+    }
 }
 
 #[cfg(test)]

@@ -10,6 +10,7 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use quadtwin_ingest::{FlightSource, IngestReport, ReadItem, TimeSource};
 
 use crate::check::formation_report;
+use crate::diagnosis::sink::Diagnoser;
 use crate::engine::{
     Engine, MeasuredPose, OnboardSample, TwinEvent, TwinFrame, TwinSetup, TwinSink,
 };
@@ -70,6 +71,16 @@ impl TwinSink for Fanout<'_> {
     }
     fn aligned(&mut self, alignment: &crate::align::AlignmentReport) -> anyhow::Result<()> {
         self.0.iter_mut().try_for_each(|s| s.aligned(alignment))
+    }
+
+    fn diagnosis(
+        &mut self,
+        event: &TwinEvent,
+        diagnosis: &crate::diagnosis::Diagnosis,
+    ) -> anyhow::Result<()> {
+        self.0
+            .iter_mut()
+            .try_for_each(|s| s.diagnosis(event, diagnosis))
     }
 }
 
@@ -141,7 +152,8 @@ pub fn replay(
         &reduced
     };
     let progress = options.progress;
-    let mut matcher = OnboardMatcher::new(sink, config.params.latency_s);
+    let mut diagnoser = Diagnoser::new(sink, &config.scenario, &config.params);
+    let mut matcher = OnboardMatcher::new(&mut diagnoser, config.params.latency_s);
     // Hidden until the replay has taken a second; indicatif also stays silent off a terminal.
     let bar =
         ProgressBar::with_draw_target(Some(source.bytes_on_disk()), ProgressDrawTarget::hidden());

@@ -175,6 +175,9 @@ pub struct EventReport {
     pub peak_force_n: Option<[f64; 3]>,
     /// The event in words.
     pub text: String,
+    /// For a deviation: what it most likely is (see `crate::diagnosis`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub diagnosis: Option<crate::diagnosis::Diagnosis>,
 }
 
 /// The whole report (`--report report.json`).
@@ -226,6 +229,8 @@ pub struct ReportSink {
     setup: Option<TwinSetup>,
     drones: Vec<DroneTotals>,
     events: Vec<TwinEvent>,
+    /// Per event (same index), its diagnosis.
+    diagnoses: Vec<Option<crate::diagnosis::Diagnosis>>,
     frames: u64,
     duration_s: f64,
     alignment: Option<crate::align::AlignmentReport>,
@@ -285,9 +290,14 @@ impl ReportSink {
         let events = self
             .events
             .iter()
-            .map(|e| {
+            .zip(&self.diagnoses)
+            .map(|(e, diagnosis)| {
                 let drone = names.get(e.drone()).cloned().unwrap_or_default();
-                let text = e.describe(&names);
+                let mut text = e.describe(&names);
+                if let Some(d) = diagnosis {
+                    text += &format!(" — diagnosis: {}", d.text());
+                }
+                let diagnosis = diagnosis.clone();
                 match e {
                     TwinEvent::Deviation {
                         axis,
@@ -304,6 +314,7 @@ impl ReportSink {
                         peak_deg: Some(peak_rad.to_degrees()),
                         peak_force_n: None,
                         text,
+                        diagnosis,
                     },
                     TwinEvent::Mocap {
                         issue,
@@ -319,6 +330,7 @@ impl ReportSink {
                         peak_deg: None,
                         peak_force_n: None,
                         text,
+                        diagnosis,
                     },
                     TwinEvent::Disturbance {
                         start_s,
@@ -334,6 +346,7 @@ impl ReportSink {
                         peak_deg: None,
                         peak_force_n: Some([peak_force_n.x, peak_force_n.y, peak_force_n.z]),
                         text,
+                        diagnosis: diagnosis.clone(),
                     },
                 }
             })
@@ -390,6 +403,18 @@ impl TwinSink for ReportSink {
 
     fn event(&mut self, event: &TwinEvent) -> anyhow::Result<()> {
         self.events.push(event.clone());
+        self.diagnoses.push(None);
+        Ok(())
+    }
+
+    fn diagnosis(
+        &mut self,
+        event: &TwinEvent,
+        diagnosis: &crate::diagnosis::Diagnosis,
+    ) -> anyhow::Result<()> {
+        if let Some(k) = self.events.iter().rposition(|e| e == event) {
+            self.diagnoses[k] = Some(diagnosis.clone());
+        }
         Ok(())
     }
 

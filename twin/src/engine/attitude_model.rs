@@ -14,6 +14,24 @@ use quadtwin_model::attitude::{DesiredAttitudeFilter, EulerTrig, torque_with, vi
 use quadtwin_model::dynamics::{RotationState, step_rotation};
 use quadtwin_model::scenario::Scenario;
 
+/// How a drone's plant may differ from the model: a fault hypothesis of the diagnosis.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlantChange {
+    /// A constant extra body torque (e.g. a rotor's lost lift at its arm), N·m.
+    pub torque_in_body_nm: Vector3<f64>,
+    /// The fraction of the commanded torque the rotors produce (1: nominal; below 1: the
+    /// attitude loop's gain degraded, or the inertia grew by its inverse).
+    pub torque_factor: f64,
+}
+
+impl PlantChange {
+    /// The nominal plant.
+    pub const NONE: Self = Self {
+        torque_in_body_nm: Vector3::new(0.0, 0.0, 0.0),
+        torque_factor: 1.0,
+    };
+}
+
 /// One drone's attitude model.
 #[derive(Debug, Clone)]
 pub struct AttitudeModel {
@@ -71,6 +89,12 @@ impl AttitudeModel {
 
     /// Advances the model by `dt_s` in substeps no longer than the model rate's period.
     pub fn advance(&mut self, params: &AttitudeModelParams, dt_s: f64) {
+        self.advance_with(params, dt_s, &PlantChange::NONE);
+    }
+
+    /// [`Self::advance`] with the plant changed as `change` says (a fault hypothesis of the
+    /// diagnosis).
+    pub fn advance_with(&mut self, params: &AttitudeModelParams, dt_s: f64, change: &PlantChange) {
         if dt_s <= 0.0 {
             return;
         }
@@ -83,7 +107,9 @@ impl AttitudeModel {
             let desired = self.filter.update(&self.desired_rpy_rad, h);
             let tau_bar = virtual_input(&sc.attitude, &trig.rpy, &rpy_rate, &desired);
             let torque_command_in_body_nm =
-                torque_with(&sc.vehicle.inertia_kg_m2, &trig, &rpy_rate, &tau_bar);
+                torque_with(&sc.vehicle.inertia_kg_m2, &trig, &rpy_rate, &tau_bar)
+                    * change.torque_factor
+                    + change.torque_in_body_nm;
             self.body = step_rotation(
                 &self.body,
                 &sc.vehicle.inertia_kg_m2,

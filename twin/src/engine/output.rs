@@ -346,6 +346,16 @@ pub trait TwinSink {
         let _ = sample;
         Ok(())
     }
+    /// What a deviation event (just sent to [`Self::event`]) most likely is. Ignored unless a
+    /// sink wants it.
+    fn diagnosis(
+        &mut self,
+        event: &TwinEvent,
+        diagnosis: &crate::diagnosis::Diagnosis,
+    ) -> anyhow::Result<()> {
+        let _ = (event, diagnosis);
+        Ok(())
+    }
     /// The reference's start was estimated (`reference.start = "auto"`) and the twin
     /// re-initialized; the frames from the first on follow. Ignored unless a sink wants it.
     fn aligned(&mut self, alignment: &crate::align::AlignmentReport) -> anyhow::Result<()> {

@@ -1,0 +1,56 @@
+//! What each deviation is: the faulty bundled sample's faults (a 50 % thrust loss of uav2's
+//! rotor 1, uav4's attitude-loop gain at 8 %) diagnosed in the report; the gust and the mocap
+//! events keep their own kind.
+
+use serde_json::Value;
+
+use crate::support::{replay_report, root};
+
+fn events<'a>(report: &'a Value, kind: &str, drone: &str) -> Vec<&'a Value> {
+    report["events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|e| e["kind"] == kind && e["drone"] == drone)
+        .collect()
+}
+
+#[test]
+fn the_faulty_samples_deviations_are_diagnosed_as_their_faults_and_other_events_keep_their_kind() {
+    let sample = root().join("data/recordings/paper-circle-faults.mcap");
+    let (stdout, report) = replay_report(&sample, &[]);
+
+    let uav2 = events(&report, "deviation", "uav2");
+    assert!(!uav2.is_empty(), "{report}");
+    for e in &uav2 {
+        let best = &e["diagnosis"]["best"];
+        assert_eq!(best["kind"], "rotor-thrust-loss", "{e}");
+        assert_eq!(best["rotor"], 1, "{e}");
+        let loss = best["loss_fraction"].as_f64().unwrap();
+        assert!((loss / 0.5 - 1.0).abs() <= 0.3, "loss {loss}: {e}");
+        assert!(e["text"].as_str().unwrap().contains("rotor 1 lost"), "{e}");
+    }
+    assert!(stdout.contains("diagnosis: rotor 1 lost"), "{stdout}");
+
+    // The gain degradation: the episode's last deviation, with the most of the fault seen.
+    let uav4 = events(&report, "deviation", "uav4");
+    let last = uav4.last().unwrap_or_else(|| panic!("{report}"));
+    let best = &last["diagnosis"]["best"];
+    assert_eq!(best["kind"], "attitude-gain-degradation", "{last}");
+    let gain = best["gain_factor"].as_f64().unwrap();
+    assert!((gain / 0.08 - 1.0).abs() <= 0.3, "gain {gain}: {last}");
+
+    // The gust stays an external force and the mocap events mocap events: not diagnosed.
+    let gust = events(&report, "disturbance", "uav3");
+    assert!(!gust.is_empty(), "{report}");
+    let others = report["events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|e| e["kind"] != "deviation");
+    for e in others {
+        assert!(e.get("diagnosis").is_none(), "{e}");
+    }
+    assert!(events(&report, "deviation", "uav3").is_empty(), "{report}");
+    assert!(events(&report, "deviation", "uav1").is_empty(), "{report}");
+}

@@ -1,0 +1,245 @@
+//! The hypotheses fitted: the twin's attitude model, started from the measured attitude before
+//! the event, driven by the set-points the twin computed, with the plant changed as each
+//! hypothesis says; Levenberg–Marquardt over the hypothesis' parameters.
+
+use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt};
+use nalgebra::Vector3;
+use nalgebra_lm::{DMatrix, DVector, Dyn, Owned};
+use quadtwin_model::attitude::euler_zyx;
+use quadtwin_model::dynamics::rotor_position_in_body;
+use quadtwin_model::scenario::Scenario;
+
+use super::{Diagnosis, DiagnosisFrame, Explanation};
+use crate::engine::attitude_model::{AttitudeModel, AttitudeModelParams, PlantChange};
+
+/// The model starts this long before the fitted window (its transient from rest dies out).
+const LEAD_IN_S: f64 = 0.5;
+/// The fitted window starts this long before the event's start (the fault began earlier).
+const BEFORE_EVENT_S: f64 = 0.3;
+/// The fitted window is at most this long.
+const MAX_WINDOW_S: f64 = 4.0;
+/// Torques are fitted in these units, N·m.
+const TORQUE_UNIT_NM: f64 = 1e-3;
+
+/// What the fit needs of the twin.
+pub struct Setting<'a> {
+    /// The twin's model.
+    pub scenario: &'a Scenario,
+    /// Its attitude model parameters.
+    pub model_params: &'a AttitudeModelParams,
+    /// Capture → drones acting, s.
+    pub latency_s: f64,
+}
+
+/// Diagnoses a deviation of a drone that ended at `end_s`, part of an episode of deviations
+/// that started at `episode_start_s`, from its frames; `None` if the frames do not cover it.
+pub fn diagnose(
+    setting: &Setting<'_>,
+    frames: &[DiagnosisFrame],
+    episode_start_s: f64,
+    end_s: f64,
+) -> Option<Diagnosis> {
+    // The hypothesis holds from just before the episode; the fit looks at its last seconds.
+    let change_from = episode_start_s - BEFORE_EVENT_S;
+    let fit_from = change_from.max(end_s - MAX_WINDOW_S);
+    let fit_to = end_s;
+    let first = frames
+        .iter()
+        .position(|f| f.time_s >= fit_from - LEAD_IN_S && f.measured.is_some())?;
+    let window = &frames[first..];
+    let run =
+        |change: &PlantChange| residuals(setting, window, change, (change_from, fit_from), fit_to);
+    let nominal = run(&PlantChange::NONE)?;
+    let base: f64 = nominal.iter().map(|r| r * r).sum();
+    if !base.is_finite() || base <= 0.0 {
+        return None;
+    }
+    let explained = |cost: f64| (1.0 - cost / base).clamp(0.0, 1.0);
+
+    let torque = |x: &[f64]| PlantChange {
+        torque_in_body_nm: Vector3::new(x[0], x[1], x[2]) * TORQUE_UNIT_NM,
+        torque_factor: 1.0,
+    };
+    let (xt, cost_t) = least_squares(&[0.0; 3], &|x| run(&torque(x)));
+    let gain = |x: &[f64]| PlantChange {
+        torque_in_body_nm: Vector3::zeros(),
+        torque_factor: x[0].exp(),
+    };
+    let (xg, cost_g) = least_squares(&[0.0], &|x| run(&gain(x)));
+    let mut explanations = vec![
+        rotor_loss(
+            setting.scenario,
+            &torque(&xt).torque_in_body_nm,
+            explained(cost_t),
+        ),
+        Explanation {
+            kind: "attitude-gain-degradation".into(),
+            explained_fraction: explained(cost_g),
+            rotor: None,
+            loss_fraction: None,
+            gain_factor: Some(xg[0].exp()),
+            torque_in_body_nm: None,
+        },
+    ];
+    explanations.retain(plausible);
+    explanations.sort_by(|a, b| b.explained_fraction.total_cmp(&a.explained_fraction));
+    let mut it = explanations.into_iter();
+    Some(Diagnosis {
+        best: it.next()?,
+        runner_up: it.next(),
+        window_s: (fit_from, fit_to),
+    })
+}
+
+/// Largest torque factor a degradation may have (above 1 the loop would be stronger).
+const MAX_GAIN_FACTOR: f64 = 1.2;
+
+/// Whether a fitted hypothesis is physically possible: a rotor cannot lose more than its
+/// thrust, a degraded loop cannot be stronger than nominal.
+fn plausible(e: &Explanation) -> bool {
+    e.loss_fraction.is_none_or(|l| l <= 1.0) && e.gain_factor.is_none_or(|g| g <= MAX_GAIN_FACTOR)
+}
+
+/// The rotor whose lost lift gives the torque's roll/pitch direction, and how much it lost
+/// (hover thrust shared by four rotors).
+fn rotor_loss(scenario: &Scenario, torque_nm: &Vector3<f64>, explained: f64) -> Explanation {
+    let vehicle = &scenario.vehicle;
+    // Rotor k's lost lift L at r_k gives r_k × (0, 0, −L) = L (−r_y, r_x, ·).
+    let direction = |k: u8| {
+        let r = rotor_position_in_body(vehicle, k);
+        nalgebra::Vector2::new(-r.y, r.x)
+    };
+    let xy = torque_nm.xy();
+    let rotor = (1..=4u8)
+        .max_by(|&a, &b| xy.dot(&direction(a)).total_cmp(&xy.dot(&direction(b))))
+        .unwrap_or(1);
+    let lost_n = xy.norm() / direction(rotor).norm().max(f64::EPSILON);
+    let share_n = vehicle.mass_kg * vehicle.gravity_m_s2 / 4.0;
+    Explanation {
+        kind: "rotor-thrust-loss".into(),
+        explained_fraction: explained,
+        rotor: Some(rotor),
+        loss_fraction: Some(lost_n / share_n),
+        gain_factor: None,
+        torque_in_body_nm: Some([torque_nm.x, torque_nm.y, torque_nm.z]),
+    }
+}
+
+/// Measured − predicted (roll, pitch) from `fit_from` to `fit_to`, the model run from the first
+/// frame with the plant changed from `change_from` on.
+fn residuals(
+    setting: &Setting<'_>,
+    frames: &[DiagnosisFrame],
+    change: &PlantChange,
+    (change_from, fit_from): (f64, f64),
+    fit_to: f64,
+) -> Option<Vec<f64>> {
+    let first = frames.first()?;
+    let mut model = AttitudeModel::new(setting.model_params, first.measured?);
+    let mut now = first.time_s;
+    let mut next_command = 0;
+    let mut out = Vec::new();
+    for frame in frames.iter().take_while(|f| f.time_s <= fit_to) {
+        // Set-points reach the drone latency_s after their frame.
+        while let Some(c) = frames.get(next_command)
+            && c.time_s + setting.latency_s <= frame.time_s
+        {
+            let act = c.time_s + setting.latency_s;
+            step(&mut model, setting, now, act, change, change_from);
+            now = now.max(act);
+            model.command(c.desired_rpy_rad, 0.0);
+            next_command += 1;
+        }
+        step(&mut model, setting, now, frame.time_s, change, change_from);
+        now = frame.time_s;
+        if frame.time_s >= fit_from
+            && let Some(measured) = frame.measured
+        {
+            let m = euler_zyx(&measured);
+            let p = euler_zyx(&model.attitude());
+            out.extend([m.x - p.x, m.y - p.y]);
+        }
+    }
+    out.iter().all(|v| v.is_finite()).then_some(out)
+}
+
+/// Advances from `from` to `to`, with the change from `change_from` on.
+fn step(
+    model: &mut AttitudeModel,
+    setting: &Setting<'_>,
+    from: f64,
+    to: f64,
+    change: &PlantChange,
+    change_from: f64,
+) {
+    if to <= from {
+        return;
+    }
+    if from < change_from && to > change_from {
+        model.advance(setting.model_params, change_from - from);
+        model.advance_with(setting.model_params, to - change_from, change);
+    } else if from >= change_from {
+        model.advance_with(setting.model_params, to - from, change);
+    } else {
+        model.advance(setting.model_params, to - from);
+    }
+}
+
+type Residuals<'a> = dyn Fn(&[f64]) -> Option<Vec<f64>> + 'a;
+
+/// Least squares of `f` from `x0` (Levenberg–Marquardt, forward differences); returns the
+/// parameters and Σr² (∞ when the fit fails).
+fn least_squares(x0: &[f64], f: &Residuals<'_>) -> (Vec<f64>, f64) {
+    let problem = Problem {
+        f,
+        x: DVector::from_column_slice(x0),
+    };
+    let (problem, report) = LevenbergMarquardt::new()
+        .with_patience(20)
+        .minimize(problem);
+    let cost = f(problem.x.as_slice()).map_or(f64::INFINITY, |r| r.iter().map(|v| v * v).sum());
+    (
+        problem.x.as_slice().to_vec(),
+        if report.objective_function.is_finite() {
+            cost
+        } else {
+            f64::INFINITY
+        },
+    )
+}
+
+struct Problem<'a> {
+    f: &'a Residuals<'a>,
+    x: DVector<f64>,
+}
+
+impl LeastSquaresProblem<f64, Dyn, Dyn> for Problem<'_> {
+    type ResidualStorage = Owned<f64, Dyn>;
+    type JacobianStorage = Owned<f64, Dyn, Dyn>;
+    type ParameterStorage = Owned<f64, Dyn>;
+
+    fn set_params(&mut self, x: &DVector<f64>) {
+        self.x.copy_from(x);
+    }
+
+    fn params(&self) -> DVector<f64> {
+        self.x.clone()
+    }
+
+    fn residuals(&self) -> Option<DVector<f64>> {
+        (self.f)(self.x.as_slice()).map(DVector::from_vec)
+    }
+
+    fn jacobian(&self) -> Option<DMatrix<f64>> {
+        let r0 = self.residuals()?;
+        let h = 1e-3;
+        let columns: Option<Vec<DVector<f64>>> = (0..self.x.len())
+            .map(|j| {
+                let mut x = self.x.clone();
+                x[j] += h;
+                Some((DVector::from_vec((self.f)(x.as_slice())?) - &r0) / h)
+            })
+            .collect();
+        Some(DMatrix::from_columns(&columns?))
+    }
+}
