@@ -3,7 +3,9 @@
 # `mcap` reader and its ROS 2 decoder (ingest tests), and the Rerun SDK and CLI `rerun`
 # (rerun-sdk, the same version as the `rerun` crate; twin/tests/rerun_output.rs decodes and
 # verifies the .rrd/.rbl files with it), and OptiTrack's Python NatNet SDK (natnetsdk, the
-# reference depacketizer the NatNet codec is cross-checked against).
+# reference depacketizer the NatNet codec is cross-checked against); and headless Chromium with
+# the DevTools client and image library that drive it (scripts/pytools/browser_shot.py: the
+# web viewer and HTML report screenshots), Chromium through apt-get when missing and root.
 # Idempotent and quiet: it prints only when something fails.
 #
 #   QUADTWIN_VENV  where to put the venv (default: <repo>/.venv)
@@ -18,6 +20,8 @@ requirements=("mcap==1.6.0" "mcap-ros2-support==0.6.0" "rerun-sdk==0.36.3")
 requirements+=("mcap-protobuf-support==0.6.0" "foxglove-schemas-protobuf==0.4.0" "protobuf==7.37.0")
 # OptiTrack's own NatNet depacketizer (scripts/pytools/natnet_decode.py; ingest/tests/natnet).
 requirements+=("natnetsdk==4.1.1")
+# Chromium's DevTools protocol client and the screenshots' pixel checks (browser_shot.py).
+requirements+=("websocket-client==1.9.2" "pillow==13.0.0")
 
 log="$(mktemp)"
 trap 'rm -f "$log"' EXIT
@@ -52,4 +56,15 @@ PY
 
 if ! installed_ok; then
     run_quietly "$venv/bin/python" -m pip install --quiet --disable-pip-version-check "${requirements[@]}"
+fi
+
+# Headless Chromium for the browser tests (the Debian package; CI runs as root on Debian).
+if ! command -v chromium >/dev/null 2>&1; then
+    if [[ "$(id -u)" == 0 ]] && command -v apt-get >/dev/null 2>&1; then
+        run_quietly apt-get update
+        run_quietly env DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends chromium
+    else
+        echo "setup-test-tools: chromium is missing; install it (apt-get install chromium) as root" >&2
+        exit 1
+    fi
 fi

@@ -8,10 +8,11 @@ Python SDK's RRD reader (`rerun.experimental.RrdReader`, rerun-sdk 0.36.3 — th
 For each recording store: per entity path, the rows of temporal data (`rows`, summed over its
 chunks), of static data (`static_rows`), the timelines, the components with their row counts
 and instance counts (`instances`; several per row for a multi-series `Scalars`), the first row
-of `Scalars:scalars` (`first_scalars`), the flight-time span, and for text logs every entry
-(time, level, text).
+of `Scalars:scalars` (`first_scalars`), the flight-time span, for text logs every entry
+(time, level, text), and for state changes every entry (time, state) in file order.
 For each blueprint store: the views (class, name, origin, contents query, per-entity visible
-time ranges) and the container tree from the viewport's root.
+time ranges, y range) and the container tree from the viewport's root (with each tabs
+container's active tab).
 
 Usage: rrd_summary.py FILE.rrd|FILE.rbl
 """
@@ -99,6 +100,12 @@ def summarize_recording(reader, store):
                 entry["text_log"].append(
                     {"flight_time_s": flight_time_s(t), "level": first(level), "text": first(text)}
                 )
+        if "StateChange:state" in columns:
+            # In file order (not sorted): at equal times the later row wins, as in the viewer.
+            times = columns.get("flight_time", [None] * chunk.num_rows)
+            entry.setdefault("states", [])
+            for state, t in zip(columns["StateChange:state"], times):
+                entry["states"].append({"flight_time_s": flight_time_s(t), "state": first(state)})
         if "TextDocument:text" in columns:
             entry["text_document"] = first(columns["TextDocument:text"][-1])
     for entry in entities.values():
@@ -132,6 +139,7 @@ def summarize_blueprint(reader, store):
                 "origin": first(comps.get("ViewBlueprint:space_origin")),
                 "contents": contents,
                 "visible_time_ranges": {},
+                "y_range": values.get(f"{path}/ScalarAxis", {}).get("ScalarAxis:range"),
             }
     for path, comps in values.items():
         ranges = comps.get("VisibleTimeRanges:ranges")
@@ -149,10 +157,17 @@ def summarize_blueprint(reader, store):
             view = views.get(content)
             return {"view": view} if view else {"missing": content}
         comps = values.get("/" + content, {})
+        children = comps.get("ContainerBlueprint:contents") or []
+        active = first(comps.get("ContainerBlueprint:active_tab"))
         return {
             "container": CONTAINER_KINDS.get(first(comps.get("ContainerBlueprint:container_kind")), "?"),
             "name": first(comps.get("ContainerBlueprint:display_name")),
-            "children": [node(c) for c in comps.get("ContainerBlueprint:contents") or []],
+            "children": [node(c) for c in children],
+            # The index of the tab shown first, when the blueprint sets one.
+            "active_tab": next(
+                (i for i, c in enumerate(children) if active is not None and c.strip("/") == active.strip("/")),
+                None,
+            ),
         }
 
     root = first(values.get("/viewport", {}).get("ViewportBlueprint:root_container"))

@@ -129,7 +129,10 @@ fn assert_whole_flight(entities: &Value) {
     ] {
         assert_eq!(rows(entities, path), 7201, "{path}");
     }
-    assert!(rows(entities, "/events") >= 4, "the four faults at least");
+    assert!(
+        rows(entities, "/events/alerts") + rows(entities, "/events/mocap") >= 4,
+        "the four faults at least"
+    );
     assert_eq!(entities["/config"]["static_rows"], 1);
 }
 

@@ -18,13 +18,13 @@ use crate::support::{
 };
 
 /// A process of ours, killed (by its PID, through the handle) when dropped.
-struct Proc {
+pub(crate) struct Proc {
     child: Child,
     stdout: Option<BufReader<std::process::ChildStdout>>,
 }
 
 impl Proc {
-    fn spawn(args: &[&str]) -> Self {
+    pub(crate) fn spawn(args: &[&str]) -> Self {
         let mut child = Command::new(quadtwin_bin())
             .args(args)
             .current_dir(root())
@@ -37,7 +37,7 @@ impl Proc {
     }
 
     /// Reads stdout lines until one contains `needle`; returns it.
-    fn wait_for_line(&mut self, needle: &str) -> String {
+    pub(crate) fn wait_for_line(&mut self, needle: &str) -> String {
         let out = self.stdout.as_mut().unwrap();
         let mut line = String::new();
         loop {
@@ -52,7 +52,7 @@ impl Proc {
 
     /// Waits for the exit (killing the process after `timeout`), returns (success, stdout rest,
     /// stderr).
-    fn finish(mut self, timeout: Duration) -> (bool, String, String) {
+    pub(crate) fn finish(mut self, timeout: Duration) -> (bool, String, String) {
         let started = Instant::now();
         let status = loop {
             if let Some(status) = self.child.try_wait().unwrap() {
@@ -75,7 +75,7 @@ impl Proc {
         (status.success(), stdout, stderr)
     }
 
-    fn signal(&self, name: &str) {
+    pub(crate) fn signal(&self, name: &str) {
         let ok = Command::new("kill")
             .args([&format!("-{name}"), &self.child.id().to_string()])
             .status()
@@ -102,7 +102,7 @@ fn free_udp_port() -> u16 {
 }
 
 /// Starts the emulator on an ephemeral command port; returns it and the port.
-fn emulator(scenario_file: &str, extra: &[&str]) -> (Proc, u16) {
+pub(crate) fn emulator(scenario_file: &str, extra: &[&str]) -> (Proc, u16) {
     emulator_on(scenario_file, 0, extra)
 }
 

@@ -39,3 +39,7 @@ mod samples;
 
 /// `quadtwin live` against the Motive emulator over NatNet on loopback.
 mod live;
+
+/// At a glance: the viewer's Overview (read back, and in the real web viewer in headless
+/// Chromium), `live --serve-web`, the HTML flight report.
+mod glance;

@@ -9,7 +9,9 @@
 //! - [`replay`]: a recording through the twin into the sinks.
 //! - [`onboard`]: the optional onboard attitude channels, paired with the twin's frames.
 //! - [`report`]: the summary table, JSON report and JUnit file.
-//! - [`rerun_sink`]: the Rerun output (entity tree, columnar batches, blueprint);
+//! - [`html_report`]: the self-contained HTML flight report (`--html`), plots in inline SVG.
+//! - [`rerun_sink`]: the Rerun output (entity tree, columnar batches, events, blueprint, the
+//!   web viewer of `--serve-web`);
 //!   [`rerun_onboard`] its onboard series.
 //! - [`live`]: `quadtwin live`, the twin fed frame by frame from Motive over NatNet.
 //! - [`emulator`]: `quadtwin sim --natnet-serve`, a simulated flight streamed as Motive would.
@@ -17,6 +19,7 @@
 pub mod check;
 pub mod emulator;
 pub mod engine;
+pub mod html_report;
 pub mod live;
 pub mod onboard;
 pub mod record;

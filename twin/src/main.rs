@@ -5,12 +5,13 @@ use std::io::BufWriter;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use std::net::Ipv4Addr;
+use std::net::{IpAddr, Ipv4Addr};
 
 use anyhow::Context as _;
 use clap::{Parser, Subcommand};
 use quadtwin_ingest::UpAxis;
 use quadtwin_ingest::natnet;
+use quadtwin_twin::html_report::HtmlSink;
 use quadtwin_twin::{check, record, scenario_file};
 
 /// Exit code for bad command-line usage (clap's own).
@@ -141,6 +142,9 @@ struct ReportArgs {
     /// Exit with code 4 when a deviation event occurred.
     #[arg(long)]
     fail_on_deviation: bool,
+    /// Write a self-contained HTML flight report (summary, events, plots per drone).
+    #[arg(long)]
+    html: Option<PathBuf>,
 }
 
 /// The emulated Motive server of `sim --natnet-serve`.
@@ -244,7 +248,7 @@ fn parse_up_axis(text: &str) -> Result<UpAxis, String> {
 }
 
 /// Where the Rerun output goes; several at once are fine.
-#[derive(clap::Args, Debug, Clone, Default)]
+#[derive(clap::Args, Debug, Clone)]
 struct RerunArgs {
     /// Save the Rerun recording to this .rrd file.
     #[arg(long)]
@@ -255,6 +259,37 @@ struct RerunArgs {
     /// Stream to a running viewer over gRPC, e.g. rerun+http://127.0.0.1:9876/proxy.
     #[arg(long, num_args = 0..=1, default_missing_value = "rerun+http://127.0.0.1:9876/proxy")]
     connect: Option<String>,
+    /// Serve Rerun's web viewer with the session for browsers (the URL is printed at start;
+    /// replay keeps serving until Ctrl-C).
+    #[arg(long)]
+    serve_web: bool,
+    /// The web viewer's HTTP port; its data is served on the next port.
+    #[arg(long, default_value_t = quadtwin_twin::rerun_sink::web::DEFAULT_WEB_PORT, requires = "serve_web")]
+    web_port: u16,
+    /// The address the web viewer binds: 127.0.0.1 serves this machine only; give the lab
+    /// network's interface address (or 0.0.0.0 for every interface) to serve others.
+    #[arg(long, default_value = "127.0.0.1", requires = "serve_web")]
+    web_bind: IpAddr,
+}
+
+impl RerunArgs {
+    /// The Rerun outputs asked for.
+    fn sinks(&self) -> anyhow::Result<quadtwin_twin::rerun_sink::RerunSinks> {
+        let serve_web = if self.serve_web {
+            Some(quadtwin_twin::rerun_sink::WebServe::new(
+                self.web_bind,
+                self.web_port,
+            )?)
+        } else {
+            None
+        };
+        Ok(quadtwin_twin::rerun_sink::RerunSinks {
+            save: self.save.clone(),
+            spawn: self.spawn,
+            connect: self.connect.clone(),
+            serve_web,
+        })
+    }
 }
 
 /// An error with the exit code it maps to.
@@ -411,6 +446,7 @@ fn create_output_parents(
     for path in [
         report.report.as_deref(),
         report.junit.as_deref(),
+        report.html.as_deref(),
         rerun_args.save.as_deref(),
         more,
     ]
@@ -433,9 +469,15 @@ fn replay_command(
     let config = twin_config(config, threshold_deg)?;
     create_output_parents(report_args, rerun_args, None)?;
     let mut report_sink = report::ReportSink::new(flight.display().to_string());
-    let mut rerun_sink = rerun_sink(&recording_name(flight), rerun_args).map_err(runtime)?;
+    let rerun_sinks = rerun_args.sinks().map_err(input)?;
+    let mut rerun_sink = rerun_sink(&recording_name(flight), &rerun_sinks).map_err(runtime)?;
+    print_web_url(&rerun_sinks);
+    let mut html_sink = report_args.html.as_ref().map(|_| HtmlSink::new());
     let mut sinks: Vec<&mut dyn quadtwin_twin::engine::TwinSink> = vec![&mut report_sink];
     if let Some(s) = rerun_sink.as_mut() {
+        sinks.push(s);
+    }
+    if let Some(s) = html_sink.as_mut() {
         sinks.push(s);
     }
     let mut fanout = replay::Fanout(sinks);
@@ -449,7 +491,46 @@ fn replay_command(
             1,
         );
     }
-    write_summary(&summary, report_args, rerun_args)
+    write_summary(&summary, report_args, rerun_args, html_sink.as_ref())?;
+    if let Some(serve) = &rerun_sinks.serve_web {
+        println!(
+            "serving the replay at {} — Ctrl-C to stop",
+            serve.viewer_url()
+        );
+        let _ = std::io::Write::flush(&mut std::io::stdout());
+        wait_for_ctrl_c().map_err(runtime)?;
+    }
+    drop(rerun_sink);
+    Ok(())
+}
+
+/// Prints where the web viewer is served, if it is.
+fn print_web_url(sinks: &quadtwin_twin::rerun_sink::RerunSinks) {
+    if let Some(serve) = &sinks.serve_web {
+        println!("web viewer: {}", serve.viewer_url());
+        let _ = std::io::Write::flush(&mut std::io::stdout());
+    }
+}
+
+/// Blocks until Ctrl-C (or SIGTERM).
+fn wait_for_ctrl_c() -> anyhow::Result<()> {
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?;
+    rt.block_on(async {
+        #[cfg(unix)]
+        {
+            let mut term =
+                tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())?;
+            tokio::select! {
+                r = tokio::signal::ctrl_c() => r,
+                _ = term.recv() => Ok(()),
+            }
+        }
+        #[cfg(not(unix))]
+        tokio::signal::ctrl_c().await
+    })?;
+    Ok(())
 }
 
 /// Prints the summary table, writes the report files, and maps deviations to the exit code.
@@ -457,6 +538,7 @@ fn write_summary(
     summary: &quadtwin_twin::report::Report,
     report_args: &ReportArgs,
     rerun_args: &RerunArgs,
+    html: Option<&HtmlSink>,
 ) -> Result<(), Failure> {
     use quadtwin_twin::report;
     print!("{}", report::terminal_table(summary));
@@ -471,6 +553,10 @@ fn write_summary(
         std::fs::write(path, report::junit_xml(summary))
             .with_context(|| format!("writing {}", path.display()))
             .map_err(runtime)?;
+        println!("wrote {}", path.display());
+    }
+    if let (Some(path), Some(html)) = (&report_args.html, html) {
+        quadtwin_twin::html_report::write(path, summary, html).map_err(runtime)?;
         println!("wrote {}", path.display());
     }
     if let Some(path) = &rerun_args.save {
@@ -533,11 +619,8 @@ fn live_command(
     let mut report_sink = report::ReportSink::new(source);
     // Small batches even to a file (a second of flight each), built and encoded on a thread of
     // the lowest priority (with Rerun's own threads), so that the twin never waits for Rerun.
-    let rerun_sinks = quadtwin_twin::rerun_sink::RerunSinks {
-        save: rerun_args.save.clone(),
-        spawn: rerun_args.spawn,
-        connect: rerun_args.connect.clone(),
-    };
+    let rerun_sinks = rerun_args.sinks().map_err(input)?;
+    let web = rerun_sinks.clone();
     let mut rerun_sink = if rerun_sinks.is_empty() {
         None
     } else {
@@ -548,8 +631,13 @@ fn live_command(
         };
         Some(live::offload::OffloadedSink::spawn_background("rerun-sink", make).map_err(runtime)?)
     };
+    print_web_url(&web);
+    let mut html_sink = report_args.html.as_ref().map(|_| HtmlSink::new());
     let mut sinks: Vec<&mut dyn quadtwin_twin::engine::TwinSink> = vec![&mut report_sink];
     if let Some(s) = rerun_sink.as_mut() {
+        sinks.push(s);
+    }
+    if let Some(s) = html_sink.as_mut() {
         sinks.push(s);
     }
     let mut fanout = replay::Fanout(sinks);
@@ -570,7 +658,7 @@ fn live_command(
         );
     }
     summary.live = Some(session);
-    write_summary(&summary, report_args, rerun_args)
+    write_summary(&summary, report_args, rerun_args, html_sink.as_ref())
 }
 
 fn serve_natnet(
@@ -718,17 +806,12 @@ fn create_parent(path: &std::path::Path) -> anyhow::Result<()> {
 /// The Rerun sink for the requested outputs, if any; `name` names the recording.
 fn rerun_sink(
     name: &str,
-    args: &RerunArgs,
+    sinks: &quadtwin_twin::rerun_sink::RerunSinks,
 ) -> anyhow::Result<Option<quadtwin_twin::rerun_sink::RerunSink>> {
-    let sinks = quadtwin_twin::rerun_sink::RerunSinks {
-        save: args.save.clone(),
-        spawn: args.spawn,
-        connect: args.connect.clone(),
-    };
     if sinks.is_empty() {
         return Ok(None);
     }
-    quadtwin_twin::rerun_sink::RerunSink::new(&sinks, name).map(Some)
+    quadtwin_twin::rerun_sink::RerunSink::new(sinks, name).map(Some)
 }
 
 fn print_sim_summary(summary: &record::RecordSummary, out: &std::path::Path, wall_s: f64) {

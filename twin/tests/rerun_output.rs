@@ -143,12 +143,33 @@ fn events() -> Vec<TwinEvent> {
             start_s: DROPOUT_FRAMES.start as f64 / RATE_HZ,
             end_s: DROPOUT_FRAMES.end as f64 / RATE_HZ,
         },
+        // Two more dropouts less than a second apart: one burst, one line.
+        TwinEvent::Mocap {
+            drone: 2,
+            issue: MocapIssue::Dropout,
+            start_s: 10.3,
+            end_s: 10.31,
+        },
+        TwinEvent::Mocap {
+            drone: 2,
+            issue: MocapIssue::Dropout,
+            start_s: 10.6,
+            end_s: 10.62,
+        },
         TwinEvent::Deviation {
             drone: 1,
             axis: Axis::Pitch,
             start_s: 14.0,
             end_s: 14.8,
             peak_rad: 7f64.to_radians(),
+        },
+        // Overlapping the pitch deviation, starting before and ending after it.
+        TwinEvent::Deviation {
+            drone: 1,
+            axis: Axis::Roll,
+            start_s: 13.5,
+            end_s: 15.2,
+            peak_rad: -4f64.to_radians(),
         },
     ]
 }
@@ -270,7 +291,32 @@ fn assert_blueprint_is_the_layout(blueprint: &Value) {
         .iter()
         .map(|c| c["name"].as_str().unwrap())
         .collect();
-    assert_eq!(right_tabs, ["uav1", "uav2", "uav3", "uav4", "Formation"]);
+    assert_eq!(right_tabs, ["Overview", "Drones", "Formation"]);
+    assert_eq!(
+        root["children"][1]["active_tab"],
+        Value::Null,
+        "the Overview: the first"
+    );
+    let drone_tabs: Vec<&str> = root["children"][1]["children"][1]["children"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(drone_tabs, DRONES);
+}
+
+/// The state a lane shows at `t`: the row at the latest time not after `t`, the last of them
+/// in the file when several share that time (Rerun's latest-at).
+fn state_at(states: &[Value], t: f64) -> String {
+    let mut best: Option<(f64, &str)> = None;
+    for s in states {
+        let time = s["flight_time_s"].as_f64().unwrap();
+        if time <= t && best.is_none_or(|(b, _)| time >= b) {
+            best = Some((time, s["state"].as_str().unwrap()));
+        }
+    }
+    best.map_or_else(|| "none".to_owned(), |(_, s)| s.to_owned())
 }
 
 #[test]
@@ -297,8 +343,11 @@ fn rrd_decodes_with_rerun_to_the_documented_entities_and_row_counts() {
         "/world",
         "/world/reference",
         "/world/edges",
-        "/events",
+        "/events/alerts",
+        "/events/mocap",
         "/config",
+        "/overview/status",
+        "/overview/residual/threshold",
     ]
     .iter()
     .map(|s| (*s).to_owned())
@@ -326,6 +375,9 @@ fn rrd_decodes_with_rerun_to_the_documented_entities_and_row_counts() {
             expected.insert(format!("/plots/{d}/{leaf}"));
         }
         expected.insert(format!("/plots/{d}/residual/threshold"));
+        expected.insert(format!("/overview/residual/{d}"));
+        expected.insert(format!("/overview/formation_error/{d}"));
+        expected.insert(format!("/overview/deviation/{d}"));
     }
     expected.insert("/plots/formation/distance".to_owned());
     let found: BTreeSet<String> = entities.as_object().unwrap().keys().cloned().collect();
@@ -460,15 +512,69 @@ fn rrd_decodes_with_rerun_to_the_documented_entities_and_row_counts() {
         n
     );
 
-    // Two text-log rows, at the events' start times, with their levels and texts.
-    let log = entities["/events"]["text_log"].as_array().unwrap();
-    assert_eq!(log.len(), 2, "{log:?}");
+    // The alerts: the deviations, WARN, at their start times, with their texts.
     let names = names();
-    for (entry, (event, level)) in log.iter().zip(events().iter().zip(["INFO", "WARN"])) {
+    let alerts = entities["/events/alerts"]["text_log"].as_array().unwrap();
+    let mut deviations: Vec<TwinEvent> = events()
+        .into_iter()
+        .filter(|e| matches!(e, TwinEvent::Deviation { .. }))
+        .collect();
+    deviations.sort_by(|a, b| a.start_s().total_cmp(&b.start_s()));
+    assert_eq!(alerts.len(), 2, "{alerts:?}");
+    for (entry, event) in alerts.iter().zip(&deviations) {
         assert!((entry["flight_time_s"].as_f64().unwrap() - event.start_s()).abs() < 1e-9);
-        assert_eq!(entry["level"], level);
+        assert_eq!(entry["level"], "WARN");
         assert_eq!(entry["text"], event.describe(&names));
     }
+    // The mocap log: uav3's three dropouts within a second of each other, one line.
+    let mocap = entities["/events/mocap"]["text_log"].as_array().unwrap();
+    assert_eq!(mocap.len(), 1, "{mocap:?}");
+    assert_eq!(mocap[0]["level"], "INFO");
+    assert_eq!(
+        mocap[0]["text"],
+        "uav3: 3 mocap dropouts from 10.000 s to 10.620 s (longest 50 ms)"
+    );
+    assert!((mocap[0]["flight_time_s"].as_f64().unwrap() - 10.0).abs() < 1e-9);
+
+    // The deviation lanes: uav2 deviated over the union of its two deviations (13.5–15.2 s),
+    // every other drone healthy throughout, as the viewer resolves them (latest at a time).
+    for d in DRONES {
+        let states = entities[format!("/overview/deviation/{d}")]["states"]
+            .as_array()
+            .unwrap();
+        for (t, expected) in [
+            (0.0, "healthy"),
+            (13.4, "healthy"),
+            (13.6, "deviated"),
+            (14.5, "deviated"),
+            (14.9, "deviated"),
+            (15.1, "deviated"),
+            (15.3, "healthy"),
+        ] {
+            let expected = if d == "uav2" { expected } else { "healthy" };
+            assert_eq!(state_at(states, t), expected, "{d} at {t} s: {states:?}");
+        }
+    }
+    let status = entities["/overview/status"]["text_document"]
+        .as_str()
+        .unwrap();
+    assert!(status.contains("- **uav1**: healthy\n"), "{status}");
+    assert!(
+        status.contains("- **uav2**: **deviated** (pitch) from 14.00 s to 14.80 s, peak +7.0°; **deviated** (roll) from 13.50 s to 15.20 s, peak -4.0°\n"),
+        "{status}"
+    );
+    assert!(
+        status.contains("- **uav3**: healthy · mocap: 3 dropouts\n"),
+        "{status}"
+    );
+
+    // The Overview's residual magnitudes and the formation error norms, per frame.
+    let d0 = &f0.drones[0];
+    let first = |path: &str| entities[path]["first_scalars"][0].as_f64().unwrap();
+    assert!((first("/overview/residual/uav1") - d0.residual_rad.amax().to_degrees()).abs() < 1e-12);
+    assert!((first("/overview/formation_error/uav1") - d0.formation_error_m.norm()).abs() < 1e-12);
+    assert_eq!(rows(entities, "/overview/residual/uav3"), n - dropout);
+    assert_eq!(rows(entities, "/overview/formation_error/uav3"), n);
 
     // The config: static, with the TOML and the formation report.
     let config = &entities["/config"];
@@ -481,10 +587,26 @@ fn rrd_decodes_with_rerun_to_the_documented_entities_and_row_counts() {
     );
     assert!(text.contains("λmin(G) = 0.186"), "{text}");
 
-    // The layout travels with the recording.
+    // The layout travels with the recording, written at the end (a file alone), opened on
+    // uav2's tab, the residual plots' y range holding the threshold (5°).
     let blueprints = summary["blueprints"].as_array().unwrap();
     assert_eq!(blueprints.len(), 1, "{summary}");
     assert_blueprint_is_the_layout(&blueprints[0]);
+    let drones_tabs = &blueprints[0]["root"]["children"][1]["children"][1];
+    assert_eq!(drones_tabs["name"], "Drones");
+    assert_eq!(drones_tabs["active_tab"], 1, "uav2 first: {drones_tabs}");
+    let y_range = |name: &str| -> Vec<f64> {
+        let view = blueprints[0]["views"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|v| v["name"] == name)
+            .unwrap();
+        serde_json::from_value(view["y_range"].clone()).unwrap()
+    };
+    let healthy = y_range("uav1 residual");
+    assert!(healthy[1] > 5.0 && healthy[0] < -5.0, "{healthy:?}");
+    assert!(y_range("Residual max(|pitch|, |roll|)")[1] > 5.0);
 
     rerun_rrd("verify", &path);
 }

@@ -1,0 +1,439 @@
+//! The twin's Rerun output: a [`TwinSink`] that logs every frame and event of a replay to a
+//! `.rrd` file, a viewer it spawns, a viewer it connects to over gRPC,
+//! and/or a web viewer it serves (`--serve-web`, [`web`]) — several at once — with quadtwin's
+//! viewer layout (`quadtwin_blueprints`) sent along.
+//!
+//! The layout opens on what went wrong (the Overview, the tab of the first drone to deviate,
+//! residual plots whose y range holds the threshold and the peak), so it is sent once the events
+//! are known: at the end for a file; a viewer watching live gets it at the start and again each
+//! time a deviation has ended, and at the end.
+//!
+//! Frames are buffered and each batch is sent column-wise with `send_columns`, one chunk per
+//! entity, so memory stays bounded whatever the flight length and logging costs nanoseconds per
+//! value instead of microseconds per `log` call. A batch is sent after [`BatchLimits::LIVE`]
+//! (512 frames or 1 s of flight time) when a viewer watches (`--spawn`, `--connect`,
+//! `--serve-web`), after
+//! [`BatchLimits::FILE`] (4096 frames or 20 s) when only a file is written: Rerun's cost is
+//! mostly per chunk, and larger chunks make a 2.5× faster and 13 % smaller file.
+//!
+//! Application id `quadtwin` ([`quadtwin_blueprints::APPLICATION_ID`]); the recording is named
+//! after the flight. Two timelines: `flight_time` (duration, seconds from the first message)
+//! and `log_time` (timestamp, the recording's clock in ns). Angles are logged in degrees,
+//! everything else in SI units.
+//!
+//! # Entity tree
+//!
+//! | entity | archetype | when | what |
+//! |---|---|---|---|
+//! | `world` | ViewCoordinates | static | Z up, right-handed |
+//! | `world/drones/<drone>` | Transform3D | per frame | translation and quaternion world_from_body (the last measurement while it is missing) |
+//! | `world/drones/<drone>/body` | Boxes3D | static | the hull, labelled with the drone's name (and "leader") |
+//! | `world/drones/<drone>/arms` | LineStrips3D | static | two 0.30 m diagonals (X configuration) and a nose along body +x |
+//! | `world/trails/<drone>` | Points3D | per measured frame | the measured position, in world coordinates; the blueprint shows the last few seconds as a trail (it is not under `world/drones/<drone>`, whose transform would move it) |
+//! | `world/reference` | Points3D | per frame | the reference r(t) |
+//! | `world/desired/<drone>` | Points3D | per frame | the drone's slot r(t) + d_i0 |
+//! | `world/edges` | LineStrips3D | per frame | one segment per formation edge, green at the desired distance, yellow at 5 cm off, red from [`EDGE_ERROR_RED_M`] |
+//! | `plots/<drone>/pitch/measured` | Scalars | per measured frame | measured pitch, ° |
+//! | `plots/<drone>/pitch/twin` | Scalars ×2 | per frame | [predicted, desired] pitch, ° |
+//! | `plots/<drone>/roll/measured`, `plots/<drone>/roll/twin` | Scalars, Scalars ×2 | likewise | roll, ° |
+//! | `plots/<drone>/residual` | Scalars ×2 | per measured frame | measured − predicted [pitch, roll], ° |
+//! | `plots/<drone>/residual/threshold` | Scalars ×2 | first and last frame of each batch | [+, −] the deviation threshold, ° |
+//! | `plots/<drone>/formation_error` | Scalars ×2 | per frame | formation error e_i (eq. 5) [x, y], m |
+//! | `plots/<drone>/u` | Scalars ×2 | per frame | formation command u (eqs. 15, 23) [x, y], m/s² |
+//! | `plots/<drone>/{pitch,roll}/onboard_{estimate,setpoint}` | Scalars | per onboard sample, when the recording has them | see [`crate::rerun_onboard`], ° |
+//! | `plots/<drone>/disturbance_n` | Scalars | per frame | \|estimated external force\|, N |
+//! | `plots/formation/distance` | Scalars × edges | per frame | distance between the drones of each edge, in `TwinSetup::edges` order, m |
+//! | `overview/residual/<drone>` | Scalars | per measured frame | max(\|residual pitch\|, \|residual roll\|), ° (the threshold applies to each) |
+//! | `overview/residual/threshold` | Scalars | first and last frame of each batch | the deviation threshold, ° |
+//! | `overview/formation_error/<drone>` | Scalars | per frame | \|e_i\| (eq. 5), m |
+//! | `overview/deviation/<drone>` | StateChange | t = 0, and at each deviation's start and end | `healthy` / `deviated` (a lane per drone; static `StateConfiguration`) |
+//! | `overview/status` | TextDocument | static, re-logged when an alert ends and at the end | a line per drone: healthy, or each deviation and external force with its span and peak; mocap counts (markdown) |
+//! | `events/alerts` | TextLog | at each event's start | deviations and external forces (`TwinEvent::describe`), WARN |
+//! | `events/mocap` | TextLog | at each event's (or burst's) start | glitches and tracking losses one line each; dropouts less than [`events::DROPOUT_BURST_GAP_S`] apart one line per burst, INFO |
+//! | `config` | TextDocument | static | the config TOML and the formation report (G, eigenvalues), markdown |
+//!
+//! "Scalars ×k" is one entity with k scalars per row (one series each): related series share a
+//! row, and so one chunk and one pair of time columns, which keeps the file and the encoding
+//! cost down. Every `Scalars` entity also has a static `SeriesLines` (a name, colour and width
+//! per series): a drone has one colour everywhere (3D, plots, events; `style`), the twin's
+//! prediction is light grey and thicker than the measurement, the desired angle thin.
+//! Series that only mean something when a measurement arrived (measured angles, residuals,
+//! trail) skip the frames without one, so the plots show a gap instead of a stale value.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::{Context as _, anyhow, bail};
+use rerun::external::re_uri::RedapUri;
+use rerun::sink::{FileSink, GrpcSink, LogSink};
+use rerun::{RecordingStream, RecordingStreamBuilder};
+
+use crate::engine::output::{OnboardSample, TwinEvent, TwinFrame, TwinSetup, TwinSink};
+
+mod batch;
+pub mod events;
+mod style;
+pub mod web;
+
+use batch::{Batch, SinkLayout};
+pub(crate) use style::{drone_color, secs_to_ns, series_style, shade, to_i64_ns};
+pub use web::WebServe;
+
+/// The viewer address of `--connect` without a URL (Rerun's default).
+pub const DEFAULT_CONNECT_URL: &str = "rerun+http://127.0.0.1:9876/proxy";
+/// The flight-time timeline: duration, seconds from the first message.
+pub const FLIGHT_TIMELINE: &str = quadtwin_blueprints::FLIGHT_TIMELINE;
+/// The recording-clock timeline: timestamp, ns.
+pub const LOG_TIMELINE: &str = "log_time";
+/// Edge distance error at which an edge is drawn fully red, m.
+pub const EDGE_ERROR_RED_M: f64 = 0.10;
+/// How long `finish` waits for the sinks (a viewer over gRPC) to take the data.
+const FLUSH_TIMEOUT: Duration = Duration::from_secs(60);
+
+/// Where the Rerun output goes; any combination.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct RerunSinks {
+    /// `--save FILE.rrd`: write a recording file.
+    pub save: Option<PathBuf>,
+    /// `--spawn`: start a viewer (the `rerun` executable on PATH, from `pip install
+    /// rerun-sdk==0.36.3`) or reuse the one already listening on Rerun's default port.
+    pub spawn: bool,
+    /// `--connect [URL]`: stream to a running viewer (default [`DEFAULT_CONNECT_URL`]).
+    pub connect: Option<String>,
+    /// `--serve-web`: serve Rerun's web viewer and the session's data.
+    pub serve_web: Option<WebServe>,
+}
+
+impl RerunSinks {
+    /// Whether no output was asked for.
+    pub fn is_empty(&self) -> bool {
+        self.save.is_none() && !self.spawn && self.connect.is_none() && self.serve_web.is_none()
+    }
+
+    /// Whether a viewer may watch while the flight is replayed.
+    fn live(&self) -> bool {
+        self.spawn || self.connect.is_some() || self.serve_web.is_some()
+    }
+}
+
+/// Logs a replay to Rerun (see the [module docs](self) for the entity tree).
+pub struct RerunSink {
+    rec: Option<RecordingStream>,
+    layout: Option<SinkLayout>,
+    events: Option<events::EventLog>,
+    /// Per drone, the largest |residual| so far, ° (the residual plots' y range).
+    peak_residual_deg: Vec<f64>,
+    batch: Batch,
+    limits: BatchLimits,
+    /// The optional onboard series ([`crate::rerun_onboard`]).
+    onboard: crate::rerun_onboard::OnboardSeries,
+    /// File only: wait for the writer every this many batches (see [`FILE_FLUSH_EVERY`]).
+    flush_every: Option<u32>,
+    batches_sent: u32,
+    /// Whether a viewer may watch during the flight (then the layout is sent early and updated).
+    live_viewer: bool,
+    /// `--serve-web`: the servers, kept until the sink is dropped (after `finish` too).
+    served: Option<web::Served>,
+    /// With `--serve-web`, the stream after `finish`, whose gRPC server keeps serving.
+    finished: Option<RecordingStream>,
+}
+
+/// When only a file is written, the replay waits for Rerun's writer thread every this many
+/// batches. The SDK queues up to 1024 chunks for the writer; when the machine is busy the twin
+/// outruns the writer's compression and the queue (tens of MB per batch of 4096 frames) would
+/// hold ~100 MB or more. Waiting every few batches keeps the memory bounded at a few batches
+/// while the twin and the writer still overlap in between.
+const FILE_FLUSH_EVERY: u32 = 4;
+
+/// When a batch of buffered frames is sent.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BatchLimits {
+    /// At most this many frames…
+    pub max_frames: usize,
+    /// …spanning less than this much flight time, s.
+    pub max_span_s: f64,
+}
+
+impl BatchLimits {
+    /// For a viewer watching live: it lags by at most about 1 s.
+    pub const LIVE: Self = Self {
+        max_frames: 512,
+        max_span_s: 1.0,
+    };
+    /// For a file only: fewer, larger chunks (a few MB of buffer for 4 drones).
+    pub const FILE: Self = Self {
+        max_frames: 4096,
+        max_span_s: 20.0,
+    };
+}
+
+impl Default for BatchLimits {
+    fn default() -> Self {
+        Self::LIVE
+    }
+}
+
+impl RerunSink {
+    /// Opens the sinks: creates the file, spawns the viewer, connects, serves the web viewer.
+    /// `recording_name` names the recording in the viewer (e.g. the flight's file stem).
+    pub fn new(sinks: &RerunSinks, recording_name: &str) -> anyhow::Result<Self> {
+        let mut log_sinks: Vec<Box<dyn LogSink>> = Vec::new();
+        if let Some(path) = &sinks.save {
+            let file = FileSink::new(path.clone())
+                .with_context(|| format!("creating {}", path.display()))?;
+            log_sinks.push(Box::new(file));
+        }
+        for url in viewer_urls(sinks)? {
+            let uri = match url.parse::<RedapUri>() {
+                Ok(RedapUri::Proxy(uri)) => uri,
+                Ok(_) => {
+                    bail!("{url} is not a viewer's proxy address (like {DEFAULT_CONNECT_URL})")
+                }
+                Err(e) => return Err(anyhow!("{url}: {e}")),
+            };
+            log_sinks.push(Box::new(GrpcSink::new(uri)));
+        }
+        let served = match &sinks.serve_web {
+            Some(serve) => {
+                let (grpc, served) = web::start(serve)?;
+                log_sinks.push(grpc);
+                Some(served)
+            }
+            None => None,
+        };
+        if log_sinks.is_empty() {
+            bail!("no Rerun output: give --save FILE.rrd, --spawn, --connect [URL] or --serve-web");
+        }
+        let rec = RecordingStreamBuilder::new(quadtwin_blueprints::APPLICATION_ID)
+            .recording_name(recording_name)
+            .set_sinks(log_sinks)
+            .context("opening the Rerun recording stream")?;
+        let live = sinks.live();
+        let mut sink = Self::from_stream(rec).with_batch_limits(if live {
+            BatchLimits::LIVE
+        } else {
+            BatchLimits::FILE
+        });
+        sink.live_viewer = live;
+        sink.served = served;
+        if !live {
+            sink.flush_every = Some(FILE_FLUSH_EVERY);
+        }
+        Ok(sink)
+    }
+
+    /// Logs to an existing stream (any sinks; e.g. a memory stream in tests), with
+    /// [`BatchLimits::LIVE`]; the layout is sent at the end.
+    pub fn from_stream(rec: RecordingStream) -> Self {
+        Self {
+            rec: Some(rec),
+            layout: None,
+            events: None,
+            peak_residual_deg: Vec::new(),
+            batch: Batch::default(),
+            limits: BatchLimits::default(),
+            onboard: Default::default(),
+            flush_every: None,
+            batches_sent: 0,
+            live_viewer: false,
+            served: None,
+            finished: None,
+        }
+    }
+
+    /// Changes when batches are sent.
+    pub fn with_batch_limits(mut self, limits: BatchLimits) -> Self {
+        self.limits = limits;
+        self
+    }
+
+    fn rec(&self) -> anyhow::Result<&RecordingStream> {
+        self.rec
+            .as_ref()
+            .ok_or_else(|| anyhow!("the Rerun sink was already finished"))
+    }
+
+    /// Sends the layout, opened on what is known so far.
+    fn send_layout(&self) -> anyhow::Result<()> {
+        let (Some(layout), Some(events)) = (&self.layout, &self.events) else {
+            bail!("the layout is sent after setup");
+        };
+        let focus = events.focus(layout, &self.peak_residual_deg);
+        quadtwin_blueprints::layout_with(&layout.drones, &focus)
+            .send(self.rec()?)
+            .context("sending the viewer layout")
+    }
+
+    /// Sends the buffered frames, one chunk per entity, and the dropout bursts that are over.
+    fn flush_batch(&mut self) -> anyhow::Result<()> {
+        let Some(&last_s) = self.batch.time_s.last() else {
+            return Ok(());
+        };
+        let rec = self
+            .rec
+            .as_ref()
+            .ok_or_else(|| anyhow!("the Rerun sink was already finished"))?;
+        let (Some(layout), Some(events)) = (self.layout.as_ref(), self.events.as_mut()) else {
+            bail!("frames buffered before setup");
+        };
+        self.batch.send(rec, layout)?;
+        events.flush_bursts(rec, layout, Some(last_s))?;
+        let batches_sent = self.batches_sent + 1;
+        if self
+            .flush_every
+            .is_some_and(|every| batches_sent.is_multiple_of(every))
+        {
+            rec.flush_with_timeout(FLUSH_TIMEOUT)
+                .map_err(|e| anyhow!("flushing the Rerun output: {e}"))?;
+        }
+        self.batches_sent = batches_sent;
+        self.batch.clear();
+        Ok(())
+    }
+}
+
+/// The viewers to stream to: the one spawned, the one to connect to (once each).
+fn viewer_urls(sinks: &RerunSinks) -> anyhow::Result<Vec<String>> {
+    let mut urls: Vec<String> = Vec::new();
+    if sinks.spawn {
+        let info = rerun::spawn(&rerun::SpawnOptions::default()).context(
+            "spawning the Rerun viewer (install it with `pip install rerun-sdk==0.36.3`)",
+        )?;
+        urls.push(format!("rerun+http://127.0.0.1:{}/proxy", info.port));
+    }
+    if let Some(url) = &sinks.connect
+        && !urls.contains(url)
+    {
+        urls.push(url.clone());
+    }
+    Ok(urls)
+}
+
+impl TwinSink for RerunSink {
+    fn setup(&mut self, setup: &TwinSetup) -> anyhow::Result<()> {
+        let layout = SinkLayout::new(setup);
+        let rec = self.rec()?;
+        style::log_static(rec, &layout, setup)?;
+        let events = events::EventLog::new(&layout);
+        events.start(rec, &layout)?;
+        self.batch = Batch::for_layout(&layout);
+        self.peak_residual_deg = vec![0.0; layout.drones.len()];
+        self.layout = Some(layout);
+        self.events = Some(events);
+        self.onboard.setup(setup);
+        if self.live_viewer {
+            self.send_layout()?;
+        }
+        Ok(())
+    }
+
+    fn frame(&mut self, frame: &TwinFrame) -> anyhow::Result<()> {
+        let layout = self
+            .layout
+            .as_ref()
+            .ok_or_else(|| anyhow!("frame at {:.3} s before setup", frame.time_s))?;
+        if frame.drones.len() != layout.drones.len()
+            || frame.edge_distances_m.len() != layout.edges.len()
+            || frame.edge_desired_distances_m.len() != layout.edges.len()
+        {
+            bail!(
+                "frame at {:.3} s has {} drones and {}/{} edge distances, setup {} drones and {} edges",
+                frame.time_s,
+                frame.drones.len(),
+                frame.edge_distances_m.len(),
+                frame.edge_desired_distances_m.len(),
+                layout.drones.len(),
+                layout.edges.len()
+            );
+        }
+        for (peak, d) in self.peak_residual_deg.iter_mut().zip(&frame.drones) {
+            if d.measured {
+                *peak = peak.max(d.residual_rad.amax().to_degrees());
+            }
+        }
+        if let Some(&first) = self.batch.time_s.first()
+            && frame.time_s - first >= self.limits.max_span_s
+        {
+            self.flush_batch()?;
+        }
+        let layout = self
+            .layout
+            .as_ref()
+            .ok_or_else(|| anyhow!("frame before setup"))?;
+        self.batch.push(frame, layout);
+        if self.batch.time_s.len() >= self.limits.max_frames {
+            self.flush_batch()?;
+        }
+        Ok(())
+    }
+
+    fn event(&mut self, event: &TwinEvent) -> anyhow::Result<()> {
+        let rec = self
+            .rec
+            .as_ref()
+            .ok_or_else(|| anyhow!("the Rerun sink was already finished"))?;
+        let (Some(layout), Some(events)) = (self.layout.as_ref(), self.events.as_mut()) else {
+            bail!("event before setup");
+        };
+        if let TwinEvent::Deviation {
+            drone, peak_rad, ..
+        } = *event
+            && let Some(peak) = self.peak_residual_deg.get_mut(drone)
+        {
+            *peak = peak.max(peak_rad.abs().to_degrees());
+        }
+        let focus_changed = events.event(rec, layout, event)?;
+        if focus_changed && self.live_viewer {
+            self.send_layout()?;
+        }
+        Ok(())
+    }
+
+    fn onboard(&mut self, sample: &OnboardSample) -> anyhow::Result<()> {
+        let rec = self
+            .rec
+            .as_ref()
+            .ok_or_else(|| anyhow!("the Rerun sink was already finished"))?;
+        self.onboard.push(rec, sample)
+    }
+
+    fn finish(&mut self) -> anyhow::Result<()> {
+        self.flush_batch()?;
+        let rec = self
+            .rec
+            .as_ref()
+            .ok_or_else(|| anyhow!("the Rerun sink was already finished"))?;
+        self.onboard.flush(rec)?;
+        if let (Some(layout), Some(events)) = (self.layout.as_ref(), self.events.as_mut()) {
+            events.finish(rec, layout)?;
+            self.send_layout()?;
+        }
+        let rec = self
+            .rec
+            .take()
+            .ok_or_else(|| anyhow!("the Rerun sink was already finished"))?;
+        rec.flush_with_timeout(FLUSH_TIMEOUT)
+            .map_err(|e| anyhow!("flushing the Rerun output: {e}"))?;
+        if self.served.is_some() {
+            // The web viewer reads from the stream's gRPC server: keep it until we are dropped.
+            self.finished = Some(rec);
+        } else {
+            // Dropping the last handle joins the writer thread, which ends the file (footer).
+            drop(rec);
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn no_sink_is_an_error_that_names_the_flags() {
+        let Err(e) = RerunSink::new(&RerunSinks::default(), "x") else {
+            panic!("expected an error");
+        };
+        assert!(e.to_string().contains("--save"), "{e}");
+    }
+}
