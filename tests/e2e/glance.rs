@@ -222,7 +222,7 @@ fn the_faulty_sample_opens_on_the_overview_with_uav2_and_uav4_deviated() {
     let png = shot_path(dir.path(), "overview.png");
     let mut colors = DRONE_HEX.to_vec();
     colors.push(DEVIATED_HEX);
-    let shot = browser_shot(&viewer_url(web, grpc), &png, &colors, 90, None);
+    let shot = browser_shot(&viewer_url(web, grpc), &png, &colors, 150, None);
     drop(server);
     assert_eq!(shot["ok"], true, "{shot}");
     assert!(shot["distinct_colors"].as_u64().unwrap() > 50, "{shot}");
@@ -233,7 +233,8 @@ fn the_faulty_sample_opens_on_the_overview_with_uav2_and_uav4_deviated() {
     let js = "JSON.stringify({rows: document.querySelectorAll('#summary tr').length, \
               top: document.querySelector('#summary').getBoundingClientRect().top, \
               svgs: document.querySelectorAll('svg').length})";
-    let shot = browser_shot(&url, &png, &DRONE_HEX[..2], 20, Some(js));
+    // The deviated drones' rows are shaded: the table is drawn.
+    let shot = browser_shot(&url, &png, &["fde4e4"], 20, Some(js));
     assert_eq!(shot["ok"], true, "{shot}");
     let page: Value = serde_json::from_str(shot["eval"].as_str().unwrap()).unwrap();
     assert_eq!(page["rows"], 5, "a header and four drones: {page}");
@@ -331,7 +332,7 @@ fn live_serve_web_streams_the_session_to_a_browser_and_ctrl_c_stops_it() {
 
     // The page gets the session: the drones' colours show (nothing is drawn without data).
     let png = shot_path(dir.path(), "live.png");
-    let shot = browser_shot(&url, &png, &DRONE_HEX, 90, None);
+    let shot = browser_shot(&url, &png, &DRONE_HEX, 150, None);
     assert_eq!(shot["ok"], true, "{shot}");
 
     live.signal("INT");
