@@ -51,7 +51,8 @@ fn browser_shot(url: &str, png: &Path, colors: &[&str], wait_s: u32, eval: Optio
         colors.as_ref(),
     ];
     if let Some(js) = eval {
-        args.extend(["--eval".as_ref(), js.as_ref()]);
+        args.push(OsStr::new("--eval"));
+        args.push(OsStr::new(js));
     }
     let shot = pytool_json("browser_shot.py", &args);
     assert!(png.exists(), "{shot}");
