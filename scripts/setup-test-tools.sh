@@ -22,6 +22,10 @@ requirements+=("mcap-protobuf-support==0.6.0" "foxglove-schemas-protobuf==0.4.0"
 requirements+=("natnetsdk==4.1.1")
 # Chromium's DevTools protocol client and the screenshots' pixel checks (browser_shot.py).
 requirements+=("websocket-client==1.9.2" "pillow==13.0.0")
+# The writers of the rosbag2 and Foxglove recordings the replay is tested on (scripts/pytools/
+# write_rosbag2.py: rosbags' rosbag2 writer, mcap storage, split and compressed bags;
+# write_foxglove_sdk.py: Foxglove's own SDK).
+requirements+=("rosbags==0.11.9" "foxglove-sdk==0.30.3")
 
 log="$(mktemp)"
 trap 'rm -f "$log"' EXIT

@@ -16,6 +16,8 @@
 //! - [`pose_reader`]: [`PoseReader`], the streaming pose reader behind `quadtwin replay`: poses
 //!   of any supported schema out of any MCAP byte stream, time-ordered, in the Z-up world
 //!   frame, with an [`IngestReport`] of everything skipped.
+//! - [`bag`]: rosbag2 bag directories (`metadata.yaml`), several files as one flight
+//!   ([`FlightReader`]), file- and message-mode compression.
 //! - [`decode`]: the sans-IO pose decoders (ROS 2 CDR, Foxglove JSON and protobuf) and
 //!   onboard attitude decoders.
 //! - [`onboard`]: the optional onboard channels (attitude estimate and set-point per drone):
@@ -24,7 +26,11 @@
 //! - [`frame_convention`]: [`UpAxis`] and [`y_up_to_z_up`] for Motive's Y-up world.
 //! - [`natnet`]: OptiTrack NatNet: the sans-IO codec and session, the tokio client and the
 //!   Motive emulator's network side.
+//! - [`mcap_summary`]: the MCAP summary section (chunk index, statistics, schemas, channels),
+//!   read first so that the pose reader can resynchronise after damage; the framing
+//!   (`mcap_framing`) and chunk walking (`mcap_chunk`) behind the reader survive damaged records.
 //! - [`report`]: [`IngestReport`], [`Skip`] and their counters.
+//! - [`reference_stream`]: the live reference datagram (r(t) from a ground station), sans-IO.
 //!
 //! ```
 //! use nalgebra::{Point3, UnitQuaternion};
@@ -51,25 +57,32 @@
 //! # }
 //! ```
 
+pub mod bag;
 pub mod decode;
 pub mod discovery;
 pub mod error;
 pub mod frame_convention;
+mod mcap_chunk;
+mod mcap_framing;
+pub mod mcap_summary;
 pub mod natnet;
 pub mod onboard;
 pub mod pose_reader;
 pub mod read;
 pub mod recording;
+pub mod reference_stream;
 mod reorder;
 pub mod report;
 pub mod ros2;
 pub mod time;
 pub mod truth;
 
+pub use bag::{BagMetadata, Compression, FlightFile, FlightReader, FlightSource, FlightStream};
 pub use decode::reference::DEFAULT_REFERENCE_TOPIC;
 pub use decode::{DecodedPose, PoseSchema};
 pub use error::{IngestError, NatNetError, Result};
 pub use frame_convention::{UpAxis, y_up_to_z_up, z_up_to_y_up};
+pub use mcap_summary::{FileSummary, SummaryRead, read_summary};
 pub use onboard::{OnboardChannel, OnboardKind, OnboardMessage};
 pub use pose_reader::{
     PoseMessage, PoseReader, ReadItem, ReaderOptions, ReferenceMessage, TimeSource, read_all_poses,
@@ -77,7 +90,9 @@ pub use pose_reader::{
 };
 pub use read::{ChannelSummary, RecordingSummary, summarize};
 pub use recording::{ChunkCompression, RecordingOptions, RecordingWriter};
-pub use report::{ClockJump, IngestReport, OnboardChannelReport, Skip, SkipReason};
+pub use report::{
+    ClockJump, IngestReport, OnboardChannelReport, Skip, SkipReason, SummaryUse, UnreadRange,
+};
 pub use ros2::{PoseStamped, decode_pose_stamped, encode_pose_stamped};
 pub use time::Nanos;
 pub use truth::GroundTruthRecord;

@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::altitude::AltitudeController;
 use crate::attitude::{AttitudeGains, DesiredDerivatives};
+use crate::config_bounds as bounds;
 use crate::control::AxisController;
 use crate::dynamics::{PlantEffects, VehicleParams};
 use crate::error::{ModelError, finite, non_negative, positive};
@@ -83,9 +84,21 @@ pub struct TwinSection {
     pub release_fraction: f64,
     /// How long |residual| must stay over the threshold to raise a deviation, s.
     pub persistence_s: f64,
-    /// After the start and after a tracking gap, residuals are not judged for this long while
-    /// the attitude model settles from its measured initial state, s.
+    /// After the start and after an input gap, residuals are not judged for at least this long
+    /// (the judging rule decides when they are judged again: the twin's convergence), s.
     pub warmup_s: f64,
+    /// The judging rule's two twins agree when they differ by less than this fraction of the
+    /// threshold… (Left out of the written TOML at its default, like the two keys below, so
+    /// that the scenario a recording carries reads as before these keys existed.)
+    #[serde(skip_serializing_if = "is_default_agree_fraction")]
+    pub judge_agree_fraction: f64,
+    /// …for this long, s.
+    #[serde(skip_serializing_if = "is_default_agree_s")]
+    pub judge_agree_s: f64,
+    /// An input (a drone's pose) missing this long makes the drones it reaches not judged, s;
+    /// absent: the velocity estimator's plus the attitude loop's time constant.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stale_input_s: Option<f64>,
     /// An implied speed above this between accepted samples is a mocap glitch, m/s.
     pub glitch_speed_m_s: f64,
     /// ...and only if the jump is larger than this, m.
@@ -117,6 +130,21 @@ pub struct OnboardTopicConfig {
     pub kind: String,
 }
 
+/// Default `twin.judge_agree_fraction`.
+const DEFAULT_JUDGE_AGREE_FRACTION: f64 = 0.2;
+/// Default `twin.judge_agree_s`, s.
+const DEFAULT_JUDGE_AGREE_S: f64 = 0.1;
+
+#[allow(clippy::trivially_copy_pass_by_ref)] // serde's skip_serializing_if passes a reference
+fn is_default_agree_fraction(v: &f64) -> bool {
+    v.to_bits() == DEFAULT_JUDGE_AGREE_FRACTION.to_bits()
+}
+
+#[allow(clippy::trivially_copy_pass_by_ref)]
+fn is_default_agree_s(v: &f64) -> bool {
+    v.to_bits() == DEFAULT_JUDGE_AGREE_S.to_bits()
+}
+
 impl Default for TwinSection {
     fn default() -> Self {
         Self {
@@ -127,7 +155,10 @@ impl Default for TwinSection {
             threshold_deg: 1.5,
             release_fraction: 0.6,
             persistence_s: 0.2,
-            warmup_s: 0.5,
+            warmup_s: 0.0,
+            judge_agree_fraction: DEFAULT_JUDGE_AGREE_FRACTION,
+            judge_agree_s: DEFAULT_JUDGE_AGREE_S,
+            stale_input_s: None,
             glitch_speed_m_s: 10.0,
             glitch_min_jump_m: 0.05,
             dropout_min_frames: 1,
@@ -301,23 +332,24 @@ impl Default for VehicleConfig {
     }
 }
 
-/// The reference formation trajectory.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// The reference formation trajectory (resolved by [`crate::reference_config`]).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ReferenceConfig {
-    /// `fixed`, `circle` or `waypoints`.
+    /// `fixed`, `circle`, `lemniscate`, `waypoints`, `table`, `polynomial`, `segments`, or
+    /// (the twin only) `channel`.
     pub kind: String,
     /// `fixed`: the point, m.
     pub point_m: Option<[f64; 2]>,
-    /// `circle`: centre, m.
+    /// `circle`, `lemniscate`: centre, m.
     pub centre_m: Option<[f64; 2]>,
     /// `circle`: radius, m.
     pub radius_m: Option<f64>,
     /// `circle`: cruise speed, m/s.
     pub speed_m_s: Option<f64>,
-    /// `circle`: speed ramp duration, s.
+    /// `circle`, `lemniscate`: speed ramp duration, s.
     pub ramp_s: Option<f64>,
-    /// `circle`: motion start, s.
+    /// `circle`, `lemniscate`: motion start, s.
     pub start_s: Option<f64>,
     /// `circle`: starting angle, degrees.
     pub phase_deg: Option<f64>,
@@ -331,6 +363,42 @@ pub struct ReferenceConfig {
     /// `channel`: the window of the causal fit of r, ṙ, r̈ to the samples, s (default 0.05).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub window_s: Option<f64>,
+    /// `circle`, `lemniscate`: `"cubic"` or `"quintic"` (default) smooth step of the ramps.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub speed_profile: Option<String>,
+    /// `circle`, `lemniscate`: when the ramp-down starts, s (then held at rest).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stop_s: Option<f64>,
+    /// `circle`, `lemniscate`: duration of the ramp-down, s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ramp_down_s: Option<f64>,
+    /// `lemniscate`: half its extent along x, m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub half_length_m: Option<f64>,
+    /// `lemniscate`: half its extent along y, m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub half_width_m: Option<f64>,
+    /// `lemniscate`: time of one loop at cruise, s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub period_s: Option<f64>,
+    /// `table`, `polynomial`: the trajectory file, relative to the config file.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub file: Option<String>,
+    /// `table`, `polynomial`: added to the file's positions, m (default [0, 0]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub origin_m: Option<[f64; 2]>,
+    /// `segments`: the trajectories one after the other.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub segments: Option<Vec<ReferenceConfig>>,
+    /// A segment's duration, s (every segment but the last).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub duration_s: Option<f64>,
+    /// When the reference's time 0 is: `"first-frame"` (default), `{ offset_s = … }`, `"auto"`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start: Option<crate::reference_config::StartConfig>,
+    /// The contents of `file`, filled by the caller that reads it (the model reads no files).
+    #[serde(skip)]
+    pub loaded: Option<crate::reference_config::TrajectoryData>,
 }
 
 /// Velocity estimator of the drones (and of the twin).
@@ -559,14 +627,12 @@ impl ScenarioConfig {
         let vehicle_cfg = &self.vehicle;
         let vehicle = vehicle_cfg.resolve()?;
         let plant = PlantEffects {
-            motor_time_constant_s: non_negative(
+            motor_time_constant_s: bounds::MOTOR_TIME_CONSTANT_S.check(
                 "vehicle.motor_time_constant_s",
                 vehicle_cfg.motor_time_constant_s,
             )?,
-            linear_drag_n_s_m: non_negative(
-                "vehicle.linear_drag_n_s_m",
-                vehicle_cfg.linear_drag_n_s_m,
-            )?,
+            linear_drag_n_s_m: bounds::LINEAR_DRAG_N_S_M
+                .check("vehicle.linear_drag_n_s_m", vehicle_cfg.linear_drag_n_s_m)?,
         };
         let altitude = AltitudeController {
             k1: positive("altitude.k1", self.altitude.k1)?,
@@ -592,15 +658,9 @@ impl ScenarioConfig {
         }
 
         let sim = &self.sim;
-        let duration_s = positive("sim.duration_s", sim.duration_s)?;
-        let physics_rate_hz = finite("sim.physics_rate_hz", sim.physics_rate_hz)?;
-        if physics_rate_hz < 500.0 {
-            return Err(ModelError::OutOfRange {
-                key: "sim.physics_rate_hz".into(),
-                value: physics_rate_hz,
-                range: "[500, ∞)".into(),
-            });
-        }
+        let duration_s = bounds::SIM_DURATION_S.check("sim.duration_s", sim.duration_s)?;
+        let physics_rate_hz =
+            bounds::PHYSICS_RATE_HZ.check("sim.physics_rate_hz", sim.physics_rate_hz)?;
         let mocap = self.mocap.resolve(&index, physics_rate_hz)?;
 
         let mut faults = Vec::new();
@@ -690,7 +750,7 @@ fn rename(error: ModelError, names: &[String]) -> ModelError {
     }
 }
 
-fn vec2(key: &str, v: [f64; 2]) -> Result<Vector2<f64>, ModelError> {
+pub(crate) fn vec2(key: &str, v: [f64; 2]) -> Result<Vector2<f64>, ModelError> {
     Ok(Vector2::new(
         finite(&format!("{key}[0]"), v[0])?,
         finite(&format!("{key}[1]"), v[1])?,
@@ -705,7 +765,11 @@ fn vec3(key: &str, v: [f64; 3]) -> Result<Vector3<f64>, ModelError> {
     Ok(out)
 }
 
-fn required<T: Copy>(key: &str, value: Option<T>, context: &str) -> Result<T, ModelError> {
+pub(crate) fn required<T: Copy>(
+    key: &str,
+    value: Option<T>,
+    context: &str,
+) -> Result<T, ModelError> {
     value.ok_or_else(|| ModelError::Invalid {
         key: key.to_owned(),
         reason: format!("required {context}"),
@@ -907,17 +971,29 @@ impl VehicleConfig {
     pub fn resolve(&self) -> Result<VehicleParams, ModelError> {
         let mut inertia = Vector3::zeros();
         for i in 0..3 {
-            inertia[i] = positive(
+            inertia[i] = bounds::INERTIA_KG_M2.check(
                 &format!("vehicle.inertia_kg_m2[{i}]"),
                 self.inertia_kg_m2[i],
             )?;
         }
+        for i in 0..3 {
+            let others = inertia[(i + 1) % 3] + inertia[(i + 2) % 3];
+            if inertia[i] > others {
+                return Err(ModelError::OutOfRange {
+                    key: format!("vehicle.inertia_kg_m2[{i}]"),
+                    value: inertia[i],
+                    range: format!(
+                        "(0, {others}]: no rigid body has a principal moment larger than the sum of the other two"
+                    ),
+                });
+            }
+        }
         Ok(VehicleParams {
-            mass_kg: positive("vehicle.mass_kg", self.mass_kg)?,
+            mass_kg: bounds::MASS_KG.check("vehicle.mass_kg", self.mass_kg)?,
             inertia_kg_m2: Matrix3::from_diagonal(&inertia),
-            gravity_m_s2: positive("vehicle.gravity_m_s2", self.gravity_m_s2)?,
-            arm_length_m: positive("vehicle.arm_length_m", self.arm_length_m)?,
-            yaw_torque_per_thrust_m: non_negative(
+            gravity_m_s2: bounds::GRAVITY_M_S2.check("vehicle.gravity_m_s2", self.gravity_m_s2)?,
+            arm_length_m: bounds::ARM_LENGTH_M.check("vehicle.arm_length_m", self.arm_length_m)?,
+            yaw_torque_per_thrust_m: bounds::YAW_TORQUE_PER_THRUST_M.check(
                 "vehicle.yaw_torque_per_thrust_m",
                 self.yaw_torque_per_thrust_m,
             )?,
@@ -931,96 +1007,13 @@ impl ReferenceConfig {
         Self {
             kind: "fixed".to_owned(),
             point_m: Some(point_m),
-            centre_m: None,
-            radius_m: None,
-            speed_m_s: None,
-            ramp_s: None,
-            start_s: None,
-            phase_deg: None,
-            points_m: None,
-            times_s: None,
-            topic: None,
-            window_s: None,
+            ..Self::default()
         }
     }
 
-    /// The reference trajectory.
+    /// The reference trajectory (with its `start` offset).
     pub fn resolve(&self) -> Result<Reference, ModelError> {
-        let ctx = format!("for reference.kind = {:?}", self.kind);
-        match self.kind.as_str() {
-            "fixed" => Ok(Reference::Fixed {
-                point_m: vec2(
-                    "reference.point_m",
-                    required("reference.point_m", self.point_m, &ctx)?,
-                )?,
-            }),
-            "circle" => Ok(Reference::Circle {
-                centre_m: vec2("reference.centre_m", self.centre_m.unwrap_or([0.0, 0.0]))?,
-                radius_m: positive(
-                    "reference.radius_m",
-                    required("reference.radius_m", self.radius_m, &ctx)?,
-                )?,
-                speed_m_s: positive(
-                    "reference.speed_m_s",
-                    required("reference.speed_m_s", self.speed_m_s, &ctx)?,
-                )?,
-                ramp_s: non_negative("reference.ramp_s", self.ramp_s.unwrap_or(0.0))?,
-                start_s: non_negative("reference.start_s", self.start_s.unwrap_or(0.0))?,
-                phase_rad: finite("reference.phase_deg", self.phase_deg.unwrap_or(0.0))?
-                    .to_radians(),
-            }),
-            "waypoints" => {
-                let points = self.points_m.clone().ok_or_else(|| ModelError::Invalid {
-                    key: "reference.points_m".into(),
-                    reason: format!("required {ctx}"),
-                })?;
-                let times = self.times_s.clone().ok_or_else(|| ModelError::Invalid {
-                    key: "reference.times_s".into(),
-                    reason: format!("required {ctx}"),
-                })?;
-                if times.len() != points.len() {
-                    return Err(ModelError::WrongLength {
-                        key: "reference.times_s".into(),
-                        expected: points.len(),
-                        found: times.len(),
-                    });
-                }
-                if points.is_empty() {
-                    return Err(ModelError::Invalid {
-                        key: "reference.points_m".into(),
-                        reason: "needs at least one point".into(),
-                    });
-                }
-                let mut pts = Vec::new();
-                for (k, p) in points.iter().enumerate() {
-                    pts.push(vec2(&format!("reference.points_m[{k}]"), *p)?);
-                }
-                for (k, t) in times.iter().enumerate() {
-                    let key = format!("reference.times_s[{k}]");
-                    finite(&key, *t)?;
-                    if k > 0 && *t <= times[k - 1] {
-                        return Err(ModelError::Invalid {
-                            key,
-                            reason: format!("{t} must be after {}", times[k - 1]),
-                        });
-                    }
-                }
-                Ok(Reference::Waypoints {
-                    points_m: pts,
-                    times_s: times,
-                })
-            }
-            "channel" => Err(ModelError::Invalid {
-                key: "reference.kind".into(),
-                reason: "\"channel\" (a recorded reference) is read by the twin from a \
-                         recording; a simulation needs an analytic one (fixed, circle, waypoints)"
-                    .into(),
-            }),
-            other => Err(ModelError::Invalid {
-                key: "reference.kind".into(),
-                reason: format!("unknown kind {other:?} (fixed, circle, waypoints, channel)"),
-            }),
-        }
+        crate::reference_config::resolve(self, "reference")
     }
 }
 

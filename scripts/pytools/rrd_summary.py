@@ -9,7 +9,8 @@ For each recording store: per entity path, the rows of temporal data (`rows`, su
 chunks), of static data (`static_rows`), the timelines, the components with their row counts
 and instance counts (`instances`; several per row for a multi-series `Scalars`), the first row
 of `Scalars:scalars` (`first_scalars`), the flight-time span, for text logs every entry
-(time, level, text), and for state changes every entry (time, state) in file order.
+(time, level, text), and for the Overview's lanes (`/overview/deviation/…`) every point
+(`points`: [flight time s, lane height]).
 For each blueprint store: the views (class, name, origin, contents query, per-entity visible
 time ranges, y range) and the container tree from the viewport's root (with each tabs
 container's active tab).
@@ -100,15 +101,17 @@ def summarize_recording(reader, store):
                 entry["text_log"].append(
                     {"flight_time_s": flight_time_s(t), "level": first(level), "text": first(text)}
                 )
-        if "StateChange:state" in columns:
-            # In file order (not sorted): at equal times the later row wins, as in the viewer.
+        if path.startswith("/overview/deviation/") and "Scalars:scalars" in columns:
+            # The Overview's lanes (bars of points): every point, (flight time, lane height).
             times = columns.get("flight_time", [None] * chunk.num_rows)
-            entry.setdefault("states", [])
-            for state, t in zip(columns["StateChange:state"], times):
-                entry["states"].append({"flight_time_s": flight_time_s(t), "state": first(state)})
+            entry.setdefault("points", [])
+            for value, t in zip(columns["Scalars:scalars"], times):
+                entry["points"].append([flight_time_s(t), first(value)])
         if "TextDocument:text" in columns:
             entry["text_document"] = first(columns["TextDocument:text"][-1])
     for entry in entities.values():
+        if "points" in entry:
+            entry["points"].sort()
         if "text_log" in entry:
             entry["text_log"].sort(key=lambda e: (e["flight_time_s"] is None, e["flight_time_s"]))
     return {
@@ -139,7 +142,7 @@ def summarize_blueprint(reader, store):
                 "origin": first(comps.get("ViewBlueprint:space_origin")),
                 "contents": contents,
                 "visible_time_ranges": {},
-                "y_range": values.get(f"{path}/ScalarAxis", {}).get("ScalarAxis:range"),
+                "y_range": first(values.get(f"{path}/ScalarAxis", {}).get("ScalarAxis:range")),
             }
     for path, comps in values.items():
         ranges = comps.get("VisibleTimeRanges:ranges")

@@ -21,12 +21,21 @@ mod onboard;
 /// The twin's reference read from a recorded reference channel.
 mod reference;
 
+/// Judging only what can be judged: joining mid-manoeuvre, gaps in the inputs.
+mod judging;
+
+/// Reference trajectories: every kind flown and replayed, tables, malformed trajectory files.
+mod trajectories;
+
 /// `replay --connect` and `--spawn`: streamed over gRPC to a Rerun server on loopback (and
 /// with `--save`).
 mod connect;
 
 /// Bad scenario files: clear errors naming key and value, exit code 3, never a panic.
 mod bad_input;
+
+/// Damaged recordings (partial reads, no false deviation) and output errors (exit codes).
+mod damage;
 
 /// `quadtwin check` and `quadtwin paper`: the reports users read.
 mod reports;
@@ -43,3 +52,11 @@ mod live;
 /// At a glance: the viewer's Overview (read back, and in the real web viewer in headless
 /// Chromium), `live --serve-web`, the HTML flight report.
 mod glance;
+
+/// Recordings as ROS 2 and Foxglove users have them: rosbag2 bags (split, compressed) by
+/// `rosbags`, Foxglove's SDK files, several files as one flight, and the errors that say what
+/// happened.
+mod inputs;
+
+/// `quadtwin live --reference-udp`: the live reference stream.
+mod live_reference;

@@ -107,6 +107,9 @@ fn onboard_channels_of_a_simulated_circle_are_plotted_and_agree_with_the_twin() 
 /// The report without what is expected to differ (the input path, the onboard agreement).
 fn comparable(mut report: Value) -> Value {
     report["input"] = Value::Null;
+    // The onboard channels are more messages in the file; what was read is complete either way.
+    report["input_read"]["messages_read"] = Value::Null;
+    report["input_read"]["messages_in_file"] = Value::Null;
     for d in report["drones"].as_array_mut().unwrap() {
         d.as_object_mut().unwrap().remove("onboard_setpoint");
     }
@@ -161,6 +164,7 @@ fn onboard_channels_from_the_python_ros2_writer_are_read_and_bad_messages_are_co
     let output = Command::new(python())
         .arg(root().join("scripts/pytools/write_onboard_fixture.py"))
         .arg(&flight)
+        .arg("--poses-of-all-drones")
         .output()
         .unwrap();
     assert!(

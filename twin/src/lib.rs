@@ -2,11 +2,16 @@
 //! the commands of the `quadtwin` CLI (which only parses arguments and calls in here).
 //!
 //! - [`scenario_file`]: reads a scenario TOML file, resolving `extends = "base.toml"`.
+//! - [`trajectory_file`]: the trajectory files of `reference.file` (tables, Crazyswarm CSV).
 //! - [`record`]: runs a simulation and writes what a lab would record to MCAP.
 //! - [`check`]: the formation report of `quadtwin check` (G, eigenvalues, Proposition 5).
 //! - [`twin_config`]: the twin's formation config (`--config`, default the paper's circle).
 //! - [`engine`]: the lockstep twin, its detectors and its output types.
-//! - [`replay`]: a recording through the twin into the sinks.
+//! - [`replay`]: a recording through the twin into the sinks; [`align`]: its
+//!   `reference.start = "auto"`.
+//! - [`flight_input`]: the flight's files opened for the replay, the configured drones without
+//!   a pose (`--allow-missing-drones`), and the verdicts on channels that gave nothing.
+//! - [`input_status`]: how much of a recording a replay read (`complete` / `partial`).
 //! - [`onboard`]: the optional onboard attitude channels, paired with the twin's frames.
 //! - [`report`]: the summary table, JSON report and JUnit file.
 //! - [`html_report`]: the self-contained HTML flight report (`--html`), plots in inline SVG.
@@ -16,10 +21,13 @@
 //! - [`live`]: `quadtwin live`, the twin fed frame by frame from Motive over NatNet.
 //! - [`emulator`]: `quadtwin sim --natnet-serve`, a simulated flight streamed as Motive would.
 
+pub mod align;
 pub mod check;
 pub mod emulator;
 pub mod engine;
+pub mod flight_input;
 pub mod html_report;
+pub mod input_status;
 pub mod live;
 pub mod onboard;
 pub mod record;
@@ -28,4 +36,5 @@ pub mod report;
 pub mod rerun_onboard;
 pub mod rerun_sink;
 pub mod scenario_file;
+pub mod trajectory_file;
 pub mod twin_config;

@@ -2,6 +2,7 @@
 
 use std::fs::File;
 use std::io::BufWriter;
+use std::io::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -22,6 +23,21 @@ const EXIT_INPUT: u8 = 3;
 const EXIT_RUNTIME: u8 = 1;
 /// Exit code of `replay --fail-on-deviation` when a deviation event occurred.
 const EXIT_DEVIATION: u8 = 4;
+/// Exit code of `replay --fail-on-partial` when part of the recording could not be read.
+const EXIT_PARTIAL: u8 = 5;
+/// Exit code when stdout is a closed pipe (`quadtwin … | head -1`): 128 + SIGPIPE, what a shell
+/// reports for a program that SIGPIPE ended, and nothing more is written.
+const EXIT_CLOSED_PIPE: u8 = 141;
+
+/// `print!` that hands a failed write (disk full, closed pipe) to the caller as a [`Failure`].
+macro_rules! say {
+    ($($arg:tt)*) => { write_stdout(format_args!($($arg)*))? };
+}
+
+/// `println!` that hands a failed write to the caller as a [`Failure`].
+macro_rules! sayln {
+    ($($arg:tt)*) => { write_stdout(format_args!("{}\n", format_args!($($arg)*)))? };
+}
 
 #[derive(Parser)]
 #[command(
@@ -87,6 +103,10 @@ enum Command {
         /// Frames queued between the network and the twin before new ones are dropped.
         #[arg(long, default_value_t = quadtwin_twin::live::DEFAULT_QUEUE_FRAMES)]
         queue_frames: usize,
+        /// Receive the reference r(t) as UDP datagrams on this address (IP:PORT; see the
+        /// README's "Live reference stream"); for a config with reference.kind = "channel".
+        #[arg(long, value_name = "IP:PORT")]
+        reference_udp: Option<std::net::SocketAddr>,
         /// Override the pitch/roll deviation threshold, degrees.
         #[arg(long)]
         threshold_deg: Option<f64>,
@@ -115,14 +135,23 @@ enum Command {
     /// Replay a recorded flight through the lockstep twin: predicted vs measured pitch/roll,
     /// deviation, mocap and disturbance events, a summary, and Rerun output.
     Replay {
-        /// The recording (MCAP).
-        flight: PathBuf,
+        /// The recording: an MCAP file, several MCAP files of one flight in time order
+        /// (`.mcap.zstd`/`.lz4` decompressed on the fly), or a rosbag2 bag directory.
+        #[arg(required = true, num_args = 1..)]
+        flight: Vec<PathBuf>,
+        /// Leave configured drones without a pose in the recording out of the twin (its
+        /// formation without them) instead of failing; every output says so.
+        #[arg(long)]
+        allow_missing_drones: bool,
         /// Formation config (TOML, as in data/formation/); default: the paper's circle set-up.
         #[arg(long)]
         config: Option<PathBuf>,
         /// Override the pitch/roll deviation threshold, degrees.
         #[arg(long)]
         threshold_deg: Option<f64>,
+        /// Exit with code 5 when part of the recording could not be read (damaged or cut).
+        #[arg(long)]
+        fail_on_partial: bool,
         #[command(flatten)]
         report: ReportArgs,
         #[command(flatten)]
@@ -170,6 +199,14 @@ struct NatNetServeArgs {
     /// Wait this long for a client to connect before the flight starts, s (0: start at once).
     #[arg(long, default_value_t = 30.0)]
     wait_for_client_s: f64,
+    /// Also send the reference r(t) as live reference datagrams (mocap clock) to this address,
+    /// before each frame (for `quadtwin live --reference-udp`).
+    #[arg(long, value_name = "IP:PORT")]
+    reference_udp_to: Option<std::net::SocketAddr>,
+    /// Start streaming this far into the flight, s (the flight is simulated from its start):
+    /// a monitor that joins mid-flight.
+    #[arg(long, default_value_t = 0.0)]
+    skip_s: f64,
     /// Packet faults: probability that a frame datagram is lost.
     #[arg(long, default_value_t = 0.0)]
     loss: f64,
@@ -312,6 +349,21 @@ fn runtime(error: impl Into<anyhow::Error>) -> Failure {
     }
 }
 
+/// Writes to stdout, flushed; a closed pipe ends the command quietly with
+/// [`EXIT_CLOSED_PIPE`], any other failure (e.g. `> /dev/full`) is an output error.
+fn write_stdout(text: std::fmt::Arguments<'_>) -> Result<(), Failure> {
+    let mut out = std::io::stdout().lock();
+    out.write_fmt(text)
+        .and_then(|()| out.flush())
+        .map_err(|e| match e.kind() {
+            std::io::ErrorKind::BrokenPipe => Failure {
+                code: EXIT_CLOSED_PIPE,
+                error: anyhow::anyhow!("stdout is a closed pipe"),
+            },
+            _ => runtime(anyhow::Error::from(e).context("writing to stdout")),
+        })
+}
+
 fn main() -> ExitCode {
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
@@ -323,7 +375,10 @@ fn main() -> ExitCode {
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(Failure { code, error }) => {
-            eprintln!("error: {error:#}");
+            if code != EXIT_CLOSED_PIPE {
+                // Nowhere left to say it if stderr fails too: the exit code says it.
+                let _ = writeln!(std::io::stderr(), "error: {error:#}");
+            }
             ExitCode::from(code)
         }
     }
@@ -378,37 +433,49 @@ fn run(cli: Cli) -> Result<(), Failure> {
             duration_s,
             record,
             queue_frames,
+            reference_udp,
             threshold_deg,
             report,
             rerun,
-        } => live_command(
-            config.as_deref(),
-            &natnet,
-            duration_s,
-            record,
-            queue_frames,
-            threshold_deg,
-            &report,
-            &rerun,
-        ),
+        } => {
+            let options = LiveOptions {
+                config: config.as_deref(),
+                duration_s,
+                record,
+                queue_frames,
+                reference_udp,
+                threshold_deg,
+            };
+            live_command(options, &natnet, &report, &rerun)
+        }
         Command::Check { scenario } => {
             let loaded = scenario_file::load(&scenario).map_err(input)?;
-            print!("{}", check::formation_report(&loaded.scenario));
+            say!("{}", check::formation_report(&loaded.scenario));
             Ok(())
         }
         Command::Replay {
             flight,
+            allow_missing_drones,
             config,
             threshold_deg,
+            fail_on_partial,
             report,
             rerun,
-        } => replay_command(&flight, config.as_deref(), threshold_deg, &report, &rerun),
+        } => {
+            let options = ReplayOptions {
+                config: config.as_deref(),
+                threshold_deg,
+                fail_on_partial,
+                allow_missing_drones,
+            };
+            replay_command(&flight, &options, &report, &rerun)
+        }
         Command::Blueprint { out, drones } => {
             create_parent(&out).map_err(runtime)?;
             quadtwin_blueprints::write_rbl(&out, &drones)
                 .with_context(|| format!("writing {}", out.display()))
                 .map_err(runtime)?;
-            println!(
+            sayln!(
                 "wrote {} (open it in the viewer next to a quadtwin .rrd)",
                 out.display()
             );
@@ -416,7 +483,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
         }
         Command::Paper => {
             let rows = quadtwin_model::paper::reproduce_table_i().map_err(runtime)?;
-            print!("{}", quadtwin_model::paper::format_table(&rows));
+            say!("{}", quadtwin_model::paper::format_table(&rows));
             Ok(())
         }
     }
@@ -458,20 +525,35 @@ fn create_output_parents(
     Ok(())
 }
 
-fn replay_command(
-    flight: &std::path::Path,
-    config: Option<&std::path::Path>,
+/// The options of `replay` besides the output groups.
+struct ReplayOptions<'a> {
+    config: Option<&'a std::path::Path>,
     threshold_deg: Option<f64>,
+    fail_on_partial: bool,
+    allow_missing_drones: bool,
+}
+
+fn replay_command(
+    flight: &[PathBuf],
+    options: &ReplayOptions<'_>,
     report_args: &ReportArgs,
     rerun_args: &RerunArgs,
 ) -> Result<(), Failure> {
     use quadtwin_twin::{replay, report};
-    let config = twin_config(config, threshold_deg)?;
+    let config = twin_config(options.config, options.threshold_deg)?;
+    let source = quadtwin_ingest::FlightSource::resolve(flight).map_err(input)?;
+    let replay_options = replay::ReplayOptions {
+        progress: true,
+        allow_missing_drones: options.allow_missing_drones,
+    };
     create_output_parents(report_args, rerun_args, None)?;
-    let mut report_sink = report::ReportSink::new(flight.display().to_string());
+    let mut report_sink = report::ReportSink::new(source.label());
+    let name = flight
+        .first()
+        .map_or_else(|| "flight".to_owned(), |f| recording_name(f));
     let rerun_sinks = rerun_args.sinks().map_err(input)?;
-    let mut rerun_sink = rerun_sink(&recording_name(flight), &rerun_sinks).map_err(runtime)?;
-    print_web_url(&rerun_sinks);
+    let mut rerun_sink = rerun_sink(&name, &rerun_sinks).map_err(runtime)?;
+    print_web_url(&rerun_sinks)?;
     let mut html_sink = report_args.html.as_ref().map(|_| HtmlSink::new());
     let mut sinks: Vec<&mut dyn quadtwin_twin::engine::TwinSink> = vec![&mut report_sink];
     if let Some(s) = rerun_sink.as_mut() {
@@ -481,55 +563,39 @@ fn replay_command(
         sinks.push(s);
     }
     let mut fanout = replay::Fanout(sinks);
-    let stats = replay::replay(flight, &config, &mut fanout, true).map_err(input)?;
+    let stats = replay::replay(&source, &config, &mut fanout, replay_options).map_err(input)?;
     drop(fanout);
     let mut summary = report_sink.report();
-    summary.input_skips = stats.skips.clone();
-    if let Some(offset) = stats.truncated_at_offset {
-        summary.input_skips.insert(
-            format!("truncated file: the last record, at byte {offset}, is cut off"),
-            1,
-        );
-    }
+    stats.fill_report(&mut summary, &source);
     write_summary(&summary, report_args, rerun_args, html_sink.as_ref())?;
+    say!("{}", stats.input_read.terminal_lines());
+    if options.fail_on_partial && stats.input_read.is_partial() {
+        return Err(Failure {
+            code: EXIT_PARTIAL,
+            error: anyhow::anyhow!(
+                "{}: only part of the recording could be read ({} range(s), {} bytes not read)",
+                source.label(),
+                stats.input_read.unread.len(),
+                stats.input_read.unread_bytes
+            ),
+        });
+    }
     if let Some(serve) = &rerun_sinks.serve_web {
-        println!(
+        sayln!(
             "serving the replay at {} — Ctrl-C to stop",
             serve.viewer_url()
         );
-        let _ = std::io::Write::flush(&mut std::io::stdout());
-        wait_for_ctrl_c().map_err(runtime)?;
+        quadtwin_twin::rerun_sink::web::wait_for_ctrl_c().map_err(runtime)?;
     }
     drop(rerun_sink);
     Ok(())
 }
 
 /// Prints where the web viewer is served, if it is.
-fn print_web_url(sinks: &quadtwin_twin::rerun_sink::RerunSinks) {
+fn print_web_url(sinks: &quadtwin_twin::rerun_sink::RerunSinks) -> Result<(), Failure> {
     if let Some(serve) = &sinks.serve_web {
-        println!("web viewer: {}", serve.viewer_url());
-        let _ = std::io::Write::flush(&mut std::io::stdout());
+        sayln!("web viewer: {}", serve.viewer_url());
     }
-}
-
-/// Blocks until Ctrl-C (or SIGTERM).
-fn wait_for_ctrl_c() -> anyhow::Result<()> {
-    let rt = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()?;
-    rt.block_on(async {
-        #[cfg(unix)]
-        {
-            let mut term =
-                tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())?;
-            tokio::select! {
-                r = tokio::signal::ctrl_c() => r,
-                _ = term.recv() => Ok(()),
-            }
-        }
-        #[cfg(not(unix))]
-        tokio::signal::ctrl_c().await
-    })?;
     Ok(())
 }
 
@@ -541,26 +607,26 @@ fn write_summary(
     html: Option<&HtmlSink>,
 ) -> Result<(), Failure> {
     use quadtwin_twin::report;
-    print!("{}", report::terminal_table(summary));
+    say!("{}", report::terminal_table(summary));
     if let Some(path) = &report_args.report {
         let json = serde_json::to_string_pretty(summary).map_err(runtime)?;
         std::fs::write(path, json)
             .with_context(|| format!("writing {}", path.display()))
             .map_err(runtime)?;
-        println!("wrote {}", path.display());
+        sayln!("wrote {}", path.display());
     }
     if let Some(path) = &report_args.junit {
         std::fs::write(path, report::junit_xml(summary))
             .with_context(|| format!("writing {}", path.display()))
             .map_err(runtime)?;
-        println!("wrote {}", path.display());
+        sayln!("wrote {}", path.display());
     }
     if let (Some(path), Some(html)) = (&report_args.html, html) {
         quadtwin_twin::html_report::write(path, summary, html).map_err(runtime)?;
-        println!("wrote {}", path.display());
+        sayln!("wrote {}", path.display());
     }
     if let Some(path) = &rerun_args.save {
-        println!(
+        sayln!(
             "wrote {} — open it with: rerun {} (pip install rerun-sdk==0.36.3)",
             path.display(),
             path.display()
@@ -576,21 +642,36 @@ fn write_summary(
 }
 
 #[allow(clippy::too_many_arguments)] // one per command-line option group
-fn live_command(
-    config: Option<&std::path::Path>,
-    natnet_args: &NatNetClientArgs,
+/// The options of `live` besides the NatNet and output groups.
+struct LiveOptions<'a> {
+    config: Option<&'a std::path::Path>,
     duration_s: Option<f64>,
     record: Option<PathBuf>,
     queue_frames: usize,
+    reference_udp: Option<std::net::SocketAddr>,
     threshold_deg: Option<f64>,
+}
+
+fn live_command(
+    options: LiveOptions<'_>,
+    natnet_args: &NatNetClientArgs,
     report_args: &ReportArgs,
     rerun_args: &RerunArgs,
 ) -> Result<(), Failure> {
+    let LiveOptions {
+        config,
+        duration_s,
+        record,
+        queue_frames,
+        reference_udp,
+        threshold_deg,
+    } = options;
     use quadtwin_twin::{live, replay, report};
     if let Some(d) = duration_s.filter(|d| !(d.is_finite() && *d > 0.0)) {
         return Err(input(anyhow::anyhow!("--duration-s {d}: must be > 0")));
     }
     let config = twin_config(config, threshold_deg)?;
+    let reference_udp = live::reference::live_reference(&config, reference_udp).map_err(input)?;
     create_output_parents(report_args, rerun_args, record.as_deref())?;
     let client = natnet::ClientConfig {
         server_ip: natnet_args.server,
@@ -614,6 +695,7 @@ fn live_command(
         queue_frames,
         record: record.clone(),
         status_line: true,
+        reference_udp,
     };
     let source = format!("NatNet {}:{}", natnet_args.server, natnet_args.command_port);
     let mut report_sink = report::ReportSink::new(source);
@@ -631,7 +713,7 @@ fn live_command(
         };
         Some(live::offload::OffloadedSink::spawn_background("rerun-sink", make).map_err(runtime)?)
     };
-    print_web_url(&web);
+    print_web_url(&web)?;
     let mut html_sink = report_args.html.as_ref().map(|_| HtmlSink::new());
     let mut sinks: Vec<&mut dyn quadtwin_twin::engine::TwinSink> = vec![&mut report_sink];
     if let Some(s) = rerun_sink.as_mut() {
@@ -648,9 +730,9 @@ fn live_command(
         .as_ref()
         .map_or(0, live::offload::OffloadedSink::frames_skipped);
     let mut summary = report_sink.report();
-    print!("{}", live::session_table(&session));
+    say!("{}", live::session_table(&session));
     if let Some(path) = &record {
-        println!(
+        sayln!(
             "wrote {} ({} poses) — replay it with: quadtwin replay {}",
             path.display(),
             session.poses_recorded,
@@ -678,6 +760,12 @@ fn serve_natnet(
         return Err(input(anyhow::anyhow!(
             "--speed {}: must be > 0",
             args.speed
+        )));
+    }
+    if !(args.skip_s.is_finite() && args.skip_s >= 0.0) {
+        return Err(input(anyhow::anyhow!(
+            "--skip-s {}: must be ≥ 0",
+            args.skip_s
         )));
     }
     for (name, p) in [
@@ -720,6 +808,8 @@ fn serve_natnet(
         speed: args.speed,
         up_axis: args.up_axis,
         wait_for_client_s: (args.wait_for_client_s > 0.0).then_some(args.wait_for_client_s),
+        reference_to: args.reference_udp_to,
+        skip_s: args.skip_s,
     };
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
@@ -736,11 +826,11 @@ fn serve_natnet(
     };
     let summary = rt
         .block_on(emulator::serve(scenario, options, |addr| {
-            println!(
-                "NatNet server (emulated Motive) on {addr}, NatNet {}.{}, {mode}; waiting for a client",
+            // A failed write here shows at the summary's, after the flight.
+            let _ = write_stdout(format_args!(
+                "NatNet server (emulated Motive) on {addr}, NatNet {}.{}, {mode}; waiting for a client\n",
                 version.major, version.minor
-            );
-            let _ = std::io::Write::flush(&mut std::io::stdout());
+            ));
         }))
         .map_err(runtime)?;
     let s = &summary.server;
@@ -756,11 +846,12 @@ fn serve_natnet(
         "connects": s.connects,
         "modeldefs_sent": s.modeldefs_sent,
     });
-    println!(
+    sayln!(
         "streamed {:.1} s of flight, {} frames",
-        summary.duration_s, summary.frames
+        summary.duration_s,
+        summary.frames
     );
-    println!("emulator summary: {json}");
+    sayln!("emulator summary: {json}");
     Ok(())
 }
 
@@ -783,7 +874,7 @@ fn sim_to_file(
         .map_err(|e| runtime(e.into_error()))?
         .sync_all()
         .map_err(runtime)?;
-    print_sim_summary(&summary, out, started.elapsed().as_secs_f64());
+    print_sim_summary(&summary, out, started.elapsed().as_secs_f64())?;
     Ok(())
 }
 
@@ -814,20 +905,30 @@ fn rerun_sink(
     quadtwin_twin::rerun_sink::RerunSink::new(sinks, name).map(Some)
 }
 
-fn print_sim_summary(summary: &record::RecordSummary, out: &std::path::Path, wall_s: f64) {
-    println!(
+fn print_sim_summary(
+    summary: &record::RecordSummary,
+    out: &std::path::Path,
+    wall_s: f64,
+) -> Result<(), Failure> {
+    sayln!(
         "simulated {:.1} s, {} mocap frames, in {:.2} s ({:.0}x real time)",
         summary.duration_s,
         summary.frames,
         wall_s,
         summary.duration_s / wall_s.max(1e-9)
     );
-    println!(
+    sayln!(
         "{:<8} {:>7} {:>7} {:>7} {:>13} {:>12} {:>12}",
-        "drone", "poses", "missing", "glitch", "max |pitch|", "max |roll|", "|e| rms/max"
+        "drone",
+        "poses",
+        "missing",
+        "glitch",
+        "max |pitch|",
+        "max |roll|",
+        "|e| rms/max"
     );
     for d in &summary.drones {
-        println!(
+        sayln!(
             "{:<8} {:>7} {:>7} {:>7} {:>12.1}° {:>11.1}° {:>5.3}/{:.3} m",
             d.name,
             d.poses,
@@ -839,5 +940,6 @@ fn print_sim_summary(summary: &record::RecordSummary, out: &std::path::Path, wal
             d.formation_error_max_m
         );
     }
-    println!("wrote {}", out.display());
+    sayln!("wrote {}", out.display());
+    Ok(())
 }

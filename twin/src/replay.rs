@@ -2,25 +2,25 @@
 //! the sinks.
 
 use std::collections::{BTreeMap, HashMap};
-use std::fs::File;
-use std::io::{BufReader, Read};
-use std::path::Path;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use quadtwin_ingest::{IngestReport, PoseReader, ReadItem, TimeSource};
+use quadtwin_ingest::{FlightSource, IngestReport, ReadItem, TimeSource};
 
 use crate::check::formation_report;
 use crate::engine::{
     Engine, MeasuredPose, OnboardSample, TwinEvent, TwinFrame, TwinSetup, TwinSink,
 };
+use crate::flight_input;
 use crate::onboard::{OnboardMatcher, RawOnboard};
 use crate::twin_config::TwinConfig;
 
-/// Poses closer in time than this belong to one frame, ns.
-const FRAME_TOLERANCE_NS: u64 = 1_000_000;
+mod frames;
+
+use frames::{FrameGrouping, Placement};
+
 /// Poses the reading thread hands over at once, and batches it may have in flight: the
 /// decoding runs beside the twin, a bounded few thousand poses ahead.
 const POSE_BATCH: usize = 1024;
@@ -81,45 +81,83 @@ pub struct ReplayStats {
     pub skips: BTreeMap<String, u64>,
     /// Set when the file ended in the middle of a record (what came before was replayed).
     pub truncated_at_offset: Option<u64>,
+    /// How much of the file was read: complete or partial, and what was not.
+    pub input_read: crate::input_status::InputRead,
+    /// Configured drones without a pose in the recording, left out of the twin
+    /// (`--allow-missing-drones`).
+    pub missing_drones: Vec<String>,
+    /// The estimated start of the reference (`reference.start = "auto"`).
+    pub alignment: Option<crate::align::AlignmentReport>,
 }
 
-/// Counts the bytes read, for the progress bar.
-struct Counting<R> {
-    inner: R,
-    bar: ProgressBar,
-}
-
-impl<R: Read> Read for Counting<R> {
-    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
-        let n = self.inner.read(buf)?;
-        self.bar.inc(n as u64);
-        Ok(n)
+impl ReplayStats {
+    /// Adds what the replay learnt of its input to `report` (made by the report sink): the
+    /// skips, a cut-off file, how much was read, the drones left out, the bag's description and
+    /// the estimated reference start.
+    pub fn fill_report(&self, report: &mut crate::report::Report, source: &FlightSource) {
+        report.input_skips = self.skips.clone();
+        if let Some(offset) = self.truncated_at_offset {
+            report.input_skips.insert(
+                format!("truncated file: the last record, at byte {offset}, is cut off"),
+                1,
+            );
+        }
+        report.missing_drones = self.missing_drones.clone();
+        report.recording = flight_input::recording_info(source);
+        report.reference_alignment = self.alignment;
+        report.input_read = Some(self.input_read.clone());
     }
 }
 
-/// Replays the MCAP file at `path` through the twin of `config` into `sink`.
+/// How a replay treats its input.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ReplayOptions {
+    /// Show a progress bar (on a terminal, once the replay takes a second).
+    pub progress: bool,
+    /// Leave configured drones without a pose out of the twin instead of failing
+    /// (see [`crate::flight_input`]).
+    pub allow_missing_drones: bool,
+}
+
+/// Replays the flight of `source` (one MCAP file, several, or a rosbag2 bag) through the twin
+/// of `config` into `sink`.
 pub fn replay(
-    path: &Path,
+    source: &FlightSource,
     config: &TwinConfig,
     sink: &mut dyn TwinSink,
-    progress: bool,
+    options: ReplayOptions,
 ) -> anyhow::Result<ReplayStats> {
+    let label = source.label();
+    let missing = if options.allow_missing_drones {
+        flight_input::scan_for_missing(source, config)?
+    } else {
+        Vec::new()
+    };
+    let reduced;
+    let config = if missing.is_empty() {
+        config
+    } else {
+        reduced = flight_input::without_drones(config, &missing)
+            .with_context(|| format!("{label}: --allow-missing-drones"))?;
+        &reduced
+    };
+    let progress = options.progress;
     let mut matcher = OnboardMatcher::new(sink, config.params.latency_s);
-    let file = File::open(path).with_context(|| format!("opening {}", path.display()))?;
-    let len = file.metadata().map(|m| m.len()).unwrap_or(0);
     // Hidden until the replay has taken a second; indicatif also stays silent off a terminal.
-    let bar = ProgressBar::with_draw_target(Some(len), ProgressDrawTarget::hidden());
+    let bar =
+        ProgressBar::with_draw_target(Some(source.bytes_on_disk()), ProgressDrawTarget::hidden());
     bar.set_style(
         ProgressStyle::with_template("{spinner} replaying {bar:40} {bytes}/{total_bytes} ({eta})")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     let started = Instant::now();
     let mut shown = false;
-    let reader = Counting {
-        inner: BufReader::with_capacity(1 << 16, file),
-        bar: bar.clone(),
-    };
-    let poses = PoseReader::new(reader, config.reader.clone());
+    let (poses, recording_start_ns) =
+        flight_input::open(source, &flight_input::reader_options(source, config), &bar)?;
+    // The log time of the first pose read, set by the reading thread before it hands it over,
+    // when part of the file before it could not be read (else the first frame is the start).
+    let first_log_time = std::sync::OnceLock::new();
+    let first_log_time = &first_log_time;
 
     let names: Vec<String> = config
         .scenario
@@ -132,8 +170,14 @@ pub fn replay(
         .enumerate()
         .map(|(i, n)| (n.as_str(), i))
         .collect();
-    let mut engine = Engine::new(config.scenario.clone(), config.params.clone())?;
     let mut stats = ReplayStats::default();
+    let mut scenario = config.scenario.clone();
+    if config.auto_start {
+        let (shifted, alignment) = crate::align::align_replay(source, config)?;
+        scenario.reference = shifted;
+        stats.alignment = Some(alignment);
+    }
+    let mut engine = Engine::new(scenario, config.params.clone())?;
     let mut unknown: BTreeMap<Arc<str>, u64> = BTreeMap::new();
     let mut duplicates = 0u64;
 
@@ -145,7 +189,7 @@ pub fn replay(
         }
     };
     let mut frame: Vec<Option<MeasuredPose>> = vec![None; names.len()];
-    let mut frame_time: Option<u64> = None;
+    let mut grouping = FrameGrouping::new(names.len());
     let mut set_up = false;
     let mut onboard_unknown: BTreeMap<String, u64> = BTreeMap::new();
     let mut reference_samples = 0u64;
@@ -164,6 +208,7 @@ pub fn replay(
                 let incoming = match poses.next_item()? {
                     None => break,
                     Some(ReadItem::Pose(pose)) => {
+                        first_log_time.get_or_init(|| poses.lost_data().then_some(pose.log_time.0));
                         let time_ns = time_of(pose.stamp, pose.log_time);
                         match index.get(&*pose.body) {
                             Some(&drone) => Incoming::Pose {
@@ -235,12 +280,22 @@ pub fn replay(
                 }
                 None => None,
             };
-            // A pose beyond the tolerance (or the end of the file) closes the current frame.
-            if let Some(t0) = frame_time
-                && time.is_none_or(|t| t > t0 + FRAME_TOLERANCE_NS)
+            // A pose of the next capture (or the end of the file) closes the current frame.
+            let drone = match &next {
+                Some(Incoming::Pose { drone, .. }) => Some(*drone),
+                _ => None,
+            };
+            let placement = time.map_or(Placement::CloseThenJoin, |t| grouping.place(drone, t));
+            if let Some(t0) = grouping.frame_time_ns()
+                && placement == Placement::CloseThenJoin
             {
                 if !set_up {
-                    let epoch_ns = t0;
+                    let epoch_ns = time_origin(
+                        t0,
+                        first_log_time.get().copied().flatten(),
+                        recording_start_ns,
+                    );
+                    engine.set_time_origin(epoch_ns);
                     matcher.setup(&engine.setup(
                         config.toml.clone(),
                         formation_report(&config.scenario),
@@ -252,7 +307,7 @@ pub fn replay(
                     stats.frames += 1;
                 }
                 frame.iter_mut().for_each(|f| *f = None);
-                frame_time = None;
+                grouping.closed();
             }
             for raw in onboard.drain(..) {
                 matcher.sample(raw)?;
@@ -269,11 +324,11 @@ pub fn replay(
                 }) => (time_ns, drone, pose),
                 _ => break,
             };
-            frame_time.get_or_insert(time_ns);
-            if frame[i].is_some() {
+            if placement == Placement::Duplicate {
                 duplicates += 1;
                 continue;
             }
+            grouping.joined(Some(i), time_ns);
             frame[i] = Some(pose);
             // The clock is read once per 256 frames, not per pose (it was ~1 % of the twin's CPU).
             if !shown
@@ -293,9 +348,9 @@ pub fn replay(
     })?;
     if !set_up {
         anyhow::bail!(
-            "{}: no pose of a configured drone ({}) found{}",
-            path.display(),
+            "{label}: no pose of a configured drone ({}) found{}{}",
             names.join(", "),
+            flight_input::why_no_pose(&report),
             if unknown.is_empty() {
                 String::new()
             } else {
@@ -314,17 +369,24 @@ pub fn replay(
             |c| format!("its channel is not read: {}", c.reason),
         );
         anyhow::bail!(
-            "{}: reference.kind = \"channel\": no sample of the reference topic {:?} ({why})",
-            path.display(),
+            "{label}: reference.kind = \"channel\": no sample of the reference topic {:?} ({why})",
             r.topic
         );
+    }
+    let never_seen = flight_input::missing_drones(config, &report);
+    if !never_seen.is_empty() {
+        return Err(flight_input::missing_error(
+            &label,
+            config,
+            &never_seen,
+            &report,
+        ));
     }
     engine.finish(&mut matcher)?;
     bar.finish_and_clear();
 
-    for (reason, n) in &report.skip_counts {
-        stats.skips.insert(reason.to_string(), *n);
-    }
+    stats.skips = flight_input::input_skips(&report);
+    stats.missing_drones = missing;
     for (body, n) in unknown {
         stats.skips.insert(
             format!("pose of unknown body {body:?} (not a configured drone)"),
@@ -350,5 +412,22 @@ pub fn replay(
     }
     stats.onboard_samples = onboard_samples;
     stats.truncated_at_offset = report.truncated_at_offset;
+    stats.input_read = crate::input_status::InputRead::new(&report, stats.frames);
     Ok(stats)
+}
+
+/// Flight time 0 on the clock of the frames: the first frame's time `first_frame_ns`, moved back
+/// by however much later than the recording's own start (the summary's statistics) the first
+/// pose read was logged, when `first_log_ns` is given (part of the file before it was lost) —
+/// so that a lost first chunk does not shift flight time, and with it the reference's phase.
+/// Otherwise (or without the statistics) the first frame.
+fn time_origin(
+    first_frame_ns: u64,
+    first_log_ns: Option<u64>,
+    recording_start_ns: Option<u64>,
+) -> u64 {
+    match (first_log_ns, recording_start_ns) {
+        (Some(first), Some(start)) if first > start => first_frame_ns.saturating_sub(first - start),
+        _ => first_frame_ns,
+    }
 }

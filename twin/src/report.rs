@@ -4,6 +4,8 @@
 //! Memory is bounded whatever the flight length: percentiles come from a fine histogram of
 //! |residual| (0.01° bins), everything else from running sums.
 
+mod judging;
+
 use std::fmt::Write as _;
 
 use serde::Serialize;
@@ -11,6 +13,7 @@ use serde::Serialize;
 use quadtwin_model::attitude::wrap_angle;
 
 use crate::engine::{Axis, OnboardSample, TwinEvent, TwinFrame, TwinSetup, TwinSink};
+pub use judging::NotJudgedSpan;
 
 /// Histogram bin width of |residual|, degrees.
 const BIN_DEG: f64 = 0.01;
@@ -79,6 +82,7 @@ struct DroneTotals {
     frames: u64,
     measured: u64,
     setpoint: SetpointTotals,
+    judging: judging::JudgingTotals,
 }
 
 /// Running sums of onboard set-point − twin desired.
@@ -146,6 +150,10 @@ pub struct DroneReport {
     /// drone's set-point channel.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub onboard_setpoint: Option<SetpointAgreement>,
+    /// Flight time of the first frame whose residuals were judged, s (`null`: never judged).
+    pub judged_from_s: Option<f64>,
+    /// The intervals the drone was not judged: joining, and input gaps until re-convergence.
+    pub not_judged: Vec<NotJudgedSpan>,
 }
 
 /// An event in the report, degrees and newtons at the edge.
@@ -186,9 +194,22 @@ pub struct Report {
     pub events: Vec<EventReport>,
     /// Counted skips of the input (reason → count).
     pub input_skips: std::collections::BTreeMap<String, u64>,
+    /// Configured drones without a pose in the recording, left out of the twin
+    /// (`--allow-missing-drones`).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub missing_drones: Vec<String>,
+    /// A rosbag2 bag's own description (its `metadata.yaml`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub recording: Option<crate::flight_input::RecordingInfo>,
     /// For `quadtwin live`: what the session received, dropped and measured.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub live: Option<crate::live::LiveSessionReport>,
+    /// For `quadtwin replay`: how much of the recording was read (`complete` or `partial`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub input_read: Option<crate::input_status::InputRead>,
+    /// The estimated start of the reference (`reference.start = "auto"`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reference_alignment: Option<crate::align::AlignmentReport>,
 }
 
 impl Report {
@@ -256,6 +277,8 @@ impl ReportSink {
                 mocap_events: count(i, "mocap"),
                 disturbances: count(i, "disturbance"),
                 onboard_setpoint: d.setpoint.agreement(),
+                judged_from_s: d.judging.judged_from_s(),
+                not_judged: d.judging.spans(self.duration_s, &names),
             })
             .collect();
         let events = self
@@ -325,7 +348,11 @@ impl ReportSink {
             drones,
             events,
             input_skips: Default::default(),
+            missing_drones: Vec::new(),
+            recording: None,
             live: None,
+            input_read: None,
+            reference_alignment: None,
         }
     }
 }
@@ -345,6 +372,7 @@ impl TwinSink for ReportSink {
             let e = d.formation_error_m.norm();
             totals.formation_sum_sq += e * e;
             totals.formation_max_m = totals.formation_max_m.max(e);
+            totals.judging.frame(frame.time_s, d.judgement);
             if d.measured {
                 totals.measured += 1;
                 totals.roll.add(d.residual_rad.x);
@@ -416,6 +444,18 @@ pub fn terminal_table(report: &Report) -> String {
         "{} frames, {:.1} s; pitch/roll threshold {:.2}°",
         report.frames, report.duration_s, report.threshold_deg
     );
+    if let Some(a) = &report.reference_alignment {
+        let _ = writeln!(
+            out,
+            "reference start (auto): {:.4} s after the first frame ± {:.1} ms (leaders moved at \
+             {:.2} s; {} samples, reference error {:.3} m rms)",
+            a.offset_s,
+            a.sigma_s * 1e3,
+            a.onset_s,
+            a.samples,
+            a.rms_error_m
+        );
+    }
     let _ = writeln!(
         out,
         "{:<8} {:>22} {:>22} {:>14} {:>5} {:>5} {:>5}",
@@ -463,6 +503,13 @@ pub fn terminal_table(report: &Report) -> String {
             );
         }
     }
+    for d in &report.drones {
+        let _ = writeln!(
+            out,
+            "  [judging] {}",
+            judging::describe(&d.name, d.judged_from_s, &d.not_judged)
+        );
+    }
     // Dropouts can be many short gaps: counted per drone, the rest listed in time order.
     let mut events: Vec<&EventReport> = report
         .events
@@ -498,7 +545,42 @@ pub fn terminal_table(report: &Report) -> String {
     for (reason, n) in &report.input_skips {
         let _ = writeln!(out, "  input: skipped {n} × {reason}");
     }
+    write_input_notes(&mut out, report);
     out
+}
+
+/// The missing drones and the bag's own description, under the table.
+fn write_input_notes(out: &mut String, report: &Report) {
+    for drone in &report.missing_drones {
+        let _ = writeln!(
+            out,
+            "  input: {drone} has no pose in the recording: left out of the twin \
+             (--allow-missing-drones), its neighbours' formation errors computed without it"
+        );
+    }
+    if let Some(bag) = &report.recording {
+        let _ = writeln!(
+            out,
+            "  recording: rosbag2 v{} {} bag, {} file(s){}, {} messages over {:.1} s",
+            bag.rosbag2_version,
+            bag.storage,
+            bag.files.len(),
+            if bag.compression.is_empty() {
+                String::new()
+            } else {
+                format!(" ({} compression)", bag.compression)
+            },
+            bag.message_count,
+            bag.duration_s
+        );
+        for t in &bag.topics {
+            let _ = writeln!(
+                out,
+                "    {} ({}): {} messages",
+                t.name, t.message_type, t.message_count
+            );
+        }
+    }
 }
 
 /// A JUnit XML file for CI: one test case per drone and angle (fails on a deviation event)
@@ -525,7 +607,12 @@ pub fn junit_xml(report: &Report) -> String {
                 "    <testcase classname=\"quadtwin.deviation\" name=\"{}\" time=\"0\">",
                 xml_escape(&name)
             );
-            if !failing.is_empty() {
+            if d.judged_from_s.is_none() {
+                let _ = write!(
+                    cases,
+                    "<skipped message=\"never judged: the twin did not converge\"/>"
+                );
+            } else if !failing.is_empty() {
                 failures += 1;
                 let text: Vec<String> = failing.iter().map(|e| e.text.clone()).collect();
                 let _ = write!(
@@ -562,11 +649,26 @@ pub fn junit_xml(report: &Report) -> String {
         }
         cases.push_str("</testcase>\n");
     }
+    for drone in &report.missing_drones {
+        tests += 1;
+        let _ = writeln!(
+            cases,
+            "    <testcase classname=\"quadtwin.input\" name=\"{} has poses\" time=\"0\"><skipped \
+             message=\"no pose in the recording: left out of the twin (--allow-missing-drones)\"/></testcase>",
+            xml_escape(drone)
+        );
+    }
     let mocap: Vec<String> = report
         .events
         .iter()
         .filter(|e| e.kind == "mocap")
         .map(|e| e.text.clone())
+        .chain(
+            report
+                .drones
+                .iter()
+                .map(|d| judging::describe(&d.name, d.judged_from_s, &d.not_judged)),
+        )
         .collect();
     format!(
         "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<testsuites>\n  <testsuite name=\"quadtwin replay {}\" tests=\"{tests}\" failures=\"{failures}\" errors=\"0\" time=\"{:.3}\">\n{cases}    <system-out>{}</system-out>\n  </testsuite>\n</testsuites>\n",

@@ -14,7 +14,8 @@ use std::time::Instant;
 use nalgebra::{UnitQuaternion, Vector2, Vector3};
 use quadtwin_test_support::{pytool_json, venv_tool, workspace_root};
 use quadtwin_twin::engine::output::{
-    Axis, DroneFrame, MocapIssue, TwinEvent, TwinFrame, TwinSetup, TwinSink,
+    Axis, DroneFrame, Judgement, MocapIssue, NotJudgedReason, TwinEvent, TwinFrame, TwinSetup,
+    TwinSink,
 };
 use quadtwin_twin::rerun_sink::{BatchLimits, RerunSink, RerunSinks};
 use serde_json::Value;
@@ -24,6 +25,8 @@ const DRONES: [&str; 4] = ["uav1", "uav2", "uav3", "uav4"];
 /// uav3 loses these frames (10.000 s to 10.046 s).
 const DROPOUT_FRAMES: std::ops::Range<usize> = 2400..2412;
 const EPOCH_NS: u64 = 1_767_225_600_000_000_000; // 2026-01-01T00:00:00Z
+/// Every drone is not judged in the first frames (the twin converging, 0.5 s).
+const JOINING_FRAMES: usize = 120;
 
 /// The `rerun` CLI installed next to the test tools' Python (rerun-sdk puts it in the venv).
 fn rerun_cli() -> PathBuf {
@@ -113,6 +116,14 @@ fn frame(k: usize) -> TwinFrame {
                 command_u_m_s2: accel,
                 slot_m: slot,
                 disturbance_force_n: Vector3::new(0.02 * wobble, 0.0, 0.0),
+                judgement: if k < JOINING_FRAMES {
+                    Judgement::NotJudged {
+                        since_s: 0.0,
+                        reason: NotJudgedReason::Joining,
+                    }
+                } else {
+                    Judgement::Judged
+                },
             }
         })
         .collect();
@@ -306,17 +317,12 @@ fn assert_blueprint_is_the_layout(blueprint: &Value) {
     assert_eq!(drone_tabs, DRONES);
 }
 
-/// The state a lane shows at `t`: the row at the latest time not after `t`, the last of them
-/// in the file when several share that time (Rerun's latest-at).
-fn state_at(states: &[Value], t: f64) -> String {
-    let mut best: Option<(f64, &str)> = None;
-    for s in states {
-        let time = s["flight_time_s"].as_f64().unwrap();
-        if time <= t && best.is_none_or(|(b, _)| time >= b) {
-            best = Some((time, s["state"].as_str().unwrap()));
-        }
-    }
-    best.map_or_else(|| "none".to_owned(), |(_, s)| s.to_owned())
+/// Whether a lane has a point within one bar step of `t` (its bars are points every 10 ms).
+fn lane_at(points: &[Value], t: f64) -> Option<f64> {
+    points
+        .iter()
+        .find(|p| (p[0].as_f64().unwrap() - t).abs() <= 0.0101)
+        .map(|p| p[1].as_f64().unwrap())
 }
 
 #[test]
@@ -345,9 +351,11 @@ fn rrd_decodes_with_rerun_to_the_documented_entities_and_row_counts() {
         "/world/edges",
         "/events/alerts",
         "/events/mocap",
+        "/events/judging",
         "/config",
         "/overview/status",
         "/overview/residual/threshold",
+        "/overview/deviation/not_judged",
     ]
     .iter()
     .map(|s| (*s).to_owned())
@@ -536,31 +544,67 @@ fn rrd_decodes_with_rerun_to_the_documented_entities_and_row_counts() {
     );
     assert!((mocap[0]["flight_time_s"].as_f64().unwrap() - 10.0).abs() < 1e-9);
 
-    // The deviation lanes: uav2 deviated over the union of its two deviations (13.5–15.2 s),
-    // every other drone healthy throughout, as the viewer resolves them (latest at a time).
-    for d in DRONES {
-        let states = entities[format!("/overview/deviation/{d}")]["states"]
-            .as_array()
-            .unwrap();
-        for (t, expected) in [
-            (0.0, "healthy"),
-            (13.4, "healthy"),
-            (13.6, "deviated"),
-            (14.5, "deviated"),
-            (14.9, "deviated"),
-            (15.1, "deviated"),
-            (15.3, "healthy"),
-        ] {
-            let expected = if d == "uav2" { expected } else { "healthy" };
-            assert_eq!(state_at(states, t), expected, "{d} at {t} s: {states:?}");
+    // The deviation lanes: uav2's bar over the union of its two deviations (13.5–15.2 s) at
+    // its lane height (3 of 4, the first drone on top), no bar of any other drone.
+    for (i, d) in DRONES.iter().enumerate() {
+        let path = format!("/overview/deviation/{d}");
+        let empty = Vec::new();
+        let points = entities[&path]["points"].as_array().unwrap_or(&empty);
+        if *d != "uav2" {
+            assert!(points.is_empty(), "{d}: {points:?}");
+            continue;
         }
+        for t in [13.5, 13.6, 14.5, 14.9, 15.1, 15.2] {
+            assert_eq!(lane_at(points, t), Some(4.0 - i as f64), "{d} at {t} s");
+        }
+        for t in [13.3, 15.4, 1.0] {
+            assert_eq!(lane_at(points, t), None, "{d} at {t} s");
+        }
+        assert!(
+            entities[&path]["static_components"]
+                .as_array()
+                .unwrap()
+                .contains(&Value::from("SeriesPoints:colors")),
+            "{d}: drawn as points"
+        );
     }
+    // Not judged while joining (0–0.5 s): a grey bar on every lane, and the judging log.
+    let not_judged = entities["/overview/deviation/not_judged"]["points"]
+        .as_array()
+        .unwrap();
+    for i in 0..DRONES.len() {
+        let lane = 4.0 - i as f64;
+        let on_lane: Vec<f64> = not_judged
+            .iter()
+            .filter(|p| p[1].as_f64() == Some(lane))
+            .map(|p| p[0].as_f64().unwrap())
+            .collect();
+        let joined_s = JOINING_FRAMES as f64 / RATE_HZ;
+        assert_eq!(on_lane.first().copied(), Some(0.0), "lane {lane}");
+        assert!(
+            (on_lane.last().unwrap() - joined_s).abs() < 1e-9,
+            "lane {lane}"
+        );
+    }
+    let judging = entities["/events/judging"]["text_log"].as_array().unwrap();
+    assert_eq!(judging.len(), 2 * DRONES.len(), "{judging:?}");
+    assert_eq!(
+        judging[0]["text"],
+        "uav1: not judged from here (the twin is converging)"
+    );
+    assert!(
+        judging.iter().any(|e| e["text"] == "uav4: judged from here"
+            && (e["flight_time_s"].as_f64().unwrap() - 0.5).abs() < 1e-9),
+        "{judging:?}"
+    );
     let status = entities["/overview/status"]["text_document"]
         .as_str()
         .unwrap();
     assert!(status.contains("- **uav1**: healthy\n"), "{status}");
     assert!(
-        status.contains("- **uav2**: **deviated** (pitch) from 14.00 s to 14.80 s, peak +7.0°; **deviated** (roll) from 13.50 s to 15.20 s, peak -4.0°\n"),
+        status.contains(
+            "- **uav2**: **deviated** from 13.50 s to 15.20 s (2 deviations), peak +7.0° (pitch)\n"
+        ),
         "{status}"
     );
     assert!(
@@ -625,7 +669,7 @@ fn rbl_is_written_and_holds_only_the_layout() {
 }
 
 /// Regenerate with
-/// `cargo run -p quadtwin-blueprints --example write_rbl -- viewer-blueprints/quadtwin-4-drones.rbl uav1,uav2,uav3,uav4`.
+/// `target/debug/quadtwin blueprint --out viewer-blueprints/quadtwin-4-drones.rbl` (after `cargo test --workspace --no-run`).
 #[test]
 fn committed_rbl_matches_the_current_layout() {
     let path = workspace_root().join("viewer-blueprints/quadtwin-4-drones.rbl");
@@ -671,7 +715,7 @@ fn timing_10_minute_4_drone_240_hz_flight() {
 
 /// The layout's structure (views, names, origins, contents, trails) for uav1..uav4, as a
 /// snapshot next to the committed .rbl. Regenerate with
-/// `QUADTWIN_UPDATE_SNAPSHOTS=1 cargo test -p quadtwin-twin --test rerun_output layout_snapshot`.
+/// `QUADTWIN_UPDATE_SNAPSHOTS=1 cargo test --workspace --test rerun_output layout_snapshot`.
 #[test]
 fn layout_snapshot_of_four_drones() {
     let outline = quadtwin_blueprints::layout(&DRONES).outline();
@@ -683,7 +727,7 @@ fn layout_snapshot_of_four_drones() {
     assert!(
         outline == expected,
         "the layout differs from {}; if the change is meant, regenerate it with \
-         QUADTWIN_UPDATE_SNAPSHOTS=1 cargo test -p quadtwin-twin --test rerun_output layout_snapshot\n\
+         QUADTWIN_UPDATE_SNAPSHOTS=1 cargo test --workspace --test rerun_output layout_snapshot\n\
          --- now:\n{outline}\n--- snapshot:\n{expected}",
         path.display()
     );

@@ -90,6 +90,12 @@ impl Focus {
     }
 }
 
+/// The height of drone `index`'s lane (of `n`) on the Overview's Deviations plot: the first
+/// drone on top (`n`), the last at 1; the plot's y range is `[0.5, n + 0.5]`.
+pub fn deviation_lane(index: usize, n: usize) -> f64 {
+    n.saturating_sub(index) as f64
+}
+
 /// The layout for these drones (in this order), before anything is known of the flight.
 pub fn layout<S: AsRef<str>>(drone_names: &[S]) -> Layout {
     layout_with(drone_names, &Focus::default())
@@ -102,11 +108,12 @@ pub fn layout<S: AsRef<str>>(drone_names: &[S]) -> Layout {
 /// ├─ Vertical (3 : 1)
 /// │  ├─ 3D "World" (/world; drone trails: the last TRAIL_S seconds of world/trails/<drone>)
 /// │  └─ Tabs: TextLog "Alerts" (deviations, external forces), TextLog "Mocap" (bursts),
-/// │     TextDocument "Config"
+/// │     TextLog "Judging" (when drones start and stop being judged), TextDocument "Config"
 /// └─ Tabs
-///    ├─ Vertical "Overview": TextDocument "Status" (a line per drone), StateTimeline
-///    │  "Deviations" (a lane per drone), TimeSeries "Residual max(|pitch|, |roll|)" (every
-///    │  drone and the threshold), TimeSeries "Formation error |e|" (every drone)
+///    ├─ Vertical "Overview": TextDocument "Status" (a line per drone), TimeSeries
+///    │  "Deviations" (a lane per drone at `deviation_lane`: bars where it deviated, grey where
+///    │  it was not judged), TimeSeries "Residual max(|pitch|, |roll|)" (every drone and the
+///    │  threshold), TimeSeries "Formation error |e|" (every drone)
 ///    ├─ Tabs "Drones" (opened on focus.open_drone): Vertical "<drone>" per drone: TimeSeries
 ///    │  "<drone> pitch", "<drone> roll" (measured, predicted, desired, and the onboard estimate
 ///    │  and set-point when the recording has them: all of `$origin/**`) and "<drone> residual"
@@ -134,6 +141,7 @@ pub fn layout_with<S: AsRef<str>>(drone_names: &[S], focus: &Focus) -> Layout {
                 vec![
                     Node::View(view(ViewClass::TextLog, "Alerts", paths::EVENTS_ALERTS)),
                     Node::View(view(ViewClass::TextLog, "Mocap", paths::EVENTS_MOCAP)),
+                    Node::View(view(ViewClass::TextLog, "Judging", paths::EVENTS_JUDGING)),
                     Node::View(view(ViewClass::TextDocument, "Config", paths::CONFIG)),
                 ],
             ),
@@ -172,11 +180,14 @@ fn overview(names: &[&str], focus: &Focus) -> Node {
                 "Status",
                 paths::OVERVIEW_STATUS,
             )),
-            Node::View(view(
-                ViewClass::StateTimeline,
-                "Deviations",
-                paths::OVERVIEW_DEVIATION,
-            )),
+            Node::View(
+                view(
+                    ViewClass::TimeSeries,
+                    "Deviations",
+                    paths::OVERVIEW_DEVIATION,
+                )
+                .with_y_range(Some([0.5, names.len() as f64 + 0.5])),
+            ),
             Node::View(
                 view(
                     ViewClass::TimeSeries,
@@ -192,7 +203,7 @@ fn overview(names: &[&str], focus: &Focus) -> Node {
             )),
         ],
     )
-    .with_shares(vec![1.0, 1.6, 2.0, 1.2])
+    .with_shares(vec![1.0, 1.2, 1.6, 1.0])
 }
 
 fn drones(names: &[&str], focus: &Focus) -> Node {
@@ -301,6 +312,7 @@ mod tests {
             "World",
             "Alerts",
             "Mocap",
+            "Judging",
             "Config",
             "Status",
             "Deviations",
@@ -338,13 +350,15 @@ mod tests {
         assert!((range("a residual")[1] - 1.1 * 2.25).abs() < 1e-12);
         assert!((range("b residual")[0] + 6.6).abs() < 1e-12);
         assert!((range("Residual max(|pitch|, |roll|)")[1] - 6.6).abs() < 1e-12);
-        assert_eq!(
-            layout(&["a"])
-                .views()
-                .iter()
-                .filter(|v| v.y_range.is_some())
-                .count(),
-            0
-        );
+        // Before the flight only the Deviations lanes have a fixed range.
+        let fixed: Vec<String> = layout(&["a"])
+            .views()
+            .iter()
+            .filter(|v| v.y_range.is_some())
+            .map(|v| format!("{} {:?}", v.name, v.y_range))
+            .collect();
+        assert_eq!(fixed, ["Deviations Some([0.5, 1.5])"]);
+        let lanes: Vec<f64> = (0..4).map(|i| deviation_lane(i, 4)).collect();
+        assert_eq!(format!("{lanes:?}"), "[4.0, 3.0, 2.0, 1.0]");
     }
 }

@@ -6,6 +6,8 @@
 pub const EVENTS_ALERTS: &str = "events/alerts";
 /// The text log of mocap events, short dropouts aggregated per burst (INFO).
 pub const EVENTS_MOCAP: &str = "events/mocap";
+/// The text log of when each drone starts or stops being judged (INFO).
+pub const EVENTS_JUDGING: &str = "events/judging";
 /// The config TOML and the formation report (markdown).
 pub const CONFIG: &str = "config";
 /// The 3D scene root.
@@ -14,6 +16,8 @@ pub const WORLD: &str = "world";
 pub const OVERVIEW_STATUS: &str = "overview/status";
 /// Parent of the per-drone deviation states ([`deviation_state`]).
 pub const OVERVIEW_DEVIATION: &str = "overview/deviation";
+/// The spans in which a drone was not judged, as bars on its deviation lane (one grey series).
+pub const OVERVIEW_NOT_JUDGED: &str = "overview/deviation/not_judged";
 /// Parent of the per-drone residual magnitudes ([`residual_max_abs`]) and the threshold.
 pub const OVERVIEW_RESIDUAL: &str = "overview/residual";
 /// The deviation threshold on the Overview's residual plot, °.
@@ -21,7 +25,7 @@ pub const OVERVIEW_THRESHOLD: &str = "overview/residual/threshold";
 /// Parent of the per-drone formation error magnitudes ([`formation_error_norm`]).
 pub const OVERVIEW_FORMATION_ERROR: &str = "overview/formation_error";
 
-/// A drone's deviation state, `healthy` / `deviated` (`StateChange`).
+/// A drone's deviation bars: points at its lane height while it deviates (`Scalars`).
 pub fn deviation_state(drone: &str) -> String {
     format!("{OVERVIEW_DEVIATION}/{drone}")
 }

@@ -14,8 +14,7 @@
 use rerun::blueprint::components::PanelState;
 use rerun::blueprint::{
     Blueprint, BlueprintActivation, BlueprintPanel, ContainerLike, Horizontal, SelectionPanel,
-    Spatial3DView, StateTimelineView, Tabs, TextDocumentView, TextLogView, TimePanel,
-    TimeSeriesView, Vertical,
+    Spatial3DView, Tabs, TextDocumentView, TextLogView, TimePanel, TimeSeriesView, Vertical,
 };
 use rerun::external::re_log_types::{BlueprintActivationCommand, LogMsg};
 use rerun::external::re_sdk_types::blueprint::archetypes::{ScalarAxis, VisibleTimeRanges};
@@ -191,10 +190,6 @@ impl Layout {
                 .with_contents(contents)
                 .into(),
             ViewClass::TextDocument => TextDocumentView::new(name)
-                .with_origin(origin)
-                .with_contents(contents)
-                .into(),
-            ViewClass::StateTimeline => StateTimelineView::new(name)
                 .with_origin(origin)
                 .with_contents(contents)
                 .into(),

@@ -14,8 +14,6 @@ pub enum ViewClass {
     TextLog,
     /// `TextDocument`: one text (markdown) document.
     TextDocument,
-    /// `StateTimeline`: one lane of states per entity, as bars over time.
-    StateTimeline,
 }
 
 impl ViewClass {
@@ -26,7 +24,6 @@ impl ViewClass {
             Self::TimeSeries => "TimeSeries",
             Self::TextLog => "TextLog",
             Self::TextDocument => "TextDocument",
-            Self::StateTimeline => "StateTimeline",
         }
     }
 }

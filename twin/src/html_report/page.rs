@@ -34,10 +34,11 @@ fn render(report: &Report, sink: &HtmlSink) -> anyhow::Result<String> {
         out,
         "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n\
          <title>quadtwin flight report: {}</title>\n<style>{STYLE}</style>\n</head>\n<body>\n\
-         <h1>quadtwin flight report</h1>\n<p>Input <code>{}</code> · {:.1} s of flight · {} frames · \
+         <h1>quadtwin flight report</h1>\n<p>Input <code>{}</code>{} · {:.1} s of flight · {} frames · \
          deviation threshold {:.2}° · {} deviation(s)</p>\n",
         esc(&report.input),
         esc(&report.input),
+        input_status(report),
         report.duration_s,
         report.frames,
         report.threshold_deg,
@@ -58,7 +59,7 @@ fn summary_table(out: &mut String, report: &Report) {
         "<h2>Summary</h2>\n<table id=\"summary\">\n<tr><th class=\"text\">drone</th><th>frames</th>\
          <th>measured</th><th>pitch residual rms / max, °</th><th>roll residual rms / max, °</th>\
          <th>formation error rms / max, m</th><th>deviations</th><th>external forces</th>\
-         <th>mocap events</th></tr>\n",
+         <th>mocap events</th><th class=\"text\">not judged, s</th></tr>\n",
     );
     for d in &report.drones {
         let class = if d.deviations > 0 {
@@ -69,7 +70,8 @@ fn summary_table(out: &mut String, report: &Report) {
         let _ = writeln!(
             out,
             "<tr{class}><td class=\"text\">{}</td><td>{}</td><td>{}</td><td>{:.2} / {:.2}</td>\
-             <td>{:.2} / {:.2}</td><td>{:.3} / {:.3}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+             <td>{:.2} / {:.2}</td><td>{:.3} / {:.3}</td><td>{}</td><td>{}</td><td>{}</td>\
+             <td class=\"text\">{}</td></tr>",
             esc(&d.name),
             d.frames,
             d.measured_frames,
@@ -81,10 +83,44 @@ fn summary_table(out: &mut String, report: &Report) {
             d.formation_error_max_m,
             d.deviations,
             d.disturbances,
-            d.mocap_events
+            d.mocap_events,
+            not_judged(&d.not_judged)
         );
     }
     out.push_str("</table>\n");
+}
+
+/// ` · input partial (…)` when only part of the recording was read, ` · input complete` when
+/// all of it was, nothing when the report does not say (live).
+fn input_status(report: &Report) -> String {
+    match &report.input_read {
+        Some(read) if read.is_partial() => format!(
+            " · <strong>input partial</strong>: {} range(s), {} bytes not read",
+            read.unread.len(),
+            read.unread_bytes
+        ),
+        Some(_) => " · input complete".to_owned(),
+        None => String::new(),
+    }
+}
+
+/// The spans a drone was not judged: `0.00–0.50 (joining); 27.00–28.28 (input gap of uav2)`.
+fn not_judged(spans: &[crate::report::NotJudgedSpan]) -> String {
+    let parts: Vec<String> = spans
+        .iter()
+        .map(|s| {
+            let why = match &s.input_of {
+                Some(of) => format!("input gap of {}", esc(of)),
+                None => esc(&s.reason),
+            };
+            format!("{:.2}–{:.2} ({why})", s.start_s, s.end_s)
+        })
+        .collect();
+    if parts.is_empty() {
+        "—".to_owned()
+    } else {
+        parts.join("; ")
+    }
 }
 
 /// Every event but the mocap dropouts, which are counted per drone (there can be hundreds).

@@ -26,6 +26,8 @@ pub mod assemble;
 pub mod metrics;
 pub mod offload;
 pub mod recorder;
+pub mod reference;
+mod stall;
 
 use std::collections::{BTreeMap, VecDeque};
 use std::io::{IsTerminal as _, Write};
@@ -40,6 +42,7 @@ use serde::Serialize;
 use self::assemble::{AssembledFrame, AssemblyCounts, FrameAssembler};
 use self::metrics::{Meter, MeterSummary};
 use self::recorder::{LiveRecorder, RecorderThread};
+use self::reference::{ReferenceReceiver, ReferenceStreamReport};
 use crate::check::formation_report;
 use crate::engine::{ActiveAlert, Engine, TwinEvent, TwinFrame, TwinSetup, TwinSink};
 use crate::twin_config::TwinConfig;
@@ -66,6 +69,9 @@ pub struct LiveOptions {
     pub record: Option<PathBuf>,
     /// Show the status line (on a terminal only).
     pub status_line: bool,
+    /// Receive the reference r(t) on this UDP address ([`reference`]); `window_s` of the
+    /// causal fit of r, ṙ, r̈ (`reference.window_s`).
+    pub reference_udp: Option<(std::net::SocketAddr, f64)>,
 }
 
 /// What a live session saw, for the report and the terminal.
@@ -88,6 +94,11 @@ pub struct LiveSessionReport {
     /// Frames left out of the Rerun output because its thread was too far behind (the twin
     /// processed them; see [`offload`]). Filled in by the caller that owns the Rerun sink.
     pub rerun_frames_skipped: u64,
+    /// Times no frame came for `tracking_loss_s` after frames had come ("stream stalled").
+    pub stream_stalls: u64,
+    /// The reference stream, with `--reference-udp`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reference: Option<ReferenceStreamReport>,
 }
 
 /// The NatNet client's counters ([`ClientStats`]), with the decode errors' total.
@@ -126,6 +137,14 @@ struct Network {
     capacity: usize,
     /// Frames dropped because the backlog was full.
     dropped: u64,
+    /// The "stream stalled" alert.
+    stall: stall::StallWatch,
+    /// The live reference stream (`--reference-udp`), and its samples mapped to twin time
+    /// and recorded, waiting for the twin.
+    reference: Option<ReferenceReceiver>,
+    reference_ready: VecDeque<(u64, nalgebra::Vector2<f64>)>,
+    /// Twin time of the last frame taken, ns.
+    last_frame_ns: u64,
 }
 
 impl Network {
@@ -144,14 +163,20 @@ impl Network {
                 let waited = now_ns.saturating_sub(frame.received_ns);
                 let now = Instant::now();
                 let received = now.checked_sub(Duration::from_nanos(waited)).unwrap_or(now);
+                if let Some(resumed) = self.stall.frame(now) {
+                    notes.push(resumed);
+                }
                 let wall = frame.received_ns;
                 let Some(assembled) = self.assembler.accept(&frame, wall) else {
                     return Ok(());
                 };
+                self.last_frame_ns = assembled.time_ns;
                 let system_latency_s = frame.latency_s;
                 if let Some(r) = self.recorder.as_mut() {
                     r.write(frame, assembled.time_ns, wall)?;
                 }
+                // The reference samples sent before this frame, recorded right after its poses.
+                self.take_reference(now_ns)?;
                 if self.backlog.len() >= self.capacity {
                     self.dropped += 1;
                 } else {
@@ -166,7 +191,7 @@ impl Network {
                 let v = server_info.app_version;
                 notes.push(format!(
                     "connected: {} {}.{}.{}, NatNet {}",
-                    server_info.app_name,
+                    quadtwin_ingest::natnet::printable(&server_info.app_name),
                     v[0],
                     v[1],
                     v[2],
@@ -174,7 +199,8 @@ impl Network {
                 ));
             }
             ClientEvent::ModelsUpdated { names } => {
-                notes.push(format!("rigid bodies: {}", names.join(", ")));
+                let names = quadtwin_ingest::natnet::printable(&names.join(", "));
+                notes.push(format!("rigid bodies: {names}"));
             }
             ClientEvent::Disconnected => notes.push("server silent: reconnecting".to_owned()),
         }
@@ -199,6 +225,29 @@ impl Network {
             self.take(event?, client.now_ns(), notes)?;
         }
         Ok(())
+    }
+
+    /// Takes the reference datagrams received so far: those that can be mapped to twin time
+    /// are recorded and wait for the twin in `reference_ready`.
+    fn take_reference(&mut self, now_ns: u64) -> anyhow::Result<()> {
+        let Some(r) = self.reference.as_mut() else {
+            return Ok(());
+        };
+        r.take_ready();
+        let assembler = &self.assembler;
+        let recorder = &mut self.recorder;
+        let ready = &mut self.reference_ready;
+        r.drain(
+            self.last_frame_ns,
+            |ns| assembler.mocap_to_twin_ns(ns),
+            |time_ns, position_m| {
+                if let Some(rec) = recorder.as_mut() {
+                    rec.write_reference(time_ns, now_ns, nalgebra::Point3::from(position_m))?;
+                }
+                ready.push_back((time_ns, position_m.xy()));
+                Ok(())
+            },
+        )
     }
 
     fn counts_text(&self) -> String {
@@ -322,6 +371,10 @@ pub fn run(
         backlog: VecDeque::new(),
         capacity: options.queue_frames.max(1),
         dropped: 0,
+        stall: stall::StallWatch::new(config.params.tracking_loss_s),
+        reference: None,
+        reference_ready: VecDeque::new(),
+        last_frame_ns: 0,
     };
     let mut twin = Twin {
         engine: Engine::new(config.scenario.clone(), config.params.clone())?,
@@ -342,6 +395,10 @@ pub fn run(
         set_up: false,
         frames_processed: 0,
     };
+    if let Some((_, window_s)) = options.reference_udp {
+        twin.engine.use_recorded_reference(window_s);
+    }
+    let mut reference_report = None;
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
@@ -354,6 +411,10 @@ pub fn run(
         let mut client = NatNetClient::start(client_config.clone())
             .await
             .context("starting the NatNet client")?;
+        network.reference = match options.reference_udp {
+            Some((address, _)) => Some(ReferenceReceiver::bind(address).await?),
+            None => None,
+        };
         let mut notes = vec![format!(
             "connecting to NatNet server {}:{} ({})",
             client_config.server_ip,
@@ -379,6 +440,11 @@ pub fn run(
                         break Err(e);
                     }
                 }
+                () = readable(network.reference.as_ref()) => {
+                    if let Err(e) = network.take_reference(client.now_ns()) {
+                        break Err(e);
+                    }
+                }
                 // Frames wait: do not wait for the next event before running the twin.
                 () = std::future::ready(()), if !network.backlog.is_empty() => {}
             }
@@ -389,6 +455,7 @@ pub fn run(
             // for a stop and refreshing the status line when the twin cannot keep up.
             let processed = (|| -> anyhow::Result<()> {
                 for _ in 0..PROCESS_BATCH {
+                    pass_reference(&mut network, &mut twin.engine);
                     let Some(pending) = network.backlog.pop_front() else {
                         break;
                     };
@@ -400,17 +467,22 @@ pub fn run(
             if let Err(e) = processed {
                 break Err(e);
             }
+            if let Some(alert) = network.stall.check(Instant::now()) {
+                notes.push(alert);
+            }
             twin.update_status(&network.counts_text());
         };
         // Stopped: the frames already received still go through the twin.
         let result = result.and_then(|()| {
             while let Some(pending) = network.backlog.pop_front() {
+                pass_reference(&mut network, &mut twin.engine);
                 twin.process(pending, sink)?;
             }
             Ok(())
         });
         twin.print(&mut notes);
         client_stats = client.stats();
+        reference_report = network.reference.as_ref().map(ReferenceReceiver::report);
         result
     });
     twin.status.finish();
@@ -442,7 +514,25 @@ pub fn run(
     // The loop's error first: a recorder that failed gave its error there too.
     looped?;
     let poses_recorded = recorded.transpose()?.unwrap_or(0);
-    finish(twin, network, sink, client_stats, poses_recorded)
+    let mut report = finish(twin, network, sink, client_stats, poses_recorded)?;
+    report.reference = reference_report;
+    Ok(report)
+}
+
+/// Completes when the reference stream has a datagram (never without one).
+async fn readable(reference: Option<&ReferenceReceiver>) {
+    match reference {
+        Some(r) => r.readable().await,
+        None => std::future::pending().await,
+    }
+}
+
+/// Hands the reference samples taken so far to the twin (before each frame: the socket is read
+/// after each frame is taken, so the twin has every sample sent before the frame).
+fn pass_reference(network: &mut Network, engine: &mut Engine) {
+    for (time_ns, xy_m) in network.reference_ready.drain(..) {
+        engine.push_reference(time_ns, xy_m);
+    }
 }
 
 /// Ends the engine and the sinks; the session's report.
@@ -467,7 +557,9 @@ fn finish(
         meter: twin.session.summary(),
         poses_recorded,
         connections: client.connects,
+        stream_stalls: network.stall.stalls,
         rerun_frames_skipped: 0,
+        reference: None,
     })
 }
 
@@ -724,6 +816,10 @@ mod tests {
             backlog: VecDeque::new(),
             capacity: 3,
             dropped: 0,
+            stall: stall::StallWatch::new(0.5),
+            reference: None,
+            reference_ready: VecDeque::new(),
+            last_frame_ns: 0,
         };
         let mut notes = Vec::new();
         for k in 1..=5 {

@@ -1,23 +1,24 @@
 //! The events in the Rerun output, by severity: deviations and external forces on
 //! `events/alerts` (WARN), mocap events on `events/mocap` (INFO) with the short dropouts of a
-//! burst on one line; per drone a deviation state lane (`overview/deviation/<drone>`) and a
-//! status line (`overview/status`).
+//! burst on one line; per drone a deviation lane (`overview/deviation/<drone>`) and a status
+//! line (`overview/status`).
 //!
-//! Events reach the sink when they end, with their span, so a state lane is written after the
-//! fact: "deviated" at the start, "healthy" at the end. Two deviations of one drone may overlap
-//! (pitch and roll) and end in either order; the lane shows their union, re-logging "deviated"
-//! at the time of an earlier "healthy" that the union covers (a later row at the same time wins
-//! in Rerun's latest-at).
+//! Events reach the sink when they end, with their span, so a lane is written after the fact:
+//! a bar of points at the drone's lane height ([`quadtwin_blueprints::deviation_lane`]) every
+//! [`BAR_STEP_S`] over the deviation. Points, not a line: two deviations of one drone may
+//! overlap (pitch and roll) and arrive in either order, and a later bar only draws over an
+//! earlier one — no line joins them, whatever the order of the rows.
 
 use quadtwin_blueprints::{Focus, paths};
-use rerun::{Color, RecordingStream, StateChange, TextDocument, TextLog};
+use rerun::{Color, RecordingStream, Scalars, TextDocument, TextLog};
 
 use super::batch::SinkLayout;
-use super::style::{DEVIATED, HEALTHY};
 use crate::engine::output::{Axis, MocapIssue, TwinEvent};
 
 /// Dropouts of one drone less than this apart are one burst, one line, s.
 pub const DROPOUT_BURST_GAP_S: f64 = 1.0;
+/// The spacing of a deviation bar's points, s (dense enough to read as a bar on any screen).
+pub const BAR_STEP_S: f64 = 0.01;
 
 /// Dropouts of one drone not yet logged.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -43,8 +44,6 @@ struct DroneStatus {
 /// The events' logs, lanes and status lines.
 pub(super) struct EventLog {
     bursts: Vec<Option<Burst>>,
-    /// Per drone, the disjoint deviated spans logged on its lane.
-    deviated: Vec<Vec<(f64, f64)>>,
     status: Vec<DroneStatus>,
     /// (start, drone) of the earliest deviation.
     first_deviation: Option<(f64, usize)>,
@@ -55,23 +54,13 @@ impl EventLog {
         let n = layout.drones.len();
         Self {
             bursts: vec![None; n],
-            deviated: vec![Vec::new(); n],
             status: vec![DroneStatus::default(); n],
             first_deviation: None,
         }
     }
 
-    /// Every lane "healthy" from flight time 0, and the first status.
+    /// The first status: every drone healthy.
     pub(super) fn start(&self, rec: &RecordingStream, layout: &SinkLayout) -> anyhow::Result<()> {
-        for name in &layout.drones {
-            rec.send_columns(
-                paths::deviation_state(name),
-                layout.times(&[0.0]),
-                StateChange::new()
-                    .with_state([HEALTHY])
-                    .columns_of_unit_batches()?,
-            )?;
-        }
         self.log_status(rec, layout, false)
     }
 
@@ -108,7 +97,7 @@ impl EventLog {
                     "WARN",
                     color,
                 )?;
-                self.mark_deviated(rec, layout, drone, start_s, end_s)?;
+                log_deviation_bar(rec, layout, drone, start_s, end_s)?;
                 self.log_status(rec, layout, false)?;
                 Ok(true)
             }
@@ -223,44 +212,6 @@ impl EventLog {
         }
     }
 
-    /// Marks `start..end` deviated on the drone's lane, merged with the spans already there.
-    fn mark_deviated(
-        &mut self,
-        rec: &RecordingStream,
-        layout: &SinkLayout,
-        drone: usize,
-        start_s: f64,
-        end_s: f64,
-    ) -> anyhow::Result<()> {
-        let (mut lo, mut hi) = (start_s, end_s);
-        let spans = &mut self.deviated[drone];
-        let mut covered_ends = Vec::new();
-        while let Some(k) = spans.iter().position(|&(a, b)| a <= hi && b >= lo) {
-            let (a, b) = spans.swap_remove(k);
-            lo = lo.min(a);
-            hi = hi.max(b);
-            covered_ends.push(b);
-        }
-        spans.push((lo, hi));
-        let mut rows: Vec<(f64, &str)> = vec![(lo, DEVIATED)];
-        rows.extend(
-            covered_ends
-                .iter()
-                .filter(|&&b| b < hi)
-                .map(|&b| (b, DEVIATED)),
-        );
-        rows.push((hi, HEALTHY));
-        let times: Vec<f64> = rows.iter().map(|r| r.0).collect();
-        rec.send_columns(
-            paths::deviation_state(&layout.drones[drone]),
-            layout.times(&times),
-            StateChange::new()
-                .with_state(rows.iter().map(|r| r.1))
-                .columns_of_unit_batches()?,
-        )?;
-        Ok(())
-    }
-
     fn log_status(
         &self,
         rec: &RecordingStream,
@@ -274,6 +225,41 @@ impl EventLog {
         )?;
         Ok(())
     }
+}
+
+/// The drone's deviation bar from `start_s` to `end_s`, at its lane height.
+fn log_deviation_bar(
+    rec: &RecordingStream,
+    layout: &SinkLayout,
+    drone: usize,
+    start_s: f64,
+    end_s: f64,
+) -> anyhow::Result<()> {
+    let level = quadtwin_blueprints::deviation_lane(drone, layout.drones.len());
+    let path = paths::deviation_state(&layout.drones[drone]);
+    log_bar(rec, layout, &path, level, start_s, end_s)
+}
+
+/// A bar on the Overview's lanes: points at `level` every [`BAR_STEP_S`] from `start_s` to
+/// `end_s`.
+pub(super) fn log_bar(
+    rec: &RecordingStream,
+    layout: &SinkLayout,
+    path: &str,
+    level: f64,
+    start_s: f64,
+    end_s: f64,
+) -> anyhow::Result<()> {
+    let steps = ((end_s - start_s).max(0.0) / BAR_STEP_S).ceil() as usize;
+    let times: Vec<f64> = (0..=steps)
+        .map(|k| (start_s + k as f64 * BAR_STEP_S).min(end_s))
+        .collect();
+    rec.send_columns(
+        path,
+        layout.times(&times),
+        Scalars::new(vec![level; times.len()]).columns_of_unit_batches()?,
+    )?;
+    Ok(())
 }
 
 fn log_text(
@@ -334,7 +320,8 @@ fn burst_text(name: &str, b: &Burst) -> String {
     }
 }
 
-/// One line per drone: healthy or what went wrong, with spans and peaks (degrees at the edge).
+/// One short line per drone: healthy, or when it deviated (first start to last end, how many
+/// times, the largest peak) and felt an external force; its mocap counts. Degrees at the edge.
 fn status_markdown(drones: &[String], status: &[DroneStatus], ended: bool) -> String {
     let mut out = String::from(if ended {
         "At the end of the flight:\n\n"
@@ -343,29 +330,42 @@ fn status_markdown(drones: &[String], status: &[DroneStatus], ended: bool) -> St
     });
     for (name, s) in drones.iter().zip(status) {
         let mut parts: Vec<String> = Vec::new();
-        for &(axis, start, end, peak) in &s.deviations {
+        let spans = |spans: &mut dyn Iterator<Item = (f64, f64)>| {
+            spans.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), (a, b)| {
+                (lo.min(a), hi.max(b))
+            })
+        };
+        if let Some(&(axis, _, _, peak)) = s
+            .deviations
+            .iter()
+            .max_by(|a, b| a.3.abs().total_cmp(&b.3.abs()))
+        {
+            let (lo, hi) = spans(&mut s.deviations.iter().map(|d| (d.1, d.2)));
             parts.push(format!(
-                "**deviated** ({}) from {start:.2} s to {end:.2} s, peak {:+.1}°",
-                axis.name(),
-                peak.to_degrees()
+                "**deviated** from {lo:.2} s to {hi:.2} s{}, peak {:+.1}° ({})",
+                times(s.deviations.len(), "deviations"),
+                peak.to_degrees(),
+                axis.name()
             ));
         }
-        for &(start, end, peak) in &s.forces {
+        if let Some(peak) = s.forces.iter().map(|f| f.2).reduce(f64::max) {
+            let (lo, hi) = spans(&mut s.forces.iter().map(|f| (f.0, f.1)));
             parts.push(format!(
-                "external force from {start:.2} s to {end:.2} s, peak {peak:.2} N"
+                "external force from {lo:.2} s to {hi:.2} s{}, peak {peak:.2} N",
+                times(s.forces.len(), "times")
             ));
         }
         if parts.is_empty() {
             parts.push("healthy".to_owned());
         }
         let mocap: Vec<String> = [
-            (s.dropouts, "dropouts"),
-            (s.glitches, "glitches"),
-            (s.tracking_losses, "tracking losses"),
+            (s.dropouts, "dropout", "dropouts"),
+            (s.glitches, "glitch", "glitches"),
+            (s.tracking_losses, "tracking loss", "tracking losses"),
         ]
         .iter()
-        .filter(|(n, _)| *n > 0)
-        .map(|(n, what)| format!("{n} {what}"))
+        .filter(|(n, _, _)| *n > 0)
+        .map(|&(n, one, many)| format!("{n} {}", if n == 1 { one } else { many }))
         .collect();
         let mocap = if mocap.is_empty() {
             String::new()
@@ -375,6 +375,15 @@ fn status_markdown(drones: &[String], status: &[DroneStatus], ended: bool) -> St
         out.push_str(&format!("- **{name}**: {}{mocap}\n", parts.join("; ")));
     }
     out
+}
+
+/// ` (n what)` when more than once.
+fn times(n: usize, what: &str) -> String {
+    if n > 1 {
+        format!(" ({n} {what})")
+    } else {
+        String::new()
+    }
 }
 
 #[cfg(test)]
@@ -408,7 +417,17 @@ mod tests {
             "{text}"
         );
         assert!(
-            text.contains("- **uav2**: **deviated** (pitch) from 8.00 s to 12.40 s, peak +6.1°\n"),
+            text.contains("- **uav2**: **deviated** from 8.00 s to 12.40 s, peak +6.1° (pitch)\n"),
+            "{text}"
+        );
+        // Several: one line, from the first start to the last end, the largest peak.
+        s[1].deviations
+            .push((Axis::Roll, 7.5, 9.0, (-7.2_f64).to_radians()));
+        let text = status_markdown(&drones, &s, true);
+        assert!(
+            text.contains(
+                "- **uav2**: **deviated** from 7.50 s to 12.40 s (2 deviations), peak -7.2° (roll)\n"
+            ),
             "{text}"
         );
     }

@@ -46,10 +46,12 @@
 //! | `overview/residual/<drone>` | Scalars | per measured frame | max(\|residual pitch\|, \|residual roll\|), ° (the threshold applies to each) |
 //! | `overview/residual/threshold` | Scalars | first and last frame of each batch | the deviation threshold, ° |
 //! | `overview/formation_error/<drone>` | Scalars | per frame | \|e_i\| (eq. 5), m |
-//! | `overview/deviation/<drone>` | StateChange | t = 0, and at each deviation's start and end | `healthy` / `deviated` (a lane per drone; static `StateConfiguration`) |
+//! | `overview/deviation/<drone>` | Scalars | every [`events::BAR_STEP_S`] of each deviation, logged when it ends | the drone's lane height (`quadtwin_blueprints::deviation_lane`): drawn as points in its colour, a bar while it deviated |
+//! | `overview/deviation/not_judged` | Scalars | every [`events::BAR_STEP_S`] of each span a drone was not judged, logged when it ends | the drone's lane height, grey points (see `engine::judging`) |
 //! | `overview/status` | TextDocument | static, re-logged when an alert ends and at the end | a line per drone: healthy, or each deviation and external force with its span and peak; mocap counts (markdown) |
 //! | `events/alerts` | TextLog | at each event's start | deviations and external forces (`TwinEvent::describe`), WARN |
 //! | `events/mocap` | TextLog | at each event's (or burst's) start | glitches and tracking losses one line each; dropouts less than [`events::DROPOUT_BURST_GAP_S`] apart one line per burst, INFO |
+//! | `events/judging` | TextLog | when a drone starts or stops being judged | INFO, in the drone's colour |
 //! | `config` | TextDocument | static | the config TOML and the formation report (G, eigenvalues), markdown |
 //!
 //! "Scalars ×k" is one entity with k scalars per row (one series each): related series share a
@@ -72,6 +74,7 @@ use crate::engine::output::{OnboardSample, TwinEvent, TwinFrame, TwinSetup, Twin
 
 mod batch;
 pub mod events;
+mod judging;
 mod style;
 pub mod web;
 
@@ -136,6 +139,8 @@ pub struct RerunSink {
     served: Option<web::Served>,
     /// With `--serve-web`, the stream after `finish`, whose gRPC server keeps serving.
     finished: Option<RecordingStream>,
+    /// The judging entries and not-judged bars ([`judging`]).
+    judging: judging::JudgingLog,
 }
 
 /// When only a file is written, the replay waits for Rerun's writer thread every this many
@@ -238,6 +243,7 @@ impl RerunSink {
             live_viewer: false,
             served: None,
             finished: None,
+            judging: Default::default(),
         }
     }
 
@@ -321,6 +327,7 @@ impl TwinSink for RerunSink {
         self.layout = Some(layout);
         self.events = Some(events);
         self.onboard.setup(setup);
+        self.judging.setup(setup.drones.len());
         if self.live_viewer {
             self.send_layout()?;
         }
@@ -361,6 +368,9 @@ impl TwinSink for RerunSink {
             .as_ref()
             .ok_or_else(|| anyhow!("frame before setup"))?;
         self.batch.push(frame, layout);
+        if let Some(rec) = self.rec.as_ref() {
+            self.judging.frame(rec, frame, layout)?;
+        }
         if self.batch.time_s.len() >= self.limits.max_frames {
             self.flush_batch()?;
         }
@@ -406,6 +416,7 @@ impl TwinSink for RerunSink {
         self.onboard.flush(rec)?;
         if let (Some(layout), Some(events)) = (self.layout.as_ref(), self.events.as_mut()) {
             events.finish(rec, layout)?;
+            self.judging.finish(rec, layout)?;
             self.send_layout()?;
         }
         let rec = self

@@ -5,7 +5,7 @@
 use nalgebra::Vector3;
 use quadtwin_blueprints::paths;
 use rerun::{
-    Boxes3D, Color, LineStrips3D, Points3D, RecordingStream, SeriesLines, StateConfiguration,
+    Boxes3D, Color, LineStrips3D, Points3D, RecordingStream, SeriesLines, SeriesPoints,
     TextDocument, ViewCoordinates,
 };
 
@@ -22,17 +22,8 @@ pub(crate) fn predicted_color() -> Color {
 pub(crate) const MEASURED_WIDTH: f32 = 1.5;
 pub(crate) const PREDICTED_WIDTH: f32 = 3.0;
 pub(crate) const DESIRED_WIDTH: f32 = 0.75;
-/// The deviation states' lanes: the values and their colours.
-pub(crate) const HEALTHY: &str = "healthy";
-pub(crate) const DEVIATED: &str = "deviated";
-/// The lanes' colours: a crimson apart from every drone colour (uav4's is a red), and a green.
-fn deviated_color() -> Color {
-    Color::from_rgb(230, 0, 90)
-}
-
-fn healthy_color() -> Color {
-    Color::from_rgb(60, 150, 80)
-}
+/// The size of the points of a deviation bar (see `events`), ui points.
+const DEVIATION_BAR_SIZE: f32 = 5.0;
 /// Everything static: coordinates, the config, the drones' shapes and every series' style.
 pub(super) fn log_static(
     rec: &RecordingStream,
@@ -68,6 +59,14 @@ pub(super) fn log_static(
         )?;
     }
     rec.log_static(
+        paths::OVERVIEW_NOT_JUDGED,
+        &SeriesPoints::new()
+            .with_names(["not judged"])
+            .with_colors([Color::from_rgb(140, 140, 140)])
+            .with_markers([rerun::components::MarkerShape::Square])
+            .with_marker_sizes([DEVIATION_BAR_SIZE]),
+    )?;
+    rec.log_static(
         paths::OVERVIEW_THRESHOLD,
         &SeriesLines::new()
             .with_names(["threshold"])
@@ -82,7 +81,7 @@ fn threshold_color() -> Color {
     Color::from_rgb(230, 60, 60)
 }
 
-/// A drone's shape in 3D, its series' styles and its deviation lane's states.
+/// A drone's shape in 3D, its series' styles and its deviation bars' style.
 fn log_drone_static(
     rec: &RecordingStream,
     name: &str,
@@ -143,10 +142,11 @@ fn log_drone_static(
     )?;
     rec.log_static(
         paths::deviation_state(name),
-        &StateConfiguration::new()
-            .with_values([HEALTHY, DEVIATED])
-            .with_labels([format!("{name} healthy"), format!("{name} deviated")])
-            .with_colors([healthy_color(), deviated_color()]),
+        &SeriesPoints::new()
+            .with_names([name])
+            .with_colors([color])
+            .with_markers([rerun::components::MarkerShape::Square])
+            .with_marker_sizes([DEVIATION_BAR_SIZE]),
     )?;
     Ok(())
 }
