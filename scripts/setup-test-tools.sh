@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Installs the tools that the tests use as independent readers, in a Python venv: the official
 # `mcap` reader and its ROS 2 decoder (ingest tests), and the Rerun SDK and CLI `rerun`
-# (rerun-sdk, the same version as the `rerun` crate; twin/tests/rerun_output.rs decodes and
+# (rerun-sdk, the same version as the `rerun` crate; twin/tests/rerun_output/ decodes and
 # verifies the .rrd/.rbl files with it), and OptiTrack's Python NatNet SDK (natnetsdk, the
 # reference depacketizer the NatNet codec is cross-checked against); and headless Chromium with
 # the DevTools client and image library that drive it (scripts/pytools/browser_shot.py: the

@@ -20,7 +20,7 @@ use quadtwin_test_support::{pytool_json, venv_tool};
 use serde_json::Value;
 
 use crate::live::{Proc, emulator};
-use crate::support::{python, quadtwin_ok, read_json, root};
+use crate::support::{events_of_kind, python, quadtwin_ok, read_json, root};
 
 const DRONES: [&str; 4] = ["uav1", "uav2", "uav3", "uav4"];
 /// The drones' colours as the sink draws them (Tableau 10), hex.
@@ -252,16 +252,6 @@ fn faulty_replay() -> &'static FaultyReplay {
     })
 }
 
-/// The report's events of this kind.
-fn events_of<'a>(report: &'a Value, kind: &str) -> Vec<&'a Value> {
-    report["events"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .filter(|e| e["kind"] == kind)
-        .collect()
-}
-
 /// Whether a lane has a point within one bar step (10 ms) of `t` at `level`.
 fn lane_has(points: &[Value], t: f64, level: f64) -> bool {
     points.iter().any(|p| {
@@ -273,7 +263,7 @@ fn lane_has(points: &[Value], t: f64, level: f64) -> bool {
 #[test]
 fn the_faulty_sample_opens_on_the_overview_with_uav2_and_uav4_deviated() {
     let replay = faulty_replay();
-    let deviations = events_of(&replay.report, "deviation");
+    let deviations = events_of_kind(&replay.report, "deviation");
     let first = deviations
         .iter()
         .min_by(|a, b| {

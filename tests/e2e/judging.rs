@@ -12,7 +12,7 @@ use quadtwin_ingest::{
 use serde_json::Value;
 
 use crate::reference::channel_config;
-use crate::support::{replay_report, root, scenario, simulate};
+use crate::support::{events_of_kind, replay_report, root, scenario, simulate};
 
 /// What [`rewrite`] does with a pose.
 enum Edit {
@@ -102,15 +102,6 @@ fn drone<'a>(report: &'a Value, name: &str) -> &'a Value {
         .iter()
         .find(|d| d["name"] == name)
         .unwrap()
-}
-
-fn events_of_kind<'a>(report: &'a Value, kind: &str) -> Vec<&'a Value> {
-    report["events"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .filter(|e| e["kind"] == kind)
-        .collect()
 }
 
 /// The nominal sample with uav2's poses NaN for `gap_s` from 12 s (full speed on the circle).

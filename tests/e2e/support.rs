@@ -71,6 +71,16 @@ pub fn mcap_summary(path: &Path) -> Value {
     quadtwin_test_support::pytool_json("mcap_summary.py", &[path.as_os_str()])
 }
 
+/// The events of a JSON report of this kind (`deviation`, `disturbance`, `mocap`).
+pub fn events_of_kind<'a>(report: &'a Value, kind: &str) -> Vec<&'a Value> {
+    report["events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|e| e["kind"] == kind)
+        .collect()
+}
+
 /// Reads a JSON file.
 pub fn read_json(path: &Path) -> Value {
     serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()

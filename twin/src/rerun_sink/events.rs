@@ -88,15 +88,7 @@ impl EventLog {
                 if self.first_deviation.is_none_or(|(t, _)| start_s < t) {
                     self.first_deviation = Some((start_s, drone));
                 }
-                log_text(
-                    rec,
-                    layout,
-                    paths::EVENTS_ALERTS,
-                    start_s,
-                    &event.describe(&layout.drones),
-                    "WARN",
-                    color,
-                )?;
+                log_alert(rec, layout, event, color)?;
                 log_deviation_bar(rec, layout, drone, start_s, end_s)?;
                 self.log_status(rec, layout, false)?;
                 Ok(true)
@@ -108,15 +100,7 @@ impl EventLog {
                 ..
             } => {
                 status.forces.push((start_s, end_s, peak_force_n.norm()));
-                log_text(
-                    rec,
-                    layout,
-                    paths::EVENTS_ALERTS,
-                    start_s,
-                    &event.describe(&layout.drones),
-                    "WARN",
-                    color,
-                )?;
+                log_alert(rec, layout, event, color)?;
                 self.log_status(rec, layout, false)?;
                 Ok(false)
             }
@@ -262,7 +246,28 @@ pub(super) fn log_bar(
     Ok(())
 }
 
-fn log_text(
+/// A deviation or external force on `events/alerts`, WARN, at its start.
+fn log_alert(
+    rec: &RecordingStream,
+    layout: &SinkLayout,
+    event: &TwinEvent,
+    color: Option<Color>,
+) -> anyhow::Result<()> {
+    let text = event.describe(&layout.drones);
+    let at_s = event.start_s();
+    log_text(
+        rec,
+        layout,
+        paths::EVENTS_ALERTS,
+        at_s,
+        &text,
+        "WARN",
+        color,
+    )
+}
+
+/// One entry of a text log at `time_s`, in the drone's colour when given.
+pub(super) fn log_text(
     rec: &RecordingStream,
     layout: &SinkLayout,
     path: &str,

@@ -3,10 +3,10 @@
 //! Overview lane over each span it was not judged.
 
 use quadtwin_blueprints::paths;
-use rerun::{RecordingStream, TextLog};
+use rerun::RecordingStream;
 
 use super::batch::SinkLayout;
-use super::events::log_bar;
+use super::events::{log_bar, log_text};
 use crate::engine::{Judgement, NotJudgedReason, TwinFrame};
 
 /// Per drone, since when it has not been judged (`None`: judged), to log the changes.
@@ -59,14 +59,15 @@ impl JudgingLog {
                     (since_s, format!("{name}: not judged from here ({why})"))
                 }
             };
-            let mut log = TextLog::new(text).with_level("INFO");
-            if let Some(color) = layout.drone_colors.get(i) {
-                log = log.with_color(*color);
-            }
-            rec.send_columns(
+            let color = layout.drone_colors.get(i).copied();
+            log_text(
+                rec,
+                layout,
                 paths::EVENTS_JUDGING,
-                layout.times(&[time_s]),
-                log.columns_of_unit_batches()?,
+                time_s,
+                &text,
+                "INFO",
+                color,
             )?;
         }
         Ok(())

@@ -12,13 +12,20 @@ use std::process::Command;
 use std::time::Instant;
 
 use nalgebra::{UnitQuaternion, Vector2, Vector3};
-use quadtwin_test_support::{pytool_json, venv_tool, workspace_root};
+use quadtwin_test_support::{pytool_json, venv_tool};
 use quadtwin_twin::engine::output::{
     Axis, DroneFrame, Judgement, MocapIssue, NotJudgedReason, TwinEvent, TwinFrame, TwinSetup,
     TwinSink,
 };
 use quadtwin_twin::rerun_sink::{BatchLimits, RerunSink, RerunSinks};
 use serde_json::Value;
+
+/// The layout: its blueprint read back, the committed `.rbl` and outline.
+mod blueprint;
+/// The Overview's entities of the synthetic flight.
+mod overview;
+
+use blueprint::assert_blueprint_is_the_layout;
 
 const RATE_HZ: f64 = 240.0;
 const DRONES: [&str; 4] = ["uav1", "uav2", "uav3", "uav4"];
@@ -223,106 +230,6 @@ fn rows(entities: &Value, path: &str) -> u64 {
     entities[path]["rows"]
         .as_u64()
         .unwrap_or_else(|| panic!("no temporal rows for {path}: {}", entities[path]))
-}
-
-/// (class, name, origin, contents) of every view, sorted, from the Rust layout.
-fn layout_views() -> BTreeSet<(String, String, String, Vec<String>)> {
-    quadtwin_blueprints::layout(&DRONES)
-        .views()
-        .iter()
-        .map(|v| {
-            (
-                v.class.identifier().to_owned(),
-                v.name.clone(),
-                v.origin.clone(),
-                v.contents.clone(),
-            )
-        })
-        .collect()
-}
-
-/// The same, decoded from a blueprint store by rrd_summary.py.
-fn decoded_views(blueprint: &Value) -> BTreeSet<(String, String, String, Vec<String>)> {
-    blueprint["views"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| {
-            let s = |key: &str| v[key].as_str().unwrap_or_default().to_owned();
-            let contents = v["contents"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(|q| q.as_str().unwrap().to_owned())
-                .collect();
-            (s("class"), s("name"), s("origin"), contents)
-        })
-        .collect()
-}
-
-/// The trails' visible time ranges: entity → (timeline, start ns, end ns).
-fn decoded_trails(blueprint: &Value) -> Vec<(String, String, i64, i64)> {
-    let mut out = Vec::new();
-    for view in blueprint["views"].as_array().unwrap() {
-        for (entity, ranges) in view["visible_time_ranges"].as_object().unwrap() {
-            let r = &ranges[0];
-            out.push((
-                entity.clone(),
-                r["timeline"].as_str().unwrap().to_owned(),
-                r["range"]["start"].as_i64().unwrap(),
-                r["range"]["end"].as_i64().unwrap(),
-            ));
-        }
-    }
-    out.sort();
-    out
-}
-
-fn assert_blueprint_is_the_layout(blueprint: &Value) {
-    assert_eq!(blueprint["application_id"], "quadtwin");
-    assert_eq!(decoded_views(blueprint), layout_views());
-    let expected_trails: Vec<_> = DRONES
-        .iter()
-        .map(|d| {
-            (
-                format!("/world/trails/{d}"),
-                "flight_time".to_owned(),
-                -3_000_000_000,
-                0,
-            )
-        })
-        .collect();
-    assert_eq!(decoded_trails(blueprint), expected_trails);
-    assert_eq!(blueprint["time_panel_timeline"], "flight_time");
-    let root = &blueprint["root"];
-    assert_eq!(root["container"], "Horizontal", "{root}");
-    let right_tabs: Vec<&str> = root["children"][1]["children"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|c| c["name"].as_str().unwrap())
-        .collect();
-    assert_eq!(right_tabs, ["Overview", "Drones", "Formation"]);
-    assert_eq!(
-        root["children"][1]["active_tab"],
-        Value::Null,
-        "the Overview: the first"
-    );
-    let drone_tabs: Vec<&str> = root["children"][1]["children"][1]["children"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|c| c["name"].as_str().unwrap())
-        .collect();
-    assert_eq!(drone_tabs, DRONES);
-}
-
-/// Whether a lane has a point within one bar step of `t` (its bars are points every 10 ms).
-fn lane_at(points: &[Value], t: f64) -> Option<f64> {
-    points
-        .iter()
-        .find(|p| (p[0].as_f64().unwrap() - t).abs() <= 0.0101)
-        .map(|p| p[1].as_f64().unwrap())
 }
 
 #[test]
@@ -544,81 +451,8 @@ fn rrd_decodes_with_rerun_to_the_documented_entities_and_row_counts() {
     );
     assert!((mocap[0]["flight_time_s"].as_f64().unwrap() - 10.0).abs() < 1e-9);
 
-    // The deviation lanes: uav2's bar over the union of its two deviations (13.5–15.2 s) at
-    // its lane height (3 of 4, the first drone on top), no bar of any other drone.
-    for (i, d) in DRONES.iter().enumerate() {
-        let path = format!("/overview/deviation/{d}");
-        let empty = Vec::new();
-        let points = entities[&path]["points"].as_array().unwrap_or(&empty);
-        if *d != "uav2" {
-            assert!(points.is_empty(), "{d}: {points:?}");
-            continue;
-        }
-        for t in [13.5, 13.6, 14.5, 14.9, 15.1, 15.2] {
-            assert_eq!(lane_at(points, t), Some(4.0 - i as f64), "{d} at {t} s");
-        }
-        for t in [13.3, 15.4, 1.0] {
-            assert_eq!(lane_at(points, t), None, "{d} at {t} s");
-        }
-        assert!(
-            entities[&path]["static_components"]
-                .as_array()
-                .unwrap()
-                .contains(&Value::from("SeriesPoints:colors")),
-            "{d}: drawn as points"
-        );
-    }
-    // Not judged while joining (0–0.5 s): a grey bar on every lane, and the judging log.
-    let not_judged = entities["/overview/deviation/not_judged"]["points"]
-        .as_array()
-        .unwrap();
-    for i in 0..DRONES.len() {
-        let lane = 4.0 - i as f64;
-        let on_lane: Vec<f64> = not_judged
-            .iter()
-            .filter(|p| p[1].as_f64() == Some(lane))
-            .map(|p| p[0].as_f64().unwrap())
-            .collect();
-        let joined_s = JOINING_FRAMES as f64 / RATE_HZ;
-        assert_eq!(on_lane.first().copied(), Some(0.0), "lane {lane}");
-        assert!(
-            (on_lane.last().unwrap() - joined_s).abs() < 1e-9,
-            "lane {lane}"
-        );
-    }
-    let judging = entities["/events/judging"]["text_log"].as_array().unwrap();
-    assert_eq!(judging.len(), 2 * DRONES.len(), "{judging:?}");
-    assert_eq!(
-        judging[0]["text"],
-        "uav1: not judged from here (the twin is converging)"
-    );
-    assert!(
-        judging.iter().any(|e| e["text"] == "uav4: judged from here"
-            && (e["flight_time_s"].as_f64().unwrap() - 0.5).abs() < 1e-9),
-        "{judging:?}"
-    );
-    let status = entities["/overview/status"]["text_document"]
-        .as_str()
-        .unwrap();
-    assert!(status.contains("- **uav1**: healthy\n"), "{status}");
-    assert!(
-        status.contains(
-            "- **uav2**: **deviated** from 13.50 s to 15.20 s (2 deviations), peak +7.0° (pitch)\n"
-        ),
-        "{status}"
-    );
-    assert!(
-        status.contains("- **uav3**: healthy · mocap: 3 dropouts\n"),
-        "{status}"
-    );
-
-    // The Overview's residual magnitudes and the formation error norms, per frame.
-    let d0 = &f0.drones[0];
-    let first = |path: &str| entities[path]["first_scalars"][0].as_f64().unwrap();
-    assert!((first("/overview/residual/uav1") - d0.residual_rad.amax().to_degrees()).abs() < 1e-12);
-    assert!((first("/overview/formation_error/uav1") - d0.formation_error_m.norm()).abs() < 1e-12);
-    assert_eq!(rows(entities, "/overview/residual/uav3"), n - dropout);
-    assert_eq!(rows(entities, "/overview/formation_error/uav3"), n);
+    // The Overview: deviation lanes, not-judged bars, judging log, status, magnitudes.
+    overview::assert_overview(entities, &f0, n, dropout);
 
     // The config: static, with the TOML and the formation report.
     let config = &entities["/config"];
@@ -655,30 +489,6 @@ fn rrd_decodes_with_rerun_to_the_documented_entities_and_row_counts() {
     rerun_rrd("verify", &path);
 }
 
-#[test]
-fn rbl_is_written_and_holds_only_the_layout() {
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("quadtwin-4-drones.rbl");
-    quadtwin_blueprints::write_rbl(&path, &DRONES).unwrap();
-    rerun_rrd("verify", &path);
-    let summary = rrd_summary(&path);
-    assert_eq!(summary["recordings"], serde_json::json!([]), "{summary}");
-    let blueprints = summary["blueprints"].as_array().unwrap();
-    assert_eq!(blueprints.len(), 1, "{summary}");
-    assert_blueprint_is_the_layout(&blueprints[0]);
-}
-
-/// Regenerate with
-/// `target/debug/quadtwin blueprint --out viewer-blueprints/quadtwin-4-drones.rbl` (after `cargo test --workspace --no-run`).
-#[test]
-fn committed_rbl_matches_the_current_layout() {
-    let path = workspace_root().join("viewer-blueprints/quadtwin-4-drones.rbl");
-    rerun_rrd("verify", &path);
-    let summary = rrd_summary(&path);
-    assert_eq!(summary["recordings"], serde_json::json!([]));
-    assert_blueprint_is_the_layout(&summary["blueprints"][0]);
-}
-
 /// The micro-benchmark of the README: a 10-minute 4-drone 240 Hz flight to an .rrd.
 /// `cargo test -p quadtwin-twin --test rerun_output -- --ignored --nocapture`
 #[test]
@@ -710,25 +520,5 @@ fn timing_10_minute_4_drone_240_hz_flight() {
         logged.as_secs_f64(),
         total.as_secs_f64(),
         bytes as f64 / 1e6
-    );
-}
-
-/// The layout's structure (views, names, origins, contents, trails) for uav1..uav4, as a
-/// snapshot next to the committed .rbl. Regenerate with
-/// `QUADTWIN_UPDATE_SNAPSHOTS=1 cargo test --workspace --test rerun_output layout_snapshot`.
-#[test]
-fn layout_snapshot_of_four_drones() {
-    let outline = quadtwin_blueprints::layout(&DRONES).outline();
-    let path = workspace_root().join("viewer-blueprints/quadtwin-4-drones.outline.txt");
-    if std::env::var_os("QUADTWIN_UPDATE_SNAPSHOTS").is_some() {
-        std::fs::write(&path, &outline).unwrap();
-    }
-    let expected = std::fs::read_to_string(&path).unwrap_or_default();
-    assert!(
-        outline == expected,
-        "the layout differs from {}; if the change is meant, regenerate it with \
-         QUADTWIN_UPDATE_SNAPSHOTS=1 cargo test --workspace --test rerun_output layout_snapshot\n\
-         --- now:\n{outline}\n--- snapshot:\n{expected}",
-        path.display()
     );
 }
