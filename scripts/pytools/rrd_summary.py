@@ -8,10 +8,12 @@ Python SDK's RRD reader (`rerun.experimental.RrdReader`, rerun-sdk 0.36.3 — th
 For each recording store: per entity path, the rows of temporal data (`rows`, summed over its
 chunks), of static data (`static_rows`), the timelines, the components with their row counts
 and instance counts (`instances`; several per row for a multi-series `Scalars`), the first row
-of `Scalars:scalars` (`first_scalars`), the flight-time span, and for text logs every entry
-(time, level, text).
+of `Scalars:scalars` (`first_scalars`), the flight-time span, for text logs every entry
+(time, level, text), and for the Overview's lanes (`/overview/deviation/…`) every point
+(`points`: [flight time s, lane height]).
 For each blueprint store: the views (class, name, origin, contents query, per-entity visible
-time ranges) and the container tree from the viewport's root.
+time ranges, y range) and the container tree from the viewport's root (with each tabs
+container's active tab).
 
 Usage: rrd_summary.py FILE.rrd|FILE.rbl
 """
@@ -99,9 +101,17 @@ def summarize_recording(reader, store):
                 entry["text_log"].append(
                     {"flight_time_s": flight_time_s(t), "level": first(level), "text": first(text)}
                 )
+        if path.startswith("/overview/deviation/") and "Scalars:scalars" in columns:
+            # The Overview's lanes (bars of points): every point, (flight time, lane height).
+            times = columns.get("flight_time", [None] * chunk.num_rows)
+            entry.setdefault("points", [])
+            for value, t in zip(columns["Scalars:scalars"], times):
+                entry["points"].append([flight_time_s(t), first(value)])
         if "TextDocument:text" in columns:
             entry["text_document"] = first(columns["TextDocument:text"][-1])
     for entry in entities.values():
+        if "points" in entry:
+            entry["points"].sort()
         if "text_log" in entry:
             entry["text_log"].sort(key=lambda e: (e["flight_time_s"] is None, e["flight_time_s"]))
     return {
@@ -132,6 +142,7 @@ def summarize_blueprint(reader, store):
                 "origin": first(comps.get("ViewBlueprint:space_origin")),
                 "contents": contents,
                 "visible_time_ranges": {},
+                "y_range": first(values.get(f"{path}/ScalarAxis", {}).get("ScalarAxis:range")),
             }
     for path, comps in values.items():
         ranges = comps.get("VisibleTimeRanges:ranges")
@@ -149,10 +160,17 @@ def summarize_blueprint(reader, store):
             view = views.get(content)
             return {"view": view} if view else {"missing": content}
         comps = values.get("/" + content, {})
+        children = comps.get("ContainerBlueprint:contents") or []
+        active = first(comps.get("ContainerBlueprint:active_tab"))
         return {
             "container": CONTAINER_KINDS.get(first(comps.get("ContainerBlueprint:container_kind")), "?"),
             "name": first(comps.get("ContainerBlueprint:display_name")),
-            "children": [node(c) for c in comps.get("ContainerBlueprint:contents") or []],
+            "children": [node(c) for c in children],
+            # The index of the tab shown first, when the blueprint sets one.
+            "active_tab": next(
+                (i for i, c in enumerate(children) if active is not None and c.strip("/") == active.strip("/")),
+                None,
+            ),
         }
 
     root = first(values.get("/viewport", {}).get("ViewportBlueprint:root_container"))

@@ -55,6 +55,10 @@ mod samples;
 /// `quadtwin live` against the Motive emulator over NatNet on loopback.
 mod live;
 
+/// At a glance: the viewer's Overview (read back, and in the real web viewer in headless
+/// Chromium), `live --serve-web`, the HTML flight report.
+mod glance;
+
 /// Recordings as ROS 2 and Foxglove users have them: rosbag2 bags (split, compressed) by
 /// `rosbags`, Foxglove's SDK files, several files as one flight, and the errors that say what
 /// happened.

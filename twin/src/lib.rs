@@ -16,7 +16,9 @@
 //! - [`input_status`]: how much of a recording a replay read (`complete` / `partial`).
 //! - [`onboard`]: the optional onboard attitude channels, paired with the twin's frames.
 //! - [`report`]: the summary table, JSON report and JUnit file.
-//! - [`rerun_sink`]: the Rerun output (entity tree, columnar batches, blueprint);
+//! - [`html_report`]: the self-contained HTML flight report (`--html`), plots in inline SVG.
+//! - [`rerun_sink`]: the Rerun output (entity tree, columnar batches, events, blueprint, the
+//!   web viewer of `--serve-web`);
 //!   [`rerun_onboard`] its onboard series.
 //! - [`live`]: `quadtwin live`, the twin fed frame by frame from Motive over NatNet.
 //! - [`emulator`]: `quadtwin sim --natnet-serve`, a simulated flight streamed as Motive would.
@@ -28,13 +30,13 @@ pub mod diagnosis;
 pub mod emulator;
 pub mod engine;
 pub mod flight_input;
+pub mod html_report;
 pub mod input_status;
 pub mod live;
 pub mod onboard;
 pub mod record;
 pub mod replay;
 pub mod report;
-pub mod rerun_judging;
 pub mod rerun_onboard;
 pub mod rerun_sink;
 pub mod scenario_file;

@@ -12,18 +12,28 @@ use std::process::Command;
 use std::time::Instant;
 
 use nalgebra::{UnitQuaternion, Vector2, Vector3};
-use quadtwin_test_support::{pytool_json, venv_tool, workspace_root};
+use quadtwin_test_support::{pytool_json, venv_tool};
 use quadtwin_twin::engine::output::{
-    Axis, DroneFrame, Judgement, MocapIssue, TwinEvent, TwinFrame, TwinSetup, TwinSink,
+    Axis, DroneFrame, Judgement, MocapIssue, NotJudgedReason, TwinEvent, TwinFrame, TwinSetup,
+    TwinSink,
 };
 use quadtwin_twin::rerun_sink::{BatchLimits, RerunSink, RerunSinks};
 use serde_json::Value;
+
+/// The layout: its blueprint read back, the committed `.rbl` and outline.
+mod blueprint;
+/// The Overview's entities of the synthetic flight.
+mod overview;
+
+use blueprint::assert_blueprint_is_the_layout;
 
 const RATE_HZ: f64 = 240.0;
 const DRONES: [&str; 4] = ["uav1", "uav2", "uav3", "uav4"];
 /// uav3 loses these frames (10.000 s to 10.046 s).
 const DROPOUT_FRAMES: std::ops::Range<usize> = 2400..2412;
 const EPOCH_NS: u64 = 1_767_225_600_000_000_000; // 2026-01-01T00:00:00Z
+/// Every drone is not judged in the first frames (the twin converging, 0.5 s).
+const JOINING_FRAMES: usize = 120;
 
 /// The `rerun` CLI installed next to the test tools' Python (rerun-sdk puts it in the venv).
 fn rerun_cli() -> PathBuf {
@@ -113,7 +123,14 @@ fn frame(k: usize) -> TwinFrame {
                 command_u_m_s2: accel,
                 slot_m: slot,
                 disturbance_force_n: Vector3::new(0.02 * wobble, 0.0, 0.0),
-                judgement: Judgement::Judged,
+                judgement: if k < JOINING_FRAMES {
+                    Judgement::NotJudged {
+                        since_s: 0.0,
+                        reason: NotJudgedReason::Joining,
+                    }
+                } else {
+                    Judgement::Judged
+                },
             }
         })
         .collect();
@@ -144,12 +161,33 @@ fn events() -> Vec<TwinEvent> {
             start_s: DROPOUT_FRAMES.start as f64 / RATE_HZ,
             end_s: DROPOUT_FRAMES.end as f64 / RATE_HZ,
         },
+        // Two more dropouts less than a second apart: one burst, one line.
+        TwinEvent::Mocap {
+            drone: 2,
+            issue: MocapIssue::Dropout,
+            start_s: 10.3,
+            end_s: 10.31,
+        },
+        TwinEvent::Mocap {
+            drone: 2,
+            issue: MocapIssue::Dropout,
+            start_s: 10.6,
+            end_s: 10.62,
+        },
         TwinEvent::Deviation {
             drone: 1,
             axis: Axis::Pitch,
             start_s: 14.0,
             end_s: 14.8,
             peak_rad: 7f64.to_radians(),
+        },
+        // Overlapping the pitch deviation, starting before and ending after it.
+        TwinEvent::Deviation {
+            drone: 1,
+            axis: Axis::Roll,
+            start_s: 13.5,
+            end_s: 15.2,
+            peak_rad: -4f64.to_radians(),
         },
     ]
 }
@@ -194,86 +232,6 @@ fn rows(entities: &Value, path: &str) -> u64 {
         .unwrap_or_else(|| panic!("no temporal rows for {path}: {}", entities[path]))
 }
 
-/// (class, name, origin, contents) of every view, sorted, from the Rust layout.
-fn layout_views() -> BTreeSet<(String, String, String, Vec<String>)> {
-    quadtwin_blueprints::layout(&DRONES)
-        .views()
-        .iter()
-        .map(|v| {
-            (
-                v.class.identifier().to_owned(),
-                v.name.clone(),
-                v.origin.clone(),
-                v.contents.clone(),
-            )
-        })
-        .collect()
-}
-
-/// The same, decoded from a blueprint store by rrd_summary.py.
-fn decoded_views(blueprint: &Value) -> BTreeSet<(String, String, String, Vec<String>)> {
-    blueprint["views"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| {
-            let s = |key: &str| v[key].as_str().unwrap_or_default().to_owned();
-            let contents = v["contents"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(|q| q.as_str().unwrap().to_owned())
-                .collect();
-            (s("class"), s("name"), s("origin"), contents)
-        })
-        .collect()
-}
-
-/// The trails' visible time ranges: entity → (timeline, start ns, end ns).
-fn decoded_trails(blueprint: &Value) -> Vec<(String, String, i64, i64)> {
-    let mut out = Vec::new();
-    for view in blueprint["views"].as_array().unwrap() {
-        for (entity, ranges) in view["visible_time_ranges"].as_object().unwrap() {
-            let r = &ranges[0];
-            out.push((
-                entity.clone(),
-                r["timeline"].as_str().unwrap().to_owned(),
-                r["range"]["start"].as_i64().unwrap(),
-                r["range"]["end"].as_i64().unwrap(),
-            ));
-        }
-    }
-    out.sort();
-    out
-}
-
-fn assert_blueprint_is_the_layout(blueprint: &Value) {
-    assert_eq!(blueprint["application_id"], "quadtwin");
-    assert_eq!(decoded_views(blueprint), layout_views());
-    let expected_trails: Vec<_> = DRONES
-        .iter()
-        .map(|d| {
-            (
-                format!("/world/trails/{d}"),
-                "flight_time".to_owned(),
-                -3_000_000_000,
-                0,
-            )
-        })
-        .collect();
-    assert_eq!(decoded_trails(blueprint), expected_trails);
-    assert_eq!(blueprint["time_panel_timeline"], "flight_time");
-    let root = &blueprint["root"];
-    assert_eq!(root["container"], "Horizontal", "{root}");
-    let right_tabs: Vec<&str> = root["children"][1]["children"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|c| c["name"].as_str().unwrap())
-        .collect();
-    assert_eq!(right_tabs, ["uav1", "uav2", "uav3", "uav4", "Formation"]);
-}
-
 #[test]
 fn rrd_decodes_with_rerun_to_the_documented_entities_and_row_counts() {
     let dir = tempfile::tempdir().unwrap();
@@ -298,8 +256,13 @@ fn rrd_decodes_with_rerun_to_the_documented_entities_and_row_counts() {
         "/world",
         "/world/reference",
         "/world/edges",
-        "/events",
+        "/events/alerts",
+        "/events/mocap",
+        "/events/judging",
         "/config",
+        "/overview/status",
+        "/overview/residual/threshold",
+        "/overview/deviation/not_judged",
     ]
     .iter()
     .map(|s| (*s).to_owned())
@@ -327,6 +290,9 @@ fn rrd_decodes_with_rerun_to_the_documented_entities_and_row_counts() {
             expected.insert(format!("/plots/{d}/{leaf}"));
         }
         expected.insert(format!("/plots/{d}/residual/threshold"));
+        expected.insert(format!("/overview/residual/{d}"));
+        expected.insert(format!("/overview/formation_error/{d}"));
+        expected.insert(format!("/overview/deviation/{d}"));
     }
     expected.insert("/plots/formation/distance".to_owned());
     let found: BTreeSet<String> = entities.as_object().unwrap().keys().cloned().collect();
@@ -461,15 +427,32 @@ fn rrd_decodes_with_rerun_to_the_documented_entities_and_row_counts() {
         n
     );
 
-    // Two text-log rows, at the events' start times, with their levels and texts.
-    let log = entities["/events"]["text_log"].as_array().unwrap();
-    assert_eq!(log.len(), 2, "{log:?}");
+    // The alerts: the deviations, WARN, at their start times, with their texts.
     let names = names();
-    for (entry, (event, level)) in log.iter().zip(events().iter().zip(["INFO", "WARN"])) {
+    let alerts = entities["/events/alerts"]["text_log"].as_array().unwrap();
+    let mut deviations: Vec<TwinEvent> = events()
+        .into_iter()
+        .filter(|e| matches!(e, TwinEvent::Deviation { .. }))
+        .collect();
+    deviations.sort_by(|a, b| a.start_s().total_cmp(&b.start_s()));
+    assert_eq!(alerts.len(), 2, "{alerts:?}");
+    for (entry, event) in alerts.iter().zip(&deviations) {
         assert!((entry["flight_time_s"].as_f64().unwrap() - event.start_s()).abs() < 1e-9);
-        assert_eq!(entry["level"], level);
+        assert_eq!(entry["level"], "WARN");
         assert_eq!(entry["text"], event.describe(&names));
     }
+    // The mocap log: uav3's three dropouts within a second of each other, one line.
+    let mocap = entities["/events/mocap"]["text_log"].as_array().unwrap();
+    assert_eq!(mocap.len(), 1, "{mocap:?}");
+    assert_eq!(mocap[0]["level"], "INFO");
+    assert_eq!(
+        mocap[0]["text"],
+        "uav3: 3 mocap dropouts from 10.000 s to 10.620 s (longest 50 ms)"
+    );
+    assert!((mocap[0]["flight_time_s"].as_f64().unwrap() - 10.0).abs() < 1e-9);
+
+    // The Overview: deviation lanes, not-judged bars, judging log, status, magnitudes.
+    overview::assert_overview(entities, &f0, n, dropout);
 
     // The config: static, with the TOML and the formation report.
     let config = &entities["/config"];
@@ -482,36 +465,28 @@ fn rrd_decodes_with_rerun_to_the_documented_entities_and_row_counts() {
     );
     assert!(text.contains("λmin(G) = 0.186"), "{text}");
 
-    // The layout travels with the recording.
+    // The layout travels with the recording, written at the end (a file alone), opened on
+    // uav2's tab, the residual plots' y range holding the threshold (5°).
     let blueprints = summary["blueprints"].as_array().unwrap();
     assert_eq!(blueprints.len(), 1, "{summary}");
     assert_blueprint_is_the_layout(&blueprints[0]);
+    let drones_tabs = &blueprints[0]["root"]["children"][1]["children"][1];
+    assert_eq!(drones_tabs["name"], "Drones");
+    assert_eq!(drones_tabs["active_tab"], 1, "uav2 first: {drones_tabs}");
+    let y_range = |name: &str| -> Vec<f64> {
+        let view = blueprints[0]["views"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|v| v["name"] == name)
+            .unwrap();
+        serde_json::from_value(view["y_range"].clone()).unwrap()
+    };
+    let healthy = y_range("uav1 residual");
+    assert!(healthy[1] > 5.0 && healthy[0] < -5.0, "{healthy:?}");
+    assert!(y_range("Residual max(|pitch|, |roll|)")[1] > 5.0);
 
     rerun_rrd("verify", &path);
-}
-
-#[test]
-fn rbl_is_written_and_holds_only_the_layout() {
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("quadtwin-4-drones.rbl");
-    quadtwin_blueprints::write_rbl(&path, &DRONES).unwrap();
-    rerun_rrd("verify", &path);
-    let summary = rrd_summary(&path);
-    assert_eq!(summary["recordings"], serde_json::json!([]), "{summary}");
-    let blueprints = summary["blueprints"].as_array().unwrap();
-    assert_eq!(blueprints.len(), 1, "{summary}");
-    assert_blueprint_is_the_layout(&blueprints[0]);
-}
-
-/// Regenerate with
-/// `cargo run -p quadtwin-blueprints --example write_rbl -- viewer-blueprints/quadtwin-4-drones.rbl uav1,uav2,uav3,uav4`.
-#[test]
-fn committed_rbl_matches_the_current_layout() {
-    let path = workspace_root().join("viewer-blueprints/quadtwin-4-drones.rbl");
-    rerun_rrd("verify", &path);
-    let summary = rrd_summary(&path);
-    assert_eq!(summary["recordings"], serde_json::json!([]));
-    assert_blueprint_is_the_layout(&summary["blueprints"][0]);
 }
 
 /// The micro-benchmark of the README: a 10-minute 4-drone 240 Hz flight to an .rrd.
@@ -545,25 +520,5 @@ fn timing_10_minute_4_drone_240_hz_flight() {
         logged.as_secs_f64(),
         total.as_secs_f64(),
         bytes as f64 / 1e6
-    );
-}
-
-/// The layout's structure (views, names, origins, contents, trails) for uav1..uav4, as a
-/// snapshot next to the committed .rbl. Regenerate with
-/// `QUADTWIN_UPDATE_SNAPSHOTS=1 cargo test -p quadtwin-twin --test rerun_output layout_snapshot`.
-#[test]
-fn layout_snapshot_of_four_drones() {
-    let outline = quadtwin_blueprints::layout(&DRONES).outline();
-    let path = workspace_root().join("viewer-blueprints/quadtwin-4-drones.outline.txt");
-    if std::env::var_os("QUADTWIN_UPDATE_SNAPSHOTS").is_some() {
-        std::fs::write(&path, &outline).unwrap();
-    }
-    let expected = std::fs::read_to_string(&path).unwrap_or_default();
-    assert!(
-        outline == expected,
-        "the layout differs from {}; if the change is meant, regenerate it with \
-         QUADTWIN_UPDATE_SNAPSHOTS=1 cargo test -p quadtwin-twin --test rerun_output layout_snapshot\n\
-         --- now:\n{outline}\n--- snapshot:\n{expected}",
-        path.display()
     );
 }
