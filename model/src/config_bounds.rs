@@ -1,6 +1,6 @@
-//! The documented range of every physical numeric config key, checked where the key is read
-//! (the error names the key, the value and the range). Gains and other keys not listed here
-//! are `(0, ∞)` or `[0, ∞)` as their section says.
+//! The documented range of every numeric config key, checked where the key is read (the error
+//! names the key, the value and the range). The ranges are wide — they refuse what no flight can
+//! have (NaN, infinities, negative rates, 1e300 gains), not unusual tuning.
 
 use crate::error::Bounds;
 
@@ -25,13 +25,59 @@ pub const SIM_DURATION_S: Bounds = Bounds::above(0.0, 86_400.0);
 pub const PHYSICS_RATE_HZ: Bounds = Bounds::closed(500.0, 100_000.0);
 /// `twin.model_rate_hz`: the attitude model's substep rate.
 pub const MODEL_RATE_HZ: Bounds = Bounds::closed(1.0, 20_000.0);
-/// `twin.latency_s`.
+/// `twin.latency_s`, `mocap.latency_s`.
 pub const LATENCY_S: Bounds = Bounds::closed(0.0, 1.0);
 /// `twin.threshold_deg`.
 pub const THRESHOLD_DEG: Bounds = Bounds::above(0.0, 90.0);
-/// `twin.persistence_s`, `twin.tracking_loss_s`, `twin.disturbance_persistence_s`,
-/// `twin.disturbance_window_s`.
+/// `twin.persistence_s`, `tracking_loss_s`, `disturbance_persistence_s`,
+/// `disturbance_window_s`, `judge_agree_s`, `stale_input_s`; `faults[k].delay_s`.
 pub const TWIN_DURATION_S: Bounds = Bounds::above(0.0, 60.0);
+/// `twin.release_fraction`, `twin.judge_agree_fraction`.
+pub const FRACTION: Bounds = Bounds::above(0.0, 1.0);
+/// `twin.warmup_s`.
+pub const WARMUP_S: Bounds = Bounds::closed(0.0, 60.0);
+/// `twin.glitch_speed_m_s`: no drone moves at 1 km/s.
+pub const GLITCH_SPEED_M_S: Bounds = Bounds::above(0.0, 1000.0);
+/// `twin.glitch_min_jump_m`.
+pub const GLITCH_MIN_JUMP_M: Bounds = Bounds::above(0.0, 100.0);
+/// `twin.disturbance_threshold_n`.
+pub const DISTURBANCE_THRESHOLD_N: Bounds = Bounds::above(0.0, 1000.0);
+/// `twin.dropout_min_frames` (0 is read as 1).
+pub const DROPOUT_MIN_FRAMES: u32 = 100_000;
+/// `controller.m`, `k1`, `k2`, `eta2`, `inner_gain`, `rate_gain` (eqs. 15–16, 23, Table I;
+/// the paper's gains are 0.1–10).
+pub const CONTROLLER_GAIN: Bounds = Bounds::above(0.0, 1000.0);
+/// `controller.eta1` (eq. 23; 0 turns the CNF's nonlinear part off).
+pub const CONTROLLER_ETA1: Bounds = Bounds::closed(0.0, 1000.0);
+/// `attitude.k1[i]`, `attitude.k2[i]` (eqs. 7–8), `altitude.k1`, `altitude.k2` (eqs. 9–11).
+pub const LOOP_GAIN: Bounds = Bounds::above(0.0, 1000.0);
+/// `altitude.bound_m_s2`: the altitude loop's acceleration bound.
+pub const ALTITUDE_BOUND_M_S2: Bounds = Bounds::above(0.0, 100.0);
+/// `estimator.velocity_cutoff_hz`, `attitude.derivative_cutoff_hz`,
+/// `controller.feed_forward.lowpass_cutoff_hz`.
+pub const CUTOFF_HZ: Bounds = Bounds::above(0.0, 10_000.0);
+/// Every position and offset (`drones[k].offset_m`, `initial_position_m`,
+/// `altitude.target_m`, the reference's points and centres): within 10 km of the origin.
+pub const POSITION_M: Bounds = Bounds::closed(-10_000.0, 10_000.0);
+/// `faults[k].peak_force_n[i]`.
+pub const FORCE_N: Bounds = Bounds::closed(-1000.0, 1000.0);
+/// `mocap.position_noise_m` (standard deviation).
+pub const POSITION_NOISE_M: Bounds = Bounds::closed(0.0, 1.0);
+/// `mocap.orientation_noise_deg` (standard deviation).
+pub const ORIENTATION_NOISE_DEG: Bounds = Bounds::closed(0.0, 90.0);
+/// `reference.radius_m`, `half_length_m`, `half_width_m`.
+pub const REFERENCE_SIZE_M: Bounds = Bounds::above(0.0, 10_000.0);
+/// `reference.speed_m_s`.
+pub const REFERENCE_SPEED_M_S: Bounds = Bounds::above(0.0, 100.0);
+/// `reference.phase_deg`.
+pub const PHASE_DEG: Bounds = Bounds::closed(-360.0, 360.0);
+/// Times in a flight: `reference.start_s`, `ramp_s`, `stop_s`, `times_s[k]`, the windows of
+/// faults and mocap events (`start_s`, `end_s`, `time_s`): within a day.
+pub const TIME_S: Bounds = Bounds::closed(0.0, 86_400.0);
+/// `reference.start.offset_s`: the reference's time shift, up to a day either way.
+pub const REFERENCE_OFFSET_S: Bounds = Bounds::closed(-86_400.0, 86_400.0);
+/// `reference.period_s`, `ramp_down_s`, `segments[k].duration_s`.
+pub const REFERENCE_DURATION_S: Bounds = Bounds::above(0.0, 86_400.0);
 
 #[cfg(test)]
 mod tests {

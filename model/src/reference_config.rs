@@ -4,7 +4,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{ModelError, finite, non_negative, positive};
+use crate::config_bounds as bounds;
+use crate::error::ModelError;
 use crate::reference::{
     PhaseProfile, PiecewisePolynomial, PolynomialPiece, Reference, Segment, SpeedProfile, Stop,
     TableSample,
@@ -52,10 +53,9 @@ impl StartConfig {
                     "{other:?}: expected \"first-frame\", \"auto\" or {{ offset_s = … }}"
                 ),
             }),
-            Self::Offset(o) => Ok(ReferenceStart::Offset(finite(
-                &format!("{key}.offset_s"),
-                o.offset_s,
-            )?)),
+            Self::Offset(o) => Ok(ReferenceStart::Offset(
+                bounds::REFERENCE_OFFSET_S.check(&format!("{key}.offset_s"), o.offset_s)?,
+            )),
         }
     }
 }
@@ -100,28 +100,31 @@ fn resolve_kind(c: &ReferenceConfig, prefix: &str) -> Result<Reference, ModelErr
             point_m: vec2(&key("point_m"), required(&key("point_m"), c.point_m, &ctx)?)?,
         }),
         "circle" => {
-            let radius_m = positive(
+            let radius_m = bounds::REFERENCE_SIZE_M.check(
                 &key("radius_m"),
                 required(&key("radius_m"), c.radius_m, &ctx)?,
             )?;
-            let speed = positive(
+            let speed = bounds::REFERENCE_SPEED_M_S.check(
                 &key("speed_m_s"),
                 required(&key("speed_m_s"), c.speed_m_s, &ctx)?,
             )?;
             Ok(Reference::Circle {
                 centre_m: vec2(&key("centre_m"), c.centre_m.unwrap_or([0.0, 0.0]))?,
                 radius_m,
-                phase_rad: finite(&key("phase_deg"), c.phase_deg.unwrap_or(0.0))?.to_radians(),
+                phase_rad: bounds::PHASE_DEG
+                    .check(&key("phase_deg"), c.phase_deg.unwrap_or(0.0))?
+                    .to_radians(),
                 phase: phase_profile(c, prefix, speed / radius_m)?,
             })
         }
         "lemniscate" => {
-            let period_s = positive(
+            let period_s = bounds::REFERENCE_DURATION_S.check(
                 &key("period_s"),
                 required(&key("period_s"), c.period_s, &ctx)?,
             )?;
-            let half =
-                |name: &str, v: Option<f64>| positive(&key(name), required(&key(name), v, &ctx)?);
+            let half = |name: &str, v: Option<f64>| {
+                bounds::REFERENCE_SIZE_M.check(&key(name), required(&key(name), v, &ctx)?)
+            };
             Ok(Reference::Lemniscate {
                 centre_m: vec2(&key("centre_m"), c.centre_m.unwrap_or([0.0, 0.0]))?,
                 half_length_m: half("half_length_m", c.half_length_m)?,
@@ -162,12 +165,12 @@ fn phase_profile(
             reason: format!("{name:?}: expected \"cubic\" or \"quintic\""),
         })?,
     };
-    let ramp_s = non_negative(&key("ramp_s"), c.ramp_s.unwrap_or(0.0))?;
-    let start_s = non_negative(&key("start_s"), c.start_s.unwrap_or(0.0))?;
+    let ramp_s = bounds::TIME_S.check(&key("ramp_s"), c.ramp_s.unwrap_or(0.0))?;
+    let start_s = bounds::TIME_S.check(&key("start_s"), c.start_s.unwrap_or(0.0))?;
     let stop = match (c.stop_s, c.ramp_down_s) {
         (None, None) => None,
         (Some(stop_s), ramp_down) => {
-            let stop_s = finite(&key("stop_s"), stop_s)?;
+            let stop_s = bounds::TIME_S.check(&key("stop_s"), stop_s)?;
             if stop_s < start_s + ramp_s {
                 return Err(ModelError::OutOfRange {
                     key: key("stop_s"),
@@ -175,7 +178,7 @@ fn phase_profile(
                     range: format!("[start_s + ramp_s = {}, ∞)", start_s + ramp_s),
                 });
             }
-            let ramp_down_s = positive(
+            let ramp_down_s = bounds::REFERENCE_DURATION_S.check(
                 &key("ramp_down_s"),
                 required(&key("ramp_down_s"), ramp_down, "with stop_s")?,
             )?;
@@ -227,7 +230,7 @@ fn waypoints(c: &ReferenceConfig, prefix: &str, ctx: &str) -> Result<Reference, 
     }
     for (k, t) in times.iter().enumerate() {
         let key = format!("{prefix}.times_s[{k}]");
-        finite(&key, *t)?;
+        bounds::TIME_S.check(&key, *t)?;
         if k > 0 && *t <= times[k - 1] {
             return Err(ModelError::Invalid {
                 key,
@@ -325,7 +328,7 @@ fn segments(c: &ReferenceConfig, prefix: &str, ctx: &str) -> Result<Reference, M
         out.push(Segment { start_s, reference });
         if k + 1 < list.len() {
             let key = format!("{seg_prefix}.duration_s");
-            start_s += positive(
+            start_s += bounds::REFERENCE_DURATION_S.check(
                 &key,
                 required(&key, segment.duration_s, "for every segment but the last")?,
             )?;

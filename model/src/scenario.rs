@@ -14,7 +14,7 @@ use crate::attitude::{AttitudeGains, DesiredDerivatives};
 use crate::config_bounds as bounds;
 use crate::control::AxisController;
 use crate::dynamics::{PlantEffects, VehicleParams};
-use crate::error::{ModelError, finite, non_negative, positive};
+use crate::error::{Bounds, ModelError, non_negative, positive};
 use crate::faults::{Fault, FaultKind};
 use crate::feedforward::FeedForward;
 use crate::graph::FormationGraph;
@@ -635,10 +635,11 @@ impl ScenarioConfig {
                 .check("vehicle.linear_drag_n_s_m", vehicle_cfg.linear_drag_n_s_m)?,
         };
         let altitude = AltitudeController {
-            k1: positive("altitude.k1", self.altitude.k1)?,
-            k2: positive("altitude.k2", self.altitude.k2)?,
-            bound_m_s2: positive("altitude.bound_m_s2", self.altitude.bound_m_s2)?,
-            target_m: finite("altitude.target_m", self.altitude.target_m)?,
+            k1: bounds::LOOP_GAIN.check("altitude.k1", self.altitude.k1)?,
+            k2: bounds::LOOP_GAIN.check("altitude.k2", self.altitude.k2)?,
+            bound_m_s2: bounds::ALTITUDE_BOUND_M_S2
+                .check("altitude.bound_m_s2", self.altitude.bound_m_s2)?,
+            target_m: bounds::POSITION_M.check("altitude.target_m", self.altitude.target_m)?,
         };
         let reference = self.reference.resolve()?;
         let r0 = reference.sample(0.0).position_m;
@@ -647,7 +648,11 @@ impl ScenarioConfig {
         for (k, d) in self.drones.iter().enumerate() {
             let offset = vec2(&format!("drones[{k}].offset_m"), d.offset_m)?;
             let initial = match d.initial_position_m {
-                Some(p) => vec3(&format!("drones[{k}].initial_position_m"), p)?,
+                Some(p) => vec3(
+                    &format!("drones[{k}].initial_position_m"),
+                    p,
+                    bounds::POSITION_M,
+                )?,
                 None => Vector3::new(r0.x + offset.x, r0.y + offset.y, altitude.target_m),
             };
             drones.push(DroneSpec {
@@ -680,7 +685,7 @@ impl ScenarioConfig {
             vehicle,
             plant,
             reference,
-            velocity_cutoff_hz: positive(
+            velocity_cutoff_hz: bounds::CUTOFF_HZ.check(
                 "estimator.velocity_cutoff_hz",
                 self.estimator.velocity_cutoff_hz,
             )?,
@@ -752,15 +757,15 @@ fn rename(error: ModelError, names: &[String]) -> ModelError {
 
 pub(crate) fn vec2(key: &str, v: [f64; 2]) -> Result<Vector2<f64>, ModelError> {
     Ok(Vector2::new(
-        finite(&format!("{key}[0]"), v[0])?,
-        finite(&format!("{key}[1]"), v[1])?,
+        bounds::POSITION_M.check(&format!("{key}[0]"), v[0])?,
+        bounds::POSITION_M.check(&format!("{key}[1]"), v[1])?,
     ))
 }
 
-fn vec3(key: &str, v: [f64; 3]) -> Result<Vector3<f64>, ModelError> {
+fn vec3(key: &str, v: [f64; 3], range: Bounds) -> Result<Vector3<f64>, ModelError> {
     let mut out = Vector3::zeros();
     for (i, x) in v.iter().enumerate() {
-        out[i] = finite(&format!("{key}[{i}]"), *x)?;
+        out[i] = range.check(&format!("{key}[{i}]"), *x)?;
     }
     Ok(out)
 }
@@ -808,7 +813,7 @@ impl ControllerConfig {
         };
         let ctx = format!("for controller.variant = {variant:?}");
         let get = |key: &str, v: Option<f64>| -> Result<f64, ModelError> {
-            positive(
+            bounds::CONTROLLER_GAIN.check(
                 &format!("controller.{key}"),
                 required(&format!("controller.{key}"), v, &ctx)?,
             )
@@ -819,7 +824,7 @@ impl ControllerConfig {
         let controller = match variant.as_str() {
             "bounded-pd" => AxisController::BoundedPd { m, k1, k2 },
             "cnf" => {
-                let eta1 = non_negative(
+                let eta1 = bounds::CONTROLLER_ETA1.check(
                     "controller.eta1",
                     required("controller.eta1", self.eta1, &ctx)?,
                 )?;
@@ -907,7 +912,7 @@ impl FeedForwardConfig {
             "neighbour-commands" => Ok(FeedForward::NeighbourCommands {
                 lowpass_cutoff_hz: self
                     .lowpass_cutoff_hz
-                    .map(|f| positive(key, f))
+                    .map(|f| bounds::CUTOFF_HZ.check(key, f))
                     .transpose()?,
             }),
             other => Err(ModelError::Invalid {
@@ -924,8 +929,8 @@ impl AttitudeConfig {
         let mut k1 = Vector3::zeros();
         let mut k2 = Vector3::zeros();
         for i in 0..3 {
-            k1[i] = positive(&format!("attitude.k1[{i}]"), self.k1[i])?;
-            k2[i] = positive(&format!("attitude.k2[{i}]"), self.k2[i])?;
+            k1[i] = bounds::LOOP_GAIN.check(&format!("attitude.k1[{i}]"), self.k1[i])?;
+            k2[i] = bounds::LOOP_GAIN.check(&format!("attitude.k2[{i}]"), self.k2[i])?;
         }
         let epsilon = positive("attitude.epsilon", self.epsilon)?;
         if epsilon > 1.0 {
@@ -946,7 +951,7 @@ impl AttitudeConfig {
                 DesiredDerivatives::Zero
             }
             "filtered" => DesiredDerivatives::Filtered {
-                cutoff_hz: positive(
+                cutoff_hz: bounds::CUTOFF_HZ.check(
                     key,
                     required(
                         key,
@@ -1044,8 +1049,8 @@ impl MocapConfig {
             let key = format!("mocap.glitches[{k}]");
             glitches.push(Glitch {
                 drone: index(&format!("{key}.drone"), &g.drone)?,
-                time_s: non_negative(&format!("{key}.time_s"), g.time_s)?,
-                offset_m: vec3(&format!("{key}.offset_m"), g.offset_m)?,
+                time_s: bounds::TIME_S.check(&format!("{key}.time_s"), g.time_s)?,
+                offset_m: vec3(&format!("{key}.offset_m"), g.offset_m, bounds::POSITION_M)?,
             });
         }
         let mut tracking_losses = Vec::new();
@@ -1060,13 +1065,12 @@ impl MocapConfig {
         }
         Ok(MocapSettings {
             rate_hz,
-            position_noise_m: non_negative("mocap.position_noise_m", self.position_noise_m)?,
-            orientation_noise_rad: non_negative(
-                "mocap.orientation_noise_deg",
-                self.orientation_noise_deg,
-            )?
-            .to_radians(),
-            latency_s: non_negative("mocap.latency_s", self.latency_s)?,
+            position_noise_m: bounds::POSITION_NOISE_M
+                .check("mocap.position_noise_m", self.position_noise_m)?,
+            orientation_noise_rad: bounds::ORIENTATION_NOISE_DEG
+                .check("mocap.orientation_noise_deg", self.orientation_noise_deg)?
+                .to_radians(),
+            latency_s: bounds::LATENCY_S.check("mocap.latency_s", self.latency_s)?,
             dropout_probability: p,
             glitches,
             tracking_losses,
@@ -1075,8 +1079,8 @@ impl MocapConfig {
 }
 
 fn window(key: &str, start_s: f64, end_s: f64) -> Result<(f64, f64), ModelError> {
-    let start = non_negative(&format!("{key}.start_s"), start_s)?;
-    let end = finite(&format!("{key}.end_s"), end_s)?;
+    let start = bounds::TIME_S.check(&format!("{key}.start_s"), start_s)?;
+    let end = bounds::TIME_S.check(&format!("{key}.end_s"), end_s)?;
     if end <= start {
         return Err(ModelError::Invalid {
             key: format!("{key}.end_s"),
@@ -1144,7 +1148,7 @@ impl FaultConfig {
                 used.push("peak_force_n");
                 let f = required(&field("peak_force_n"), self.peak_force_n, &ctx)?;
                 FaultKind::WindGust {
-                    peak_force_n: vec3(&field("peak_force_n"), f)?,
+                    peak_force_n: vec3(&field("peak_force_n"), f, bounds::FORCE_N)?,
                 }
             }
             "neighbour-link-delay" | "neighbour-link-loss" => {
@@ -1165,7 +1169,7 @@ impl FaultConfig {
                 }
                 if self.kind == "neighbour-link-delay" {
                     used.push("delay_s");
-                    let delay = positive(
+                    let delay = bounds::TWIN_DURATION_S.check(
                         &field("delay_s"),
                         required(&field("delay_s"), self.delay_s, &ctx)?,
                     )?;

@@ -37,7 +37,7 @@ impl Proc {
     }
 
     /// Reads stdout lines until one contains `needle`; returns it.
-    fn wait_for_line(&mut self, needle: &str) -> String {
+    pub(crate) fn wait_for_line(&mut self, needle: &str) -> String {
         let out = self.stdout.as_mut().unwrap();
         let mut line = String::new();
         loop {

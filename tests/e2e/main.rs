@@ -34,6 +34,9 @@ mod connect;
 /// Bad scenario files: clear errors naming key and value, exit code 3, never a panic.
 mod bad_input;
 
+/// Every numeric key of the bundled formation config out of its range: exit 3 naming the key.
+mod config_bounds;
+
 /// Damaged recordings (partial reads, no false deviation) and output errors (exit codes).
 mod damage;
 
@@ -56,3 +59,7 @@ mod inputs;
 
 /// `quadtwin live --reference-udp`: the live reference stream.
 mod live_reference;
+
+/// `quadtwin live` under attack, outage and load: foreign datagrams, a spoofed server info,
+/// escape codes in the server's name, a stalled stream, a 2 kHz stream.
+mod live_robust;

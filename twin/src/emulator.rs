@@ -43,6 +43,47 @@ pub struct EmulatorOptions {
     /// Stream only the frames from this flight time on, s (a monitor joining mid-flight: the
     /// flight is simulated from its start, the earlier frames are not sent).
     pub skip_s: f64,
+    /// Stop streaming for a while (Motive paused, a cable pulled): the frames captured in
+    /// `[at_s, at_s + for_s)` of flight time are simulated but not sent.
+    pub pause: Option<Pause>,
+}
+
+/// A stretch of the flight the emulator does not stream, s of flight time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pause {
+    /// Flight time of the first frame not sent, s.
+    pub at_s: f64,
+    /// How long no frame is sent, s of flight time (÷ `speed` on the wall clock).
+    pub for_s: f64,
+}
+
+impl EmulatorOptions {
+    /// Checks the options' numbers, naming the command-line option at fault.
+    pub fn validate(&self) -> anyhow::Result<()> {
+        anyhow::ensure!(
+            self.speed.is_finite() && self.speed > 0.0,
+            "--speed {}: must be > 0",
+            self.speed
+        );
+        anyhow::ensure!(
+            self.skip_s.is_finite() && self.skip_s >= 0.0,
+            "--skip-s {}: must be ≥ 0",
+            self.skip_s
+        );
+        if let Some(p) = self.pause {
+            anyhow::ensure!(
+                p.at_s.is_finite() && p.at_s >= 0.0,
+                "--pause-at-s {}: must be ≥ 0",
+                p.at_s
+            );
+            anyhow::ensure!(
+                p.for_s.is_finite() && p.for_s > 0.0,
+                "--pause-s {}: must be > 0",
+                p.for_s
+            );
+        }
+        Ok(())
+    }
 }
 
 /// What the emulator sent.
@@ -50,6 +91,8 @@ pub struct EmulatorOptions {
 pub struct EmulatorSummary {
     /// Frames of data handed to the server (before packet faults).
     pub frames: u64,
+    /// Frames not sent because of [`EmulatorOptions::pause`].
+    pub paused_frames: u64,
     /// Flight time streamed, s.
     pub duration_s: f64,
     /// The server's counters (clients, requests, packets dropped or damaged on purpose).
@@ -130,11 +173,7 @@ pub async fn serve(
     options: EmulatorOptions,
     ready: impl FnOnce(SocketAddr),
 ) -> anyhow::Result<EmulatorSummary> {
-    anyhow::ensure!(
-        options.speed.is_finite() && options.speed > 0.0,
-        "--speed {}: must be > 0",
-        options.speed
-    );
+    options.validate()?;
     let clock_hz = options.server.clock_hz;
     let mut server = EmulatorServer::bind(options.server.clone(), rigid_bodies(&scenario))
         .await
@@ -156,7 +195,14 @@ pub async fn serve(
     let mut summary = EmulatorSummary::default();
     let started = tokio::time::Instant::now();
     while let Some(frame) = sim.next_frame() {
-        if frame.mocap.capture_time_s < options.skip_s {
+        let t_s = frame.mocap.capture_time_s;
+        if t_s < options.skip_s {
+            continue;
+        }
+        if let Some(p) = options.pause
+            && (p.at_s..p.at_s + p.for_s).contains(&t_s)
+        {
+            summary.paused_frames += 1;
             continue;
         }
         let streamed_s = (frame.mocap.delivery_time_s - options.skip_s).max(0.0);

@@ -203,6 +203,12 @@ struct NatNetServeArgs {
     /// a monitor that joins mid-flight.
     #[arg(long, default_value_t = 0.0)]
     skip_s: f64,
+    /// Stop streaming at this flight time, s (Motive paused; with --pause-s).
+    #[arg(long, requires = "pause_s")]
+    pause_at_s: Option<f64>,
+    /// ... for this long, s of flight time: the frames captured meanwhile are not sent.
+    #[arg(long, requires = "pause_at_s")]
+    pause_s: Option<f64>,
     /// Packet faults: probability that a frame datagram is lost.
     #[arg(long, default_value_t = 0.0)]
     loss: f64,
@@ -691,18 +697,6 @@ fn serve_natnet(
         garbage: args.garbage,
         seed: args.fault_seed,
     };
-    if !(args.speed.is_finite() && args.speed > 0.0) {
-        return Err(input(anyhow::anyhow!(
-            "--speed {}: must be > 0",
-            args.speed
-        )));
-    }
-    if !(args.skip_s.is_finite() && args.skip_s >= 0.0) {
-        return Err(input(anyhow::anyhow!(
-            "--skip-s {}: must be ≥ 0",
-            args.skip_s
-        )));
-    }
     for (name, p) in [
         ("--loss", faults.loss),
         ("--duplicate", faults.duplicate),
@@ -745,7 +739,12 @@ fn serve_natnet(
         wait_for_client_s: (args.wait_for_client_s > 0.0).then_some(args.wait_for_client_s),
         reference_to: args.reference_udp_to,
         skip_s: args.skip_s,
+        pause: args
+            .pause_at_s
+            .zip(args.pause_s)
+            .map(|(at_s, for_s)| emulator::Pause { at_s, for_s }),
     };
+    options.validate().map_err(input)?;
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
@@ -771,6 +770,7 @@ fn serve_natnet(
     let s = &summary.server;
     let json = serde_json::json!({
         "frames": summary.frames,
+        "paused_frames": summary.paused_frames,
         "duration_s": summary.duration_s,
         "datagrams_sent": s.frame_datagrams_sent,
         "dropped": s.dropped,

@@ -68,6 +68,11 @@ impl TwinSink for Fanout<'_> {
     fn onboard(&mut self, sample: &OnboardSample) -> anyhow::Result<()> {
         self.0.iter_mut().try_for_each(|s| s.onboard(sample))
     }
+    fn monitor_note(&mut self, time_s: f64, text: &str, warning: bool) -> anyhow::Result<()> {
+        self.0
+            .iter_mut()
+            .try_for_each(|s| s.monitor_note(time_s, text, warning))
+    }
 }
 
 /// What a replay read and skipped.

@@ -37,6 +37,7 @@
 //! | `plots/<drone>/disturbance_n` | Scalars | per frame | \|estimated external force\|, N |
 //! | `plots/formation/distance` | Scalars × edges | per frame | distance between the drones of each edge, in `TwinSetup::edges` order, m |
 //! | `events` | TextLog | at each event's start | `TwinEvent::describe`; deviation and disturbance WARN, mocap INFO |
+//! | `monitor` | TextLog | live only: when the stream stalls (WARN) and resumes (INFO) | the terminal's line |
 //! | `judging` | TextLog | when a drone starts or stops being judged | INFO, see [`crate::rerun_judging`] |
 //! | `config` | TextDocument | static | the config TOML and the formation report (G, eigenvalues), markdown |
 //!
@@ -317,6 +318,22 @@ impl TwinSink for RerunSink {
             "events",
             layout.times(&[start_s]),
             text_log.columns_of_unit_batches()?,
+        )?;
+        Ok(())
+    }
+
+    fn monitor_note(&mut self, time_s: f64, text: &str, warning: bool) -> anyhow::Result<()> {
+        let layout = self
+            .layout
+            .as_ref()
+            .ok_or_else(|| anyhow!("monitor note before setup"))?;
+        let level = if warning { "WARN" } else { "INFO" };
+        self.rec()?.send_columns(
+            "monitor",
+            layout.times(&[time_s]),
+            TextLog::new(text)
+                .with_level(level)
+                .columns_of_unit_batches()?,
         )?;
         Ok(())
     }

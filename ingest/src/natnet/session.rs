@@ -440,8 +440,9 @@ impl Session {
     /// counted in [`ClientStats`].
     pub fn handle_datagram(&mut self, from: SocketAddr, bytes: &[u8], now_ns: u64) {
         self.stats.datagrams_received += 1;
-        match self.source.admit(from, bytes) {
-            source::Source::Server => {}
+        let candidate = match self.source.admit(from, bytes) {
+            source::Source::Server => false,
+            source::Source::FrameCandidate => true,
             source::Source::ForeignIp => {
                 self.stats.foreign_datagrams += 1;
                 return;
@@ -450,8 +451,10 @@ impl Session {
                 self.stats.foreign_port_datagrams += 1;
                 return;
             }
+        };
+        if !candidate {
+            self.last_rx_ns = self.last_rx_ns.max(now_ns);
         }
-        self.last_rx_ns = self.last_rx_ns.max(now_ns);
         let version = match self.state {
             State::Connected { version } => version,
             // Until NAT_SERVERINFO only version-independent messages matter; a frame cannot be
@@ -465,6 +468,13 @@ impl Session {
             }
         };
         match parse(bytes, version) {
+            Ok(message @ Message::FrameOfData(_)) if candidate => {
+                self.source.pin_frame_port(from.port());
+                self.last_rx_ns = self.last_rx_ns.max(now_ns);
+                self.handle_message(message, now_ns);
+            }
+            // Not a frame from another port: not the server's.
+            _ if candidate => self.stats.foreign_port_datagrams += 1,
             Ok(message) => self.handle_message(message, now_ns),
             Err(e) => self.stats.decode_errors.count(&e),
         }

@@ -481,6 +481,55 @@ fn a_requested_bitstream_is_asked_for_and_used_once_accepted() {
 }
 
 #[test]
+fn random_datagrams_before_the_first_frame_do_not_take_the_frame_port() {
+    use rand::{Rng, SeedableRng};
+    let mut s = connected(SessionConfig::new(Ipv4Addr::LOCALHOST), Version::V4_1);
+    let attacker = SocketAddr::from((Ipv4Addr::LOCALHOST, 40_002));
+    // Before the server's first frame: random bytes with a frame's message id do not decode as
+    // a frame, so they pin nothing and are dropped as foreign.
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(14);
+    for _ in 0..1000 {
+        let len = rng.random_range(2..300);
+        let mut bytes: Vec<u8> = (0..len).map(|_| rng.random()).collect();
+        bytes[..2].copy_from_slice(&7u16.to_le_bytes());
+        s.handle_datagram(attacker, &bytes, 30 * MS);
+    }
+    assert_eq!(s.stats().foreign_port_datagrams, 1000);
+    assert_eq!(s.stats().decode_errors.total(), 0);
+    // A forged frame that decodes pins the attacker's port, until the server's own frame from
+    // the command port takes it back.
+    s.handle_datagram(
+        attacker,
+        &frame_bytes(1, &[1, 2], 0, Version::V4_1),
+        31 * MS,
+    );
+    s.handle_datagram(
+        server(),
+        &frame_bytes(2, &[1, 2], 0, Version::V4_1),
+        32 * MS,
+    );
+    s.handle_datagram(
+        attacker,
+        &frame_bytes(3, &[1, 2], 0, Version::V4_1),
+        33 * MS,
+    );
+    assert_eq!(s.stats().foreign_port_datagrams, 1001);
+    s.handle_datagram(
+        server(),
+        &frame_bytes(3, &[1, 2], 0, Version::V4_1),
+        34 * MS,
+    );
+    let numbers: Vec<i32> = events(&mut s)
+        .iter()
+        .filter_map(|e| match e {
+            ClientEvent::Frame(f) => Some(f.frame_number),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(numbers, [1, 2, 3]);
+}
+
+#[test]
 fn a_spoofed_server_info_and_100_000_random_datagrams_from_another_port_change_nothing() {
     use rand::{Rng, SeedableRng};
     let mut s = connected(SessionConfig::new(Ipv4Addr::LOCALHOST), Version::V4_1);

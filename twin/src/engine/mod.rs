@@ -84,45 +84,17 @@ pub struct TwinParams {
 impl TwinParams {
     /// Validates the `[twin]` section (time source and up axis are the reader's business).
     pub fn from_section(t: &TwinSection) -> Result<Self, ModelError> {
-        let positive = |key: &str, v: f64| -> Result<f64, ModelError> {
-            if !v.is_finite() {
-                Err(ModelError::NotFinite {
-                    key: format!("twin.{key}"),
-                    value: v,
-                })
-            } else if v <= 0.0 {
-                Err(ModelError::NotPositive {
-                    key: format!("twin.{key}"),
-                    value: v,
-                })
-            } else {
-                Ok(v)
-            }
-        };
-        let non_negative = |key: &str, v: f64| -> Result<f64, ModelError> {
-            if v.is_finite() && v >= 0.0 {
-                Ok(v)
-            } else {
-                Err(ModelError::OutOfRange {
-                    key: format!("twin.{key}"),
-                    value: v,
-                    range: "[0, ∞)".into(),
-                })
-            }
-        };
         let latency_s = bounds::LATENCY_S.check("twin.latency_s", t.latency_s)?;
-        let fraction = |key: &str, v: f64| -> Result<f64, ModelError> {
-            let v = positive(key, v)?;
-            if v > 1.0 {
-                return Err(ModelError::OutOfRange {
-                    key: format!("twin.{key}"),
-                    value: v,
-                    range: "(0, 1]".into(),
-                });
-            }
-            Ok(v)
-        };
-        let release_fraction = fraction("release_fraction", t.release_fraction)?;
+        let release_fraction =
+            bounds::FRACTION.check("twin.release_fraction", t.release_fraction)?;
+        if t.dropout_min_frames > bounds::DROPOUT_MIN_FRAMES {
+            return Err(ModelError::OutOfRange {
+                key: "twin.dropout_min_frames".into(),
+                value: f64::from(t.dropout_min_frames),
+                range: format!("[0, {}]", bounds::DROPOUT_MIN_FRAMES),
+            });
+        }
+        let dropout_min_frames = t.dropout_min_frames.max(1);
         Ok(Self {
             latency_s,
             model_rate_hz: bounds::MODEL_RATE_HZ.check("twin.model_rate_hz", t.model_rate_hz)?,
@@ -131,27 +103,29 @@ impl TwinParams {
                 .to_radians(),
             release_fraction,
             persistence_s: bounds::TWIN_DURATION_S.check("twin.persistence_s", t.persistence_s)?,
-            warmup_s: non_negative("warmup_s", t.warmup_s)?,
-            judge_agree_fraction: fraction("judge_agree_fraction", t.judge_agree_fraction)?,
-            judge_agree_s: positive("judge_agree_s", t.judge_agree_s)?,
+            warmup_s: bounds::WARMUP_S.check("twin.warmup_s", t.warmup_s)?,
+            judge_agree_fraction: bounds::FRACTION
+                .check("twin.judge_agree_fraction", t.judge_agree_fraction)?,
+            judge_agree_s: bounds::TWIN_DURATION_S.check("twin.judge_agree_s", t.judge_agree_s)?,
             stale_input_s: t
                 .stale_input_s
-                .map(|v| positive("stale_input_s", v))
+                .map(|v| bounds::TWIN_DURATION_S.check("twin.stale_input_s", v))
                 .transpose()?,
-            glitch_speed_m_s: positive("glitch_speed_m_s", t.glitch_speed_m_s)?,
-            glitch_min_jump_m: positive("glitch_min_jump_m", t.glitch_min_jump_m)?,
-            dropout_min_frames: t.dropout_min_frames.max(1),
+            glitch_speed_m_s: bounds::GLITCH_SPEED_M_S
+                .check("twin.glitch_speed_m_s", t.glitch_speed_m_s)?,
+            glitch_min_jump_m: bounds::GLITCH_MIN_JUMP_M
+                .check("twin.glitch_min_jump_m", t.glitch_min_jump_m)?,
+            dropout_min_frames,
             tracking_loss_s: bounds::TWIN_DURATION_S
                 .check("twin.tracking_loss_s", t.tracking_loss_s)?,
-            disturbance_threshold_n: positive(
-                "disturbance_threshold_n",
-                t.disturbance_threshold_n,
-            )?,
-            disturbance_persistence_s: positive(
-                "disturbance_persistence_s",
+            disturbance_threshold_n: bounds::DISTURBANCE_THRESHOLD_N
+                .check("twin.disturbance_threshold_n", t.disturbance_threshold_n)?,
+            disturbance_persistence_s: bounds::TWIN_DURATION_S.check(
+                "twin.disturbance_persistence_s",
                 t.disturbance_persistence_s,
             )?,
-            disturbance_window_s: positive("disturbance_window_s", t.disturbance_window_s)?,
+            disturbance_window_s: bounds::TWIN_DURATION_S
+                .check("twin.disturbance_window_s", t.disturbance_window_s)?,
         })
     }
 }
@@ -343,6 +317,11 @@ impl Engine {
     /// at the first frame; to be called before the first frame.
     pub fn set_time_origin(&mut self, origin_ns: u64) {
         self.first_ns.get_or_insert(origin_ns);
+    }
+
+    /// Flight time of the last frame processed, s.
+    pub fn last_frame_s(&self) -> Option<f64> {
+        self.last_frame_s
     }
 
     /// The static facts sinks need; `config_toml` and `formation_report` are passed through.

@@ -346,4 +346,10 @@ pub trait TwinSink {
         let _ = sample;
         Ok(())
     }
+    /// A live monitor's note that is no [`TwinEvent`] (the stream stalled, or resumed), at
+    /// flight time `time_s`; `warning` for an alert. Ignored unless a sink wants them.
+    fn monitor_note(&mut self, time_s: f64, text: &str, warning: bool) -> anyhow::Result<()> {
+        let _ = (time_s, text, warning);
+        Ok(())
+    }
 }

@@ -27,7 +27,7 @@ pub mod metrics;
 pub mod offload;
 pub mod recorder;
 pub mod reference;
-mod stall;
+pub mod stall;
 
 use std::collections::{BTreeMap, VecDeque};
 use std::io::{IsTerminal as _, Write};
@@ -96,6 +96,8 @@ pub struct LiveSessionReport {
     pub rerun_frames_skipped: u64,
     /// Times no frame came for `tracking_loss_s` after frames had come ("stream stalled").
     pub stream_stalls: u64,
+    /// Each stall: the flight time of the frame before it and how long it lasted.
+    pub stream_stall_intervals: Vec<stall::Stall>,
     /// The reference stream, with `--reference-udp`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub reference: Option<ReferenceStreamReport>,
@@ -139,6 +141,8 @@ struct Network {
     dropped: u64,
     /// The "stream stalled" alert.
     stall: stall::StallWatch,
+    /// Stall alerts and recoveries not yet given to the sinks (text, whether an alert).
+    stall_notes: Vec<(String, bool)>,
     /// The live reference stream (`--reference-udp`), and its samples mapped to twin time
     /// and recorded, waiting for the twin.
     reference: Option<ReferenceReceiver>,
@@ -164,7 +168,8 @@ impl Network {
                 let now = Instant::now();
                 let received = now.checked_sub(Duration::from_nanos(waited)).unwrap_or(now);
                 if let Some(resumed) = self.stall.frame(now) {
-                    notes.push(resumed);
+                    notes.push(resumed.clone());
+                    self.stall_notes.push((resumed, false));
                 }
                 let wall = frame.received_ns;
                 let Some(assembled) = self.assembler.accept(&frame, wall) else {
@@ -372,6 +377,7 @@ pub fn run(
         capacity: options.queue_frames.max(1),
         dropped: 0,
         stall: stall::StallWatch::new(config.params.tracking_loss_s),
+        stall_notes: Vec::new(),
         reference: None,
         reference_ready: VecDeque::new(),
         last_frame_ns: 0,
@@ -415,8 +421,11 @@ pub fn run(
             Some((address, _)) => Some(ReferenceReceiver::bind(address).await?),
             None => None,
         };
+        let local = client
+            .local_command_addr()
+            .map_or_else(|_| "?".to_owned(), |a| a.to_string());
         let mut notes = vec![format!(
-            "connecting to NatNet server {}:{} ({})",
+            "connecting to NatNet server {}:{} ({}) from {local}",
             client_config.server_ip,
             client_config.command_port,
             describe_transport(client_config)
@@ -467,8 +476,21 @@ pub fn run(
             if let Err(e) = processed {
                 break Err(e);
             }
-            if let Some(alert) = network.stall.check(Instant::now()) {
-                notes.push(alert);
+            let last_frame_s = twin.engine.last_frame_s().unwrap_or(0.0);
+            if let Some(alert) = network.stall.check(Instant::now(), last_frame_s) {
+                notes.push(alert.clone());
+                network.stall_notes.push((alert, true));
+            }
+            if twin.set_up {
+                let given = network
+                    .stall_notes
+                    .drain(..)
+                    .try_for_each(|(text, warning)| {
+                        sink.monitor_note(last_frame_s, &text, warning)
+                    });
+                if let Err(e) = given {
+                    break Err(e);
+                }
             }
             twin.update_status(&network.counts_text());
         };
@@ -557,7 +579,8 @@ fn finish(
         meter: twin.session.summary(),
         poses_recorded,
         connections: client.connects,
-        stream_stalls: network.stall.stalls,
+        stream_stalls: network.stall.stalls.len() as u64,
+        stream_stall_intervals: network.stall.stalls.clone(),
         rerun_frames_skipped: 0,
         reference: None,
     })
@@ -771,7 +794,7 @@ pub fn session_table(report: &LiveSessionReport) -> String {
     }
     let c = &report.client;
     out.push_str(&format!(
-        "NatNet {}: {} datagrams, {} decode errors, {} duplicate and {} out-of-order frames, {} from other hosts\n",
+        "NatNet {}: {} datagrams, {} decode errors, {} duplicate and {} out-of-order frames, {} from other hosts and {} from other ports of the server dropped, {} contradicting server infos ignored\n",
         c.stats
             .version
             .map_or_else(|| "?".to_owned(), |v| v.to_string()),
@@ -779,7 +802,9 @@ pub fn session_table(report: &LiveSessionReport) -> String {
         c.decode_errors_total,
         c.stats.duplicate_frames,
         c.stats.out_of_order_frames,
-        c.stats.foreign_datagrams
+        c.stats.foreign_datagrams,
+        c.stats.foreign_port_datagrams,
+        c.stats.contradicting_server_info
     ));
     out
 }
@@ -817,6 +842,7 @@ mod tests {
             capacity: 3,
             dropped: 0,
             stall: stall::StallWatch::new(0.5),
+            stall_notes: Vec::new(),
             reference: None,
             reference_ready: VecDeque::new(),
             last_frame_ns: 0,

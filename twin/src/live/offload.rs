@@ -36,6 +36,7 @@ enum Message {
     Frame(Box<TwinFrame>),
     Event(TwinEvent),
     Onboard(OnboardSample),
+    Note(f64, String, bool),
 }
 
 /// Runs an inner [`TwinSink`] on a thread of its own.
@@ -147,6 +148,7 @@ fn work(
             }
             Message::Event(event) => inner.event(&event)?,
             Message::Onboard(sample) => inner.onboard(&sample)?,
+            Message::Note(time_s, text, warning) => inner.monitor_note(time_s, &text, warning)?,
         }
     }
     inner.finish()
@@ -178,6 +180,9 @@ impl TwinSink for OffloadedSink {
     }
     fn onboard(&mut self, sample: &OnboardSample) -> anyhow::Result<()> {
         self.send(Message::Onboard(*sample))
+    }
+    fn monitor_note(&mut self, time_s: f64, text: &str, warning: bool) -> anyhow::Result<()> {
+        self.send(Message::Note(time_s, text.to_owned(), warning))
     }
     fn finish(&mut self) -> anyhow::Result<()> {
         self.join()
