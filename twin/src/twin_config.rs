@@ -47,6 +47,8 @@ pub struct ReferenceChannel {
 
 /// Default `reference.window_s` of a recorded reference, s.
 pub const DEFAULT_REFERENCE_WINDOW_S: f64 = 0.05;
+/// Largest `reference.window_s` accepted, s.
+pub const MAX_REFERENCE_WINDOW_S: f64 = 60.0;
 
 /// Loads `path`, or the built-in paper-circle config when `None`.
 pub fn load(path: Option<&Path>) -> anyhow::Result<TwinConfig> {
@@ -174,6 +176,11 @@ fn reference_channel(
     let window_s = r.window_s.unwrap_or(DEFAULT_REFERENCE_WINDOW_S);
     if !(window_s.is_finite() && window_s > 0.0) {
         anyhow::bail!("{origin}: reference.window_s = {window_s}: must be > 0");
+    }
+    if window_s > MAX_REFERENCE_WINDOW_S {
+        anyhow::bail!(
+            "{origin}: reference.window_s = {window_s}: must be in (0, {MAX_REFERENCE_WINDOW_S}]"
+        );
     }
     config.reference = ReferenceConfig::fixed([0.0, 0.0]);
     Ok(Some(ReferenceChannel { topic, window_s }))

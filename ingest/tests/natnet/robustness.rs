@@ -1,6 +1,6 @@
 //! Never panic: random bytes, random payloads behind a valid header, every truncation and
 //! byte flips of valid datagrams, for every version, through `parse` and `Session`.
-//! (The same in a libFuzzer target: ingest/fuzz, scripts/fuzz-natnet.sh.)
+//! (The same in a libFuzzer target: ingest/fuzz, scripts/fuzz.sh natnet_parse.)
 
 use std::net::{Ipv4Addr, SocketAddr};
 
