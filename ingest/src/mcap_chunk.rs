@@ -184,6 +184,28 @@ fn zstd_prefix(data: &[u8], size: usize) -> (Vec<u8>, String) {
     (out, error)
 }
 
+/// Why no record starts at a chunk byte.
+#[derive(Debug, Clone, Copy)]
+enum BadFrame {
+    /// Fewer bytes than a record prefix are left.
+    Short { pos: usize, left: usize },
+    /// The record's length runs past the chunk's end.
+    TooLong { pos: usize, len: u64, room: usize },
+}
+
+impl BadFrame {
+    fn describe(self) -> String {
+        match self {
+            Self::Short { pos, left } => {
+                format!("{left} bytes left at chunk byte {pos}, a record needs at least 9")
+            }
+            Self::TooLong { pos, len, room } => {
+                format!("record at chunk byte {pos} claims {len} bytes, {room} remain")
+            }
+        }
+    }
+}
+
 impl OpenChunk {
     /// The next record; `declared(channel_id)` says whether a channel is known (a message
     /// found by scanning must be on one).
@@ -204,7 +226,7 @@ impl OpenChunk {
                     ChunkStep::Other
                 }
             }
-            Err(reason) => self.resync(reason, &declared),
+            Err(bad) => self.resync(bad.describe(), &declared),
         }
     }
 
@@ -219,14 +241,16 @@ impl OpenChunk {
         ChunkStep::Unread { from, to, reason }
     }
 
-    /// The opcode and body length of the record at `pos`, if its length fits the chunk.
-    fn frame(&self, pos: usize) -> std::result::Result<(u8, usize), String> {
+    /// The opcode and body length of the record at `pos`, if its length fits the chunk. The
+    /// error says why in words only when asked ([`BadFrame::describe`]): the resync scan calls
+    /// this at every byte of a damaged stretch.
+    fn frame(&self, pos: usize) -> std::result::Result<(u8, usize), BadFrame> {
         let rest = &self.data[pos..];
         if rest.len() < RECORD_PREFIX_LEN as usize {
-            return Err(format!(
-                "{} bytes left at chunk byte {pos}, a record needs at least 9",
-                rest.len()
-            ));
+            return Err(BadFrame::Short {
+                pos,
+                left: rest.len(),
+            });
         }
         let len = u64_at(rest, 1);
         let room = rest.len() - RECORD_PREFIX_LEN as usize;
@@ -234,7 +258,7 @@ impl OpenChunk {
             .ok()
             .filter(|len| *len <= room)
             .map(|len| (rest[0], len))
-            .ok_or_else(|| format!("record at chunk byte {pos} claims {len} bytes, {room} remain"))
+            .ok_or(BadFrame::TooLong { pos, len, room })
     }
 
     /// Whether a well-framed schema, channel or message record (a message on a declared

@@ -266,6 +266,7 @@ fn a_2_khz_stream_is_assembled_frame_by_frame_and_its_recording_replays_every_fr
     assert_eq!(assembly["clock_jumps"], 0, "{assembly:#}");
     assert_eq!(assembly["frame_number_gaps"], 0, "{assembly:#}");
     assert_eq!(assembly["duplicate_poses"], 0, "{assembly:#}");
+    assert_eq!(assembly["coarse_stamps"], 0, "{assembly:#}");
 
     let (_, replayed) = replay_report(&raw, &[]);
     assert_eq!(replayed["frames"], sent, "{:#}", replayed["input_skips"]);

@@ -14,8 +14,9 @@ use quadtwin_ingest::{
     read_summary,
 };
 
-/// Small enough that a declared huge record is refused without allocating it.
-const MAX_RECORD_BYTES: usize = 4 << 20;
+/// Small enough that a declared huge record is refused without allocating it (the inputs are
+/// at most 16 KiB; their chunks decompress to less than this), and executions stay fast.
+const MAX_RECORD_BYTES: usize = 1 << 16;
 
 fn options(time_source: TimeSource) -> ReaderOptions {
     ReaderOptions {

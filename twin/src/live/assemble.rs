@@ -11,7 +11,11 @@
 //! with a higher frame number, back more than [`RESTART_BACKWARD_S`], or forward more than
 //! [`MAX_FORWARD_JUMP_S`] in one frame is a clock jump: the mapping is re-based so that twin
 //! time goes on one frame period after the last frame, and the jump is counted. Otherwise a
-//! frame that does not advance time is late (a duplicate or reordered datagram) and dropped.
+//! frame that does not advance time is late (a duplicate or reordered datagram) and dropped —
+//! unless it carries the next frame number: then the stream's clock is coarser than its rate
+//! (stamps quantized, a 2 kHz stream stamped in ms) and the frame is new, kept
+//! [`COARSE_STAMP_STEP_S`] after the previous one, the mapping unchanged. Duplicates and
+//! reordered datagrams by frame number are already dropped by the NatNet session.
 
 use std::collections::{BTreeMap, HashMap};
 
@@ -24,6 +28,8 @@ use crate::engine::MeasuredPose;
 pub const RESTART_BACKWARD_S: f64 = 1.0;
 /// A forward step larger than this between consecutive frame numbers is a clock jump, s.
 pub const MAX_FORWARD_JUMP_S: f64 = 5.0;
+/// Where a frame with the next number but no later stamp is put after the previous one, s.
+pub const COARSE_STAMP_STEP_S: f64 = 1e-6;
 
 /// One frame ready for the twin.
 #[derive(Debug, Clone, PartialEq)]
@@ -51,6 +57,9 @@ pub struct AssemblyCounts {
     pub clock_jumps: u64,
     /// Frames dropped because their timestamp was not a finite number.
     pub bad_timestamps: u64,
+    /// Frames with the next frame number whose stamp did not advance (within a frame period),
+    /// kept just after the previous frame.
+    pub coarse_stamps: u64,
     /// Poses with the tracking-valid flag clear (treated as missing).
     pub untracked_poses: u64,
     /// A second pose of one drone in a frame (ignored).
@@ -126,11 +135,15 @@ impl FrameAssembler {
         if let Some((last_number, last_s)) = self.last {
             let dt = mapped_s - last_s;
             let next_number = frame.frame_number == last_number.wrapping_add(1);
-            let jump = (dt <= 0.0
-                && (frame.frame_number > last_number || dt < -RESTART_BACKWARD_S))
-                || (dt > MAX_FORWARD_JUMP_S && next_number);
-            if jump {
-                let period = self.period_s.unwrap_or(0.01);
+            let period = self.period_s.unwrap_or(0.01);
+            let coarse = next_number && dt <= 0.0 && dt > -period;
+            let jump = !coarse
+                && ((dt <= 0.0 && (frame.frame_number > last_number || dt < -RESTART_BACKWARD_S))
+                    || (dt > MAX_FORWARD_JUMP_S && next_number));
+            if coarse {
+                mapped_s = last_s + COARSE_STAMP_STEP_S;
+                self.counts.coarse_stamps += 1;
+            } else if jump {
                 self.offset_s += last_s + period - mapped_s;
                 mapped_s = last_s + period;
                 self.counts.clock_jumps += 1;
@@ -300,5 +313,29 @@ mod tests {
         assert_eq!(a.counts().clock_jumps, 2);
         assert!(leap.time_ns - next.time_ns < 5_000_000);
         assert_eq!(a.counts().late_frames, 0);
+    }
+
+    #[test]
+    fn a_2_khz_stream_stamped_in_milliseconds_keeps_every_frame_without_drift() {
+        let mut a = assembler();
+        let mut times = Vec::new();
+        for k in 0..2000 {
+            // Frame k at k × 0.5 ms, its stamp rounded down to the millisecond.
+            let stamp_s = (f64::from(k) * 0.5).floor() * 1e-3;
+            let f = a
+                .accept(&frame(k, 100.0 + stamp_s, vec![]), WALL_NS)
+                .unwrap();
+            times.push(f.time_ns);
+        }
+        assert!(times.windows(2).all(|w| w[1] > w[0]), "strictly increasing");
+        let c = a.counts();
+        assert_eq!((c.frames_accepted, c.coarse_stamps), (2000, 1000));
+        assert_eq!((c.late_frames, c.clock_jumps), (0, 0));
+        // No drift: the last frame is where its stamp says (999 ms), plus at most one step.
+        let last_ms = (times[1999] - WALL_NS) as f64 * 1e-6;
+        assert!((last_ms - 999.0).abs() < 0.01, "{last_ms} ms");
+        // A real duplicate (same number) is still late.
+        assert!(a.accept(&frame(1999, 100.999, vec![]), WALL_NS).is_none());
+        assert_eq!(a.counts().late_frames, 1);
     }
 }
