@@ -210,16 +210,7 @@ fn an_rrd_cut_short_as_kill_9_leaves_it_is_recovered_with_rerun_rrd_merge() {
 #[test]
 fn a_2_khz_recording_replays_every_frame() {
     let dir = tempfile::tempdir().unwrap();
-    let scenario = dir.path().join("fast.toml");
-    let base = root().join("data/scenarios/paper-circle.toml");
-    std::fs::write(
-        &scenario,
-        format!(
-            "extends = {:?}\n[sim]\nphysics_rate_hz = 4000.0\n",
-            base.to_str().unwrap()
-        ),
-    )
-    .unwrap();
+    let scenario = fast_physics_scenario(dir.path());
     let flight = dir.path().join("fast.mcap");
     simulate(
         &scenario,

@@ -12,7 +12,9 @@ use quadtwin_ingest::natnet::{Message, ServerInfo, Version, try_encode};
 use serde_json::Value;
 
 use crate::live::{Proc, emulator, emulator_summary, event_keys, live_args, spawn_live, stop_live};
-use crate::support::{assert_rrd_verifies, read_json, replay_report, root, rows, rrd_entities};
+use crate::support::{
+    assert_rrd_verifies, fast_physics_scenario, read_json, replay_report, rows, rrd_entities,
+};
 
 /// Random datagrams sent from the foreign socket.
 const RANDOM_DATAGRAMS: u64 = 100_000;
@@ -225,16 +227,7 @@ fn a_stalled_stream_raises_the_alert_and_its_recovery_in_terminal_report_and_rer
 #[test]
 fn a_2_khz_stream_is_assembled_frame_by_frame_and_its_recording_replays_every_frame() {
     let dir = tempfile::tempdir().unwrap();
-    let scenario = dir.path().join("fast.toml");
-    let base = root().join("data/scenarios/paper-circle.toml");
-    std::fs::write(
-        &scenario,
-        format!(
-            "extends = {:?}\n[sim]\nphysics_rate_hz = 4000.0\n",
-            base.to_str().unwrap()
-        ),
-    )
-    .unwrap();
+    let scenario = fast_physics_scenario(dir.path());
     let (emu, port) = emulator(
         scenario.to_str().unwrap(),
         &[

@@ -10,6 +10,21 @@ pub fn scenario(name: &str) -> PathBuf {
     root().join("data/scenarios").join(name)
 }
 
+/// The paper's circle with 4 kHz physics (for mocap at 2 kHz), written in `dir`.
+pub fn fast_physics_scenario(dir: &Path) -> PathBuf {
+    let scenario = dir.join("fast.toml");
+    let base = root().join("data/scenarios/paper-circle.toml");
+    std::fs::write(
+        &scenario,
+        format!(
+            "extends = {:?}\n[sim]\nphysics_rate_hz = 4000.0\n",
+            base.to_str().unwrap()
+        ),
+    )
+    .unwrap();
+    scenario
+}
+
 /// The `quadtwin` binary built by `cargo test --workspace` next to this test executable
 /// (override with `QUADTWIN_BIN`).
 pub fn quadtwin_bin() -> PathBuf {

@@ -63,6 +63,17 @@ fn events(session: &mut Session) -> Vec<ClientEvent> {
     std::iter::from_fn(|| session.poll_event()).collect()
 }
 
+/// The frame numbers of the frames the session emitted since the last poll.
+fn emitted_frame_numbers(session: &mut Session) -> Vec<i32> {
+    events(session)
+        .into_iter()
+        .filter_map(|e| match e {
+            ClientEvent::Frame(f) => Some(f.frame_number),
+            _ => None,
+        })
+        .collect()
+}
+
 fn count(messages: &[Message], wanted: fn(&Message) -> bool) -> usize {
     messages.iter().filter(|m| wanted(m)).count()
 }
@@ -335,14 +346,7 @@ fn duplicates_stale_frames_and_gaps_are_counted() {
             i as u64 * MS,
         );
     }
-    let emitted: Vec<i32> = events(&mut s)
-        .into_iter()
-        .filter_map(|e| match e {
-            ClientEvent::Frame(f) => Some(f.frame_number),
-            _ => None,
-        })
-        .collect();
-    assert_eq!(emitted, [10, 11, 13, 14, 20, 21]);
+    assert_eq!(emitted_frame_numbers(&mut s), [10, 11, 13, 14, 20, 21]);
     let st = s.stats();
     assert_eq!(st.duplicate_frames, 1);
     assert_eq!(st.out_of_order_frames, 2);
@@ -519,14 +523,7 @@ fn random_datagrams_before_the_first_frame_do_not_take_the_frame_port() {
         &frame_bytes(3, &[1, 2], 0, Version::V4_1),
         34 * MS,
     );
-    let numbers: Vec<i32> = events(&mut s)
-        .iter()
-        .filter_map(|e| match e {
-            ClientEvent::Frame(f) => Some(f.frame_number),
-            _ => None,
-        })
-        .collect();
-    assert_eq!(numbers, [1, 2, 3]);
+    assert_eq!(emitted_frame_numbers(&mut s), [1, 2, 3]);
 }
 
 #[test]
