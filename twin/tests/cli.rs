@@ -67,7 +67,7 @@ fn bad_live_and_emulator_options_are_usage_or_input_errors_naming_the_option() {
         env!("CARGO_MANIFEST_DIR"),
         "/../data/scenarios/paper-circle.toml"
     );
-    let cases: [(&[&str], i32, &str); 6] = [
+    let cases: [(&[&str], i32, &str); 8] = [
         (&["live", "--bitstream", "5.0"], 2, "3.0, 3.1, 4.0 and 4.1"),
         (&["live", "--up-axis", "x"], 2, "expected y or z"),
         (&["live", "--server", "motive.local"], 2, "--server"),
@@ -81,6 +81,24 @@ fn bad_live_and_emulator_options_are_usage_or_input_errors_naming_the_option() {
             &["sim", circle, "--natnet-serve", "--speed", "0"],
             3,
             "--speed 0",
+        ),
+        (
+            &[
+                "sim",
+                circle,
+                "--natnet-serve",
+                "--pause-at-s",
+                "2",
+                "--pause-s",
+                "0",
+            ],
+            3,
+            "--pause-s 0",
+        ),
+        (
+            &["sim", circle, "--natnet-serve", "--pause-at-s", "2"],
+            2,
+            "--pause-s",
         ),
     ];
     for (args, code, needle) in cases {
