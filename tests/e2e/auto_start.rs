@@ -91,7 +91,7 @@ fn replay_finds_a_start_7_3_s_into_the_recording_within_a_frame_its_uncertainty_
     assert_eq!(false_alarms(report), Vec::<Value>::new(), "{a:#}");
     // The viewer's event log says so, at the time of the estimate (Rerun's own reader).
     let entities = rrd_entities(&flight().rrd);
-    let log = entities["/events"]["text_log"].as_array().unwrap();
+    let log = entities["/events/judging"]["text_log"].as_array().unwrap();
     let line = log
         .iter()
         .find(|e| {

@@ -63,6 +63,17 @@ fn events(session: &mut Session) -> Vec<ClientEvent> {
     std::iter::from_fn(|| session.poll_event()).collect()
 }
 
+/// The frame numbers of the frames the session emitted since the last poll.
+fn emitted_frame_numbers(session: &mut Session) -> Vec<i32> {
+    events(session)
+        .into_iter()
+        .filter_map(|e| match e {
+            ClientEvent::Frame(f) => Some(f.frame_number),
+            _ => None,
+        })
+        .collect()
+}
+
 fn count(messages: &[Message], wanted: fn(&Message) -> bool) -> usize {
     messages.iter().filter(|m| wanted(m)).count()
 }
@@ -335,14 +346,7 @@ fn duplicates_stale_frames_and_gaps_are_counted() {
             i as u64 * MS,
         );
     }
-    let emitted: Vec<i32> = events(&mut s)
-        .into_iter()
-        .filter_map(|e| match e {
-            ClientEvent::Frame(f) => Some(f.frame_number),
-            _ => None,
-        })
-        .collect();
-    assert_eq!(emitted, [10, 11, 13, 14, 20, 21]);
+    assert_eq!(emitted_frame_numbers(&mut s), [10, 11, 13, 14, 20, 21]);
     let st = s.stats();
     assert_eq!(st.duplicate_frames, 1);
     assert_eq!(st.out_of_order_frames, 2);
@@ -478,6 +482,48 @@ fn a_requested_bitstream_is_asked_for_and_used_once_accepted() {
     s.handle_datagram(server(), &modeldef(&[("uav1", 1)], Version::V3_1), 3 * MS);
     s.handle_datagram(server(), &frame_bytes(1, &[1], 0, Version::V3_1), 4 * MS);
     assert!(matches!(events(&mut s).last(), Some(ClientEvent::Frame(_))));
+}
+
+#[test]
+fn random_datagrams_before_the_first_frame_do_not_take_the_frame_port() {
+    use rand::{Rng, SeedableRng};
+    let mut s = connected(SessionConfig::new(Ipv4Addr::LOCALHOST), Version::V4_1);
+    let attacker = SocketAddr::from((Ipv4Addr::LOCALHOST, 40_002));
+    // Before the server's first frame: random bytes with a frame's message id do not decode as
+    // a frame, so they pin nothing and are dropped as foreign.
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(14);
+    for _ in 0..1000 {
+        let len = rng.random_range(2..300);
+        let mut bytes: Vec<u8> = (0..len).map(|_| rng.random()).collect();
+        bytes[..2].copy_from_slice(&7u16.to_le_bytes());
+        s.handle_datagram(attacker, &bytes, 30 * MS);
+    }
+    assert_eq!(s.stats().foreign_port_datagrams, 1000);
+    assert_eq!(s.stats().decode_errors.total(), 0);
+    // A forged frame that decodes pins the attacker's port, until the server's own frame from
+    // the command port takes it back.
+    s.handle_datagram(
+        attacker,
+        &frame_bytes(1, &[1, 2], 0, Version::V4_1),
+        31 * MS,
+    );
+    s.handle_datagram(
+        server(),
+        &frame_bytes(2, &[1, 2], 0, Version::V4_1),
+        32 * MS,
+    );
+    s.handle_datagram(
+        attacker,
+        &frame_bytes(3, &[1, 2], 0, Version::V4_1),
+        33 * MS,
+    );
+    assert_eq!(s.stats().foreign_port_datagrams, 1001);
+    s.handle_datagram(
+        server(),
+        &frame_bytes(3, &[1, 2], 0, Version::V4_1),
+        34 * MS,
+    );
+    assert_eq!(emitted_frame_numbers(&mut s), [1, 2, 3]);
 }
 
 #[test]

@@ -37,6 +37,7 @@ enum Message {
     Event(TwinEvent),
     Onboard(OnboardSample),
     Aligned(crate::align::AlignmentReport),
+    Note(f64, String, bool),
 }
 
 /// Runs an inner [`TwinSink`] on a thread of its own.
@@ -149,6 +150,7 @@ fn work(
             Message::Event(event) => inner.event(&event)?,
             Message::Onboard(sample) => inner.onboard(&sample)?,
             Message::Aligned(alignment) => inner.aligned(&alignment)?,
+            Message::Note(time_s, text, warning) => inner.monitor_note(time_s, &text, warning)?,
         }
     }
     inner.finish()
@@ -183,6 +185,10 @@ impl TwinSink for OffloadedSink {
     }
     fn aligned(&mut self, alignment: &crate::align::AlignmentReport) -> anyhow::Result<()> {
         self.send(Message::Aligned(*alignment))
+    }
+
+    fn monitor_note(&mut self, time_s: f64, text: &str, warning: bool) -> anyhow::Result<()> {
+        self.send(Message::Note(time_s, text.to_owned(), warning))
     }
     fn finish(&mut self) -> anyhow::Result<()> {
         self.join()

@@ -51,6 +51,7 @@
 //! | `overview/status` | TextDocument | static, re-logged when an alert ends and at the end | a line per drone: healthy, or each deviation and external force with its span and peak; mocap counts (markdown) |
 //! | `events/alerts` | TextLog | at each event's start | deviations and external forces (`TwinEvent::describe`), WARN |
 //! | `events/mocap` | TextLog | at each event's (or burst's) start | glitches and tracking losses one line each; dropouts less than [`events::DROPOUT_BURST_GAP_S`] apart one line per burst, INFO |
+//! | `events/alerts` (live) | TextLog | when the stream stalls (WARN) and resumes (INFO) | the terminal's line |
 //! | `events/judging` | TextLog | when a drone starts or stops being judged | INFO, in the drone's colour |
 //! | `config` | TextDocument | static | the config TOML and the formation report (G, eigenvalues), markdown |
 //!
@@ -66,9 +67,9 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::{Context as _, anyhow, bail};
+use quadtwin_blueprints::paths;
 use rerun::external::re_uri::RedapUri;
 use rerun::sink::{FileSink, GrpcSink, LogSink};
-use quadtwin_blueprints::paths;
 use rerun::{RecordingStream, RecordingStreamBuilder, TextLog};
 
 use crate::engine::output::{OnboardSample, TwinEvent, TwinFrame, TwinSetup, TwinSink};
@@ -408,6 +409,22 @@ impl TwinSink for RerunSink {
         self.onboard.push(rec, sample)
     }
 
+    fn monitor_note(&mut self, time_s: f64, text: &str, warning: bool) -> anyhow::Result<()> {
+        let layout = self
+            .layout
+            .as_ref()
+            .ok_or_else(|| anyhow!("monitor note before setup"))?;
+        let level = if warning { "WARN" } else { "INFO" };
+        self.rec()?.send_columns(
+            paths::EVENTS_ALERTS,
+            layout.times(&[time_s]),
+            TextLog::new(text)
+                .with_level(level)
+                .columns_of_unit_batches()?,
+        )?;
+        Ok(())
+    }
+
     fn aligned(&mut self, alignment: &crate::align::AlignmentReport) -> anyhow::Result<()> {
         let layout = self
             .layout
@@ -427,13 +444,14 @@ impl TwinSink for RerunSink {
         event: &TwinEvent,
         diagnosis: &crate::diagnosis::Diagnosis,
     ) -> anyhow::Result<()> {
-        let (Some(layout), TwinEvent::Deviation { drone, end_s, .. }) = (self.layout.as_ref(), event)
+        let (Some(layout), TwinEvent::Deviation { drone, end_s, .. }) =
+            (self.layout.as_ref(), event)
         else {
             return Ok(());
         };
         let name = layout.drones.get(*drone).cloned().unwrap_or_default();
-        let text_log = TextLog::new(format!("{name}: diagnosis: {}", diagnosis.text()))
-            .with_level("WARN");
+        let text_log =
+            TextLog::new(format!("{name}: diagnosis: {}", diagnosis.text())).with_level("WARN");
         self.rec()?.send_columns(
             paths::EVENTS_ALERTS,
             layout.times(&[*end_s]),
