@@ -18,7 +18,11 @@ fn events<'a>(report: &'a Value, kind: &str, drone: &str) -> Vec<&'a Value> {
 #[test]
 fn the_faulty_samples_deviations_are_diagnosed_as_their_faults_and_other_events_keep_their_kind() {
     let sample = root().join("data/recordings/paper-circle-faults.mcap");
-    let (stdout, report) = replay_report(&sample, &[]);
+    let dir = tempfile::tempdir().unwrap();
+    let junit = dir.path().join("junit.xml");
+    let (stdout, report) = replay_report(&sample, &["--junit", junit.to_str().unwrap()]);
+    let junit = std::fs::read_to_string(&junit).unwrap();
+    assert!(junit.contains("diagnosis: rotor 1 lost"), "{junit}");
 
     let uav2 = events(&report, "deviation", "uav2");
     assert!(!uav2.is_empty(), "{report}");

@@ -281,6 +281,8 @@ fn faulty_flight_over_unicast_4_1_is_flagged_live_and_the_recording_replays_to_t
     // Alerts were printed when they started, before the event's end.
     assert!(stdout.contains("ALERT uav2"), "{stdout}");
     assert!(stdout.contains("EVENT deviation uav2"), "{stdout}");
+    // Each deviation diagnosed once it ended: uav2's rotor 1 lost half its thrust.
+    assert!(stdout.contains("DIAGNOSIS uav2: rotor 1 lost"), "{stdout}");
 
     // The raw recording replays to exactly the same events.
     let replayed = dir.path().join("replayed.json");

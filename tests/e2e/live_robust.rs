@@ -227,7 +227,8 @@ fn a_stalled_stream_raises_the_alert_and_its_recovery_in_terminal_report_and_rer
         .unwrap()
         .iter()
         .filter(|t| {
-            t.as_str()
+            t["text"]
+                .as_str()
                 .is_some_and(|t| t.contains("stream stalled") || t.contains("stream resumed"))
         })
         .count();

@@ -216,10 +216,17 @@ fn replay_rrd_decodes_with_rerun_and_passes_rrd_verify() {
     assert_eq!(rows("/plots/uav2/residual"), measured_uav2);
     assert_eq!(rows("/plots/uav2/pitch/measured"), measured_uav2);
     assert!(measured_uav2 < 7201 - 60, "uav2 lost tracking for 0.25 s");
-    // Every event of the report is a text-log entry.
-    assert_eq!(
-        rows("/events"),
-        report["events"].as_array().unwrap().len() as u64
+    // Every deviation and external force of the report is an alert line (and each diagnosis
+    // one more); the mocap events are lines of their own list, short dropouts one per burst.
+    let events = report["events"].as_array().unwrap();
+    let count = |f: &dyn Fn(&Value) -> bool| events.iter().filter(|e| f(e)).count() as u64;
+    let alerts = count(&|e| e["kind"] != "mocap");
+    let diagnosed = count(&|e| e.get("diagnosis").is_some());
+    assert_eq!(rows("/events/alerts"), alerts + diagnosed);
+    let mocap = count(&|e| e["kind"] == "mocap");
+    assert!(
+        (1..=mocap).contains(&rows("/events/mocap")),
+        "{mocap} mocap events"
     );
     assert_eq!(entities["/config"]["static_rows"], 1);
     // The blueprint travels with the recording.

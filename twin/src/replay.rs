@@ -10,7 +10,7 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use quadtwin_ingest::{FlightSource, IngestReport, ReadItem, TimeSource};
 
 use crate::check::formation_report;
-use crate::diagnosis::sink::Diagnoser;
+use crate::diagnosis::sink::{Diagnoser, DiagnosisState};
 use crate::engine::{
     Engine, MeasuredPose, OnboardSample, TwinEvent, TwinFrame, TwinSetup, TwinSink,
 };
@@ -158,7 +158,11 @@ pub fn replay(
         &reduced
     };
     let progress = options.progress;
-    let mut diagnoser = Diagnoser::new(sink, &config.scenario, &config.params);
+    let mut diagnosis = DiagnosisState::new(&config.scenario, &config.params);
+    let mut diagnoser = Diagnoser {
+        inner: sink,
+        state: &mut diagnosis,
+    };
     let mut matcher = OnboardMatcher::new(&mut diagnoser, config.params.latency_s);
     // Hidden until the replay has taken a second; indicatif also stays silent off a terminal.
     let bar =

@@ -15,9 +15,8 @@ use crate::engine::{OnboardSample, TwinEvent, TwinFrame, TwinParams, TwinSetup, 
 /// the deviation's release.
 const KEEP_S: f64 = 6.0;
 
-/// Diagnoses deviations on their way to `inner`.
-pub struct Diagnoser<'a> {
-    inner: &'a mut dyn TwinSink,
+/// What the diagnosis keeps between frames: each drone's last seconds and its episode.
+pub struct DiagnosisState {
     scenario: Scenario,
     model_params: AttitudeModelParams,
     latency_s: f64,
@@ -29,11 +28,10 @@ pub struct Diagnoser<'a> {
 /// Deviations of a drone closer than this belong to one episode (one fault), s.
 const EPISODE_GAP_S: f64 = 2.0;
 
-impl<'a> Diagnoser<'a> {
-    /// In front of `inner`, for the twin of `scenario` with `params`.
-    pub fn new(inner: &'a mut dyn TwinSink, scenario: &Scenario, params: &TwinParams) -> Self {
+impl DiagnosisState {
+    /// For the twin of `scenario` with `params`.
+    pub fn new(scenario: &Scenario, params: &TwinParams) -> Self {
         Self {
-            inner,
             model_params: AttitudeModelParams::new(scenario, params.model_rate_hz),
             scenario: scenario.clone(),
             latency_s: params.latency_s,
@@ -41,14 +39,8 @@ impl<'a> Diagnoser<'a> {
             episodes: vec![None; scenario.drones.len()],
         }
     }
-}
 
-impl TwinSink for Diagnoser<'_> {
-    fn setup(&mut self, setup: &TwinSetup) -> anyhow::Result<()> {
-        self.inner.setup(setup)
-    }
-
-    fn frame(&mut self, frame: &TwinFrame) -> anyhow::Result<()> {
+    fn keep(&mut self, frame: &TwinFrame) {
         for (kept, d) in self.frames.iter_mut().zip(&frame.drones) {
             kept.push_back(DiagnosisFrame {
                 time_s: frame.time_s,
@@ -62,6 +54,39 @@ impl TwinSink for Diagnoser<'_> {
                 kept.pop_front();
             }
         }
+    }
+
+    fn diagnose(&mut self, drone: usize, start_s: f64, end_s: f64) -> Option<super::Diagnosis> {
+        let episode = match *self.episodes.get(drone)? {
+            Some((first, last)) if start_s <= last + EPISODE_GAP_S => (first, last.max(end_s)),
+            _ => (start_s, end_s),
+        };
+        self.episodes[drone] = Some(episode);
+        let setting = Setting {
+            scenario: &self.scenario,
+            model_params: &self.model_params,
+            latency_s: self.latency_s,
+        };
+        let frames = self.frames[drone].make_contiguous();
+        diagnose(&setting, frames, episode.0, end_s)
+    }
+}
+
+/// Diagnoses deviations on their way to `inner`.
+pub struct Diagnoser<'a> {
+    /// Where frames and events go on to.
+    pub inner: &'a mut dyn TwinSink,
+    /// The frames kept.
+    pub state: &'a mut DiagnosisState,
+}
+
+impl TwinSink for Diagnoser<'_> {
+    fn setup(&mut self, setup: &TwinSetup) -> anyhow::Result<()> {
+        self.inner.setup(setup)
+    }
+
+    fn frame(&mut self, frame: &TwinFrame) -> anyhow::Result<()> {
+        self.state.keep(frame);
         self.inner.frame(frame)
     }
 
@@ -73,22 +98,9 @@ impl TwinSink for Diagnoser<'_> {
             end_s,
             ..
         } = *event
-            && let Some(kept) = self.frames.get_mut(drone)
+            && let Some(diagnosis) = self.state.diagnose(drone, start_s, end_s)
         {
-            let setting = Setting {
-                scenario: &self.scenario,
-                model_params: &self.model_params,
-                latency_s: self.latency_s,
-            };
-            let episode = match self.episodes[drone] {
-                Some((first, last)) if start_s <= last + EPISODE_GAP_S => (first, last.max(end_s)),
-                _ => (start_s, end_s),
-            };
-            self.episodes[drone] = Some(episode);
-            let frames = kept.make_contiguous();
-            if let Some(diagnosis) = diagnose(&setting, frames, episode.0, end_s) {
-                self.inner.diagnosis(event, &diagnosis)?;
-            }
+            self.inner.diagnosis(event, &diagnosis)?;
         }
         Ok(())
     }
@@ -102,7 +114,11 @@ impl TwinSink for Diagnoser<'_> {
     }
 
     fn aligned(&mut self, alignment: &crate::align::AlignmentReport) -> anyhow::Result<()> {
-        self.frames.iter_mut().for_each(VecDeque::clear);
+        self.state.frames.iter_mut().for_each(VecDeque::clear);
         self.inner.aligned(alignment)
+    }
+
+    fn monitor_note(&mut self, time_s: f64, text: &str, warning: bool) -> anyhow::Result<()> {
+        self.inner.monitor_note(time_s, text, warning)
     }
 }

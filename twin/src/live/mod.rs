@@ -44,6 +44,7 @@ use self::metrics::{Meter, MeterSummary};
 use self::recorder::{LiveRecorder, RecorderThread};
 use self::reference::{ReferenceReceiver, ReferenceStreamReport};
 use crate::check::formation_report;
+use crate::diagnosis::sink::{Diagnoser, DiagnosisState};
 use crate::engine::{ActiveAlert, Engine, TwinEvent, TwinFrame, TwinSetup, TwinSink};
 use crate::twin_config::TwinConfig;
 
@@ -283,6 +284,8 @@ struct Twin<'o> {
     /// drones, which the first frame would otherwise wait for).
     formation_report: String,
     printer: EventPrinter<'o>,
+    /// The frames kept for diagnosing deviations as they end.
+    diagnosis: DiagnosisState,
     names: Vec<String>,
     status: StatusLine,
     session: Meter,
@@ -313,9 +316,13 @@ impl Twin<'_> {
             self.set_up = true;
         }
         let mut both = Both(sink, &mut self.printer);
+        let mut diagnoser = Diagnoser {
+            inner: &mut both,
+            state: &mut self.diagnosis,
+        };
         if self
             .engine
-            .process_frame(frame.time_ns, &frame.poses, &mut both)?
+            .process_frame(frame.time_ns, &frame.poses, &mut diagnoser)?
         {
             self.frames_processed += 1;
             let latency = received.elapsed();
@@ -384,6 +391,7 @@ pub fn run(
     };
     let mut twin = Twin {
         engine: Engine::new(config.scenario.clone(), config.params.clone())?,
+        diagnosis: DiagnosisState::new(&config.scenario, &config.params),
         config,
         formation_report: formation_report(&config.scenario),
         printer: EventPrinter {
@@ -579,7 +587,11 @@ fn finish(
 ) -> anyhow::Result<LiveSessionReport> {
     if twin.set_up {
         let mut both = Both(sink, &mut twin.printer);
-        twin.engine.finish(&mut both)?;
+        let mut diagnoser = Diagnoser {
+            inner: &mut both,
+            state: &mut twin.diagnosis,
+        };
+        twin.engine.finish(&mut diagnoser)?;
     } else {
         sink.finish()?;
     }
@@ -659,6 +671,16 @@ impl TwinSink for EventPrinter<'_> {
         )?;
         Ok(())
     }
+    fn diagnosis(
+        &mut self,
+        event: &TwinEvent,
+        diagnosis: &crate::diagnosis::Diagnosis,
+    ) -> anyhow::Result<()> {
+        let drone = self.drones.get(event.drone()).cloned().unwrap_or_default();
+        writeln!(self.out, "DIAGNOSIS {drone}: {}", diagnosis.text())?;
+        self.out.flush()?;
+        Ok(())
+    }
     fn aligned(&mut self, alignment: &crate::align::AlignmentReport) -> anyhow::Result<()> {
         writeln!(self.out, "ALIGNED {}", alignment.describe())?;
         self.out.flush()?;
@@ -692,6 +714,17 @@ impl TwinSink for Both<'_, '_> {
     fn aligned(&mut self, alignment: &crate::align::AlignmentReport) -> anyhow::Result<()> {
         self.0.aligned(alignment)?;
         self.1.aligned(alignment)
+    }
+    fn diagnosis(
+        &mut self,
+        event: &TwinEvent,
+        diagnosis: &crate::diagnosis::Diagnosis,
+    ) -> anyhow::Result<()> {
+        self.0.diagnosis(event, diagnosis)?;
+        self.1.diagnosis(event, diagnosis)
+    }
+    fn monitor_note(&mut self, time_s: f64, text: &str, warning: bool) -> anyhow::Result<()> {
+        self.0.monitor_note(time_s, text, warning)
     }
     fn finish(&mut self) -> anyhow::Result<()> {
         self.0.finish()?;
