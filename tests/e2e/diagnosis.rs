@@ -4,15 +4,12 @@
 
 use serde_json::Value;
 
-use crate::support::{replay_report, root};
+use crate::support::{events_of_kind, replay_report, root};
 
 fn events<'a>(report: &'a Value, kind: &str, drone: &str) -> Vec<&'a Value> {
-    report["events"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .filter(|e| e["kind"] == kind && e["drone"] == drone)
-        .collect()
+    let mut of_kind = events_of_kind(report, kind);
+    of_kind.retain(|e| e["drone"] == drone);
+    of_kind
 }
 
 #[test]

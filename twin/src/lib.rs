@@ -32,6 +32,7 @@ pub mod engine;
 pub mod flight_input;
 pub mod html_report;
 pub mod input_status;
+pub mod least_squares;
 pub mod live;
 pub mod onboard;
 pub mod record;

@@ -3,17 +3,16 @@
 //! finite-difference Jacobian whose columns are evaluated in parallel, and the covariance of
 //! the estimate for the confidence intervals.
 
-use std::cell::RefCell;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt, TerminationReason};
-use nalgebra_lm::{DMatrix, DVector, Dyn, Owned};
+use levenberg_marquardt::TerminationReason;
 use quadtwin_model::scenario::Scenario;
 
 use super::knobs::{Knob, apply};
 use super::recorded::RecordedFlight;
 use super::residuals::{self, FlightResiduals};
 use crate::engine::TwinParams;
+use crate::least_squares::{self, DMatrix, DVector};
 
 /// The scaled residual given to a sample whose prediction is not finite (and to every sample
 /// of a candidate out of bounds).
@@ -148,43 +147,6 @@ fn huber_psi(z: f64) -> f64 {
     }
 }
 
-/// The fit as the optimizer sees it.
-struct Problem<'a> {
-    context: &'a Context<'a>,
-    x: DVector<f64>,
-    /// The residuals at `x`, kept for the Jacobian (the optimizer asks for both).
-    at_x: RefCell<Option<DVector<f64>>>,
-}
-
-impl LeastSquaresProblem<f64, Dyn, Dyn> for Problem<'_> {
-    type ResidualStorage = Owned<f64, Dyn>;
-    type JacobianStorage = Owned<f64, Dyn, Dyn>;
-    type ParameterStorage = Owned<f64, Dyn>;
-
-    fn set_params(&mut self, x: &DVector<f64>) {
-        self.x.copy_from(x);
-        self.at_x.replace(None);
-    }
-
-    fn params(&self) -> DVector<f64> {
-        self.x.clone()
-    }
-
-    fn residuals(&self) -> Option<DVector<f64>> {
-        if let Some(r) = self.at_x.borrow().as_ref() {
-            return Some(r.clone());
-        }
-        let r = self.context.vector(self.x.as_slice())?;
-        self.at_x.replace(Some(r.clone()));
-        Some(r)
-    }
-
-    fn jacobian(&self) -> Option<DMatrix<f64>> {
-        let r0 = self.residuals()?;
-        self.context.jacobian(self.x.as_slice(), &r0)
-    }
-}
-
 /// The result of one fit.
 #[derive(Debug)]
 pub struct Outcome {
@@ -222,18 +184,11 @@ pub fn fit(context: &Context<'_>, x0: &[f64], patience: usize) -> Outcome {
             termination: TerminationReason::NoParameters,
         };
     }
-    let problem = Problem {
-        context,
-        x: DVector::from_column_slice(x0),
-        at_x: RefCell::new(None),
-    };
-    let (problem, report) = LevenbergMarquardt::new()
-        .with_patience(patience.max(1))
-        .with_xtol(1e-6)
-        .with_ftol(1e-7)
-        .minimize(problem);
+    let (x, report) = least_squares::minimize(x0, patience, &|x| context.vector(x), &|x, r0| {
+        context.jacobian(x, r0)
+    });
     Outcome {
-        x: problem.x.as_slice().to_vec(),
+        x,
         cost: report.objective_function,
         termination: report.termination,
     }

@@ -2,15 +2,14 @@
 //! the event, driven by the set-points the twin computed, with the plant changed as each
 //! hypothesis says; Levenberg–Marquardt over the hypothesis' parameters.
 
-use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt};
 use nalgebra::Vector3;
-use nalgebra_lm::{DMatrix, DVector, Dyn, Owned};
 use quadtwin_model::attitude::euler_zyx;
 use quadtwin_model::dynamics::rotor_position_in_body;
 use quadtwin_model::scenario::Scenario;
 
 use super::{Diagnosis, DiagnosisFrame, Explanation};
 use crate::engine::attitude_model::{AttitudeModel, AttitudeModelParams, PlantChange};
+use crate::least_squares::DVector;
 
 /// The model starts this long before the fitted window (its transient from rest dies out).
 const LEAD_IN_S: f64 = 0.5;
@@ -18,6 +17,10 @@ const LEAD_IN_S: f64 = 0.5;
 const BEFORE_EVENT_S: f64 = 0.3;
 /// The fitted window is at most this long.
 const MAX_WINDOW_S: f64 = 4.0;
+/// Evaluations per parameter (+1) of a hypothesis' fit at most.
+const PATIENCE: usize = 20;
+/// Finite-difference step on the fitted parameters (torque units, log gain).
+const STEP: f64 = 1e-3;
 /// Torques are fitted in these units, N·m.
 const TORQUE_UNIT_NM: f64 = 1e-3;
 
@@ -185,61 +188,18 @@ fn step(
     }
 }
 
-type Residuals<'a> = dyn Fn(&[f64]) -> Option<Vec<f64>> + 'a;
-
-/// Least squares of `f` from `x0` (Levenberg–Marquardt, forward differences); returns the
-/// parameters and Σr² (∞ when the fit fails).
-fn least_squares(x0: &[f64], f: &Residuals<'_>) -> (Vec<f64>, f64) {
-    let problem = Problem {
-        f,
-        x: DVector::from_column_slice(x0),
+/// Least squares of `f` from `x0` (forward differences); returns the parameters and Σr²
+/// (∞ when the fit fails).
+fn least_squares(x0: &[f64], f: &dyn Fn(&[f64]) -> Option<Vec<f64>>) -> (Vec<f64>, f64) {
+    let residuals = |x: &[f64]| f(x).map(DVector::from_vec);
+    let (x, report) = crate::least_squares::minimize(x0, PATIENCE, &residuals, &|x, r0| {
+        crate::least_squares::forward_differences(&residuals, x, r0, STEP)
+    });
+    let cost = f(&x).map_or(f64::INFINITY, |r| r.iter().map(|v| v * v).sum());
+    let cost = if report.objective_function.is_finite() {
+        cost
+    } else {
+        f64::INFINITY
     };
-    let (problem, report) = LevenbergMarquardt::new()
-        .with_patience(20)
-        .minimize(problem);
-    let cost = f(problem.x.as_slice()).map_or(f64::INFINITY, |r| r.iter().map(|v| v * v).sum());
-    (
-        problem.x.as_slice().to_vec(),
-        if report.objective_function.is_finite() {
-            cost
-        } else {
-            f64::INFINITY
-        },
-    )
-}
-
-struct Problem<'a> {
-    f: &'a Residuals<'a>,
-    x: DVector<f64>,
-}
-
-impl LeastSquaresProblem<f64, Dyn, Dyn> for Problem<'_> {
-    type ResidualStorage = Owned<f64, Dyn>;
-    type JacobianStorage = Owned<f64, Dyn, Dyn>;
-    type ParameterStorage = Owned<f64, Dyn>;
-
-    fn set_params(&mut self, x: &DVector<f64>) {
-        self.x.copy_from(x);
-    }
-
-    fn params(&self) -> DVector<f64> {
-        self.x.clone()
-    }
-
-    fn residuals(&self) -> Option<DVector<f64>> {
-        (self.f)(self.x.as_slice()).map(DVector::from_vec)
-    }
-
-    fn jacobian(&self) -> Option<DMatrix<f64>> {
-        let r0 = self.residuals()?;
-        let h = 1e-3;
-        let columns: Option<Vec<DVector<f64>>> = (0..self.x.len())
-            .map(|j| {
-                let mut x = self.x.clone();
-                x[j] += h;
-                Some((DVector::from_vec((self.f)(x.as_slice())?) - &r0) / h)
-            })
-            .collect();
-        Some(DMatrix::from_columns(&columns?))
-    }
+    (x, cost)
 }
