@@ -43,6 +43,9 @@ mod damage;
 /// `quadtwin calibrate`: the twin's unknown parameters fitted from a nominal flight.
 mod calibrate;
 
+/// `quadtwin calibrate` on four more firmware parameter sets.
+mod calibrate_sets;
+
 /// What each deviation is: fault hypotheses fitted over the event (diagnosis).
 mod diagnosis;
 

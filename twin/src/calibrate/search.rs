@@ -456,12 +456,15 @@ impl Search<'_> {
                 best = Some((candidate, candidate_knobs, outcome));
             }
         }
-        if let Some((candidate, candidate_knobs, outcome)) = best {
+        if let Some((candidate, candidate_knobs, _)) = best {
+            // From the config's values: the fit made with the other source may sit in a
+            // minimum of its own.
+            let restart = prior_values(&candidate_knobs, &candidate, self.params);
             *x = self.fit(
                 &candidate,
                 &candidate_knobs,
                 samples_used,
-                &outcome.x,
+                &restart,
                 PATIENCE,
             )?;
             *model = candidate;

@@ -1,0 +1,214 @@
+//! `quadtwin calibrate` on four more fleets whose firmware differs from the defaults in other
+//! ways (stiffer and faster, ε and a slower feed-forward low-pass, a heavier and slower-motored
+//! vehicle with a slower derivative filter, no feed-forward at all): calibrated from the
+//! default formation config on one nominal 30 s flight each, then replayed.
+
+use std::path::Path;
+
+use serde_json::Value;
+
+use crate::support::{quadtwin, read_json, replay_report, root, simulate};
+
+/// One fleet: its firmware (TOML), the mocap-to-acting latency, and the true values of the
+/// parameters the report names (ids as in the report).
+struct Fleet {
+    name: &'static str,
+    firmware: &'static str,
+    latency_s: f64,
+    truth: &'static [(&'static str, f64)],
+    feed_forward: &'static str,
+}
+
+const FLEETS: [Fleet; 4] = [
+    Fleet {
+        name: "stiff",
+        firmware: "[attitude]\nk1 = [5.0, 5.5, 1.0]\nk2 = [3.5, 3.8, 1.4]\n\
+                   [vehicle]\nmotor_time_constant_s = 0.012\n[estimator]\nvelocity_cutoff_hz = 8.0\n",
+        latency_s: 0.0,
+        truth: &[
+            ("roll_k1_per_eps2", 500.0),
+            ("pitch_k1_per_eps2", 550.0),
+            ("roll_k2_per_eps", 35.0),
+            ("pitch_k2_per_eps", 38.0),
+            ("motor_time_constant_s", 0.012),
+            ("latency_s", 0.0),
+            ("gravity_m_s2", 10.0),
+            ("velocity_cutoff_hz", 8.0),
+        ],
+        feed_forward: "neighbour-commands, low-pass",
+    },
+    Fleet {
+        name: "epsilon",
+        firmware: "[attitude]\nk1 = [3.2, 3.2, 1.0]\nk2 = [2.2, 2.2, 1.4]\nepsilon = 0.12\n\
+                   [vehicle]\nmotor_time_constant_s = 0.025\ngravity_m_s2 = 9.81\n\
+                   [controller]\nfeed_forward = { source = \"neighbour-commands\", lowpass_cutoff_hz = 5.0 }\n",
+        latency_s: 0.004,
+        truth: &[
+            ("roll_k1_per_eps2", 222.2),
+            ("pitch_k1_per_eps2", 222.2),
+            ("roll_k2_per_eps", 18.33),
+            ("pitch_k2_per_eps", 18.33),
+            ("motor_time_constant_s", 0.025),
+            ("latency_s", 0.004),
+            ("gravity_m_s2", 9.81),
+            ("feed_forward_cutoff_hz", 5.0),
+        ],
+        feed_forward: "neighbour-commands, low-pass",
+    },
+    Fleet {
+        name: "heavy",
+        firmware: "[vehicle]\nmotor_time_constant_s = 0.04\ninertia_kg_m2 = [3.0e-3, 3.5e-3, 5.5e-3]\n\
+                   [attitude]\nderivative_cutoff_hz = 5.0\n",
+        latency_s: 0.006,
+        truth: &[
+            ("roll_k1_per_eps2", 400.0),
+            ("pitch_k1_per_eps2", 400.0),
+            ("motor_time_constant_s", 0.04),
+            ("latency_s", 0.006),
+            ("derivative_cutoff_hz", 5.0),
+        ],
+        feed_forward: "neighbour-commands, low-pass",
+    },
+    Fleet {
+        name: "no-feed-forward",
+        firmware: "[controller]\nfeed_forward = { source = \"zero\" }\n\
+                   [vehicle]\nmotor_time_constant_s = 0.01\n",
+        latency_s: 0.010,
+        truth: &[
+            ("roll_k2_per_eps", 28.0),
+            ("pitch_k2_per_eps", 28.0),
+            ("motor_time_constant_s", 0.01),
+            ("latency_s", 0.010),
+            ("gravity_m_s2", 10.0),
+            ("velocity_cutoff_hz", 15.0),
+        ],
+        feed_forward: "zero",
+    },
+];
+
+/// How far a fitted value may be from the truth: relative, or absolute for latency and g.
+fn within(id: &str, fitted: f64, truth: f64) -> bool {
+    match id {
+        "latency_s" => (fitted - truth).abs() <= 0.0015,
+        "gravity_m_s2" => (fitted - truth).abs() <= 0.12,
+        "motor_time_constant_s" | "velocity_cutoff_hz" => (fitted / truth - 1.0).abs() <= 0.25,
+        _ => (fitted / truth - 1.0).abs() <= 0.15,
+    }
+}
+
+fn worst_rms_deg(report: &Value) -> f64 {
+    report["drones"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .flat_map(|d| [&d["roll"]["rms_deg"], &d["pitch"]["rms_deg"]])
+        .map(|v| v.as_f64().unwrap())
+        .fold(0.0, f64::max)
+}
+
+/// Flies, calibrates and replays one fleet; returns what went wrong (empty: nothing).
+fn check_fleet(fleet: &Fleet, dir: &Path) -> Vec<String> {
+    let formation = root().join("data/formation/paper-circle.toml");
+    let base = root().join("data/scenarios/paper-circle.toml");
+    let scenario = dir.join(format!("{}.toml", fleet.name));
+    let extends = |p: &Path| format!("extends = {:?}\n", p.display().to_string());
+    std::fs::write(
+        &scenario,
+        format!(
+            "{}{}[mocap]\nlatency_s = {}\n",
+            extends(&base),
+            fleet.firmware,
+            fleet.latency_s
+        ),
+    )
+    .unwrap();
+    let flight = dir.join(format!("{}.mcap", fleet.name));
+    simulate(&scenario, &flight, &[]);
+    let calibrated = dir.join(format!("{}.calibrated.toml", fleet.name));
+    let calib = dir.join(format!("{}.calib.json", fleet.name));
+    let out = quadtwin(&[
+        "calibrate",
+        flight.to_str().unwrap(),
+        "--config",
+        formation.to_str().unwrap(),
+        "--out",
+        calibrated.to_str().unwrap(),
+        "--report",
+        calib.to_str().unwrap(),
+    ]);
+    if !out.status.success() {
+        return vec![format!(
+            "{}: {}",
+            fleet.name,
+            String::from_utf8_lossy(&out.stderr)
+        )];
+    }
+    let mut wrong = Vec::new();
+    let report = read_json(&calib);
+    for &(id, truth) in fleet.truth {
+        let p = report["parameters"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|p| p["id"] == id)
+            .unwrap_or_else(|| panic!("{}: no {id}", fleet.name));
+        let fitted = p["value"].as_f64().unwrap();
+        // A parameter the flight does not pin down may stay at its prior (and say so).
+        if p["identified"] == true && !within(id, fitted, truth) {
+            wrong.push(format!("{}: {id} {fitted} (true {truth})", fleet.name));
+        }
+    }
+    let chosen = report["feed_forward"].as_str().unwrap();
+    if !chosen.starts_with(fleet.feed_forward) {
+        wrong.push(format!("{}: feed-forward {chosen}", fleet.name));
+    }
+    let truth_config = dir.join(format!("{}.truth.toml", fleet.name));
+    std::fs::write(
+        &truth_config,
+        format!(
+            "{}{}[twin]\nlatency_s = {}\n",
+            extends(&formation),
+            fleet.firmware,
+            fleet.latency_s
+        ),
+    )
+    .unwrap();
+    let (_, after) = replay_report(&flight, &["--config", calibrated.to_str().unwrap()]);
+    let (_, truth) = replay_report(&flight, &["--config", truth_config.to_str().unwrap()]);
+    let deviations = after["events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|e| e["kind"] == "deviation")
+        .count();
+    if deviations > 0 {
+        wrong.push(format!(
+            "{}: {deviations} deviations after calibration",
+            fleet.name
+        ));
+    }
+    let (a, t) = (worst_rms_deg(&after), worst_rms_deg(&truth));
+    if a > 1.5 * t {
+        wrong.push(format!(
+            "{}: residual RMS {a:.3}° vs {t:.3}° with the truth",
+            fleet.name
+        ));
+    }
+    wrong
+}
+
+#[test]
+fn four_more_firmwares_are_calibrated_from_the_defaults_to_the_truths_fit() {
+    let dir = tempfile::tempdir().unwrap();
+    let wrong: Vec<String> = std::thread::scope(|scope| {
+        let handles: Vec<_> = FLEETS
+            .iter()
+            .map(|fleet| scope.spawn(|| check_fleet(fleet, dir.path())))
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| h.join().unwrap())
+            .collect()
+    });
+    assert!(wrong.is_empty(), "{wrong:#?}");
+}
