@@ -70,6 +70,9 @@ fn calibrate(flight: &Path, name: &str) -> (std::process::Output, PathBuf, PathB
         out.to_str().unwrap(),
         "--report",
         report.to_str().unwrap(),
+        // One core, as every other test: the live tests beside it measure time.
+        "--jobs",
+        "1",
     ]);
     (output, out, report)
 }

@@ -1,7 +1,8 @@
 //! `quadtwin calibrate` on four more fleets whose firmware differs from the defaults in other
 //! ways (stiffer and faster, ε and a slower feed-forward low-pass, a heavier and slower-motored
 //! vehicle with a slower derivative filter, no feed-forward at all): calibrated from the
-//! default formation config on one nominal 30 s flight each, then replayed.
+//! default formation config on one nominal 30 s flight each, then replayed; a faulty flight of
+//! each replayed with its calibrated config.
 
 use std::path::Path;
 
@@ -135,6 +136,9 @@ fn check_fleet(fleet: &Fleet, dir: &Path) -> Vec<String> {
         calibrated.to_str().unwrap(),
         "--report",
         calib.to_str().unwrap(),
+        // One core, as every other test: the live tests beside it measure time.
+        "--jobs",
+        "1",
     ]);
     if !out.status.success() {
         return vec![format!(
@@ -194,21 +198,77 @@ fn check_fleet(fleet: &Fleet, dir: &Path) -> Vec<String> {
             fleet.name
         ));
     }
+    wrong.extend(check_faults(fleet, dir, &scenario, &calibrated));
+    wrong
+}
+
+/// The faults every fleet flies: (drone, fault TOML, its start s, the time it must be flagged
+/// within, s). A thrust loss kicks the attitude at once; a degraded loop shows only as the
+/// drone manoeuvres (with the true parameters too: 0.33 s on the bundled faulty sample), so it
+/// must be flagged before the fault ends.
+const FAULTS: [(&str, &str, f64, f64); 2] = [
+    (
+        "uav2",
+        "kind = \"motor-thrust-loss\"\nstart_s = 12.0\nend_s = 15.0\nmotor = 1\nloss_fraction = 0.5\n",
+        12.0,
+        0.25,
+    ),
+    (
+        "uav4",
+        "kind = \"attitude-gain-degradation\"\nstart_s = 20.0\nend_s = 23.0\nfactor = 0.08\n",
+        20.0,
+        3.0,
+    ),
+];
+
+/// A faulty flight of the same fleet replayed with its calibrated config: each fault flagged
+/// on its drone in time, nothing on the healthy drones.
+fn check_faults(fleet: &Fleet, dir: &Path, scenario: &Path, calibrated: &Path) -> Vec<String> {
+    let faulty = dir.join(format!("{}.faulty.toml", fleet.name));
+    let mut text = format!("extends = {:?}\n", scenario.display().to_string());
+    for (drone, fault, _, _) in FAULTS {
+        text += &format!("[[faults]]\ndrone = {drone:?}\n{fault}");
+    }
+    std::fs::write(&faulty, text).unwrap();
+    let flight = dir.join(format!("{}.faulty.mcap", fleet.name));
+    simulate(&faulty, &flight, &[]);
+    let (_, report) = replay_report(&flight, &["--config", calibrated.to_str().unwrap()]);
+    let deviations: Vec<&Value> = report["events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|e| e["kind"] == "deviation")
+        .collect();
+    let mut wrong = Vec::new();
+    for (drone, _, start_s, within_s) in FAULTS {
+        let first = deviations
+            .iter()
+            .filter(|e| e["drone"] == drone)
+            .map(|e| e["start_s"].as_f64().unwrap())
+            .fold(f64::INFINITY, f64::min);
+        if !(start_s..=start_s + within_s).contains(&first) {
+            wrong.push(format!(
+                "{}: {drone}'s fault flagged at {first} s",
+                fleet.name
+            ));
+        }
+    }
+    for e in deviations
+        .iter()
+        .filter(|e| e["drone"] == "uav1" || e["drone"] == "uav3")
+    {
+        wrong.push(format!("{}: false deviation {e}", fleet.name));
+    }
     wrong
 }
 
 #[test]
-fn four_more_firmwares_are_calibrated_from_the_defaults_to_the_truths_fit() {
+fn four_more_firmwares_are_calibrated_from_the_defaults_and_then_flag_their_faults() {
     let dir = tempfile::tempdir().unwrap();
-    let wrong: Vec<String> = std::thread::scope(|scope| {
-        let handles: Vec<_> = FLEETS
-            .iter()
-            .map(|fleet| scope.spawn(|| check_fleet(fleet, dir.path())))
-            .collect();
-        handles
-            .into_iter()
-            .flat_map(|h| h.join().unwrap())
-            .collect()
-    });
+    // One after the other: a test takes one core, the live tests beside it measure time.
+    let wrong: Vec<String> = FLEETS
+        .iter()
+        .flat_map(|fleet| check_fleet(fleet, dir.path()))
+        .collect();
     assert!(wrong.is_empty(), "{wrong:#?}");
 }

@@ -138,6 +138,9 @@ enum Command {
         /// Also write what was fitted, and how well, as JSON.
         #[arg(long)]
         report: Option<PathBuf>,
+        /// Threads for the fit (default: every core).
+        #[arg(long, value_parser = clap::value_parser!(u32).range(1..=256))]
+        jobs: Option<u32>,
     },
     /// Write the quadtwin viewer layout as a Rerun blueprint file (.rbl), for people who open
     /// .rrd files in a stock viewer.
@@ -498,7 +501,14 @@ fn run(cli: Cli) -> Result<(), Failure> {
             config,
             out,
             report,
-        } => calibrate_command(&flights, &config, &out, report.as_deref()),
+            jobs,
+        } => {
+            let jobs = jobs.map_or_else(
+                || std::thread::available_parallelism().map_or(1, |n| n.get()),
+                |j| j as usize,
+            );
+            calibrate_command(&flights, &config, &out, report.as_deref(), jobs)
+        }
         Command::Blueprint { out, drones } => {
             create_parent(&out).map_err(runtime)?;
             quadtwin_blueprints::write_rbl(&out, &drones)
@@ -525,6 +535,7 @@ fn calibrate_command(
     config_path: &std::path::Path,
     out: &std::path::Path,
     report: Option<&std::path::Path>,
+    jobs: usize,
 ) -> Result<(), Failure> {
     use quadtwin_twin::calibrate;
     let started = std::time::Instant::now();
@@ -533,7 +544,8 @@ fn calibrate_command(
     bar.enable_steady_tick(std::time::Duration::from_millis(200));
     bar.set_message("replaying the flights");
     let recorded = calibrate::record_flights(flights, &config).map_err(input)?;
-    let calibration = calibrate::calibrate_flights(&recorded, &config, &bar).map_err(input)?;
+    let calibration =
+        calibrate::calibrate_flights(&recorded, &config, jobs, &bar).map_err(input)?;
     bar.finish_and_clear();
     say!("{}", calibration.summary());
     create_parent(out).map_err(runtime)?;

@@ -46,6 +46,8 @@ pub struct Context<'a> {
     pub huber_rad: f64,
     /// Evaluations so far (each is a run of the twin over every flight).
     pub evaluations: &'a AtomicUsize,
+    /// Threads the Jacobian's columns are evaluated on.
+    pub workers: usize,
 }
 
 impl Context<'_> {
@@ -105,9 +107,7 @@ impl Context<'_> {
         if n == 0 {
             return Some(DMatrix::zeros(r0.len(), 0));
         }
-        let workers = std::thread::available_parallelism()
-            .map_or(1, |p| p.get())
-            .min(n.max(1));
+        let workers = self.workers.clamp(1, n);
         let column = |j: usize| -> Option<DVector<f64>> {
             let h = self.knobs[j].step();
             let mut xj = x.to_vec();

@@ -36,10 +36,12 @@ const NOT_NOMINAL_P99_FRACTION: f64 = 0.5;
 /// Least Huber transition, rad (0.02°).
 const MIN_HUBER_RAD: f64 = 0.02 * std::f64::consts::PI / 180.0;
 
-/// Fits the twin of `config` to `flights` (recorded with that config).
+/// Fits the twin of `config` to `flights` (recorded with that config), evaluating on `jobs`
+/// threads.
 pub fn calibrate_flights(
     flights: &[RecordedFlight],
     config: &TwinConfig,
+    jobs: usize,
     progress: &ProgressBar,
 ) -> Result<Calibration, CalibrateError> {
     let scenario = &config.scenario;
@@ -51,6 +53,7 @@ pub fn calibrate_flights(
         flights,
         params: &config.params,
         evaluations: &evaluations,
+        workers: jobs.max(1),
         progress,
         huber_rad: MIN_HUBER_RAD,
     };
@@ -312,6 +315,7 @@ struct Search<'a> {
     flights: &'a [RecordedFlight],
     params: &'a TwinParams,
     evaluations: &'a AtomicUsize,
+    workers: usize,
     progress: &'a ProgressBar,
     huber_rad: f64,
 }
@@ -331,6 +335,7 @@ impl Search<'_> {
             samples: samples_used,
             huber_rad: self.huber_rad,
             evaluations: self.evaluations,
+            workers: self.workers,
         }
     }
 
