@@ -38,6 +38,7 @@ enum Message {
     Onboard(OnboardSample),
     Aligned(crate::align::AlignmentReport),
     Note(f64, String, bool),
+    Diagnosis(TwinEvent, Box<crate::diagnosis::Diagnosis>),
 }
 
 /// Runs an inner [`TwinSink`] on a thread of its own.
@@ -151,6 +152,7 @@ fn work(
             Message::Onboard(sample) => inner.onboard(&sample)?,
             Message::Aligned(alignment) => inner.aligned(&alignment)?,
             Message::Note(time_s, text, warning) => inner.monitor_note(time_s, &text, warning)?,
+            Message::Diagnosis(event, diagnosis) => inner.diagnosis(&event, &diagnosis)?,
         }
     }
     inner.finish()
@@ -185,6 +187,17 @@ impl TwinSink for OffloadedSink {
     }
     fn aligned(&mut self, alignment: &crate::align::AlignmentReport) -> anyhow::Result<()> {
         self.send(Message::Aligned(*alignment))
+    }
+
+    fn diagnosis(
+        &mut self,
+        event: &TwinEvent,
+        diagnosis: &crate::diagnosis::Diagnosis,
+    ) -> anyhow::Result<()> {
+        self.send(Message::Diagnosis(
+            event.clone(),
+            Box::new(diagnosis.clone()),
+        ))
     }
 
     fn monitor_note(&mut self, time_s: f64, text: &str, warning: bool) -> anyhow::Result<()> {
