@@ -116,6 +116,7 @@ fn replay_finds_a_start_7_3_s_into_the_recording_within_a_frame_its_uncertainty_
 
 #[test]
 fn live_estimates_the_same_start_re_initializes_and_agrees_with_the_replay_of_its_recording() {
+    let _one_at_a_time = crate::support::timing_lock();
     let f = flight();
     let dir = tempfile::tempdir().unwrap();
     let raw = dir.path().join("raw.mcap");

@@ -115,6 +115,7 @@ fn worst_rms_deg(report: &Value) -> f64 {
 #[test]
 fn a_default_config_calibrated_on_a_nominal_flight_recovers_the_firmware_and_fits_as_well_as_the_truth()
  {
+    let _one_at_a_time = crate::support::timing_lock();
     let flight = nominal_flight();
     let (output, calibrated, report) = calibrate(flight, "nominal");
     let text = format!(
@@ -182,6 +183,7 @@ fn a_default_config_calibrated_on_a_nominal_flight_recovers_the_firmware_and_fit
 
 #[test]
 fn a_flight_too_short_or_without_motion_is_refused_and_writes_no_config() {
+    let _one_at_a_time = crate::support::timing_lock();
     let short = dir().join("short.mcap");
     simulate(&scenario("short", ""), &short, &["--duration-s", "6"]);
     let (output, out, _) = calibrate(&short, "short");
@@ -205,6 +207,7 @@ fn a_flight_too_short_or_without_motion_is_refused_and_writes_no_config() {
 
 #[test]
 fn a_drone_with_a_fault_is_excluded_from_the_fleet_parameters_not_fitted_away() {
+    let _one_at_a_time = crate::support::timing_lock();
     let faulty = dir().join("faulty.mcap");
     let fault = "[[faults]]\ndrone = \"uav3\"\nkind = \"motor-thrust-loss\"\n\
                  start_s = 12.0\nend_s = 18.0\nmotor = 1\nloss_fraction = 0.5\n";

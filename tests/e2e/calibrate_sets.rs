@@ -264,6 +264,7 @@ fn check_faults(fleet: &Fleet, dir: &Path, scenario: &Path, calibrated: &Path) -
 
 #[test]
 fn four_more_firmwares_are_calibrated_from_the_defaults_and_then_flag_their_faults() {
+    let _one_at_a_time = crate::support::timing_lock();
     let dir = tempfile::tempdir().unwrap();
     // One after the other: a test takes one core, the live tests beside it measure time.
     let wrong: Vec<String> = FLEETS

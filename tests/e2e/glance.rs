@@ -494,6 +494,7 @@ fn the_html_report_of_each_sample_is_one_self_contained_file_with_a_plot_per_dro
 
 #[test]
 fn live_serve_web_streams_the_session_to_a_browser_and_ctrl_c_stops_it() {
+    let _one_at_a_time = crate::support::timing_lock();
     let dir = tempfile::tempdir().unwrap();
     let (emu, port) = emulator("paper-circle-faults.toml", &[]);
     let web = free_port_pair();

@@ -220,6 +220,7 @@ fn emulate_and_monitor(
 
 #[test]
 fn nominal_flight_over_unicast_3_1_raises_no_deviation() {
+    let _one_at_a_time = crate::support::timing_lock();
     let dir = tempfile::tempdir().unwrap();
     let (report, emu, stdout) = emulate_and_monitor(
         "paper-circle.toml",
@@ -254,6 +255,7 @@ fn nominal_flight_over_unicast_3_1_raises_no_deviation() {
 
 #[test]
 fn faulty_flight_over_unicast_4_1_is_flagged_live_and_the_recording_replays_to_the_same_events() {
+    let _one_at_a_time = crate::support::timing_lock();
     let dir = tempfile::tempdir().unwrap();
     let raw = dir.path().join("raw.mcap");
     let (report, emu, stdout) = emulate_and_monitor(
@@ -300,6 +302,7 @@ fn faulty_flight_over_unicast_4_1_is_flagged_live_and_the_recording_replays_to_t
 
 #[test]
 fn multicast_streams_are_received_for_3_1_and_4_1() {
+    let _one_at_a_time = crate::support::timing_lock();
     for version in ["3.1", "4.1"] {
         let dir = tempfile::tempdir().unwrap();
         let data_port = free_udp_port().to_string();
@@ -336,6 +339,7 @@ fn multicast_streams_are_received_for_3_1_and_4_1() {
 
 #[test]
 fn packet_faults_are_counted_and_do_not_crash_the_monitor() {
+    let _one_at_a_time = crate::support::timing_lock();
     let dir = tempfile::tempdir().unwrap();
     let (report, emu, _) = emulate_and_monitor(
         "paper-circle.toml",
@@ -400,6 +404,7 @@ fn packet_faults_are_counted_and_do_not_crash_the_monitor() {
 
 #[test]
 fn ctrl_c_finalizes_the_files_and_kill_9_leaves_a_readable_recording() {
+    let _one_at_a_time = crate::support::timing_lock();
     // Ctrl-C mid-flight: the recording has its summary, the report is written.
     let dir = tempfile::tempdir().unwrap();
     let raw = dir.path().join("raw.mcap");
@@ -479,6 +484,7 @@ fn ctrl_c_finalizes_the_files_and_kill_9_leaves_a_readable_recording() {
 
 #[test]
 fn the_monitor_reconnects_when_the_server_restarts() {
+    let _one_at_a_time = crate::support::timing_lock();
     let dir = tempfile::tempdir().unwrap();
     let (emu, port) = emulator("paper-circle.toml", &["--speed", "4", "--duration-s", "4"]);
     let args = live_args(port, dir.path(), &[]);
@@ -509,6 +515,7 @@ fn the_monitor_reconnects_when_the_server_restarts() {
 /// the same frames, bodies and poses — and Y up on the wire, as Motive streams by default.
 #[test]
 fn the_emulators_datagrams_decode_the_same_in_natnetsdk() {
+    let _one_at_a_time = crate::support::timing_lock();
     use quadtwin_ingest::natnet::{ConnectRequest, Message, Version, encode, parse};
     use std::net::UdpSocket;
 

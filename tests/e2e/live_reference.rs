@@ -15,6 +15,7 @@ use crate::support::{quadtwin, quadtwin_ok, read_json, root, scenario};
 
 #[test]
 fn a_channel_config_without_the_stream_is_refused_with_what_to_do() {
+    let _one_at_a_time = crate::support::timing_lock();
     let dir = tempfile::tempdir().unwrap();
     let config = channel_config(dir.path(), "");
     let out = quadtwin(&[
@@ -130,6 +131,7 @@ fn assert_deviations_only(s: &Session, drone: &str, window_s: std::ops::Range<f6
 
 #[test]
 fn the_streamed_reference_drives_the_live_twin_and_its_recording_replays_to_the_same_events() {
+    let _one_at_a_time = crate::support::timing_lock();
     let s = stream_and_replay("paper-circle-faults.toml", "4", "16");
     // The only deviations are uav2's motor fault from 14 s: none before it, none elsewhere.
     assert_deviations_only(&s, "uav2", 14.0..14.5);
@@ -138,6 +140,7 @@ fn the_streamed_reference_drives_the_live_twin_and_its_recording_replays_to_the_
 
 #[test]
 fn a_ramp_down_circle_streamed_live_flags_only_its_motor_fault_and_replays_to_the_same_events() {
+    let _one_at_a_time = crate::support::timing_lock();
     let dir = tempfile::tempdir().unwrap();
     // circle-stop: up from 1 s, cruise 5–10 s, down 10–14 s, then held; uav3 loses half of
     // rotor 2's thrust during the ramp-down.
@@ -166,6 +169,7 @@ fn a_ramp_down_circle_streamed_live_flags_only_its_motor_fault_and_replays_to_th
 #[test]
 fn a_monitor_started_2_10_and_100_frames_into_a_manoeuvre_judges_within_a_second_without_false_alarm()
  {
+    let _one_at_a_time = crate::support::timing_lock();
     let dir = tempfile::tempdir().unwrap();
     let config = channel_config(dir.path(), "");
     // 12 s into the circle the drones fly at 2.7 m/s with ~22° of tilt.
@@ -226,6 +230,7 @@ fn readme_sender() -> String {
 
 #[test]
 fn the_readmes_python_sender_publishes_datagrams_the_stream_accepts() {
+    let _one_at_a_time = crate::support::timing_lock();
     use quadtwin_ingest::reference_stream::{ReferenceClock, ReferenceStream};
     let socket = std::net::UdpSocket::bind("127.0.0.1:9870").unwrap();
     socket

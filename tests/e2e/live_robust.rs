@@ -106,6 +106,7 @@ fn monitored(dir: &Path, hostile: bool) -> (Value, Value, String, u64) {
 
 #[test]
 fn foreign_datagrams_and_a_spoofed_server_info_change_nothing_but_a_counter() {
+    let _one_at_a_time = crate::support::timing_lock();
     let dir = tempfile::tempdir().unwrap();
     let (clean, clean_emu, _, _) = monitored(&dir.path().join("clean"), false);
     let (hostile, emu, stdout, sent) = monitored(&dir.path().join("hostile"), true);
@@ -139,6 +140,7 @@ fn foreign_datagrams_and_a_spoofed_server_info_change_nothing_but_a_counter() {
 
 #[test]
 fn a_server_name_with_escape_codes_is_printed_escaped() {
+    let _one_at_a_time = crate::support::timing_lock();
     // A server of our own: it answers the first request with a server info whose application
     // name clears the screen and sets the terminal's title.
     let server = UdpSocket::bind((Ipv4Addr::LOCALHOST, 0)).unwrap();
@@ -166,6 +168,7 @@ fn a_server_name_with_escape_codes_is_printed_escaped() {
 
 #[test]
 fn a_stalled_stream_raises_the_alert_and_its_recovery_in_terminal_report_and_rerun() {
+    let _one_at_a_time = crate::support::timing_lock();
     let dir = tempfile::tempdir().unwrap();
     // 1.5 s of flight not streamed at speed 2: 0.75 s without a frame, tracking_loss_s = 0.1.
     let (emu, port) = emulator(
@@ -237,6 +240,7 @@ fn a_stalled_stream_raises_the_alert_and_its_recovery_in_terminal_report_and_rer
 
 #[test]
 fn a_2_khz_stream_is_assembled_frame_by_frame_and_its_recording_replays_every_frame() {
+    let _one_at_a_time = crate::support::timing_lock();
     let dir = tempfile::tempdir().unwrap();
     let scenario = fast_physics_scenario(dir.path());
     let (emu, port) = emulator(

@@ -146,3 +146,13 @@ pub fn assert_rrd_verifies(rrd: &Path) {
         String::from_utf8_lossy(&verify.stderr)
     );
 }
+
+/// Held by the tests that measure time (a live monitor against the emulator) and by those that
+/// keep a core busy for long (calibrations): one of them at a time, so that a calibration's
+/// load does not make a live monitor late. A test that panicked while holding it does not
+/// stop the others.
+pub fn timing_lock() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+}
