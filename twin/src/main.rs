@@ -622,6 +622,7 @@ fn replay_command(
     let replay_options = replay::ReplayOptions {
         progress: true,
         allow_missing_drones: options.allow_missing_drones,
+        skip_diagnosis: false,
     };
     create_output_parents(report_args, rerun_args, None)?;
     let mut report_sink = report::ReportSink::new(source.label());

@@ -133,6 +133,9 @@ pub struct ReplayOptions {
     /// Leave configured drones without a pose out of the twin instead of failing
     /// (see [`crate::flight_input`]).
     pub allow_missing_drones: bool,
+    /// Leave the deviations undiagnosed (see [`crate::diagnosis`]): for replays that only
+    /// collect frames, such as the calibration's.
+    pub skip_diagnosis: bool,
 }
 
 /// Replays the flight of `source` (one MCAP file, several, or a rosbag2 bag) through the twin
@@ -163,7 +166,12 @@ pub fn replay(
         inner: sink,
         state: &mut diagnosis,
     };
-    let mut matcher = OnboardMatcher::new(&mut diagnoser, config.params.latency_s);
+    let sink: &mut dyn TwinSink = if options.skip_diagnosis {
+        diagnoser.inner
+    } else {
+        &mut diagnoser
+    };
+    let mut matcher = OnboardMatcher::new(sink, config.params.latency_s);
     // Hidden until the replay has taken a second; indicatif also stays silent off a terminal.
     let bar =
         ProgressBar::with_draw_target(Some(source.bytes_on_disk()), ProgressDrawTarget::hidden());

@@ -81,7 +81,11 @@ fn record_flight(
     };
     let source = FlightSource::resolve(&[path.to_owned()]).map_err(|e| failed(e.into()))?;
     let mut recorder = recorded::Recorder::default();
-    replay(&source, config, &mut recorder, ReplayOptions::default()).map_err(failed)?;
+    let options = ReplayOptions {
+        skip_diagnosis: true,
+        ..ReplayOptions::default()
+    };
+    replay(&source, config, &mut recorder, options).map_err(failed)?;
     let mut flight = recorder.flight;
     flight.label = path.display().to_string();
     Ok(flight)

@@ -30,8 +30,6 @@ pub struct RecordedFlight {
     pub judged: Vec<Vec<bool>>,
     /// Per drone: (roll, pitch) measured, rad, per frame.
     pub measured_rp_rad: Vec<Vec<[f64; 2]>>,
-    /// Deviation events of the replay with the given config, per drone.
-    pub deviations: Vec<usize>,
     /// The reference's start estimated by the replay (`reference.start = "auto"`), flight s.
     pub start_offset_s: Option<f64>,
 }
@@ -67,7 +65,6 @@ impl TwinSink for Recorder {
         self.flight.excluded = vec![Vec::new(); n];
         self.flight.judged = vec![Vec::new(); n];
         self.flight.measured_rp_rad = vec![Vec::new(); n];
-        self.flight.deviations = vec![0; n];
         Ok(())
     }
 
@@ -109,7 +106,7 @@ impl TwinSink for Recorder {
                 end_s,
                 ..
             } => self.flight.excluded[drone].push((start_s, end_s)),
-            TwinEvent::Deviation { drone, .. } => self.flight.deviations[drone] += 1,
+            TwinEvent::Deviation { .. } => {}
         }
         Ok(())
     }
@@ -124,7 +121,6 @@ impl TwinSink for Recorder {
         self.flight.judged.iter_mut().for_each(Vec::clear);
         self.flight.measured_rp_rad.iter_mut().for_each(Vec::clear);
         self.flight.excluded.iter_mut().for_each(Vec::clear);
-        self.flight.deviations.iter_mut().for_each(|d| *d = 0);
         self.flight.start_offset_s = Some(alignment.offset_s);
         Ok(())
     }

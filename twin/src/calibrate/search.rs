@@ -532,8 +532,16 @@ impl Search<'_> {
     }
 }
 
+/// The feed-forward forms other than `current`'s: zero, neighbour commands raw, low-passed.
 fn feed_forward_alternatives(current: &FeedForward) -> Vec<FeedForward> {
-    let all = [
+    let form = |f: &FeedForward| match f {
+        FeedForward::NeighbourCommands { lowpass_cutoff_hz } => Some(lowpass_cutoff_hz.is_some()),
+        _ => None,
+    };
+    let same_form = |f: &FeedForward| {
+        std::mem::discriminant(f) == std::mem::discriminant(current) && form(f) == form(current)
+    };
+    [
         FeedForward::Zero,
         FeedForward::NeighbourCommands {
             lowpass_cutoff_hz: None,
@@ -541,20 +549,10 @@ fn feed_forward_alternatives(current: &FeedForward) -> Vec<FeedForward> {
         FeedForward::NeighbourCommands {
             lowpass_cutoff_hz: Some(10.0),
         },
-    ];
-    all.into_iter()
-        .filter(|f| {
-            std::mem::discriminant(f) != std::mem::discriminant(current) || {
-                matches!(
-                    (f, current),
-                    (
-                        FeedForward::NeighbourCommands { lowpass_cutoff_hz: a },
-                        FeedForward::NeighbourCommands { lowpass_cutoff_hz: b }
-                    ) if a.is_some() != b.is_some()
-                )
-            }
-        })
-        .collect()
+    ]
+    .into_iter()
+    .filter(|f| !same_form(f))
+    .collect()
 }
 
 /// The config's name of a feed-forward source, with its low-pass.
@@ -568,5 +566,28 @@ pub fn feed_forward_name(f: &FeedForward) -> String {
         FeedForward::NeighbourCommands {
             lowpass_cutoff_hz: Some(hz),
         } => format!("neighbour-commands, low-pass {hz:.1} Hz"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_alternatives_are_the_two_other_feed_forward_forms() {
+        let low_passed = FeedForward::NeighbourCommands {
+            lowpass_cutoff_hz: Some(5.0),
+        };
+        let names = |f: &FeedForward| {
+            feed_forward_alternatives(f)
+                .iter()
+                .map(feed_forward_name)
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(names(&low_passed), ["zero", "neighbour-commands"]);
+        assert_eq!(
+            names(&FeedForward::Zero),
+            ["neighbour-commands", "neighbour-commands, low-pass 10.0 Hz"]
+        );
     }
 }
