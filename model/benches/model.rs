@@ -248,6 +248,7 @@ fn hundred_drones() -> Scenario {
                 name: format!("uav{k:03}"),
                 offset_m,
                 initial_position_m: Vector3::new(r0.x + offset_m.x, r0.y + offset_m.y, altitude_m),
+                overrides: Default::default(),
             }
         })
         .collect();

@@ -45,6 +45,7 @@ pub mod integrate;
 pub mod mocap;
 pub mod onboard;
 pub mod paper;
+pub mod per_drone;
 pub mod reference;
 pub mod reference_config;
 pub mod scenario;

@@ -139,6 +139,7 @@ pub fn aggregation_scenario(controller: AxisController) -> Result<Scenario, Mode
             ..MocapConfig::default()
         },
         faults: Vec::new(),
+        drone: Default::default(),
         twin: Default::default(),
     };
     let mut scenario = config.validate()?;

@@ -19,6 +19,7 @@ use crate::faults::{Fault, FaultKind};
 use crate::feedforward::FeedForward;
 use crate::graph::FormationGraph;
 use crate::mocap::{Glitch, MocapSettings, TrackingLoss};
+use crate::per_drone::{DroneOverrides, DroneOverridesConfig};
 use crate::reference::Reference;
 
 /// A scenario file as written.
@@ -59,6 +60,10 @@ pub struct ScenarioConfig {
     /// Injected faults.
     #[serde(default)]
     pub faults: Vec<FaultConfig>,
+    /// Drones' own attitude-loop and vehicle values, by name (`[drone.<name>.attitude]`,
+    /// `[drone.<name>.vehicle]`).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub drone: BTreeMap<String, DroneOverridesConfig>,
     /// How the twin reads the recording and when it flags deviations (ignored by the
     /// simulator).
     #[serde(default)]
@@ -540,6 +545,8 @@ pub struct DroneSpec {
     pub offset_m: Vector2<f64>,
     /// Start position, m.
     pub initial_position_m: Vector3<f64>,
+    /// Its own attitude-loop and vehicle values ([`Scenario::drone_model`]).
+    pub overrides: DroneOverrides,
 }
 
 /// A validated scenario, index-based, ready to simulate.
@@ -664,7 +671,12 @@ impl ScenarioConfig {
                 name: d.name.clone(),
                 offset_m: offset,
                 initial_position_m: initial,
+                overrides: DroneOverrides::default(),
             });
+        }
+        for (name, own) in &self.drone {
+            let i = index(&format!("drone.{name}"), name)?;
+            drones[i].overrides = own.resolve(name, &self.attitude, &self.vehicle)?;
         }
 
         let sim = &self.sim;

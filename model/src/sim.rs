@@ -23,6 +23,7 @@ use crate::faults::FaultKind;
 use crate::formation::{PlanarState, formation_error, tracking_error};
 use crate::mocap::{MocapEmulator, MocapSample, Pose};
 use crate::onboard::OuterLoops;
+use crate::per_drone::DroneModel;
 use crate::scenario::Scenario;
 
 /// One mocap frame as captured, with when it reaches the drones.
@@ -93,7 +94,9 @@ pub struct Simulation {
     dt_s: f64,
     steps_total: u64,
     step_index: u64,
-    inertia_inverse: Matrix3<f64>,
+    inertia_inverse: Vec<Matrix3<f64>>,
+    /// Each drone's attitude loop, vehicle and plant (the fleet's with its own values).
+    models: Vec<DroneModel>,
     bodies: Vec<BodyState>,
     /// The bodies at the start of the current step (for interpolating captures).
     before: Vec<BodyState>,
@@ -116,10 +119,12 @@ impl Simulation {
         let n = scenario.drones.len();
         let dt_s = 1.0 / scenario.physics_rate_hz;
         let steps_total = (scenario.duration_s * scenario.physics_rate_hz).round() as u64;
+        let models: Vec<DroneModel> = (0..n).map(|i| scenario.drone_model(i)).collect();
         let bodies: Vec<_> = scenario
             .drones
             .iter()
-            .map(|d| BodyState::hovering(d.initial_position_m, &scenario.vehicle))
+            .zip(&models)
+            .map(|(d, m)| BodyState::hovering(d.initial_position_m, &m.vehicle))
             .collect();
         let outer = OuterLoops::new(&scenario)?;
         let attitude_filters = vec![DesiredAttitudeFilter::new(scenario.desired_derivatives); n];
@@ -134,7 +139,7 @@ impl Simulation {
         let history = (0..n).map(|_| VecDeque::new()).collect();
         let frozen_links = vec![None; scenario.faults.len()];
         let mocap = MocapEmulator::new(scenario.mocap.clone(), scenario.seed);
-        let inertia_inverse = scenario.vehicle.inertia_inverse();
+        let inertia_inverse = models.iter().map(|m| m.vehicle.inertia_inverse()).collect();
         let offsets_m = scenario.drones.iter().map(|d| d.offset_m).collect();
         Ok(Self {
             scenario,
@@ -142,6 +147,7 @@ impl Simulation {
             steps_total,
             step_index: 0,
             inertia_inverse,
+            models,
             before: bodies.clone(),
             bodies,
             outer,
@@ -335,6 +341,7 @@ impl Simulation {
         let sc = &self.scenario;
         for i in 0..self.bodies.len() {
             let body = self.bodies[i];
+            let own = &self.models[i];
             let outer = self.outer.output(i);
             let mut torque_effectiveness = 1.0;
             let mut wrench = Wrench::default();
@@ -346,7 +353,7 @@ impl Simulation {
                         loss_fraction,
                     } => {
                         let (lost, torque) = motor_loss_disturbance(
-                            &sc.vehicle,
+                            &own.vehicle,
                             motor,
                             loss_fraction,
                             body.thrust_n,
@@ -363,20 +370,20 @@ impl Simulation {
             let trig = EulerTrig::from_attitude(&body.world_from_body);
             let rpy_rate = trig.euler_rate(&body.rate_in_body_rad_s);
             let desired = self.attitude_filters[i].update(&outer.desired_rpy_rad, self.dt_s);
-            let tau_bar = virtual_input(&sc.attitude, &trig.rpy, &rpy_rate, &desired);
+            let tau_bar = virtual_input(&own.attitude, &trig.rpy, &rpy_rate, &desired);
             wrench.torque_command_in_body_nm = torque_effectiveness
-                * torque_with(&sc.vehicle.inertia_kg_m2, &trig, &rpy_rate, &tau_bar);
+                * torque_with(&own.vehicle.inertia_kg_m2, &trig, &rpy_rate, &tau_bar);
             wrench.thrust_command_n = thrust_with_tilt(
-                sc.vehicle.mass_kg,
-                sc.vehicle.gravity_m_s2,
+                own.vehicle.mass_kg,
+                own.vehicle.gravity_m_s2,
                 outer.u_z_m_s2,
                 trig.tilt_cos(),
             );
             self.bodies[i] = step_with_inverse(
                 &body,
-                &sc.vehicle,
-                &self.inertia_inverse,
-                &sc.plant,
+                &own.vehicle,
+                &self.inertia_inverse[i],
+                &own.plant,
                 &wrench,
                 self.dt_s,
             );

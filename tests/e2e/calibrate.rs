@@ -154,6 +154,17 @@ fn a_default_config_calibrated_on_a_nominal_flight_recovers_the_firmware_and_fit
         written.contains("# Calibrated by `quadtwin calibrate`"),
         "{written}"
     );
+    // The residuals are ~10× smaller now: the threshold advised for them is written, and the
+    // replay below raises no false deviation with it.
+    let advised_deg = report["threshold"]["value_deg"].as_f64().unwrap();
+    assert!((0.5..1.0).contains(&advised_deg), "{report}");
+    assert!(written.contains("threshold_deg = "), "{written}");
+    assert_eq!(
+        report["derivatives"]
+            .as_str()
+            .map(|d| d.starts_with("filtered")),
+        Some(true)
+    );
 
     let formation = formation_config();
     let (_, before) = replay_report(flight, &["--config", formation.to_str().unwrap()]);

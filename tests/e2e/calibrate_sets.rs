@@ -1,6 +1,8 @@
 //! `quadtwin calibrate` on four more fleets whose firmware differs from the defaults in other
-//! ways (stiffer and faster, ε and a slower feed-forward low-pass, a heavier and slower-motored
-//! vehicle with a slower derivative filter, no feed-forward at all): calibrated from the
+//! ways (stiffer and faster, ε and a slower feed-forward low-pass with one drone's loop softer
+//! than the others', a heavier and slower-motored
+//! vehicle with a slower derivative filter, no feed-forward at all; the stiff one without
+//! Θ̇^d/Θ̈^d feed-forward): calibrated from the
 //! default formation config on one nominal 30 s flight each, then replayed; a faulty flight of
 //! each replayed with its calibrated config.
 
@@ -18,12 +20,17 @@ struct Fleet {
     latency_s: f64,
     truth: &'static [(&'static str, f64)],
     feed_forward: &'static str,
+    derivatives: &'static str,
+    /// A drone whose attitude loop differs from the fleet's: (drone, id, true value).
+    own: &'static [(&'static str, &'static str, f64)],
 }
 
 const FLEETS: [Fleet; 4] = [
     Fleet {
         name: "stiff",
+        // No Θ̇^d/Θ̈^d feed-forward in its attitude loop (the base config's cut-off unset).
         firmware: "[attitude]\nk1 = [5.0, 5.5, 1.0]\nk2 = [3.5, 3.8, 1.4]\n\
+                   derivatives = \"zero\"\nunset = [\"derivative_cutoff_hz\"]\n\
                    [vehicle]\nmotor_time_constant_s = 0.012\n[estimator]\nvelocity_cutoff_hz = 8.0\n",
         latency_s: 0.0,
         truth: &[
@@ -37,12 +44,15 @@ const FLEETS: [Fleet; 4] = [
             ("velocity_cutoff_hz", 8.0),
         ],
         feed_forward: "neighbour-commands, low-pass",
+        derivatives: "zero",
+        own: &[],
     },
     Fleet {
         name: "epsilon",
         firmware: "[attitude]\nk1 = [3.2, 3.2, 1.0]\nk2 = [2.2, 2.2, 1.4]\nepsilon = 0.12\n\
                    [vehicle]\nmotor_time_constant_s = 0.025\ngravity_m_s2 = 9.81\n\
-                   [controller]\nfeed_forward = { source = \"neighbour-commands\", lowpass_cutoff_hz = 5.0 }\n",
+                   [controller]\nfeed_forward = { source = \"neighbour-commands\", lowpass_cutoff_hz = 5.0 }\n\
+                   [drone.uav3.attitude]\nk1 = [2.2, 2.6, 1.0]\nk2 = [1.8, 2.0, 1.4]\n",
         latency_s: 0.004,
         truth: &[
             ("roll_k1_per_eps2", 222.2),
@@ -55,6 +65,13 @@ const FLEETS: [Fleet; 4] = [
             ("feed_forward_cutoff_hz", 5.0),
         ],
         feed_forward: "neighbour-commands, low-pass",
+        derivatives: "filtered",
+        own: &[
+            ("uav3", "roll_k1_per_eps2", 152.8),
+            ("uav3", "pitch_k1_per_eps2", 180.6),
+            ("uav3", "roll_k2_per_eps", 15.0),
+            ("uav3", "pitch_k2_per_eps", 16.67),
+        ],
     },
     Fleet {
         name: "heavy",
@@ -69,6 +86,8 @@ const FLEETS: [Fleet; 4] = [
             ("derivative_cutoff_hz", 5.0),
         ],
         feed_forward: "neighbour-commands, low-pass",
+        derivatives: "filtered",
+        own: &[],
     },
     Fleet {
         name: "no-feed-forward",
@@ -84,6 +103,8 @@ const FLEETS: [Fleet; 4] = [
             ("velocity_cutoff_hz", 15.0),
         ],
         feed_forward: "zero",
+        derivatives: "filtered",
+        own: &[],
     },
 ];
 
@@ -162,9 +183,14 @@ fn check_fleet(fleet: &Fleet, dir: &Path) -> Vec<String> {
             wrong.push(format!("{}: {id} {fitted} (true {truth})", fleet.name));
         }
     }
+    wrong.extend(check_own_gains(fleet, &report));
     let chosen = report["feed_forward"].as_str().unwrap();
     if !chosen.starts_with(fleet.feed_forward) {
         wrong.push(format!("{}: feed-forward {chosen}", fleet.name));
+    }
+    let mode = report["derivatives"].as_str().unwrap();
+    if !mode.starts_with(fleet.derivatives) {
+        wrong.push(format!("{}: Θ̇^d/Θ̈^d {mode}", fleet.name));
     }
     let truth_config = dir.join(format!("{}.truth.toml", fleet.name));
     std::fs::write(
@@ -202,10 +228,43 @@ fn check_fleet(fleet: &Fleet, dir: &Path) -> Vec<String> {
     wrong
 }
 
+/// The drones' own gains: the drone that differs has its own, recovered, and is not excluded;
+/// a drone that does not differ has none.
+fn check_own_gains(fleet: &Fleet, report: &Value) -> Vec<String> {
+    let mut wrong = Vec::new();
+    let own: Vec<&Value> = report["parameters"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|p| !p["drone"].is_null())
+        .collect();
+    for &(drone, id, truth) in fleet.own {
+        match own.iter().find(|p| p["drone"] == drone && p["id"] == id) {
+            Some(p) if within(id, p["value"].as_f64().unwrap(), truth) => {}
+            other => wrong.push(format!("{}: {drone}'s own {id}: {other:?}", fleet.name)),
+        }
+    }
+    for p in own {
+        if !fleet.own.iter().any(|&(d, _, _)| p["drone"] == d) {
+            wrong.push(format!(
+                "{}: gains of its own where none differ: {p}",
+                fleet.name
+            ));
+        }
+    }
+    for d in report["drones"].as_array().unwrap() {
+        let differs = fleet.own.iter().any(|&(name, _, _)| d["name"] == name);
+        if d["own_loop"] != differs || !d["excluded"].is_null() {
+            wrong.push(format!("{}: {d}", fleet.name));
+        }
+    }
+    wrong
+}
+
 /// The faults every fleet flies: (drone, fault TOML, its start s, the time it must be flagged
-/// within, s). A thrust loss kicks the attitude at once; a degraded loop shows only as the
-/// drone manoeuvres (with the true parameters too: 0.33 s on the bundled faulty sample), so it
-/// must be flagged before the fault ends.
+/// within, s). Both within 0.25 s: with the threshold the calibration advises (its residuals
+/// are ~10× smaller than with the defaults) even a degraded loop, which shows only as the drone
+/// manoeuvres, crosses it in time.
 const FAULTS: [(&str, &str, f64, f64); 2] = [
     (
         "uav2",
@@ -217,7 +276,7 @@ const FAULTS: [(&str, &str, f64, f64); 2] = [
         "uav4",
         "kind = \"attitude-gain-degradation\"\nstart_s = 20.0\nend_s = 23.0\nfactor = 0.08\n",
         20.0,
-        3.0,
+        0.25,
     ),
 ];
 

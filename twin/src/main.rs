@@ -141,6 +141,10 @@ enum Command {
         /// Threads for the fit (default: every core).
         #[arg(long, value_parser = clap::value_parser!(u32).range(1..=256))]
         jobs: Option<u32>,
+        /// Keep the config's deviation threshold (by default the calibrated config lowers it
+        /// to 5× the largest healthy 99th percentile after the fit, at least 0.5°).
+        #[arg(long)]
+        keep_threshold: bool,
     },
     /// Write the quadtwin viewer layout as a Rerun blueprint file (.rbl), for people who open
     /// .rrd files in a stock viewer.
@@ -502,12 +506,17 @@ fn run(cli: Cli) -> Result<(), Failure> {
             out,
             report,
             jobs,
+            keep_threshold,
         } => {
             let jobs = jobs.map_or_else(
                 || std::thread::available_parallelism().map_or(1, |n| n.get()),
                 |j| j as usize,
             );
-            calibrate_command(&flights, &config, &out, report.as_deref(), jobs)
+            let options = quadtwin_twin::calibrate::CalibrateOptions {
+                jobs,
+                keep_threshold,
+            };
+            calibrate_command(&flights, &config, &out, report.as_deref(), options)
         }
         Command::Blueprint { out, drones } => {
             create_parent(&out).map_err(runtime)?;
@@ -535,17 +544,15 @@ fn calibrate_command(
     config_path: &std::path::Path,
     out: &std::path::Path,
     report: Option<&std::path::Path>,
-    jobs: usize,
+    options: quadtwin_twin::calibrate::CalibrateOptions,
 ) -> Result<(), Failure> {
     use quadtwin_twin::calibrate;
     let started = std::time::Instant::now();
     let config = quadtwin_twin::twin_config::load(Some(config_path)).map_err(input)?;
-    let bar = indicatif::ProgressBar::new_spinner();
-    bar.enable_steady_tick(std::time::Duration::from_millis(200));
-    bar.set_message("replaying the flights");
-    let recorded = calibrate::record_flights(flights, &config).map_err(input)?;
+    let bar = calibrate::progress_bar(flights.len());
+    let recorded = calibrate::record_flights(flights, &config, &bar).map_err(input)?;
     let calibration =
-        calibrate::calibrate_flights(&recorded, &config, jobs, &bar).map_err(input)?;
+        calibrate::calibrate_flights(&recorded, &config, options, &bar).map_err(input)?;
     bar.finish_and_clear();
     say!("{}", calibration.summary());
     create_parent(out).map_err(runtime)?;

@@ -4,8 +4,8 @@
 //! loaded first and this file is merged over it key by key. Values and arrays (including
 //! `[[drones]]` and `[[faults]]`) replace the base's; tables merge, except a table that names
 //! its type (`variant`, `preset`, `kind` or `source`), which replaces the base's table whole,
-//! since the other type's keys would not apply. Faulty variants of a scenario are written this
-//! way.
+//! since the other type's keys would not apply; `unset = ["key"]` in a table removes a base
+//! key. Faulty variants of a scenario are written this way.
 
 use std::path::{Path, PathBuf};
 
@@ -151,7 +151,7 @@ fn load_table(path: &Path, depth: usize) -> Result<toml::Table, ScenarioFileErro
     }
     let base_path = path.parent().unwrap_or(Path::new(".")).join(base);
     let mut merged = load_table(&base_path, depth + 1)?;
-    merge(&mut merged, table);
+    merge(&mut merged, table).map_err(extends_error)?;
     Ok(merged)
 }
 
@@ -159,20 +159,43 @@ fn load_table(path: &Path, depth: usize) -> Result<toml::Table, ScenarioFileErro
 const TYPE_KEYS: [&str; 4] = ["variant", "preset", "kind", "source"];
 
 /// Merges `over` into `base`: tables merge recursively unless they name their type,
-/// everything else replaces.
-fn merge(base: &mut toml::Table, over: toml::Table) {
+/// everything else replaces. A table's `unset = ["key", …]` removes those keys of the base's
+/// table first (e.g. a cut-off that the mode this file chooses does not have).
+fn merge(base: &mut toml::Table, over: toml::Table) -> Result<(), String> {
     for (key, value) in over {
         match (base.get_mut(&key), value) {
-            (Some(toml::Value::Table(b)), toml::Value::Table(o))
+            (Some(toml::Value::Table(b)), toml::Value::Table(mut o))
                 if !TYPE_KEYS.iter().any(|k| o.contains_key(*k)) =>
             {
-                merge(b, o)
+                for gone in take_unset(&key, &mut o)? {
+                    b.remove(&gone);
+                }
+                merge(b, o)?
+            }
+            (_, toml::Value::Table(mut o)) => {
+                take_unset(&key, &mut o)?;
+                base.insert(key, toml::Value::Table(o));
             }
             (_, value) => {
                 base.insert(key, value);
             }
         }
     }
+    Ok(())
+}
+
+/// Removes `unset` from the table `key` and returns the key names it lists.
+fn take_unset(key: &str, table: &mut toml::Table) -> Result<Vec<String>, String> {
+    let Some(unset) = table.remove("unset") else {
+        return Ok(Vec::new());
+    };
+    let names = unset.as_array().and_then(|items| {
+        items
+            .iter()
+            .map(|v| v.as_str().map(str::to_owned))
+            .collect::<Option<Vec<_>>>()
+    });
+    names.ok_or_else(|| format!("{key}.unset: expected an array of key names, found {unset}"))
 }
 
 #[cfg(test)]
@@ -183,11 +206,24 @@ mod tests {
     fn merge_replaces_values_and_arrays_and_merges_tables() {
         let mut base: toml::Table = "a = 1\nlist = [1, 2]\n[t]\nx = 1\ny = 2\n".parse().unwrap();
         let over: toml::Table = "list = [3]\n[t]\ny = 5\n".parse().unwrap();
-        merge(&mut base, over);
+        merge(&mut base, over).unwrap();
         assert_eq!(base["a"].as_integer(), Some(1));
         assert_eq!(base["list"].as_array().map(Vec::len), Some(1));
         assert_eq!(base["t"]["x"].as_integer(), Some(1));
         assert_eq!(base["t"]["y"].as_integer(), Some(5));
+    }
+
+    #[test]
+    fn unset_removes_the_base_tables_keys_and_must_list_names() {
+        let mut base: toml::Table = "[t]\nx = 1\ny = 2\n".parse().unwrap();
+        let over: toml::Table = "[t]\nz = 3\nunset = [\"y\"]\n".parse().unwrap();
+        merge(&mut base, over).unwrap();
+        assert!(base["t"].get("y").is_none());
+        assert!(base["t"].get("unset").is_none());
+        assert_eq!(base["t"]["x"].as_integer(), Some(1));
+        let bad: toml::Table = "[t]\nunset = 3\n".parse().unwrap();
+        let err = merge(&mut base, bad).unwrap_err();
+        assert!(err.contains("t.unset"), "{err}");
     }
 
     #[test]
@@ -198,7 +234,7 @@ mod tests {
         let over: toml::Table = "[controller]\nvariant = \"bounded-pd\"\nm = 4.0\n"
             .parse()
             .unwrap();
-        merge(&mut base, over);
+        merge(&mut base, over).unwrap();
         assert!(base["controller"].get("eta1").is_none());
         assert_eq!(base["controller"]["variant"].as_str(), Some("bounded-pd"));
     }

@@ -4,7 +4,9 @@
 //! The attitude loop of eq. 8 closes as Θ̈ = −(k2Θ/ε)(Θ̇ − Θ̇^d) − (k1Θ/ε²)(Θ − Θ^d) + Θ̈^d: only
 //! the combinations k1Θ/ε² (ω_n²) and k2Θ/ε (2ζω_n) are identifiable, so those are fitted and ε
 //! keeps its configured value. Positive quantities are fitted as logarithms (scale-free steps,
-//! never negative); the latency as itself, clamped at 0.
+//! never negative); the latency as itself, clamped at 0. A drone whose loop differs from the
+//! fleet's gets its own k1Θ/ε², k2Θ/ε ([`Knob::OwnStiffness`], [`Knob::OwnDamping`]), written
+//! as `[drone.<name>.attitude]`.
 
 use quadtwin_model::attitude::DesiredDerivatives;
 use quadtwin_model::feedforward::FeedForward;
@@ -31,6 +33,10 @@ pub enum Knob {
     DerivativeCutoff,
     /// Cut-off of the feed-forward low-pass, Hz.
     FeedForwardCutoff,
+    /// One drone's own k1Θ/ε² of an axis (drone index, axis), 1/s².
+    OwnStiffness(usize, usize),
+    /// One drone's own k2Θ/ε of an axis (drone index, axis), 1/s.
+    OwnDamping(usize, usize),
 }
 
 const AXES: [&str; 2] = ["roll", "pitch"];
@@ -65,7 +71,8 @@ impl Knob {
         knobs
     }
 
-    /// A readable name with its unit, e.g. `roll k1Θ/ε² [1/s²]`.
+    /// A readable name with its unit, e.g. `roll k1Θ/ε² [1/s²]` (a drone's own gain: without
+    /// the drone).
     pub fn name(self) -> String {
         match self {
             Self::StiffnessPerEpsilonSq(a) => format!("{} k1Θ/ε² [1/s²]", AXES[a]),
@@ -76,10 +83,13 @@ impl Knob {
             Self::VelocityCutoff => "velocity estimator cut-off [Hz]".into(),
             Self::DerivativeCutoff => "Θ^d derivative filter [Hz]".into(),
             Self::FeedForwardCutoff => "feed-forward low-pass [Hz]".into(),
+            Self::OwnStiffness(_, a) => format!("{} k1Θ/ε² [1/s²]", AXES[a]),
+            Self::OwnDamping(_, a) => format!("{} k2Θ/ε [1/s]", AXES[a]),
         }
     }
 
-    /// A short identifier for the JSON report, e.g. `roll_k1_per_eps2`.
+    /// A short identifier for the JSON report, e.g. `roll_k1_per_eps2` (a drone's own gain: the
+    /// same, the report names the drone).
     pub fn id(self) -> String {
         match self {
             Self::StiffnessPerEpsilonSq(a) => format!("{}_k1_per_eps2", AXES[a]),
@@ -90,6 +100,16 @@ impl Knob {
             Self::VelocityCutoff => "velocity_cutoff_hz".into(),
             Self::DerivativeCutoff => "derivative_cutoff_hz".into(),
             Self::FeedForwardCutoff => "feed_forward_cutoff_hz".into(),
+            Self::OwnStiffness(_, a) => format!("{}_k1_per_eps2", AXES[a]),
+            Self::OwnDamping(_, a) => format!("{}_k2_per_eps", AXES[a]),
+        }
+    }
+
+    /// The drone whose own gain this is (`None`: the fleet's).
+    pub fn drone(self) -> Option<usize> {
+        match self {
+            Self::OwnStiffness(d, _) | Self::OwnDamping(d, _) => Some(d),
+            _ => None,
         }
     }
 
@@ -118,6 +138,8 @@ impl Knob {
                 } => hz,
                 _ => f64::NAN,
             },
+            Self::OwnStiffness(d, a) => scenario.drone_model(d).attitude.k1[a] / (eps * eps),
+            Self::OwnDamping(d, a) => scenario.drone_model(d).attitude.k2[a] / eps,
         }
     }
 
@@ -150,6 +172,16 @@ impl Knob {
                 scenario.feed_forward = FeedForward::NeighbourCommands {
                     lowpass_cutoff_hz: Some(value),
                 }
+            }
+            Self::OwnStiffness(d, a) => {
+                let mut k1 = scenario.drone_model(d).attitude.k1;
+                k1[a] = value * eps * eps;
+                scenario.drones[d].overrides.k1 = Some(k1);
+            }
+            Self::OwnDamping(d, a) => {
+                let mut k2 = scenario.drone_model(d).attitude.k2;
+                k2[a] = value * eps;
+                scenario.drones[d].overrides.k2 = Some(k2);
             }
         }
     }

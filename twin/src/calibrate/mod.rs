@@ -9,6 +9,7 @@
 //! - [`fit`]: Levenberg–Marquardt with a Huber loss, the covariance;
 //! - [`samples`]: which frames are fitted (warm-up, mocap events, gaps left out) and what the
 //!   flights excite;
+//! - [`threshold`]: the deviation threshold the calibrated twin can afford;
 //! - [`outcome`]: the fitted values, the per-drone residuals before and after, the written
 //!   config and the JSON report.
 
@@ -19,9 +20,11 @@ pub mod recorded;
 pub mod residuals;
 pub mod samples;
 mod search;
+pub mod threshold;
 
 use std::path::{Path, PathBuf};
 
+use indicatif::{ProgressBar, ProgressStyle};
 use quadtwin_ingest::FlightSource;
 
 use crate::replay::{ReplayOptions, replay};
@@ -29,6 +32,16 @@ use crate::twin_config::TwinConfig;
 
 pub use self::outcome::{Calibration, CalibrationReport};
 pub use self::search::calibrate_flights;
+
+/// How a calibration runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CalibrateOptions {
+    /// Threads for the fit.
+    pub jobs: usize,
+    /// Leave the deviation threshold as configured instead of advising one from the healthy
+    /// residuals after the fit.
+    pub keep_threshold: bool,
+}
 
 /// Why a calibration gave no config.
 #[derive(Debug, thiserror::Error)]
@@ -52,10 +65,27 @@ pub enum CalibrateError {
     NotConverged(String),
 }
 
+/// The calibration's progress bar, measured in steps: each flight's replay, then each fit
+/// (the main fit, the discrete alternatives, the intervals); a refit the course needs adds a
+/// step. Hidden when the terminal is not interactive.
+pub fn progress_bar(flights: usize) -> ProgressBar {
+    // Main fit, the two feed-forward forms, the other derivative mode, the intervals.
+    const FITS: u64 = 5;
+    let bar = ProgressBar::new(flights as u64 + FITS);
+    if let Ok(style) = ProgressStyle::with_template(
+        "{spinner} calibrating [{bar:30}] {pos}/{len} {msg} ({elapsed}, ~{eta} left)",
+    ) {
+        bar.set_style(style.progress_chars("=> "));
+    }
+    bar.enable_steady_tick(std::time::Duration::from_millis(200));
+    bar
+}
+
 /// Replays each flight once with `config` and keeps its frames for the fit.
 pub fn record_flights(
     flights: &[PathBuf],
     config: &TwinConfig,
+    progress: &ProgressBar,
 ) -> Result<Vec<recorded::RecordedFlight>, CalibrateError> {
     if config.reference_channel.is_some() {
         return Err(CalibrateError::Unsupported(
@@ -64,9 +94,14 @@ pub fn record_flights(
                 .into(),
         ));
     }
+    progress.set_message("replaying the flights");
     flights
         .iter()
-        .map(|path| record_flight(path, config))
+        .map(|path| {
+            let flight = record_flight(path, config);
+            progress.inc(1);
+            flight
+        })
         .collect()
 }
 

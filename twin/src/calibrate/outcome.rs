@@ -7,7 +7,8 @@ use quadtwin_model::scenario::Scenario;
 use serde::Serialize;
 
 use super::knobs::Knob;
-use super::search::feed_forward_name;
+use super::search::{DiscreteOption, derivatives_name, feed_forward_name};
+use super::threshold::ThresholdAdvice;
 use crate::engine::TwinParams;
 
 /// Residual statistics of one drone and axis.
@@ -68,6 +69,8 @@ pub struct DroneFit {
     pub after: [AxisStats; 2],
     /// Why the drone was left out of the fleet's parameters, if it was.
     pub excluded: Option<String>,
+    /// Whether its attitude loop differs from the fleet's (it has gains of its own).
+    pub own_loop: bool,
 }
 
 /// A calibration's result.
@@ -81,8 +84,11 @@ pub struct Calibration {
     pub knobs: Vec<FittedKnob>,
     /// Each drone.
     pub drones: Vec<DroneFit>,
-    /// The feed-forward sources compared, with their cost (the first is the config's).
-    pub feed_forward_compared: Vec<(String, f64)>,
+    /// Each discrete option with the forms compared and their cost (the first is the
+    /// config's).
+    pub compared: Vec<(DiscreteOption, Vec<(String, f64)>)>,
+    /// The deviation threshold advised for the calibrated twin.
+    pub threshold: ThresholdAdvice,
     /// Runs of the twin over the flights.
     pub evaluations: usize,
     /// (flight, length s).
@@ -100,8 +106,14 @@ pub struct CalibrationReport {
     pub feed_forward: String,
     /// The sources compared and their costs.
     pub feed_forward_compared: Vec<(String, f64)>,
+    /// How Θ̇^d/Θ̈^d are formed, as chosen.
+    pub derivatives: String,
+    /// The modes compared and their costs.
+    pub derivatives_compared: Vec<(String, f64)>,
     /// Each drone.
     pub drones: Vec<DroneReport>,
+    /// The deviation threshold: the config's and the advised one.
+    pub threshold: ThresholdReport,
     /// Runs of the twin.
     pub evaluations: usize,
     /// Wall time, s.
@@ -113,6 +125,9 @@ pub struct CalibrationReport {
 pub struct ParameterReport {
     /// Identifier, e.g. `roll_k1_per_eps2`.
     pub id: String,
+    /// The drone whose own value this is (absent: the fleet's).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub drone: Option<String>,
     /// Name with unit.
     pub name: String,
     /// The config's value.
@@ -125,6 +140,17 @@ pub struct ParameterReport {
     pub identified: bool,
     /// Why not.
     pub note: Option<String>,
+}
+
+/// The deviation threshold in the report, degrees.
+#[derive(Debug, Clone, Serialize)]
+pub struct ThresholdReport {
+    /// The config's, °.
+    pub prior_deg: f64,
+    /// The advised one (written to the calibrated config when lower), °.
+    pub value_deg: f64,
+    /// How it was chosen.
+    pub basis: String,
 }
 
 /// One drone in the report, degrees.
@@ -150,6 +176,9 @@ pub struct DroneReport {
     pub pitch_p99_after_deg: f64,
     /// Why it was excluded from the fleet parameters.
     pub excluded: Option<String>,
+    /// Whether its attitude loop differs from the fleet's: its own gains are in `parameters`
+    /// and in the calibrated config (`[drone.<name>.attitude]`).
+    pub own_loop: bool,
 }
 
 impl Calibration {
@@ -162,7 +191,8 @@ impl Calibration {
                 .iter()
                 .map(|k| ParameterReport {
                     id: k.knob.id(),
-                    name: k.knob.name(),
+                    drone: k.knob.drone().map(|d| self.drones[d].name.clone()),
+                    name: self.label(k.knob),
                     prior: k.prior,
                     value: k.value,
                     ci95: k.ci95,
@@ -171,7 +201,9 @@ impl Calibration {
                 })
                 .collect(),
             feed_forward: feed_forward_name(&self.scenario.feed_forward),
-            feed_forward_compared: self.feed_forward_compared.clone(),
+            feed_forward_compared: self.compared_forms(DiscreteOption::FeedForward),
+            derivatives: derivatives_name(&self.scenario.desired_derivatives),
+            derivatives_compared: self.compared_forms(DiscreteOption::Derivatives),
             drones: self
                 .drones
                 .iter()
@@ -186,11 +218,33 @@ impl Calibration {
                     pitch_rms_after_deg: d.after[1].rms_rad.to_degrees(),
                     pitch_p99_after_deg: d.after[1].p99_rad.to_degrees(),
                     excluded: d.excluded.clone(),
+                    own_loop: d.own_loop,
                 })
                 .collect(),
+            threshold: ThresholdReport {
+                prior_deg: self.threshold.prior_rad.to_degrees(),
+                value_deg: self.threshold.value_rad.to_degrees(),
+                basis: self.threshold.basis.clone(),
+            },
             evaluations: self.evaluations,
             elapsed_s,
         }
+    }
+
+    /// A knob's name, a drone's own gain with the drone's name before it.
+    fn label(&self, knob: Knob) -> String {
+        match knob.drone() {
+            Some(d) => format!("{} {}", self.drones[d].name, knob.name()),
+            None => knob.name(),
+        }
+    }
+
+    fn compared_forms(&self, option: DiscreteOption) -> Vec<(String, f64)> {
+        self.compared
+            .iter()
+            .find(|(o, _)| *o == option)
+            .map(|(_, forms)| forms.clone())
+            .unwrap_or_default()
     }
 
     /// The terminal summary: each parameter, each drone before → after.
@@ -203,11 +257,16 @@ impl Calibration {
                 (None, None) => format!("{:.5}", k.value),
                 (Some(note), _) => note.clone(),
             };
-            out += &format!("{:<38} {:<12.5} {}\n", k.knob.name(), k.prior, fitted);
+            out += &format!("{:<38} {:<12.5} {}\n", self.label(k.knob), k.prior, fitted);
+        }
+        for option in [DiscreteOption::FeedForward, DiscreteOption::Derivatives] {
+            out += &format!("{}: {}\n", option.label(), option.name(&self.scenario));
         }
         out += &format!(
-            "feed-forward: {}\n",
-            feed_forward_name(&self.scenario.feed_forward)
+            "deviation threshold: {:.2}° → {:.2}° ({})\n",
+            self.threshold.prior_rad.to_degrees(),
+            self.threshold.value_rad.to_degrees(),
+            self.threshold.basis
         );
         out += "drone      roll rms/p99 [°] before → after    pitch rms/p99 [°] before → after\n";
         for d in &self.drones {
@@ -223,6 +282,12 @@ impl Calibration {
             out += &format!("{:<10} {:<32} {}\n", d.name, axis(0), axis(1));
             if let Some(why) = &d.excluded {
                 out += &format!("  {}: {why}\n", d.name);
+            }
+            if d.own_loop {
+                out += &format!(
+                    "  {}: its attitude loop differs from the fleet's: gains of its own\n",
+                    d.name
+                );
             }
         }
         out
@@ -256,11 +321,15 @@ impl Calibration {
             "[attitude]\nk1 = [{}, {}, {}]\nk2 = [{}, {}, {}]\n",
             a.k1.x, a.k1.y, a.k1.z, a.k2.x, a.k2.y, a.k2.z
         );
-        if let quadtwin_model::attitude::DesiredDerivatives::Filtered { cutoff_hz } =
-            s.desired_derivatives
-        {
-            text += &format!("derivative_cutoff_hz = {cutoff_hz}\n");
-        }
+        text += &match s.desired_derivatives {
+            quadtwin_model::attitude::DesiredDerivatives::Filtered { cutoff_hz } => {
+                format!("derivatives = \"filtered\"\nderivative_cutoff_hz = {cutoff_hz}\n")
+            }
+            // The base config's cut-off does not apply to this mode.
+            quadtwin_model::attitude::DesiredDerivatives::Zero => {
+                "derivatives = \"zero\"\nunset = [\"derivative_cutoff_hz\"]\n".to_owned()
+            }
+        };
         text += &format!(
             "\n[vehicle]\ngravity_m_s2 = {}\nmotor_time_constant_s = {}\n",
             s.vehicle.gravity_m_s2, s.plant.motor_time_constant_s
@@ -285,8 +354,49 @@ impl Calibration {
                 t
             }
         };
+        text += &self.own_gains_toml();
         text += &format!("\n[twin]\nlatency_s = {}\n", self.params.latency_s);
+        if self.threshold.lowered() {
+            text += &format!(
+                "threshold_deg = {}\n",
+                self.threshold.value_rad.to_degrees()
+            );
+        }
         text
+    }
+}
+
+impl Calibration {
+    /// `[drone.<name>.attitude]` of the drones with gains of their own.
+    fn own_gains_toml(&self) -> String {
+        let mut text = String::new();
+        for (d, fit) in self.drones.iter().enumerate().filter(|(_, f)| f.own_loop) {
+            let a = self.scenario.drone_model(d).attitude;
+            text += &format!(
+                "\n[drone.{}.attitude]\nk1 = [{}, {}, {}]\nk2 = [{}, {}, {}]\n",
+                toml_key(&fit.name),
+                a.k1.x,
+                a.k1.y,
+                a.k1.z,
+                a.k2.x,
+                a.k2.y,
+                a.k2.z
+            );
+        }
+        text
+    }
+}
+
+/// `name` as a TOML key: bare when it can be, quoted otherwise.
+fn toml_key(name: &str) -> String {
+    let bare = !name.is_empty()
+        && name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+    if bare {
+        name.to_owned()
+    } else {
+        toml::Value::String(name.to_owned()).to_string()
     }
 }
 

@@ -2,20 +2,26 @@
 //! the feed-forward alternatives compared from there, drones that do not look nominal left
 //! out, knobs the flights do not pin down put back to their prior.
 
+mod discrete;
+mod fleet;
+mod own;
+
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use indicatif::ProgressBar;
-use quadtwin_model::feedforward::FeedForward;
 use quadtwin_model::scenario::Scenario;
 
-use super::CalibrateError;
-use super::fit::{self, Context, Outcome, Sample};
+use super::fit::{self, Context, Sample};
 use super::knobs::Knob;
 use super::outcome::{AxisStats, Calibration, DroneFit, FittedKnob};
 use super::recorded::RecordedFlight;
 use super::samples;
+use super::{CalibrateError, CalibrateOptions};
 use crate::engine::TwinParams;
 use crate::twin_config::TwinConfig;
+
+pub use self::discrete::{DiscreteOption, derivatives_name, feed_forward_name};
+use self::own::OwnGains;
 
 /// Knobs left at their prior, with why.
 type Notes = Vec<(Knob, String)>;
@@ -24,8 +30,6 @@ type Notes = Vec<(Knob, String)>;
 const PATIENCE: usize = 12;
 /// …of a discrete alternative's fit from the main fit's values.
 const ALTERNATIVE_PATIENCE: usize = 3;
-/// An alternative replaces the config's option only if it lowers the cost by this fraction.
-const SWITCH_GAIN: f64 = 0.03;
 /// A drone whose RMS after the fit exceeds this multiple of the fleet's median…
 const NOT_NOMINAL_RATIO: f64 = 2.5;
 /// …and this, rad (0.3°), does not look nominal…
@@ -36,65 +40,75 @@ const NOT_NOMINAL_P99_FRACTION: f64 = 0.5;
 /// Least Huber transition, rad (0.02°).
 const MIN_HUBER_RAD: f64 = 0.02 * std::f64::consts::PI / 180.0;
 
-/// Fits the twin of `config` to `flights` (recorded with that config), evaluating on `jobs`
-/// threads.
+/// Fits the twin of `config` to `flights` (recorded with that config), evaluating on
+/// `options.jobs` threads: the fleet's parameters, then each drone's own attitude loop.
 pub fn calibrate_flights(
     flights: &[RecordedFlight],
     config: &TwinConfig,
-    jobs: usize,
+    options: CalibrateOptions,
     progress: &ProgressBar,
 ) -> Result<Calibration, CalibrateError> {
     let scenario = &config.scenario;
     let names: Vec<String> = scenario.drones.iter().map(|d| d.name.clone()).collect();
     check_data(flights, &names)?;
-    let all: Vec<usize> = (0..names.len()).collect();
     let evaluations = AtomicUsize::new(0);
     let mut state = Search {
         flights,
         params: &config.params,
         evaluations: &evaluations,
-        workers: jobs.max(1),
+        workers: options.jobs.max(1),
         progress,
         huber_rad: MIN_HUBER_RAD,
     };
-    let mut samples_used = samples::select(flights, &all);
-    let (mut knobs, notes) = excited_knobs(scenario, flights, &samples_used)?;
+    let all: Vec<usize> = (0..names.len()).collect();
+    let every = samples::select(flights, &all);
+    let (knobs, notes) = excited_knobs(scenario, flights, &every)?;
+    let tilted = samples::max_tilt_rad(flights, &every).map(|t| t >= samples::MIN_TILT_RAD);
     let prior = prior_values(&knobs, scenario, &config.params);
     let before = state.stats(scenario, &knobs, &prior, names.len());
     state.huber_rad = huber_scale(&before).max(MIN_HUBER_RAD);
 
-    progress.set_message("fitting the attitude loop, latency and filters");
-    let mut model = scenario.clone();
-    let mut x = state.fit(&model, &knobs, &samples_used, &prior, PATIENCE)?;
-    let compared = state.compare_feed_forward(&mut model, &mut knobs, &samples_used, &mut x)?;
-
-    let excluded = state.exclude_not_nominal(&model, &knobs, &mut x, &mut samples_used)?;
-
-    progress.set_message("confidence intervals");
-    let mut fitted = Fitted {
-        model,
-        knobs,
-        x,
-        notes,
-    };
-    let intervals = state.drop_weak(&mut fitted, scenario, &samples_used)?;
-    let Fitted {
-        mut model,
-        knobs,
-        x,
-        notes,
-    } = fitted;
-    let after = state.stats(&model, &knobs, &x, names.len());
-    check_improved(&before, &after, &excluded)?;
-    let mut params = config.params.clone();
-    super::knobs::apply(&knobs, &x, &mut model, &mut params);
-    let fitted = results(
-        &knobs,
-        &intervals,
-        notes,
-        (scenario, &config.params),
-        (&model, &params),
+    let mut fleet = state.fit_fleet(scenario, knobs, notes, tilted)?;
+    let nominal: Vec<usize> = all
+        .into_iter()
+        .filter(|&d| fleet.excluded[d].is_none())
+        .collect();
+    let (mut model, mut params) = fleet.applied(&config.params);
+    let mut own = state.with_params(&params).fit_own_gains(
+        &model,
+        &nominal,
+        tilted,
+        &samples::select(flights, &nominal),
+    )?;
+    let own_loops = own.drones();
+    if !own_loops.is_empty() {
+        // The fleet's values from the drones that fly them only, then the others' own again.
+        let shared: Vec<usize> = nominal
+            .iter()
+            .copied()
+            .filter(|d| !own_loops.contains(d))
+            .collect();
+        state.refit_fleet(&mut fleet, &samples::select(flights, &shared))?;
+        (model, params) = fleet.applied(&config.params);
+        own = state.with_params(&params).fit_own_gains(
+            &model,
+            &own_loops,
+            tilted,
+            &samples::select(flights, &own_loops),
+        )?;
+    }
+    progress.inc(1);
+    let own_search = state.with_params(&params);
+    let after = own_search.stats(&model, &own.knobs, &own.x, names.len());
+    check_improved(&before, &after, &fleet.excluded)?;
+    let threshold = super::threshold::advise(
+        &after,
+        &fleet.excluded,
+        config.params.threshold_rad,
+        options.keep_threshold,
     );
+    own.apply_to(&mut model, &mut params);
+    let knobs = results(&fleet, &own, (scenario, &config.params), (&model, &params));
     let drones = names
         .iter()
         .enumerate()
@@ -102,21 +116,46 @@ pub fn calibrate_flights(
             name: name.clone(),
             before: before[d],
             after: after[d],
-            excluded: excluded[d].clone(),
+            excluded: fleet.excluded[d].clone(),
+            own_loop: own.drones().contains(&d),
         })
         .collect();
     Ok(Calibration {
         scenario: model,
         params,
-        knobs: fitted,
+        knobs,
         drones,
-        feed_forward_compared: compared,
+        compared: fleet.compared,
+        threshold,
         evaluations: evaluations.load(Ordering::Relaxed),
         flights: flights
             .iter()
             .map(|f| (f.label.clone(), f.duration_s()))
             .collect(),
     })
+}
+
+/// The fleet's fit: the model with the discrete options chosen (the continuous knobs not yet
+/// applied), the knobs fitted with their values and intervals, those left at the prior, the
+/// forms compared, and why each drone was excluded.
+struct FleetFit {
+    model: Scenario,
+    knobs: Vec<Knob>,
+    x: Vec<f64>,
+    intervals: Vec<Option<f64>>,
+    notes: Notes,
+    compared: Vec<(DiscreteOption, Vec<(String, f64)>)>,
+    excluded: Vec<Option<String>>,
+}
+
+impl FleetFit {
+    /// The model and twin settings with the fleet's values.
+    fn applied(&self, config: &TwinParams) -> (Scenario, TwinParams) {
+        let mut model = self.model.clone();
+        let mut params = config.clone();
+        super::knobs::apply(&self.knobs, &self.x, &mut model, &mut params);
+        (model, params)
+    }
 }
 
 /// The knobs fitted, their intervals and the knobs left at the prior.
@@ -127,11 +166,11 @@ struct Fitted {
     notes: Notes,
 }
 
-/// Each knob's prior (from `config`) and calibrated value (from `calibrated`).
+/// Each knob's prior (from `config`) and calibrated value (from `calibrated`): the fleet's
+/// fitted ones, those left at the prior, then the drones' own gains.
 fn results(
-    knobs: &[Knob],
-    intervals: &[Option<f64>],
-    notes: Notes,
+    fleet: &FleetFit,
+    own: &OwnGains,
     config: (&Scenario, &TwinParams),
     calibrated: (&Scenario, &TwinParams),
 ) -> Vec<FittedKnob> {
@@ -142,11 +181,16 @@ fn results(
         ci95,
         note,
     };
-    knobs
+    let fitted = fleet.knobs.iter().zip(&fleet.intervals);
+    let kept = fleet
+        .notes
         .iter()
-        .zip(intervals)
+        .map(|(k, note)| (k, None, Some(note.clone())));
+    let own_gains = own.knobs.iter().zip(&own.intervals);
+    fitted
         .map(|(&k, &ci)| knob(k, ci, None))
-        .chain(notes.into_iter().map(|(k, note)| knob(k, None, Some(note))))
+        .chain(kept.map(|(&k, ci, note)| knob(k, ci, note)))
+        .chain(own_gains.map(|(&k, &ci)| knob(k, ci, None)))
         .collect()
 }
 
@@ -321,6 +365,18 @@ struct Search<'a> {
 }
 
 impl Search<'_> {
+    /// The same search with other twin settings (the fleet's fitted latency).
+    fn with_params<'b>(&'b self, params: &'b TwinParams) -> Search<'b> {
+        Search {
+            flights: self.flights,
+            params,
+            evaluations: self.evaluations,
+            workers: self.workers,
+            progress: self.progress,
+            huber_rad: self.huber_rad,
+        }
+    }
+
     fn context<'b>(
         &'b self,
         model: &'b Scenario,
@@ -347,8 +403,8 @@ impl Search<'_> {
         x0: &[f64],
         patience: usize,
     ) -> Result<Vec<f64>, CalibrateError> {
-        self.progress.tick();
         let outcome = fit::fit(&self.context(model, knobs, samples_used), x0, patience);
+        self.progress.inc(1);
         if !outcome.usable() {
             return Err(CalibrateError::NotConverged(format!(
                 "{:?}, cost {}",
@@ -356,36 +412,6 @@ impl Search<'_> {
             )));
         }
         Ok(outcome.x)
-    }
-
-    /// Leaves out the drones that do not look nominal after the fit and refits without them
-    /// (from the config's values); returns why each drone was left out.
-    fn exclude_not_nominal(
-        &self,
-        model: &Scenario,
-        knobs: &[Knob],
-        x: &mut Vec<f64>,
-        samples_used: &mut Vec<Sample>,
-    ) -> Result<Vec<Option<String>>, CalibrateError> {
-        let drones = model.drones.len();
-        let after = self.stats(model, knobs, x, drones);
-        let excluded = not_nominal(&after, self.params.threshold_rad);
-        if excluded.iter().all(Option::is_none) {
-            return Ok(excluded);
-        }
-        self.progress
-            .set_message("refitting without the drones that do not look nominal");
-        let kept: Vec<usize> = (0..drones).filter(|&d| excluded[d].is_none()).collect();
-        if kept.is_empty() {
-            return Err(CalibrateError::NotEnoughData(
-                "no drone looks nominal after the fit: calibrate from a nominal flight".into(),
-            ));
-        }
-        *samples_used = samples::select(self.flights, &kept);
-        // The fit with the faulty drone may sit anywhere.
-        let restart = prior_values(knobs, model, self.params);
-        *x = self.fit(model, knobs, samples_used, &restart, PATIENCE)?;
-        Ok(excluded)
     }
 
     /// Puts the knobs the flights do not pin down back to their prior (noted) and refits the
@@ -419,63 +445,11 @@ impl Search<'_> {
             x.remove(j);
         }
         apply_priors(model, prior, self.params, notes);
+        self.progress.inc_length(1);
         self.progress
             .set_message("refitting the identifiable parameters");
         *x = self.fit(model, knobs, samples_used, x, PATIENCE)?;
         Ok(self.intervals(model, knobs, samples_used, x))
-    }
-
-    /// Tries the other feed-forward sources from the fitted values; keeps the best.
-    fn compare_feed_forward(
-        &self,
-        model: &mut Scenario,
-        knobs: &mut Vec<Knob>,
-        samples_used: &[Sample],
-        x: &mut Vec<f64>,
-    ) -> Result<Vec<(String, f64)>, CalibrateError> {
-        self.progress.set_message("comparing feed-forward sources");
-        let current = fit::fit(&self.context(model, knobs, samples_used), x, 1);
-        let mut compared = vec![(feed_forward_name(&model.feed_forward), current.cost)];
-        let mut best: Option<(Scenario, Vec<Knob>, Outcome)> = None;
-        for alternative in feed_forward_alternatives(&model.feed_forward) {
-            let mut candidate = model.clone();
-            candidate.feed_forward = alternative;
-            let candidate_knobs: Vec<Knob> = Knob::applicable(&candidate)
-                .into_iter()
-                .filter(|k| knobs.contains(k) || *k == Knob::FeedForwardCutoff)
-                .collect();
-            let x0: Vec<f64> = candidate_knobs
-                .iter()
-                .map(|k| match knobs.iter().position(|o| o == k) {
-                    Some(j) => x[j],
-                    None => k.to_internal(k.value(&candidate, self.params)),
-                })
-                .collect();
-            let context = self.context(&candidate, &candidate_knobs, samples_used);
-            let outcome = fit::fit(&context, &x0, ALTERNATIVE_PATIENCE);
-            compared.push((feed_forward_name(&alternative), outcome.cost));
-            if outcome.usable()
-                && outcome.cost < current.cost * (1.0 - SWITCH_GAIN)
-                && best.as_ref().is_none_or(|(_, _, b)| outcome.cost < b.cost)
-            {
-                best = Some((candidate, candidate_knobs, outcome));
-            }
-        }
-        if let Some((candidate, candidate_knobs, _)) = best {
-            // From the config's values: the fit made with the other source may sit in a
-            // minimum of its own.
-            let restart = prior_values(&candidate_knobs, &candidate, self.params);
-            *x = self.fit(
-                &candidate,
-                &candidate_knobs,
-                samples_used,
-                &restart,
-                PATIENCE,
-            )?;
-            *model = candidate;
-            *knobs = candidate_knobs;
-        }
-        Ok(compared)
     }
 
     /// 95 % half-widths of the knobs in their own units (`None`: not determined).
@@ -529,65 +503,5 @@ impl Search<'_> {
                 })
             })
             .collect()
-    }
-}
-
-/// The feed-forward forms other than `current`'s: zero, neighbour commands raw, low-passed.
-fn feed_forward_alternatives(current: &FeedForward) -> Vec<FeedForward> {
-    let form = |f: &FeedForward| match f {
-        FeedForward::NeighbourCommands { lowpass_cutoff_hz } => Some(lowpass_cutoff_hz.is_some()),
-        _ => None,
-    };
-    let same_form = |f: &FeedForward| {
-        std::mem::discriminant(f) == std::mem::discriminant(current) && form(f) == form(current)
-    };
-    [
-        FeedForward::Zero,
-        FeedForward::NeighbourCommands {
-            lowpass_cutoff_hz: None,
-        },
-        FeedForward::NeighbourCommands {
-            lowpass_cutoff_hz: Some(10.0),
-        },
-    ]
-    .into_iter()
-    .filter(|f| !same_form(f))
-    .collect()
-}
-
-/// The config's name of a feed-forward source, with its low-pass.
-pub fn feed_forward_name(f: &FeedForward) -> String {
-    match f {
-        FeedForward::Zero => "zero".into(),
-        FeedForward::JointSolve => "joint".into(),
-        FeedForward::NeighbourCommands {
-            lowpass_cutoff_hz: None,
-        } => "neighbour-commands".into(),
-        FeedForward::NeighbourCommands {
-            lowpass_cutoff_hz: Some(hz),
-        } => format!("neighbour-commands, low-pass {hz:.1} Hz"),
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_alternatives_are_the_two_other_feed_forward_forms() {
-        let low_passed = FeedForward::NeighbourCommands {
-            lowpass_cutoff_hz: Some(5.0),
-        };
-        let names = |f: &FeedForward| {
-            feed_forward_alternatives(f)
-                .iter()
-                .map(feed_forward_name)
-                .collect::<Vec<_>>()
-        };
-        assert_eq!(names(&low_passed), ["zero", "neighbour-commands"]);
-        assert_eq!(
-            names(&FeedForward::Zero),
-            ["neighbour-commands", "neighbour-commands, low-pass 10.0 Hz"]
-        );
     }
 }

@@ -4,7 +4,7 @@
 
 use nalgebra::Vector3;
 use quadtwin_model::attitude::euler_zyx;
-use quadtwin_model::dynamics::rotor_position_in_body;
+use quadtwin_model::dynamics::{VehicleParams, rotor_position_in_body};
 use quadtwin_model::scenario::Scenario;
 
 use super::{Diagnosis, DiagnosisFrame, Explanation};
@@ -30,6 +30,8 @@ pub struct Setting<'a> {
     pub scenario: &'a Scenario,
     /// Its attitude model parameters.
     pub model_params: &'a AttitudeModelParams,
+    /// The drone diagnosed.
+    pub drone: usize,
     /// Capture → drones acting, s.
     pub latency_s: f64,
 }
@@ -71,7 +73,7 @@ pub fn diagnose(
     let (xg, cost_g) = least_squares(&[0.0], &|x| run(&gain(x)));
     let mut explanations = vec![
         rotor_loss(
-            setting.scenario,
+            &setting.scenario.drone_model(setting.drone).vehicle,
             &torque(&xt).torque_in_body_nm,
             explained(cost_t),
         ),
@@ -105,8 +107,7 @@ fn plausible(e: &Explanation) -> bool {
 
 /// The rotor whose lost lift gives the torque's roll/pitch direction, and how much it lost
 /// (hover thrust shared by four rotors).
-fn rotor_loss(scenario: &Scenario, torque_nm: &Vector3<f64>, explained: f64) -> Explanation {
-    let vehicle = &scenario.vehicle;
+fn rotor_loss(vehicle: &VehicleParams, torque_nm: &Vector3<f64>, explained: f64) -> Explanation {
     // Rotor k's lost lift L at r_k gives r_k × (0, 0, −L) = L (−r_y, r_x, ·).
     let direction = |k: u8| {
         let r = rotor_position_in_body(vehicle, k);
@@ -138,7 +139,7 @@ fn residuals(
     fit_to: f64,
 ) -> Option<Vec<f64>> {
     let first = frames.first()?;
-    let mut model = AttitudeModel::new(setting.model_params, first.measured?);
+    let mut model = AttitudeModel::new(setting.model_params, setting.drone, first.measured?);
     let mut now = first.time_s;
     let mut next_command = 0;
     let mut out = Vec::new();

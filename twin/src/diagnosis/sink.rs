@@ -65,6 +65,7 @@ impl DiagnosisState {
         let setting = Setting {
             scenario: &self.scenario,
             model_params: &self.model_params,
+            drone,
             latency_s: self.latency_s,
         };
         let frames = self.frames[drone].make_contiguous();

@@ -10,8 +10,11 @@
 //! deviations the twin is there to flag.
 
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
-use quadtwin_model::attitude::{DesiredAttitudeFilter, EulerTrig, torque_with, virtual_input};
+use quadtwin_model::attitude::{
+    DesiredAttitudeFilter, DesiredDerivatives, EulerTrig, torque_with, virtual_input,
+};
 use quadtwin_model::dynamics::{RotationState, step_rotation};
+use quadtwin_model::per_drone::DroneModel;
 use quadtwin_model::scenario::Scenario;
 
 /// How a drone's plant may differ from the model: a fault hypothesis of the diagnosis.
@@ -35,6 +38,8 @@ impl PlantChange {
 /// One drone's attitude model.
 #[derive(Debug, Clone)]
 pub struct AttitudeModel {
+    /// Which drone (its gains, inertia and motor lag in [`AttitudeModelParams`]).
+    drone: usize,
     /// Only the rotation is integrated: neither translation nor thrust feeds back into it, and
     /// the twin reads only the attitude.
     body: RotationState,
@@ -43,31 +48,42 @@ pub struct AttitudeModel {
     u_z_m_s2: f64,
 }
 
-/// The parameters all attitude models share.
+/// The parameters of every drone's attitude model.
 #[derive(Debug, Clone)]
 pub struct AttitudeModelParams {
-    scenario: Scenario,
-    inertia_inverse: Matrix3<f64>,
+    /// Each drone's gains, vehicle and plant (the fleet's with its own values).
+    drones: Vec<DroneModel>,
+    inertia_inverse: Vec<Matrix3<f64>>,
+    derivatives: DesiredDerivatives,
     max_substep_s: f64,
 }
 
 impl AttitudeModelParams {
     /// From the formation config and the substep rate.
     pub fn new(scenario: &Scenario, model_rate_hz: f64) -> Self {
+        let drones: Vec<DroneModel> = (0..scenario.drones.len())
+            .map(|i| scenario.drone_model(i))
+            .collect();
         Self {
-            inertia_inverse: scenario.vehicle.inertia_inverse(),
-            scenario: scenario.clone(),
+            inertia_inverse: drones.iter().map(|d| d.vehicle.inertia_inverse()).collect(),
+            drones,
+            derivatives: scenario.desired_derivatives,
             max_substep_s: 1.0 / model_rate_hz,
         }
     }
 }
 
 impl AttitudeModel {
-    /// A model at rest in `world_from_body`, hovering.
-    pub fn new(params: &AttitudeModelParams, world_from_body: UnitQuaternion<f64>) -> Self {
+    /// Drone `drone`'s model at rest in `world_from_body`, hovering.
+    pub fn new(
+        params: &AttitudeModelParams,
+        drone: usize,
+        world_from_body: UnitQuaternion<f64>,
+    ) -> Self {
         Self {
+            drone,
             body: RotationState::at_rest(world_from_body),
-            filter: DesiredAttitudeFilter::new(params.scenario.desired_derivatives),
+            filter: DesiredAttitudeFilter::new(params.derivatives),
             desired_rpy_rad: Vector3::zeros(),
             u_z_m_s2: 0.0,
         }
@@ -76,7 +92,7 @@ impl AttitudeModel {
     /// Restarts from a measured attitude, at rest, keeping the current set-point.
     pub fn reset(&mut self, params: &AttitudeModelParams, world_from_body: UnitQuaternion<f64>) {
         let (desired, u_z) = (self.desired_rpy_rad, self.u_z_m_s2);
-        *self = Self::new(params, world_from_body);
+        *self = Self::new(params, self.drone, world_from_body);
         self.desired_rpy_rad = desired;
         self.u_z_m_s2 = u_z;
     }
@@ -100,21 +116,22 @@ impl AttitudeModel {
         }
         let steps = (dt_s / params.max_substep_s).ceil().max(1.0);
         let h = dt_s / steps;
-        let sc = &params.scenario;
+        let own = &params.drones[self.drone];
+        let inertia_inverse = &params.inertia_inverse[self.drone];
         for _ in 0..steps as u64 {
             let trig = EulerTrig::from_attitude(&self.body.world_from_body);
             let rpy_rate = trig.euler_rate(&self.body.rate_in_body_rad_s);
             let desired = self.filter.update(&self.desired_rpy_rad, h);
-            let tau_bar = virtual_input(&sc.attitude, &trig.rpy, &rpy_rate, &desired);
+            let tau_bar = virtual_input(&own.attitude, &trig.rpy, &rpy_rate, &desired);
             let torque_command_in_body_nm =
-                torque_with(&sc.vehicle.inertia_kg_m2, &trig, &rpy_rate, &tau_bar)
+                torque_with(&own.vehicle.inertia_kg_m2, &trig, &rpy_rate, &tau_bar)
                     * change.torque_factor
                     + change.torque_in_body_nm;
             self.body = step_rotation(
                 &self.body,
-                &sc.vehicle.inertia_kg_m2,
-                &params.inertia_inverse,
-                &sc.plant,
+                &own.vehicle.inertia_kg_m2,
+                inertia_inverse,
+                &own.plant,
                 &torque_command_in_body_nm,
                 h,
             );

@@ -6,6 +6,7 @@ use std::collections::VecDeque;
 
 use nalgebra::Vector3;
 use quadtwin_model::estimator::VelocityEstimator;
+use quadtwin_model::per_drone::DroneModel;
 use quadtwin_model::scenario::Scenario;
 
 use super::detect::{self, ThresholdDetector};
@@ -56,18 +57,19 @@ pub(super) fn disturbance_update(
     pose: &MeasuredPose,
     measured_rpy_rad: &Vector3<f64>,
     u_z_m_s2: f64,
-    mass_kg: f64,
+    own: &DroneModel,
     params: &TwinParams,
     judge: bool,
 ) -> Option<detect::Span> {
     let vehicle = &scenario.vehicle;
+    let mass_kg = own.vehicle.mass_kg;
     let v = est.velocity.update(t, pose.position_m);
     let dt = est.last_t.map_or(0.0, |t0| t - t0);
     est.last_t = Some(t);
     let rpy = measured_rpy_rad;
     let command_n =
         quadtwin_model::altitude::thrust(mass_kg, vehicle.gravity_m_s2, u_z_m_s2, rpy.x, rpy.y);
-    let tau = scenario.plant.motor_time_constant_s;
+    let tau = own.plant.motor_time_constant_s;
     let thrust = est.thrust_n.get_or_insert(command_n);
     if tau > 0.0 {
         *thrust += (1.0 - (-dt / tau).exp()) * (command_n - *thrust);
@@ -77,7 +79,7 @@ pub(super) fn disturbance_update(
     let body_z = pose.world_from_body * Vector3::z();
     let a_model = body_z * (*thrust / mass_kg)
         - Vector3::new(0.0, 0.0, vehicle.gravity_m_s2)
-        - v * (scenario.plant.linear_drag_n_s_m / mass_kg);
+        - v * (own.plant.linear_drag_n_s_m / mass_kg);
     // The same first-order lag as the velocity estimator, so both sides carry it.
     let tau_v = 1.0 / (std::f64::consts::TAU * scenario.velocity_cutoff_hz);
     let previous = est.filtered_acceleration.unwrap_or(a_model);

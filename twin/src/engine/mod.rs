@@ -543,7 +543,7 @@ impl Engine {
     ) -> DroneFrame {
         let params = &self.params;
         let model_params = &self.model_params;
-        let mass_kg = self.scenario.vehicle.mass_kg;
+        let own = self.scenario.drone_model(i);
         let d = &mut self.drones[i];
         let Some(pose) = pose else {
             d.missing
@@ -626,7 +626,7 @@ impl Engine {
                 &pose,
                 &measured_rpy,
                 u_z,
-                mass_kg,
+                &own,
                 params,
                 judged,
             ) {

@@ -73,7 +73,7 @@ impl Pipeline {
     ) {
         match self.models[i].as_mut() {
             Some(m) => m.reset(params, world_from_body),
-            None => self.models[i] = Some(AttitudeModel::new(params, world_from_body)),
+            None => self.models[i] = Some(AttitudeModel::new(params, i, world_from_body)),
         }
     }
 
