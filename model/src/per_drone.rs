@@ -206,9 +206,9 @@ mod tests {
         let (a, b) = (s.drone_model(0), s.drone_model(1));
         assert_eq!(a.attitude, s.attitude);
         assert_eq!(a.vehicle, s.vehicle);
-        assert_eq!(b.attitude.k1.y, 2.5);
+        assert!((b.attitude.k1.y - 2.5).abs() < 1e-12);
         assert_eq!(b.attitude.k2, s.attitude.k2);
-        assert_eq!(b.vehicle.mass_kg, 0.5);
+        assert!((b.vehicle.mass_kg - 0.5).abs() < 1e-12);
         assert_eq!(b.plant, s.plant);
     }
 

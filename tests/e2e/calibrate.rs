@@ -7,7 +7,10 @@ use std::sync::OnceLock;
 
 use serde_json::Value;
 
-use crate::support::{quadtwin, read_json, replay_report, root as workspace_root, simulate};
+use crate::support::{
+    assert_rrd_verifies, quadtwin, read_json, replay_report, root as workspace_root, rows,
+    rrd_entities, simulate,
+};
 
 /// The firmware of the simulated fleet: every value differs from the formation config's.
 const FIRMWARE: &str = r#"
@@ -59,13 +62,23 @@ fn nominal_flight() -> &'static Path {
 
 /// Calibrates `flight`; returns the exit status, stdout+stderr, the config and report paths.
 fn calibrate(flight: &Path, name: &str) -> (std::process::Output, PathBuf, PathBuf) {
+    calibrate_with(flight, name, &[])
+}
+
+/// [`calibrate`] with more arguments.
+fn calibrate_with(
+    flight: &Path,
+    name: &str,
+    more: &[&str],
+) -> (std::process::Output, PathBuf, PathBuf) {
     let out = dir().join(format!("{name}.calibrated.toml"));
     let report = dir().join(format!("{name}.calib.json"));
-    let output = quadtwin(&[
+    let config = formation_config();
+    let mut args = vec![
         "calibrate",
         flight.to_str().unwrap(),
         "--config",
-        formation_config().to_str().unwrap(),
+        config.to_str().unwrap(),
         "--out",
         out.to_str().unwrap(),
         "--report",
@@ -73,7 +86,9 @@ fn calibrate(flight: &Path, name: &str) -> (std::process::Output, PathBuf, PathB
         // One core, as every other test: the live tests beside it measure time.
         "--jobs",
         "1",
-    ]);
+    ];
+    args.extend_from_slice(more);
+    let output = quadtwin(&args);
     (output, out, report)
 }
 
@@ -117,7 +132,9 @@ fn a_default_config_calibrated_on_a_nominal_flight_recovers_the_firmware_and_fit
  {
     let _one_at_a_time = crate::support::timing_lock();
     let flight = nominal_flight();
-    let (output, calibrated, report) = calibrate(flight, "nominal");
+    let rrd = dir().join("calib.rrd");
+    let (output, calibrated, report) =
+        calibrate_with(flight, "nominal", &["--save", rrd.to_str().unwrap()]);
     let text = format!(
         "{}{}",
         String::from_utf8_lossy(&output.stdout),
@@ -165,6 +182,20 @@ fn a_default_config_calibrated_on_a_nominal_flight_recovers_the_firmware_and_fit
             .map(|d| d.starts_with("filtered")),
         Some(true)
     );
+
+    // The residuals before and after, per drone and axis, on the flight timeline.
+    assert_rrd_verifies(&rrd);
+    let entities = rrd_entities(&rrd);
+    for drone in ["uav1", "uav4"] {
+        let path = format!("/calibration/flight1/{drone}/pitch");
+        assert!(rows(&entities, &path) > 5000, "{path}: {}", entities[&path]);
+        let instances = entities[&path]["instances"]["Scalars:scalars"].as_u64();
+        assert_eq!(
+            instances,
+            Some(2 * rows(&entities, &path)),
+            "before and after"
+        );
+    }
 
     let formation = formation_config();
     let (_, before) = replay_report(flight, &["--config", formation.to_str().unwrap()]);

@@ -1,10 +1,11 @@
 //! What each deviation is: the faulty bundled sample's faults (a 50 % thrust loss of uav2's
 //! rotor 1, uav4's attitude-loop gain at 8 %) diagnosed in the report; the gust and the mocap
-//! events keep their own kind.
+//! events keep their own kind; the residual each diagnosis explains is in the .rrd beside the
+//! measured one.
 
 use serde_json::Value;
 
-use crate::support::{events_of_kind, replay_report, root};
+use crate::support::{events_of_kind, replay_report, root, rows, rrd_entities};
 
 fn events<'a>(report: &'a Value, kind: &str, drone: &str) -> Vec<&'a Value> {
     let mut of_kind = events_of_kind(report, kind);
@@ -17,7 +18,16 @@ fn the_faulty_samples_deviations_are_diagnosed_as_their_faults_and_other_events_
     let sample = root().join("data/recordings/paper-circle-faults.mcap");
     let dir = tempfile::tempdir().unwrap();
     let junit = dir.path().join("junit.xml");
-    let (stdout, report) = replay_report(&sample, &["--junit", junit.to_str().unwrap()]);
+    let rrd = dir.path().join("faults.rrd");
+    let (stdout, report) = replay_report(
+        &sample,
+        &[
+            "--junit",
+            junit.to_str().unwrap(),
+            "--save",
+            rrd.to_str().unwrap(),
+        ],
+    );
     let junit = std::fs::read_to_string(&junit).unwrap();
     assert!(junit.contains("diagnosis: rotor 1 lost"), "{junit}");
 
@@ -32,6 +42,24 @@ fn the_faulty_samples_deviations_are_diagnosed_as_their_faults_and_other_events_
         assert!(e["text"].as_str().unwrap().contains("rotor 1 lost"), "{e}");
     }
     assert!(stdout.contains("diagnosis: rotor 1 lost"), "{stdout}");
+
+    // The residual the diagnosis explains is plotted beside the measured one, over the
+    // windows it fitted (the episode's last 4 s at most).
+    let entities = rrd_entities(&rrd);
+    let explained = &entities["/plots/uav2/residual/diagnosis"];
+    assert!(
+        rows(&entities, "/plots/uav2/residual/diagnosis") > 10,
+        "{explained}"
+    );
+    let span = explained["flight_time_s"].as_array().unwrap();
+    let first_start = uav2[0]["start_s"].as_f64().unwrap();
+    let last_end = uav2.last().unwrap()["end_s"].as_f64().unwrap();
+    assert!(
+        span[0].as_f64().unwrap() >= first_start - 4.6,
+        "{explained}"
+    );
+    assert!(span[1].as_f64().unwrap() <= last_end + 0.01, "{explained}");
+    assert!(entities.get("/plots/uav1/residual/diagnosis").is_none());
 
     // The gain degradation: the episode's last deviation, with the most of the fault seen.
     let uav4 = events(&report, "deviation", "uav4");

@@ -141,8 +141,11 @@ enum Command {
         /// Threads for the fit (default: every core).
         #[arg(long, value_parser = clap::value_parser!(u32).range(1..=256))]
         jobs: Option<u32>,
+        /// Also save each drone's pitch/roll residual before and after as a Rerun recording.
+        #[arg(long)]
+        save: Option<PathBuf>,
         /// Keep the config's deviation threshold (by default the calibrated config lowers it
-        /// to 5× the largest healthy 99th percentile after the fit, at least 0.5°).
+        /// to 3.5× the largest healthy 99th percentile after the fit, at least 0.5°).
         #[arg(long)]
         keep_threshold: bool,
     },
@@ -507,6 +510,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             report,
             jobs,
             keep_threshold,
+            save,
         } => {
             let jobs = jobs.map_or_else(
                 || std::thread::available_parallelism().map_or(1, |n| n.get()),
@@ -516,7 +520,8 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 jobs,
                 keep_threshold,
             };
-            calibrate_command(&flights, &config, &out, report.as_deref(), options)
+            let outputs = (out.as_path(), report.as_deref(), save.as_deref());
+            calibrate_command(&flights, &config, outputs, options)
         }
         Command::Blueprint { out, drones } => {
             create_parent(&out).map_err(runtime)?;
@@ -542,8 +547,11 @@ fn run(cli: Cli) -> Result<(), Failure> {
 fn calibrate_command(
     flights: &[PathBuf],
     config_path: &std::path::Path,
-    out: &std::path::Path,
-    report: Option<&std::path::Path>,
+    (out, report, save): (
+        &std::path::Path,
+        Option<&std::path::Path>,
+        Option<&std::path::Path>,
+    ),
     options: quadtwin_twin::calibrate::CalibrateOptions,
 ) -> Result<(), Failure> {
     use quadtwin_twin::calibrate;
@@ -568,6 +576,11 @@ fn calibrate_command(
         std::fs::write(path, json)
             .with_context(|| format!("writing {}", path.display()))
             .map_err(runtime)?;
+        sayln!("wrote {}", path.display());
+    }
+    if let Some(path) = save {
+        create_parent(path).map_err(runtime)?;
+        calibrate::rrd::save(path, &recorded, &calibration).map_err(runtime)?;
         sayln!("wrote {}", path.display());
     }
     Ok(())

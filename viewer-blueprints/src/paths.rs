@@ -45,6 +45,12 @@ pub fn trail(drone: &str) -> String {
     format!("{WORLD}/trails/{drone}")
 }
 
+/// The residual a deviation's diagnosis explains (its best hypothesis), on the drone's
+/// residual plot beside the measured residual.
+pub fn diagnosis_explained(drone: &str) -> String {
+    format!("{}/diagnosis", plot(drone, "residual"))
+}
+
 /// A drone's plots: `plots/<drone>/<leaf>` (`pitch`, `roll`, `residual`, `formation_error`, `u`,
 /// `disturbance_n`).
 pub fn plot(drone: &str, leaf: &str) -> String {

@@ -101,41 +101,96 @@ impl Context<'_> {
         Some(DVector::from_vec(out))
     }
 
-    /// Forward-difference Jacobian at `x` (given the residuals `r0` there), columns in parallel.
+    /// Forward-difference Jacobian at `x` (given the residuals `r0` there), groups of columns
+    /// in parallel. A drone's own gains move only that drone's residuals, so the same gain of
+    /// every drone is perturbed in one evaluation ([`column_groups`]) and each drone's rows
+    /// are taken from it.
     pub fn jacobian(&self, x: &[f64], r0: &DVector<f64>) -> Option<DMatrix<f64>> {
         let n = x.len();
         if n == 0 {
             return Some(DMatrix::zeros(r0.len(), 0));
         }
-        let workers = self.workers.clamp(1, n);
-        let column = |j: usize| -> Option<DVector<f64>> {
-            let h = self.knobs[j].step();
-            let mut xj = x.to_vec();
-            xj[j] += h;
-            Some((self.vector(&xj)? - r0) / h)
+        let groups = column_groups(self.knobs);
+        let workers = self.workers.clamp(1, groups.len());
+        let group_columns = |g: &[usize]| -> Option<Columns> {
+            let mut xg = x.to_vec();
+            for &j in g {
+                xg[j] += self.knobs[j].step();
+            }
+            let delta = self.vector(&xg)? - r0;
+            Some(g.iter().map(|&j| (j, self.column_of(j, &delta))).collect())
         };
-        let columns: Vec<Option<DVector<f64>>> = std::thread::scope(|scope| {
+        let found: Vec<Option<Columns>> = std::thread::scope(|scope| {
             let handles: Vec<_> = (0..workers)
                 .map(|w| {
+                    let (groups, group_columns) = (&groups, &group_columns);
                     scope.spawn(move || {
-                        (w..n)
+                        (w..groups.len())
                             .step_by(workers)
-                            .map(|j| (j, column(j)))
+                            .map(|k| group_columns(&groups[k]))
                             .collect::<Vec<_>>()
                     })
                 })
                 .collect();
-            let mut columns = vec![None; n];
-            for handle in handles {
-                for (j, c) in handle.join().unwrap_or_default() {
-                    columns[j] = c;
-                }
-            }
-            columns
+            handles
+                .into_iter()
+                .flat_map(|h| h.join().unwrap_or_else(|_| vec![None]))
+                .collect()
         });
+        let mut columns = vec![None; n];
+        for (j, column) in found
+            .into_iter()
+            .collect::<Option<Vec<_>>>()?
+            .into_iter()
+            .flatten()
+        {
+            columns[j] = Some(column);
+        }
         let columns: Option<Vec<DVector<f64>>> = columns.into_iter().collect();
         Some(DMatrix::from_columns(&columns?))
     }
+
+    /// Knob `j`'s column from the residual change of its group's perturbation: all rows for a
+    /// fleet knob, its drone's rows only for a drone's own gain.
+    fn column_of(&self, j: usize, delta: &DVector<f64>) -> DVector<f64> {
+        let knob = self.knobs[j];
+        let mut column = delta / knob.step();
+        if let Some(d) = knob.drone() {
+            for (k, s) in self.samples.iter().enumerate() {
+                if s.drone != d {
+                    column[2 * k] = 0.0;
+                    column[2 * k + 1] = 0.0;
+                }
+            }
+        }
+        column
+    }
+}
+
+/// Jacobian columns by knob index.
+type Columns = Vec<(usize, DVector<f64>)>;
+
+/// The Jacobian's columns perturbed together: each fleet knob alone; the drones' own gains by
+/// kind (the k-th own gain of every drone in one group), since they move disjoint rows.
+fn column_groups(knobs: &[Knob]) -> Vec<Vec<usize>> {
+    let mut groups: Vec<Vec<usize>> = Vec::new();
+    let mut own: Vec<(Knob, Vec<usize>)> = Vec::new();
+    for (j, &k) in knobs.iter().enumerate() {
+        let kind = match k {
+            Knob::OwnStiffness(_, a) => Knob::OwnStiffness(0, a),
+            Knob::OwnDamping(_, a) => Knob::OwnDamping(0, a),
+            _ => {
+                groups.push(vec![j]);
+                continue;
+            }
+        };
+        match own.iter_mut().find(|(o, _)| *o == kind) {
+            Some((_, g)) => g.push(j),
+            None => own.push((kind, vec![j])),
+        }
+    }
+    groups.extend(own.into_iter().map(|(_, g)| g));
+    groups
 }
 
 /// Huber's ψ written so that ψ(z)² is twice Huber's ρ(z): z inside ±1, √(2|z| − 1) outside.
@@ -236,6 +291,22 @@ fn lag_one_autocorrelation(r: &[f64]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn own_gains_of_different_drones_share_a_group_and_fleet_knobs_stand_alone() {
+        let knobs = [
+            Knob::Latency,
+            Knob::OwnStiffness(0, 0),
+            Knob::OwnDamping(0, 0),
+            Knob::OwnStiffness(2, 0),
+            Knob::OwnDamping(2, 0),
+            Knob::OwnStiffness(2, 1),
+        ];
+        assert_eq!(
+            column_groups(&knobs),
+            vec![vec![0], vec![1, 3], vec![2, 4], vec![5]]
+        );
+    }
 
     #[test]
     fn huber_psi_squared_is_twice_huber_rho() {

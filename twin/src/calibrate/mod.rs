@@ -9,6 +9,7 @@
 //! - [`fit`]: Levenberg–Marquardt with a Huber loss, the covariance;
 //! - [`samples`]: which frames are fitted (warm-up, mocap events, gaps left out) and what the
 //!   flights excite;
+//! - [`rrd`]: `--save calib.rrd`, the residuals before and after;
 //! - [`threshold`]: the deviation threshold the calibrated twin can afford;
 //! - [`outcome`]: the fitted values, the per-drone residuals before and after, the written
 //!   config and the JSON report.
@@ -18,6 +19,7 @@ pub mod knobs;
 pub mod outcome;
 pub mod recorded;
 pub mod residuals;
+pub mod rrd;
 pub mod samples;
 mod search;
 pub mod threshold;

@@ -7,6 +7,7 @@ use quadtwin_model::scenario::Scenario;
 use serde::Serialize;
 
 use super::knobs::Knob;
+use super::residuals::FlightResiduals;
 use super::search::{DiscreteOption, derivatives_name, feed_forward_name};
 use super::threshold::ThresholdAdvice;
 use crate::engine::TwinParams;
@@ -93,6 +94,8 @@ pub struct Calibration {
     pub evaluations: usize,
     /// (flight, length s).
     pub flights: Vec<(String, f64)>,
+    /// Per flight, the residuals with the given config and with the calibrated one.
+    pub residuals: Vec<(FlightResiduals, FlightResiduals)>,
 }
 
 /// The JSON report of `calibrate --report`.

@@ -107,6 +107,13 @@ pub fn calibrate_flights(
         config.params.threshold_rad,
         options.keep_threshold,
     );
+    // With the given config (no knob changed) and calibrated, for `--save`.
+    let residuals = state
+        .context(scenario, &[], &every)
+        .raw(&[])
+        .zip(own_search.context(&model, &own.knobs, &every).raw(&own.x))
+        .map(|(b, a)| b.into_iter().zip(a).collect())
+        .unwrap_or_default();
     own.apply_to(&mut model, &mut params);
     let knobs = results(&fleet, &own, (scenario, &config.params), (&model, &params));
     let drones = names
@@ -132,6 +139,7 @@ pub fn calibrate_flights(
             .iter()
             .map(|f| (f.label.clone(), f.duration_s()))
             .collect(),
+        residuals,
     })
 }
 

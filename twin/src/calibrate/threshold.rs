@@ -1,15 +1,15 @@
 //! The deviation threshold a calibrated twin can afford.
 //!
 //! With the config's defaults a healthy drone's pitch/roll residual is ~1°, so the threshold
-//! must sit well above that; once calibrated it is ~0.05–0.2°, and a threshold five times the
-//! largest healthy 99th percentile still leaves a wide margin (the detector also asks for
+//! must sit well above that; once calibrated it is ~0.05–0.2°, and a threshold 3.5 times the
+//! largest healthy 99th percentile (~9σ of a normal residual) still leaves a wide margin (the detector also asks for
 //! persistence) while a fault crosses it much sooner. It is never raised, and never set under
 //! [`FLOOR_DEG`] (the mocap's own orientation noise on a real rig).
 
 use super::outcome::AxisStats;
 
 /// The threshold as a multiple of the largest healthy 99th percentile after the fit.
-pub const HEADROOM: f64 = 5.0;
+pub const HEADROOM: f64 = 3.5;
 /// The lowest threshold written, degrees.
 pub const FLOOR_DEG: f64 = 0.5;
 
@@ -92,7 +92,7 @@ mod tests {
     #[test]
     fn the_threshold_follows_the_healthy_drones_and_is_never_raised() {
         let prior = 1.5_f64.to_radians();
-        let after = [stats(0.14), stats(0.12), stats(2.0)];
+        let after = [stats(0.2), stats(0.18), stats(2.0)];
         let excluded = [None, None, Some("faulty".to_owned())];
         let advice = advise(&after, &excluded, prior, false);
         assert!(advice.lowered());

@@ -71,7 +71,8 @@ pub fn diagnose(
         torque_factor: x[0].exp(),
     };
     let (xg, cost_g) = least_squares(&[0.0], &|x| run(&gain(x)));
-    let mut explanations = vec![
+    let changes = [torque(&xt), gain(&xg)];
+    let explanations = vec![
         rotor_loss(
             &setting.scenario.drone_model(setting.drone).vehicle,
             &torque(&xt).torque_in_body_nm,
@@ -86,14 +87,43 @@ pub fn diagnose(
             torque_in_body_nm: None,
         },
     ];
-    explanations.retain(plausible);
-    explanations.sort_by(|a, b| b.explained_fraction.total_cmp(&a.explained_fraction));
-    let mut it = explanations.into_iter();
+    let mut ranked: Vec<(Explanation, PlantChange)> = explanations
+        .into_iter()
+        .zip(changes)
+        .filter(|(e, _)| plausible(e))
+        .collect();
+    ranked.sort_by(|a, b| b.0.explained_fraction.total_cmp(&a.0.explained_fraction));
+    let mut it = ranked.into_iter();
+    let (best, change) = it.next()?;
+    let explained_rad = run(&change)
+        .map(|remaining| explained_series(window, (fit_from, fit_to), &nominal, &remaining))
+        .unwrap_or_default();
     Some(Diagnosis {
-        best: it.next()?,
-        runner_up: it.next(),
+        best,
+        runner_up: it.next().map(|(e, _)| e),
         window_s: (fit_from, fit_to),
+        explained_rad,
     })
+}
+
+/// What the best hypothesis says the residual is — nominal residual − its remaining one, i.e.
+/// its prediction − the nominal prediction — at the measured frames of the window:
+/// (flight s, [roll, pitch] rad).
+fn explained_series(
+    frames: &[DiagnosisFrame],
+    (fit_from, fit_to): (f64, f64),
+    nominal: &[f64],
+    remaining: &[f64],
+) -> Vec<(f64, [f64; 2])> {
+    let times = frames
+        .iter()
+        .take_while(|f| f.time_s <= fit_to)
+        .filter(|f| f.time_s >= fit_from && f.measured.is_some())
+        .map(|f| f.time_s);
+    times
+        .zip(nominal.chunks_exact(2).zip(remaining.chunks_exact(2)))
+        .map(|(t, (n, r))| (t, [n[0] - r[0], n[1] - r[1]]))
+        .collect()
 }
 
 /// Largest torque factor a degradation may have (above 1 the loop would be stronger).

@@ -64,6 +64,10 @@ pub struct Diagnosis {
     pub runner_up: Option<Explanation>,
     /// The window fitted, flight s.
     pub window_s: (f64, f64),
+    /// The residual the best hypothesis explains over the window, (flight s, [roll, pitch]
+    /// rad), for the viewer to plot beside the measured one (not in the JSON report).
+    #[serde(skip)]
+    pub explained_rad: Vec<(f64, [f64; 2])>,
 }
 
 impl Diagnosis {

@@ -442,7 +442,7 @@ impl DroneColumns {
 }
 
 /// Sends `rows` rows of `values.len() / rows` scalars each.
-fn send_scalars(
+pub(super) fn send_scalars(
     rec: &RecordingStream,
     path: &str,
     times: &[TimeColumn; 2],

@@ -452,12 +452,13 @@ impl TwinSink for RerunSink {
         let name = layout.drones.get(*drone).cloned().unwrap_or_default();
         let text_log =
             TextLog::new(format!("{name}: diagnosis: {}", diagnosis.text())).with_level("WARN");
-        self.rec()?.send_columns(
+        let rec = self.rec()?;
+        rec.send_columns(
             paths::EVENTS_ALERTS,
             layout.times(&[*end_s]),
             text_log.columns_of_unit_batches()?,
         )?;
-        Ok(())
+        send_explained(rec, layout, &name, &diagnosis.explained_rad)
     }
 
     fn finish(&mut self) -> anyhow::Result<()> {
@@ -487,6 +488,32 @@ impl TwinSink for RerunSink {
         }
         Ok(())
     }
+}
+
+/// The residual a diagnosis explains, beside the measured residual on the drone's plot (°,
+/// pitch then roll as the measured residual's series).
+fn send_explained(
+    rec: &RecordingStream,
+    layout: &SinkLayout,
+    name: &str,
+    explained_rad: &[(f64, [f64; 2])],
+) -> anyhow::Result<()> {
+    if explained_rad.is_empty() {
+        return Ok(());
+    }
+    let path = paths::diagnosis_explained(name);
+    rec.log_static(
+        path.as_str(),
+        &rerun::SeriesLines::new()
+            .with_names(["pitch: diagnosis", "roll: diagnosis"])
+            .with_widths([1.0_f32, 1.0]),
+    )?;
+    let times: Vec<f64> = explained_rad.iter().map(|(t, _)| *t).collect();
+    let values: Vec<f64> = explained_rad
+        .iter()
+        .flat_map(|(_, [roll, pitch])| [pitch.to_degrees(), roll.to_degrees()])
+        .collect();
+    batch::send_scalars(rec, &path, &layout.times(&times), times.len(), &values)
 }
 
 #[cfg(test)]
