@@ -37,7 +37,13 @@ fn main() {
 }
 
 fn paper_circle() -> Scenario {
-    ScenarioConfig::parse_scenario(PAPER_CIRCLE).unwrap()
+    // The file's `[twin]` section is the twin's (its reading of recordings), not the model's.
+    let mut file: toml::Table = PAPER_CIRCLE.parse().unwrap();
+    file.remove("twin");
+    ScenarioConfig::from_table(file)
+        .unwrap()
+        .validate()
+        .unwrap()
 }
 
 /// A lockstep twin of n drones: every drone's outer and inner loops from the given states, then

@@ -15,7 +15,7 @@
 //! - [`reference`]: r(t) with analytic derivatives; [`reference_config`]: the `[reference]`
 //!   section (kinds, trajectory files, segments, start).
 //! - [`estimator`]: velocity from mocap positions.
-//! - [`onboard`]: the drones' outer loops, shared by the simulator and the twin.
+//! - [`outer_loops`]: the drones' outer loops, shared by the simulator and the twin.
 //! - [`mocap`], [`faults`], [`scenario`], [`sim`]: the flight simulator.
 //! - [`paper`]: the Section IV-A comparison of Table I.
 //! - [`config_bounds`]: the documented range of each physical config key.
@@ -43,7 +43,7 @@ pub mod formation;
 pub mod graph;
 pub mod integrate;
 pub mod mocap;
-pub mod onboard;
+pub mod outer_loops;
 pub mod paper;
 pub mod reference;
 pub mod reference_config;

@@ -99,7 +99,6 @@ pub fn aggregation_scenario(controller: AxisController) -> Result<Scenario, Mode
                 START_CENTRE_M[1] + START_SCALE * d[1],
                 altitude.target_m,
             ]),
-            source: None,
         })
         .collect();
     let edge = |a: usize, b: usize| [names[a].to_owned(), names[b].to_owned()];
@@ -127,7 +126,7 @@ pub fn aggregation_scenario(controller: AxisController) -> Result<Scenario, Mode
             gravity_m_s2: 10.0,
             ..VehicleConfig::default()
         },
-        reference: ReferenceConfig::fixed(REFERENCE_POINT_M),
+        reference: Some(ReferenceConfig::fixed(REFERENCE_POINT_M)),
         estimator: EstimatorConfig::default(),
         sim: SimConfig {
             duration_s: DURATION_S,
@@ -139,7 +138,6 @@ pub fn aggregation_scenario(controller: AxisController) -> Result<Scenario, Mode
             ..MocapConfig::default()
         },
         faults: Vec::new(),
-        twin: Default::default(),
     };
     let mut scenario = config.validate()?;
     scenario.controller = controller;

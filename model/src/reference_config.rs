@@ -141,17 +141,11 @@ fn resolve_kind(c: &ReferenceConfig, prefix: &str) -> Result<Reference, ModelErr
         "waypoints" => waypoints(c, prefix, &ctx),
         "table" | "polynomial" => file_reference(c, prefix, &ctx),
         "segments" => segments(c, prefix, &ctx),
-        "channel" => Err(ModelError::Invalid {
-            key: key("kind"),
-            reason: "\"channel\" (a recorded reference) is read by the twin from a \
-                     recording; a simulation needs an analytic one or a trajectory file"
-                .into(),
-        }),
         other => Err(ModelError::Invalid {
             key: key("kind"),
             reason: format!(
                 "unknown kind {other:?} (fixed, circle, lemniscate, waypoints, table, polynomial, \
-                 segments, channel)"
+                 segments)"
             ),
         }),
     }
@@ -323,11 +317,10 @@ fn segments(c: &ReferenceConfig, prefix: &str, ctx: &str) -> Result<Reference, M
     let mut start_s = 0.0;
     for (k, segment) in list.iter().enumerate() {
         let seg_prefix = format!("{prefix}.segments[{k}]");
-        if matches!(segment.kind.as_str(), "segments" | "channel") || segment.start.is_some() {
+        if segment.kind == "segments" || segment.start.is_some() {
             return Err(ModelError::Invalid {
                 key: seg_prefix,
-                reason: "a segment is one trajectory (no segments, channel or start of its own)"
-                    .into(),
+                reason: "a segment is one trajectory (no segments or start of its own)".into(),
             });
         }
         let reference = resolve_kind(segment, &seg_prefix)?;

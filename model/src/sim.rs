@@ -22,7 +22,7 @@ use crate::error::ModelError;
 use crate::faults::FaultKind;
 use crate::formation::{PlanarState, formation_error, tracking_error};
 use crate::mocap::{MocapEmulator, MocapSample, Pose};
-use crate::onboard::OuterLoops;
+use crate::outer_loops::OuterLoops;
 use crate::scenario::Scenario;
 
 /// One mocap frame as captured, with when it reaches the drones.

@@ -37,7 +37,13 @@ use sha2::{Digest, Sha256};
 const PAPER_CIRCLE: &str = include_str!("../../data/formation/paper-circle.toml");
 
 fn paper_circle() -> Scenario {
-    ScenarioConfig::parse_scenario(PAPER_CIRCLE).unwrap()
+    // The file's `[twin]` section is the twin's (its reading of recordings), not the model's.
+    let mut file: toml::Table = PAPER_CIRCLE.parse().unwrap();
+    file.remove("twin");
+    ScenarioConfig::from_table(file)
+        .unwrap()
+        .validate()
+        .unwrap()
 }
 
 fn fly(scenario: Scenario) -> Vec<SimFrame> {
@@ -466,7 +472,7 @@ fn displaced_drone_shows_a_formation_error() {
 /// bit.
 #[test]
 fn round_as_broadcast_equals_a_round_with_a_no_op_patch() {
-    use quadtwin_model::onboard::OuterLoops;
+    use quadtwin_model::outer_loops::OuterLoops;
     let scenario = paper_circle();
     let mut patched = OuterLoops::new(&scenario).unwrap();
     let mut plain = OuterLoops::new(&scenario).unwrap();

@@ -31,9 +31,10 @@ fn root() -> PathBuf {
 /// A 10 × 10 grid formation (0.5 m spacing, 4-neighbour graph, the first drone of each row a
 /// leader) on the paper's circle, with the twin settings of the paper's set-up.
 fn hundred_drones(dir: &Path) -> PathBuf {
-    let mut config = scenario_file::load(&root().join("data/scenarios/paper-circle.toml"))
+    let mut file = scenario_file::load(&root().join("data/scenarios/paper-circle.toml"))
         .unwrap()
         .config;
+    let config = &mut file.model;
     let side = 10;
     let name = |k: usize| format!("uav{k:03}");
     config.drones = (0..side * side)
@@ -44,7 +45,6 @@ fn hundred_drones(dir: &Path) -> PathBuf {
                 ((k / side) as f64 - 4.5) * 0.5,
             ],
             initial_position_m: None,
-            source: None,
         })
         .collect();
     let mut edges = Vec::new();
@@ -65,7 +65,7 @@ fn hundred_drones(dir: &Path) -> PathBuf {
     };
     config.validate().unwrap();
     let path = dir.join("grid-100.toml");
-    std::fs::write(&path, toml::to_string(&config).unwrap()).unwrap();
+    std::fs::write(&path, file.to_toml().unwrap()).unwrap();
     path
 }
 

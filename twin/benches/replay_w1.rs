@@ -54,8 +54,8 @@ fn main() {
     let dir = tempfile::tempdir().unwrap();
     let flight = dir.path().join("W1.mcap");
     let mut loaded = scenario_file::load(&root().join("data/scenarios/paper-circle.toml")).unwrap();
-    loaded.config.sim.duration_s = minutes * 60.0;
-    let scenario = loaded.config.validate().unwrap();
+    loaded.config.model.sim.duration_s = minutes * 60.0;
+    let scenario = loaded.config.model.validate().unwrap();
     let started = Instant::now();
     let file = std::io::BufWriter::new(std::fs::File::create(&flight).unwrap());
     record::record_simulation(

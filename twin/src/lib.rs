@@ -8,6 +8,8 @@
 //! - [`diagnosis`]: what each deviation is (fault hypotheses fitted over the event).
 //! - [`check`]: the formation report of `quadtwin check` (G, eigenvalues, Proposition 5).
 //! - [`twin_config`]: the twin's formation config (`--config`, default the paper's circle).
+//! - [`twin_section`]: the twin's own keys of a config file (`[twin]`, a drone's `source`, a
+//!   recorded reference), taken out before the model reads the rest.
 //! - [`engine`]: the lockstep twin, its detectors and its output types.
 //! - [`replay`]: a recording through the twin into the sinks; [`align`]: its
 //!   `reference.start = "auto"`.
@@ -43,3 +45,4 @@ pub mod rerun_sink;
 pub mod scenario_file;
 pub mod trajectory_file;
 pub mod twin_config;
+pub mod twin_section;

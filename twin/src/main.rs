@@ -426,22 +426,23 @@ fn run(cli: Cli) -> Result<(), Failure> {
         } => {
             let mut config = scenario_file::load(&scenario).map_err(input)?.config;
             if let Some(v) = duration_s {
-                config.sim.duration_s = v;
+                config.model.sim.duration_s = v;
             }
             if let Some(v) = mocap_rate_hz {
-                config.mocap.rate_hz = v;
+                config.model.mocap.rate_hz = v;
             }
             if let Some(v) = seed {
-                config.sim.seed = v;
+                config.model.sim.seed = v;
             }
             let scenario_model = config
+                .model
                 .validate()
                 .with_context(|| format!("{} with command-line overrides", scenario.display()))
                 .map_err(input)?;
             match out {
                 Some(out) if !natnet_serve => {
                     // What was simulated, overrides included, goes into the recording's metadata.
-                    let scenario_toml = toml::to_string(&config).map_err(runtime)?;
+                    let scenario_toml = config.to_toml().map_err(runtime)?;
                     let options = record::RecordOptions {
                         truth_every_frames: truth_every,
                         onboard: record_onboard,

@@ -10,7 +10,10 @@
 use std::path::{Path, PathBuf};
 
 use quadtwin_model::scenario::{Scenario, ScenarioConfig};
+use serde::Serialize;
 use thiserror::Error;
+
+use crate::twin_section::{TwinKeys, TwinSection};
 
 /// Why a scenario file could not be loaded.
 #[derive(Debug, Error)]
@@ -60,39 +63,87 @@ pub enum ScenarioFileError {
 
 const MAX_EXTENDS_DEPTH: usize = 8;
 
+/// A config file as read: the model's part and the twin's keys.
+#[derive(Debug, Clone)]
+pub struct ConfigFile {
+    /// The merged configuration the model reads, with names.
+    pub model: ScenarioConfig,
+    /// The twin's keys (`[twin]`, `drones[k].source`, a recorded reference).
+    pub twin: TwinKeys,
+}
+
+impl ConfigFile {
+    /// Reads a config from its text (no `extends`, no trajectory files).
+    pub fn from_toml(text: &str) -> Result<Self, quadtwin_model::ModelError> {
+        let table: toml::Table = text
+            .parse()
+            .map_err(|e: toml::de::Error| quadtwin_model::ModelError::Parse(e.to_string()))?;
+        Self::from_table(table)
+    }
+
+    /// Splits a parsed (merged) table into the twin's keys and the model's config.
+    pub fn from_table(mut table: toml::Table) -> Result<Self, quadtwin_model::ModelError> {
+        let twin = TwinKeys::take(&mut table)?;
+        let model = ScenarioConfig::from_table(table)?;
+        Ok(Self { model, twin })
+    }
+
+    /// The file as TOML, every default written out: the model's sections in their order, then
+    /// `[twin]` (what a simulated recording carries as its scenario).
+    pub fn to_toml(&self) -> Result<String, toml::ser::Error> {
+        /// The whole file in the order it is written.
+        #[derive(Serialize)]
+        struct Whole<'a> {
+            #[serde(flatten)]
+            model: &'a ScenarioConfig,
+            twin: &'a TwinSection,
+        }
+        toml::to_string(&Whole {
+            model: &self.model,
+            twin: &self.twin.section,
+        })
+    }
+}
+
 /// A loaded scenario: its configuration and its validated model.
 #[derive(Debug, Clone)]
 pub struct LoadedScenario {
     /// The merged configuration, with names.
-    pub config: ScenarioConfig,
+    pub config: ConfigFile,
     /// The validated, index-based scenario.
     pub scenario: Scenario,
 }
 
-/// Loads and validates the scenario at `path`.
+/// Loads and validates the scenario at `path` for the simulator (its reference analytic).
 pub fn load(path: &Path) -> Result<LoadedScenario, ScenarioFileError> {
     let config = load_config(path)?;
-    let scenario = config
-        .validate()
-        .map_err(|error| ScenarioFileError::Invalid {
-            path: path.to_owned(),
-            error,
-        })?;
+    let invalid = |error| ScenarioFileError::Invalid {
+        path: path.to_owned(),
+        error,
+    };
+    if config.twin.recorded_reference.is_some() {
+        return Err(invalid(quadtwin_model::ModelError::Invalid {
+            key: "reference.kind = \"channel\"".into(),
+            reason: "a recorded reference is read by the twin from a recording; a simulation \
+                     needs an analytic one or a trajectory file"
+                .into(),
+        }));
+    }
+    let scenario = config.model.validate().map_err(invalid)?;
     Ok(LoadedScenario { config, scenario })
 }
 
 /// Loads the configuration at `path` (with its `extends`) and the trajectory files its
 /// reference names, checking its keys but not validating it as a simulation (the twin's config
 /// does that itself: its reference may be a recorded channel).
-pub fn load_config(path: &Path) -> Result<ScenarioConfig, ScenarioFileError> {
+pub fn load_config(path: &Path) -> Result<ConfigFile, ScenarioFileError> {
     let table = load_table(path, 0)?;
-    let mut config =
-        ScenarioConfig::from_table(table).map_err(|error| ScenarioFileError::Invalid {
-            path: path.to_owned(),
-            error,
-        })?;
+    let mut config = ConfigFile::from_table(table).map_err(|error| ScenarioFileError::Invalid {
+        path: path.to_owned(),
+        error,
+    })?;
     // Paths were made relative to the files that name them while loading (below).
-    crate::trajectory_file::load_into(&mut config, Path::new("")).map_err(|error| {
+    crate::trajectory_file::load_into(&mut config.model, Path::new("")).map_err(|error| {
         ScenarioFileError::Trajectory {
             path: path.to_owned(),
             error,

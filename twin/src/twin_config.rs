@@ -6,12 +6,14 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use anyhow::Context as _;
-use quadtwin_ingest::{OnboardChannel, OnboardKind, ReaderOptions, TimeSource, UpAxis};
+use quadtwin_ingest::{OnboardChannel, ReaderOptions};
+use quadtwin_model::reference::Reference;
 use quadtwin_model::reference_config::ReferenceStart;
-use quadtwin_model::scenario::{ReferenceConfig, Scenario, ScenarioConfig};
+use quadtwin_model::scenario::{Scenario, ScenarioConfig};
 
 use crate::engine::TwinParams;
-use crate::scenario_file;
+use crate::scenario_file::{self, ConfigFile};
+use crate::twin_section::{RecordedReferenceConfig, TwinSection};
 
 /// The default formation config: the paper's circle set-up.
 pub const DEFAULT_CONFIG: &str = include_str!("../../data/formation/paper-circle.toml");
@@ -56,43 +58,52 @@ pub fn load(path: Option<&Path>) -> anyhow::Result<TwinConfig> {
         Some(p) => (p.display().to_string(), scenario_file::load_config(p)?),
         None => (
             "built-in paper-circle".to_owned(),
-            ScenarioConfig::from_toml(DEFAULT_CONFIG)?,
+            ConfigFile::from_toml(DEFAULT_CONFIG)?,
         ),
     };
     from_config(origin, config)
 }
 
-fn from_config(origin: String, config: ScenarioConfig) -> anyhow::Result<TwinConfig> {
-    // A recorded reference is validated here; the rest with a placeholder in its place.
-    let mut checked = config.clone();
+fn from_config(origin: String, config: ConfigFile) -> anyhow::Result<TwinConfig> {
+    let ConfigFile {
+        model: mut checked,
+        twin,
+    } = config.clone();
+    let reference_channel = twin
+        .recorded_reference
+        .as_ref()
+        .map(|r| reference_channel(&origin, r))
+        .transpose()?;
     let auto_start = take_auto_start(&origin, &mut checked)?;
-    let reference_channel = reference_channel(&origin, &mut checked)?;
-    if !config.faults.is_empty() {
+    if !checked.faults.is_empty() {
         anyhow::bail!(
             "{origin}: faults: a twin config must not contain the simulator's faults (they are the \
              ground truth the twin has to find); use the formation file, e.g. data/formation/"
         );
     }
-    let scenario = checked.validate().with_context(|| origin.clone())?;
-    let params = TwinParams::from_section(&config.twin).with_context(|| origin.clone())?;
-    let time_source = match config.twin.time_source.as_str() {
-        "header-stamp" => TimeSource::HeaderStamp,
-        "log-time" => TimeSource::LogTime,
-        other => anyhow::bail!(
-            "{origin}: twin.time_source = {other:?}: expected \"header-stamp\" or \"log-time\""
-        ),
-    };
-    let up_axis = match config.twin.up_axis.as_str() {
-        "z" => UpAxis::Z,
-        "y" => UpAxis::Y,
-        other => anyhow::bail!("{origin}: twin.up_axis = {other:?}: expected \"z\" or \"y\""),
-    };
-    let bodies: BTreeMap<String, String> = config
-        .drones
+    let scenario = match reference_channel {
+        // Before its first sample a recorded reference is the origin at rest (the engine's
+        // `use_recorded_reference`): the start positions are the slots about it.
+        Some(_) => checked.validate_with_reference(Reference::Fixed {
+            point_m: nalgebra::Vector2::zeros(),
+        }),
+        None => checked.validate(),
+    }
+    .with_context(|| origin.clone())?;
+    let section = &twin.section;
+    let params = TwinParams::from_section(section).with_context(|| origin.clone())?;
+    let time_source = section
+        .time_source
+        .resolve()
+        .with_context(|| origin.clone())?;
+    let up_axis = section.up_axis.resolve().with_context(|| origin.clone())?;
+    let bodies: BTreeMap<String, String> = twin
+        .sources
         .iter()
-        .filter_map(|d| d.source.clone().map(|s| (s, d.name.clone())))
+        .zip(&checked.drones)
+        .filter_map(|(s, d)| s.clone().map(|s| (s, d.name.clone())))
         .collect();
-    let onboard = onboard_channels(&origin, &config)?;
+    let onboard = onboard_channels(&origin, &checked, section)?;
     let reader = ReaderOptions {
         time_source,
         up_axis,
@@ -101,19 +112,9 @@ fn from_config(origin: String, config: ScenarioConfig) -> anyhow::Result<TwinCon
         reference_topic: reference_channel.as_ref().map(|r| r.topic.clone()),
         ..ReaderOptions::default()
     };
-    // The simulator's sections mean nothing to the twin: keep them out of what it shows.
-    let toml = match toml::Table::try_from(&config) {
-        Ok(mut table) => {
-            for key in ["sim", "mocap", "faults"] {
-                table.remove(key);
-            }
-            toml::to_string(&table).unwrap_or_default()
-        }
-        Err(_) => String::new(),
-    };
     Ok(TwinConfig {
+        toml: shown_toml(&config),
         origin,
-        toml,
         scenario,
         params,
         reader,
@@ -122,19 +123,29 @@ fn from_config(origin: String, config: ScenarioConfig) -> anyhow::Result<TwinCon
     })
 }
 
-/// Takes `reference.start = "auto"` out of `config` (the model resolves the other starts);
-/// a recorded channel has its own clock and takes no start.
+/// The config as the viewer shows it: the file with every default, without the simulator's
+/// sections (they mean nothing to the twin).
+fn shown_toml(config: &ConfigFile) -> String {
+    let Ok(mut table) = toml::Table::try_from(&config.model) else {
+        return String::new();
+    };
+    if config.twin.insert_into(&mut table).is_err() {
+        return String::new();
+    }
+    for key in ["sim", "mocap", "faults"] {
+        table.remove(key);
+    }
+    toml::to_string(&table).unwrap_or_default()
+}
+
+/// Takes `reference.start = "auto"` out of `config` (the model resolves the other starts).
 fn take_auto_start(origin: &str, config: &mut ScenarioConfig) -> anyhow::Result<bool> {
-    let r = &mut config.reference;
+    let Some(r) = config.reference.as_mut() else {
+        return Ok(false);
+    };
     let Some(start) = &r.start else {
         return Ok(false);
     };
-    if r.kind == "channel" {
-        anyhow::bail!(
-            "{origin}: reference.start: not for kind = \"channel\" (its samples carry their own \
-             times)"
-        );
-    }
     let start = start
         .resolve("reference.start")
         .with_context(|| origin.to_owned())?;
@@ -145,26 +156,17 @@ fn take_auto_start(origin: &str, config: &mut ScenarioConfig) -> anyhow::Result<
     Ok(false)
 }
 
-/// Takes `reference.kind = "channel"` out of `config` (leaving a fixed placeholder, which the
-/// simulator-side validation accepts and the twin does not use).
+/// `reference.kind = "channel"`, validated: its topic and fit window; a recorded channel has
+/// its own clock and takes no start.
 fn reference_channel(
     origin: &str,
-    config: &mut ScenarioConfig,
-) -> anyhow::Result<Option<ReferenceChannel>> {
-    let r = &config.reference;
-    if r.kind != "channel" {
-        if r.topic.is_some() || r.window_s.is_some() {
-            let key = if r.topic.is_some() {
-                "topic"
-            } else {
-                "window_s"
-            };
-            anyhow::bail!(
-                "{origin}: reference.{key}: only for reference.kind = \"channel\" (kind is {:?})",
-                r.kind
-            );
-        }
-        return Ok(None);
+    r: &RecordedReferenceConfig,
+) -> anyhow::Result<ReferenceChannel> {
+    if r.start.is_some() {
+        anyhow::bail!(
+            "{origin}: reference.start: not for kind = \"channel\" (its samples carry their own \
+             times)"
+        );
     }
     let topic = r
         .topic
@@ -182,18 +184,17 @@ fn reference_channel(
             "{origin}: reference.window_s = {window_s}: must be in (0, {MAX_REFERENCE_WINDOW_S}]"
         );
     }
-    config.reference = ReferenceConfig::fixed([0.0, 0.0]);
-    Ok(Some(ReferenceChannel { topic, window_s }))
+    Ok(ReferenceChannel { topic, window_s })
 }
 
 /// `[twin.onboard]`: topic → the drone and kind of onboard signal it carries.
 fn onboard_channels(
     origin: &str,
     config: &ScenarioConfig,
+    section: &TwinSection,
 ) -> anyhow::Result<BTreeMap<String, OnboardChannel>> {
     let names: Vec<&str> = config.drones.iter().map(|d| d.name.as_str()).collect();
-    config
-        .twin
+    section
         .onboard
         .iter()
         .map(|(topic, entry)| {
@@ -205,12 +206,10 @@ fn onboard_channels(
                     names.join(", ")
                 );
             }
-            let kind = OnboardKind::from_name(&entry.kind).ok_or_else(|| {
-                anyhow::anyhow!(
-                    "{origin}: {key}.kind = {:?}: expected \"estimate\" or \"setpoint\"",
-                    entry.kind
-                )
-            })?;
+            let kind = entry
+                .kind
+                .resolve(&format!("{key}.kind"))
+                .with_context(|| origin.to_owned())?;
             Ok((
                 topic.clone(),
                 OnboardChannel {
@@ -244,7 +243,7 @@ mod tests {
                 .map(|l| format!("{l}\n"))
                 .collect::<String>()
                 .replace(section, &format!("{section}{key}\n"));
-            let config = ScenarioConfig::from_toml(&text);
+            let config = ConfigFile::from_toml(&text);
             let error = match config {
                 Ok(c) => from_config("test".to_owned(), c).map(|_| ()).unwrap_err(),
                 Err(e) => anyhow::Error::from(e),

@@ -22,7 +22,9 @@ use quadtwin_model::attitude::{euler_zyx, wrap_angle};
 use quadtwin_model::config_bounds as bounds;
 use quadtwin_model::formation::ReferenceSample;
 use quadtwin_model::reference::SampledReference;
-use quadtwin_model::scenario::{Scenario, TwinSection};
+use quadtwin_model::scenario::Scenario;
+
+use crate::twin_section::TwinSection;
 
 use self::attitude_model::AttitudeModelParams;
 use self::detect::{MissingRun, ThresholdDetector};

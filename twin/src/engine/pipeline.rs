@@ -11,7 +11,7 @@ use nalgebra::{UnitQuaternion, Vector3};
 use quadtwin_model::ModelError;
 use quadtwin_model::attitude::euler_zyx;
 use quadtwin_model::formation::ReferenceSample;
-use quadtwin_model::onboard::{OuterLoops, OuterOutput};
+use quadtwin_model::outer_loops::{OuterLoops, OuterOutput};
 use quadtwin_model::scenario::Scenario;
 
 use super::attitude_model::{AttitudeModel, AttitudeModelParams};

@@ -87,7 +87,10 @@ impl ParseError {
 /// Reads the trajectory files `config`'s reference names (relative to `base_dir`) into its
 /// `loaded` fields, so that the model can build the reference.
 pub fn load_into(config: &mut ScenarioConfig, base_dir: &Path) -> Result<(), TrajectoryFileError> {
-    for (key, reference) in files_mut(&mut config.reference, "reference") {
+    let Some(reference) = config.reference.as_mut() else {
+        return Ok(());
+    };
+    for (key, reference) in files_mut(reference, "reference") {
         let Some(file) = reference.file.clone() else {
             continue;
         };

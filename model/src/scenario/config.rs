@@ -1,0 +1,395 @@
+//! The scenario file as written: serde types with names, defaults and `deny_unknown_fields`
+//! (validated into a [`super::Scenario`]).
+
+use serde::{Deserialize, Serialize};
+
+/// A scenario file as written.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioConfig {
+    /// Short name, used in reports.
+    pub name: String,
+    /// One line on what the scenario shows.
+    #[serde(default)]
+    pub description: String,
+    /// The drones, in order.
+    pub drones: Vec<DroneConfig>,
+    /// Topology and leaders.
+    pub formation: FormationConfig,
+    /// The formation controller every drone runs.
+    pub controller: ControllerConfig,
+    /// Attitude loop, eqs. (7)–(8).
+    #[serde(default)]
+    pub attitude: AttitudeConfig,
+    /// Altitude loop, eqs. (9)–(10).
+    #[serde(default)]
+    pub altitude: AltitudeConfig,
+    /// Vehicle and plant parameters.
+    #[serde(default)]
+    pub vehicle: VehicleConfig,
+    /// Reference formation trajectory; required by [`ScenarioConfig::validate`], absent when
+    /// the caller supplies r(t) itself ([`ScenarioConfig::validate_with_reference`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference: Option<ReferenceConfig>,
+    /// The drones' velocity estimator.
+    #[serde(default)]
+    pub estimator: EstimatorConfig,
+    /// Simulation length, step and seed.
+    #[serde(default)]
+    pub sim: SimConfig,
+    /// Emulated motion capture.
+    #[serde(default)]
+    pub mocap: MocapConfig,
+    /// Injected faults.
+    #[serde(default)]
+    pub faults: Vec<FaultConfig>,
+}
+
+/// One drone.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DroneConfig {
+    /// Name; also the rigid-body name and the MCAP topic prefix (`/<name>/pose`).
+    pub name: String,
+    /// Offset d_i0 from the reference, m (x, y).
+    pub offset_m: [f64; 2],
+    /// Start position, m; default: its slot r(0) + d_i0 at the target altitude.
+    #[serde(default)]
+    pub initial_position_m: Option<[f64; 3]>,
+}
+
+/// Topology and leaders.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FormationConfig {
+    /// Names of the leaders (the drones that know r(t)).
+    pub leaders: Vec<String>,
+    /// Undirected edges as pairs of names.
+    pub edges: Vec<[String; 2]>,
+}
+
+/// The formation controller: a Table I preset, or a variant with gains.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerConfig {
+    /// A row of Table I, `table1-1` … `table1-6`; excludes `variant` and gains.
+    pub preset: Option<String>,
+    /// `bounded-pd`, `cnf`, `nested` or `added`.
+    pub variant: Option<String>,
+    /// Bound M, m/s².
+    pub m: Option<f64>,
+    /// Position gain k1.
+    pub k1: Option<f64>,
+    /// Rate gain k2.
+    pub k2: Option<f64>,
+    /// CNF η1.
+    pub eta1: Option<f64>,
+    /// CNF η2.
+    pub eta2: Option<f64>,
+    /// Nested: inner weight.
+    pub inner_gain: Option<f64>,
+    /// Nested and added: rate weight.
+    pub rate_gain: Option<f64>,
+    /// Source of Ẍ^d.
+    #[serde(default)]
+    pub feed_forward: FeedForwardConfig,
+}
+
+/// Source of the feed-forward Ẍ^d.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FeedForwardConfig {
+    /// `zero`, `neighbour-commands` or `joint`.
+    pub source: String,
+    /// Low-pass cut-off for `neighbour-commands`, Hz; absent = unfiltered.
+    pub lowpass_cutoff_hz: Option<f64>,
+}
+
+impl Default for FeedForwardConfig {
+    fn default() -> Self {
+        Self {
+            source: "zero".into(),
+            lowpass_cutoff_hz: None,
+        }
+    }
+}
+
+/// Attitude-loop gains; defaults for an AR.Drone 2-class vehicle.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AttitudeConfig {
+    /// Diagonal of k1Θ (roll, pitch, yaw).
+    pub k1: [f64; 3],
+    /// Diagonal of k2Θ (roll, pitch, yaw).
+    pub k2: [f64; 3],
+    /// ε ∈ (0, 1].
+    pub epsilon: f64,
+    /// How Θ̇^d, Θ̈^d are formed: `zero` or `filtered`.
+    pub derivatives: String,
+    /// Natural frequency of the derivative filter, Hz (for `filtered`).
+    pub derivative_cutoff_hz: Option<f64>,
+}
+
+impl Default for AttitudeConfig {
+    fn default() -> Self {
+        // ωn = √k1/ε = 20 rad/s, ζ = k2/(2√k1) = 0.7 for roll and pitch; a slower yaw.
+        Self {
+            k1: [4.0, 4.0, 1.0],
+            k2: [2.8, 2.8, 1.4],
+            epsilon: 0.1,
+            derivatives: "filtered".into(),
+            derivative_cutoff_hz: Some(8.0),
+        }
+    }
+}
+
+/// Altitude-loop gains and set-point.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AltitudeConfig {
+    /// k1Z, 1/s².
+    pub k1: f64,
+    /// k2Z, 1/s.
+    pub k2: f64,
+    /// Saturation b of σ_b, m/s².
+    pub bound_m_s2: f64,
+    /// Z^d, m.
+    pub target_m: f64,
+}
+
+impl Default for AltitudeConfig {
+    fn default() -> Self {
+        Self {
+            k1: 4.0,
+            k2: 3.0,
+            bound_m_s2: 1.0,
+            target_m: 1.0,
+        }
+    }
+}
+
+/// Vehicle and plant; defaults for an AR.Drone 2 with indoor hull.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VehicleConfig {
+    /// Mass, kg.
+    pub mass_kg: f64,
+    /// Diagonal of the body inertia, kg·m².
+    pub inertia_kg_m2: [f64; 3],
+    /// Gravity, m/s².
+    pub gravity_m_s2: f64,
+    /// Rotor arm, m.
+    pub arm_length_m: f64,
+    /// Rotor drag: yaw torque per newton of thrust, m.
+    pub yaw_torque_per_thrust_m: f64,
+    /// First-order motor lag, s.
+    pub motor_time_constant_s: f64,
+    /// Linear drag, N·s/m.
+    pub linear_drag_n_s_m: f64,
+}
+
+impl Default for VehicleConfig {
+    fn default() -> Self {
+        Self {
+            mass_kg: 0.42,
+            inertia_kg_m2: [2.2e-3, 2.9e-3, 4.8e-3],
+            gravity_m_s2: 10.0,
+            arm_length_m: 0.13,
+            yaw_torque_per_thrust_m: 0.016,
+            motor_time_constant_s: 0.02,
+            linear_drag_n_s_m: 0.05,
+        }
+    }
+}
+
+/// The reference formation trajectory (resolved by [`crate::reference_config`]).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReferenceConfig {
+    /// `fixed`, `circle`, `lemniscate`, `waypoints`, `table`, `polynomial` or `segments`.
+    pub kind: String,
+    /// `fixed`: the point, m.
+    pub point_m: Option<[f64; 2]>,
+    /// `circle`, `lemniscate`: centre, m.
+    pub centre_m: Option<[f64; 2]>,
+    /// `circle`: radius, m.
+    pub radius_m: Option<f64>,
+    /// `circle`: cruise speed, m/s.
+    pub speed_m_s: Option<f64>,
+    /// `circle`, `lemniscate`: speed ramp duration, s.
+    pub ramp_s: Option<f64>,
+    /// `circle`, `lemniscate`: motion start, s.
+    pub start_s: Option<f64>,
+    /// `circle`: starting angle, degrees.
+    pub phase_deg: Option<f64>,
+    /// `waypoints`: points, m.
+    pub points_m: Option<Vec<[f64; 2]>>,
+    /// `waypoints`: times, s.
+    pub times_s: Option<Vec<f64>>,
+    /// `circle`, `lemniscate`: `"cubic"` or `"quintic"` (default) smooth step of the ramps.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub speed_profile: Option<String>,
+    /// `circle`, `lemniscate`: when the ramp-down starts, s (then held at rest).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stop_s: Option<f64>,
+    /// `circle`, `lemniscate`: duration of the ramp-down, s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ramp_down_s: Option<f64>,
+    /// `lemniscate`: half its extent along x, m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub half_length_m: Option<f64>,
+    /// `lemniscate`: half its extent along y, m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub half_width_m: Option<f64>,
+    /// `lemniscate`: time of one loop at cruise, s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub period_s: Option<f64>,
+    /// `table`, `polynomial`: the trajectory file, relative to the config file.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub file: Option<String>,
+    /// `table`, `polynomial`: added to the file's positions, m (default [0, 0]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub origin_m: Option<[f64; 2]>,
+    /// `table` of positions only: the samples' noise σ per axis, m; given, the table is fitted
+    /// by the cubic smoothing spline for that noise instead of interpolated
+    /// (`reference::smoothing`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise_m: Option<f64>,
+    /// `segments`: the trajectories one after the other.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub segments: Option<Vec<ReferenceConfig>>,
+    /// A segment's duration, s (every segment but the last).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub duration_s: Option<f64>,
+    /// When the reference's time 0 is: `"first-frame"` (default), `{ offset_s = … }`, `"auto"`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start: Option<crate::reference_config::StartConfig>,
+    /// The contents of `file`, filled by the caller that reads it (the model reads no files).
+    #[serde(skip)]
+    pub loaded: Option<crate::reference_config::TrajectoryData>,
+}
+
+/// Velocity estimator of the drones (and of the twin).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EstimatorConfig {
+    /// Low-pass cut-off of the differentiated mocap positions, Hz.
+    pub velocity_cutoff_hz: f64,
+}
+
+impl Default for EstimatorConfig {
+    fn default() -> Self {
+        Self {
+            velocity_cutoff_hz: 15.0,
+        }
+    }
+}
+
+/// Simulation settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimConfig {
+    /// Flight length, s.
+    pub duration_s: f64,
+    /// Physics and attitude-loop rate, Hz (≥ 500).
+    pub physics_rate_hz: f64,
+    /// Seed of the mocap noise and dropouts.
+    pub seed: u64,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        Self {
+            duration_s: 30.0,
+            physics_rate_hz: 1000.0,
+            seed: 1,
+        }
+    }
+}
+
+/// Mocap emulation settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MocapConfig {
+    /// Frame rate, Hz.
+    pub rate_hz: f64,
+    /// Position noise σ per axis, m.
+    pub position_noise_m: f64,
+    /// Orientation noise σ per axis, degrees.
+    pub orientation_noise_deg: f64,
+    /// Capture-to-delivery latency, s.
+    pub latency_s: f64,
+    /// Probability of a missing sample.
+    pub dropout_probability: f64,
+    /// Single-frame glitches.
+    #[serde(default)]
+    pub glitches: Vec<GlitchConfig>,
+    /// Tracking losses.
+    #[serde(default)]
+    pub tracking_loss: Vec<TrackingLossConfig>,
+}
+
+impl Default for MocapConfig {
+    fn default() -> Self {
+        Self {
+            rate_hz: 240.0,
+            position_noise_m: 0.0003,
+            orientation_noise_deg: 0.05,
+            latency_s: 0.005,
+            dropout_probability: 0.0,
+            glitches: Vec::new(),
+            tracking_loss: Vec::new(),
+        }
+    }
+}
+
+/// A single-frame glitch.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GlitchConfig {
+    /// Drone name.
+    pub drone: String,
+    /// Time, s.
+    pub time_s: f64,
+    /// Jump of the reported position, m.
+    pub offset_m: [f64; 3],
+}
+
+/// A tracking loss.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrackingLossConfig {
+    /// Drone name.
+    pub drone: String,
+    /// Start, s.
+    pub start_s: f64,
+    /// End, s.
+    pub end_s: f64,
+}
+
+/// An injected fault; the fields used depend on `kind`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FaultConfig {
+    /// Drone name.
+    pub drone: String,
+    /// `motor-thrust-loss`, `attitude-gain-degradation`, `wind-gust`,
+    /// `neighbour-link-delay` or `neighbour-link-loss`.
+    pub kind: String,
+    /// Onset, s.
+    pub start_s: f64,
+    /// End, s.
+    pub end_s: f64,
+    /// `motor-thrust-loss`: rotor 1–4.
+    pub motor: Option<u8>,
+    /// `motor-thrust-loss`: fraction lost.
+    pub loss_fraction: Option<f64>,
+    /// `attitude-gain-degradation`: gain factor.
+    pub factor: Option<f64>,
+    /// `wind-gust`: peak force, N.
+    pub peak_force_n: Option<[f64; 3]>,
+    /// Link faults: the neighbour's name.
+    pub neighbour: Option<String>,
+    /// `neighbour-link-delay`: delay, s.
+    pub delay_s: Option<f64>,
+}

@@ -1,0 +1,473 @@
+//! Resolution of the scenario's sections into the model's runtime types (controller,
+//! feed-forward, attitude loop, vehicle, mocap emulation, faults).
+
+use nalgebra::{Matrix3, Vector3};
+
+use super::config::*;
+use super::validate::{forbidden, required, vec3, window};
+use crate::attitude::{AttitudeGains, DesiredDerivatives};
+use crate::config_bounds as bounds;
+use crate::control::AxisController;
+use crate::dynamics::VehicleParams;
+use crate::error::{ModelError, non_negative, positive};
+use crate::faults::{Fault, FaultKind};
+use crate::feedforward::FeedForward;
+use crate::graph::FormationGraph;
+use crate::mocap::{Glitch, MocapSettings, TrackingLoss};
+use crate::reference::Reference;
+
+impl ControllerConfig {
+    /// The per-axis controller this section describes.
+    pub fn resolve(&self) -> Result<AxisController, ModelError> {
+        if let Some(preset) = &self.preset {
+            let ctx = "with controller.preset (a preset fixes the variant and gains)";
+            forbidden("controller.variant", &self.variant, ctx)?;
+            for (key, v) in self.gain_fields() {
+                forbidden(key, &v, ctx)?;
+            }
+            return AxisController::preset(preset).ok_or_else(|| ModelError::Invalid {
+                key: "controller.preset".into(),
+                reason: format!("unknown preset {preset:?} (table1-1 … table1-6)"),
+            });
+        }
+        let Some(variant) = &self.variant else {
+            return Err(ModelError::Invalid {
+                key: "controller".into(),
+                reason: "give either preset = \"table1-N\" or variant = \"cnf\" | \"bounded-pd\" | \"nested\" | \"added\"".into(),
+            });
+        };
+        self.resolve_variant(variant)
+    }
+
+    /// `variant = …` with its gains: the gains it uses are required, the others refused.
+    fn resolve_variant(&self, variant: &str) -> Result<AxisController, ModelError> {
+        let ctx = format!("for controller.variant = {variant:?}");
+        let get = |key: &str, v: Option<f64>| -> Result<f64, ModelError> {
+            bounds::CONTROLLER_GAIN.check(
+                &format!("controller.{key}"),
+                required(&format!("controller.{key}"), v, &ctx)?,
+            )
+        };
+        let m = get("m", self.m)?;
+        let k1 = get("k1", self.k1)?;
+        let k2 = get("k2", self.k2)?;
+        let controller = match variant {
+            "bounded-pd" => AxisController::BoundedPd { m, k1, k2 },
+            "cnf" => {
+                let eta1 = bounds::CONTROLLER_ETA1.check(
+                    "controller.eta1",
+                    required("controller.eta1", self.eta1, &ctx)?,
+                )?;
+                AxisController::Cnf {
+                    m,
+                    k1,
+                    k2,
+                    eta1,
+                    eta2: get("eta2", self.eta2)?,
+                }
+            }
+            "nested" => AxisController::Nested {
+                m,
+                k1,
+                k2,
+                inner_gain: get("inner_gain", self.inner_gain)?,
+                rate_gain: get("rate_gain", self.rate_gain)?,
+            },
+            "added" => AxisController::Added {
+                m,
+                k1,
+                k2,
+                rate_gain: get("rate_gain", self.rate_gain)?,
+            },
+            other => {
+                return Err(ModelError::Invalid {
+                    key: "controller.variant".into(),
+                    reason: format!("unknown variant {other:?} (bounded-pd, cnf, nested, added)"),
+                });
+            }
+        };
+        for (key, v) in self.unused_gains(variant) {
+            forbidden(key, &v, &ctx)?;
+        }
+        Ok(controller)
+    }
+
+    /// The gains `variant` does not use.
+    fn unused_gains(&self, variant: &str) -> Vec<(&'static str, Option<f64>)> {
+        match variant {
+            "bounded-pd" => vec![
+                ("controller.eta1", self.eta1),
+                ("controller.eta2", self.eta2),
+                ("controller.inner_gain", self.inner_gain),
+                ("controller.rate_gain", self.rate_gain),
+            ],
+            "cnf" => vec![
+                ("controller.inner_gain", self.inner_gain),
+                ("controller.rate_gain", self.rate_gain),
+            ],
+            "added" => vec![
+                ("controller.eta1", self.eta1),
+                ("controller.eta2", self.eta2),
+                ("controller.inner_gain", self.inner_gain),
+            ],
+            _ => vec![
+                ("controller.eta1", self.eta1),
+                ("controller.eta2", self.eta2),
+            ],
+        }
+    }
+
+    fn gain_fields(&self) -> [(&'static str, Option<f64>); 7] {
+        [
+            ("controller.m", self.m),
+            ("controller.k1", self.k1),
+            ("controller.k2", self.k2),
+            ("controller.eta1", self.eta1),
+            ("controller.eta2", self.eta2),
+            ("controller.inner_gain", self.inner_gain),
+            ("controller.rate_gain", self.rate_gain),
+        ]
+    }
+}
+
+impl FeedForwardConfig {
+    /// The feed-forward source this section describes.
+    pub fn resolve(&self) -> Result<FeedForward, ModelError> {
+        let key = "controller.feed_forward.lowpass_cutoff_hz";
+        match self.source.as_str() {
+            "zero" => {
+                forbidden(key, &self.lowpass_cutoff_hz, "with source = \"zero\"")?;
+                Ok(FeedForward::Zero)
+            }
+            "joint" => {
+                forbidden(key, &self.lowpass_cutoff_hz, "with source = \"joint\"")?;
+                Ok(FeedForward::JointSolve)
+            }
+            "neighbour-commands" => Ok(FeedForward::NeighbourCommands {
+                lowpass_cutoff_hz: self
+                    .lowpass_cutoff_hz
+                    .map(|f| bounds::CUTOFF_HZ.check(key, f))
+                    .transpose()?,
+            }),
+            other => Err(ModelError::Invalid {
+                key: "controller.feed_forward.source".into(),
+                reason: format!("unknown source {other:?} (zero, neighbour-commands, joint)"),
+            }),
+        }
+    }
+}
+
+impl AttitudeConfig {
+    /// Gains and derivative source.
+    pub fn resolve(&self) -> Result<(AttitudeGains, DesiredDerivatives), ModelError> {
+        let mut k1 = Vector3::zeros();
+        let mut k2 = Vector3::zeros();
+        for i in 0..3 {
+            k1[i] = bounds::LOOP_GAIN.check(&format!("attitude.k1[{i}]"), self.k1[i])?;
+            k2[i] = bounds::LOOP_GAIN.check(&format!("attitude.k2[{i}]"), self.k2[i])?;
+        }
+        let epsilon = positive("attitude.epsilon", self.epsilon)?;
+        if epsilon > 1.0 {
+            return Err(ModelError::OutOfRange {
+                key: "attitude.epsilon".into(),
+                value: epsilon,
+                range: "(0, 1]".into(),
+            });
+        }
+        let key = "attitude.derivative_cutoff_hz";
+        let derivatives = match self.derivatives.as_str() {
+            "zero" => {
+                forbidden(
+                    key,
+                    &self.derivative_cutoff_hz,
+                    "with derivatives = \"zero\"",
+                )?;
+                DesiredDerivatives::Zero
+            }
+            "filtered" => DesiredDerivatives::Filtered {
+                cutoff_hz: bounds::CUTOFF_HZ.check(
+                    key,
+                    required(
+                        key,
+                        self.derivative_cutoff_hz,
+                        "with derivatives = \"filtered\"",
+                    )?,
+                )?,
+            },
+            other => {
+                return Err(ModelError::Invalid {
+                    key: "attitude.derivatives".into(),
+                    reason: format!("unknown mode {other:?} (zero, filtered)"),
+                });
+            }
+        };
+        Ok((AttitudeGains { k1, k2, epsilon }, derivatives))
+    }
+}
+
+impl VehicleConfig {
+    /// Vehicle parameters.
+    pub fn resolve(&self) -> Result<VehicleParams, ModelError> {
+        let mut inertia = Vector3::zeros();
+        for i in 0..3 {
+            inertia[i] = bounds::INERTIA_KG_M2.check(
+                &format!("vehicle.inertia_kg_m2[{i}]"),
+                self.inertia_kg_m2[i],
+            )?;
+        }
+        for i in 0..3 {
+            let others = inertia[(i + 1) % 3] + inertia[(i + 2) % 3];
+            if inertia[i] > others {
+                return Err(ModelError::OutOfRange {
+                    key: format!("vehicle.inertia_kg_m2[{i}]"),
+                    value: inertia[i],
+                    range: format!(
+                        "(0, {others}]: no rigid body has a principal moment larger than the sum of the other two"
+                    ),
+                });
+            }
+        }
+        Ok(VehicleParams {
+            mass_kg: bounds::MASS_KG.check("vehicle.mass_kg", self.mass_kg)?,
+            inertia_kg_m2: Matrix3::from_diagonal(&inertia),
+            gravity_m_s2: bounds::GRAVITY_M_S2.check("vehicle.gravity_m_s2", self.gravity_m_s2)?,
+            arm_length_m: bounds::ARM_LENGTH_M.check("vehicle.arm_length_m", self.arm_length_m)?,
+            yaw_torque_per_thrust_m: bounds::YAW_TORQUE_PER_THRUST_M.check(
+                "vehicle.yaw_torque_per_thrust_m",
+                self.yaw_torque_per_thrust_m,
+            )?,
+        })
+    }
+}
+
+impl ReferenceConfig {
+    /// A reference fixed at `point_m` (x, y), every other key unset.
+    pub fn fixed(point_m: [f64; 2]) -> Self {
+        Self {
+            kind: "fixed".to_owned(),
+            point_m: Some(point_m),
+            ..Self::default()
+        }
+    }
+
+    /// The reference trajectory (with its `start` offset).
+    pub fn resolve(&self) -> Result<Reference, ModelError> {
+        crate::reference_config::resolve(self, "reference")
+    }
+}
+
+impl MocapConfig {
+    pub(super) fn resolve(
+        &self,
+        index: &dyn Fn(&str, &str) -> Result<usize, ModelError>,
+        physics_rate_hz: f64,
+    ) -> Result<MocapSettings, ModelError> {
+        let rate_hz = positive("mocap.rate_hz", self.rate_hz)?;
+        if rate_hz > physics_rate_hz {
+            return Err(ModelError::OutOfRange {
+                key: "mocap.rate_hz".into(),
+                value: rate_hz,
+                range: format!("(0, sim.physics_rate_hz = {physics_rate_hz}]"),
+            });
+        }
+        let p = non_negative("mocap.dropout_probability", self.dropout_probability)?;
+        if p >= 1.0 {
+            return Err(ModelError::OutOfRange {
+                key: "mocap.dropout_probability".into(),
+                value: p,
+                range: "[0, 1)".into(),
+            });
+        }
+        let mut glitches = Vec::new();
+        for (k, g) in self.glitches.iter().enumerate() {
+            let key = format!("mocap.glitches[{k}]");
+            glitches.push(Glitch {
+                drone: index(&format!("{key}.drone"), &g.drone)?,
+                time_s: bounds::TIME_S.check(&format!("{key}.time_s"), g.time_s)?,
+                offset_m: vec3(&format!("{key}.offset_m"), g.offset_m, bounds::POSITION_M)?,
+            });
+        }
+        let mut tracking_losses = Vec::new();
+        for (k, l) in self.tracking_loss.iter().enumerate() {
+            let key = format!("mocap.tracking_loss[{k}]");
+            let (start_s, end_s) = window(&key, l.start_s, l.end_s)?;
+            tracking_losses.push(TrackingLoss {
+                drone: index(&format!("{key}.drone"), &l.drone)?,
+                start_s,
+                end_s,
+            });
+        }
+        Ok(MocapSettings {
+            rate_hz,
+            position_noise_m: bounds::POSITION_NOISE_M
+                .check("mocap.position_noise_m", self.position_noise_m)?,
+            orientation_noise_rad: bounds::ORIENTATION_NOISE_DEG
+                .check("mocap.orientation_noise_deg", self.orientation_noise_deg)?
+                .to_radians(),
+            latency_s: bounds::LATENCY_S.check("mocap.latency_s", self.latency_s)?,
+            dropout_probability: p,
+            glitches,
+            tracking_losses,
+        })
+    }
+}
+
+impl FaultConfig {
+    pub(super) fn resolve(
+        &self,
+        key: &str,
+        index: &dyn Fn(&str, &str) -> Result<usize, ModelError>,
+        graph: &FormationGraph,
+    ) -> Result<Fault, ModelError> {
+        let drone = index(&format!("{key}.drone"), &self.drone)?;
+        let (start_s, end_s) = window(key, self.start_s, self.end_s)?;
+        let ctx = format!("for kind = {:?}", self.kind);
+        let field = |name: &str| format!("{key}.{name}");
+        let mut used: Vec<&str> = Vec::new();
+        let kind = match self.kind.as_str() {
+            "motor-thrust-loss" => {
+                used.extend(["motor", "loss_fraction"]);
+                self.motor_thrust_loss(&field, &ctx)?
+            }
+            "attitude-gain-degradation" => {
+                used.push("factor");
+                let factor = positive(
+                    &field("factor"),
+                    required(&field("factor"), self.factor, &ctx)?,
+                )?;
+                if factor > 1.0 {
+                    return Err(ModelError::OutOfRange {
+                        key: field("factor"),
+                        value: factor,
+                        range: "(0, 1]".into(),
+                    });
+                }
+                FaultKind::AttitudeGainDegradation { factor }
+            }
+            "wind-gust" => {
+                used.push("peak_force_n");
+                let f = required(&field("peak_force_n"), self.peak_force_n, &ctx)?;
+                FaultKind::WindGust {
+                    peak_force_n: vec3(&field("peak_force_n"), f, bounds::FORCE_N)?,
+                }
+            }
+            "neighbour-link-delay" | "neighbour-link-loss" => {
+                used.push("neighbour");
+                if self.kind == "neighbour-link-delay" {
+                    used.push("delay_s");
+                }
+                self.link_fault(drone, &field, &ctx, index, graph)?
+            }
+            other => {
+                return Err(ModelError::Invalid {
+                    key: field("kind"),
+                    reason: format!(
+                        "unknown fault {other:?} (motor-thrust-loss, attitude-gain-degradation, \
+                         wind-gust, neighbour-link-delay, neighbour-link-loss)"
+                    ),
+                });
+            }
+        };
+        self.refuse_unused(&used, &field, &ctx)?;
+        Ok(Fault {
+            drone,
+            start_s,
+            end_s,
+            kind,
+        })
+    }
+
+    /// `motor-thrust-loss`: rotor 1–4 and the fraction of its thrust lost, (0, 1].
+    fn motor_thrust_loss(
+        &self,
+        field: &dyn Fn(&str) -> String,
+        ctx: &str,
+    ) -> Result<FaultKind, ModelError> {
+        let motor = required(&field("motor"), self.motor, ctx)?;
+        if !(1..=4).contains(&motor) {
+            return Err(ModelError::OutOfRange {
+                key: field("motor"),
+                value: f64::from(motor),
+                range: "1..=4".into(),
+            });
+        }
+        let loss = positive(
+            &field("loss_fraction"),
+            required(&field("loss_fraction"), self.loss_fraction, ctx)?,
+        )?;
+        if loss > 1.0 {
+            return Err(ModelError::OutOfRange {
+                key: field("loss_fraction"),
+                value: loss,
+                range: "(0, 1]".into(),
+            });
+        }
+        Ok(FaultKind::MotorThrustLoss {
+            motor,
+            loss_fraction: loss,
+        })
+    }
+
+    /// `neighbour-link-delay` / `-loss`: the link from `drone` to a neighbour of it.
+    fn link_fault(
+        &self,
+        drone: usize,
+        field: &dyn Fn(&str) -> String,
+        ctx: &str,
+        index: &dyn Fn(&str, &str) -> Result<usize, ModelError>,
+        graph: &FormationGraph,
+    ) -> Result<FaultKind, ModelError> {
+        let name = self
+            .neighbour
+            .as_deref()
+            .ok_or_else(|| ModelError::Invalid {
+                key: field("neighbour"),
+                reason: format!("required {ctx}"),
+            })?;
+        let neighbour = index(&field("neighbour"), name)?;
+        if !graph.neighbours(drone).contains(&neighbour) {
+            return Err(ModelError::Invalid {
+                key: field("neighbour"),
+                reason: format!("{name:?} is not a neighbour of {:?}", self.drone),
+            });
+        }
+        if self.kind == "neighbour-link-delay" {
+            let delay = bounds::TWIN_DURATION_S.check(
+                &field("delay_s"),
+                required(&field("delay_s"), self.delay_s, ctx)?,
+            )?;
+            Ok(FaultKind::NeighbourLinkDelay {
+                neighbour,
+                delay_s: delay,
+            })
+        } else {
+            Ok(FaultKind::NeighbourLinkLoss { neighbour })
+        }
+    }
+
+    /// A key set that this fault's kind does not use is an error.
+    fn refuse_unused(
+        &self,
+        used: &[&str],
+        field: &dyn Fn(&str) -> String,
+        ctx: &str,
+    ) -> Result<(), ModelError> {
+        let present = [
+            ("motor", self.motor.is_some()),
+            ("loss_fraction", self.loss_fraction.is_some()),
+            ("factor", self.factor.is_some()),
+            ("peak_force_n", self.peak_force_n.is_some()),
+            ("neighbour", self.neighbour.is_some()),
+            ("delay_s", self.delay_s.is_some()),
+        ];
+        for (name, is_set) in present {
+            if is_set && !used.contains(&name) {
+                return Err(ModelError::Invalid {
+                    key: field(name),
+                    reason: format!("not used {ctx}"),
+                });
+            }
+        }
+        Ok(())
+    }
+}
