@@ -238,6 +238,27 @@ pub fn torque_with(
     j(&trig.t_times(&(tau_bar - trig.t_tilde_times(&products)))) + omega.cross(&j(&omega))
 }
 
+/// One step of a drone's attitude loop, eqs. (7)–(8), as its firmware runs it: the commanded
+/// Θ^d through the derivative `filter` (Θ̇^d, Θ̈^d), the virtual input τ̄ of eq. (8) from the
+/// attitude `world_from_body` and body rate, and the body torque τ of eq. (7) for the nominal
+/// `inertia`. The simulator and the twin's attitude model both step with this; the attitude's
+/// trigonometry comes back too (the thrust's tilt compensation, eq. 9, uses it).
+pub fn attitude_loop_step(
+    gains: &AttitudeGains,
+    inertia: &Matrix3<f64>,
+    filter: &mut DesiredAttitudeFilter,
+    world_from_body: &UnitQuaternion<f64>,
+    rate_in_body_rad_s: &Vector3<f64>,
+    desired_rpy_rad: &Vector3<f64>,
+    dt_s: f64,
+) -> (Vector3<f64>, EulerTrig) {
+    let trig = EulerTrig::from_attitude(world_from_body);
+    let rpy_rate = trig.euler_rate(rate_in_body_rad_s);
+    let desired = filter.update(desired_rpy_rad, dt_s);
+    let tau_bar = virtual_input(gains, &trig.rpy, &rpy_rate, &desired);
+    (torque_with(inertia, &trig, &rpy_rate, &tau_bar), trig)
+}
+
 /// Wraps an angle to (−π, π].
 pub fn wrap_angle(a: f64) -> f64 {
     let two_pi = std::f64::consts::TAU;

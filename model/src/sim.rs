@@ -16,7 +16,7 @@ use std::collections::VecDeque;
 use nalgebra::{Matrix3, Vector2, Vector3};
 
 use crate::altitude::thrust_with_tilt;
-use crate::attitude::{DesiredAttitudeFilter, EulerTrig, euler_zyx, torque_with, virtual_input};
+use crate::attitude::{DesiredAttitudeFilter, attitude_loop_step, euler_zyx};
 use crate::dynamics::{BodyState, Wrench, motor_loss_disturbance, step_with_inverse};
 use crate::error::ModelError;
 use crate::faults::FaultKind;
@@ -360,12 +360,16 @@ impl Simulation {
                     _ => {}
                 }
             }
-            let trig = EulerTrig::from_attitude(&body.world_from_body);
-            let rpy_rate = trig.euler_rate(&body.rate_in_body_rad_s);
-            let desired = self.attitude_filters[i].update(&outer.desired_rpy_rad, self.dt_s);
-            let tau_bar = virtual_input(&sc.attitude, &trig.rpy, &rpy_rate, &desired);
-            wrench.torque_command_in_body_nm = torque_effectiveness
-                * torque_with(&sc.vehicle.inertia_kg_m2, &trig, &rpy_rate, &tau_bar);
+            let (torque_in_body_nm, trig) = attitude_loop_step(
+                &sc.attitude,
+                &sc.vehicle.inertia_kg_m2,
+                &mut self.attitude_filters[i],
+                &body.world_from_body,
+                &body.rate_in_body_rad_s,
+                &outer.desired_rpy_rad,
+                self.dt_s,
+            );
+            wrench.torque_command_in_body_nm = torque_effectiveness * torque_in_body_nm;
             wrench.thrust_command_n = thrust_with_tilt(
                 sc.vehicle.mass_kg,
                 sc.vehicle.gravity_m_s2,

@@ -10,7 +10,7 @@
 //! deviations the twin is there to flag.
 
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
-use quadtwin_model::attitude::{DesiredAttitudeFilter, EulerTrig, torque_with, virtual_input};
+use quadtwin_model::attitude::{DesiredAttitudeFilter, attitude_loop_step};
 use quadtwin_model::dynamics::{RotationState, step_rotation};
 use quadtwin_model::scenario::Scenario;
 
@@ -102,14 +102,17 @@ impl AttitudeModel {
         let h = dt_s / steps;
         let sc = &params.scenario;
         for _ in 0..steps as u64 {
-            let trig = EulerTrig::from_attitude(&self.body.world_from_body);
-            let rpy_rate = trig.euler_rate(&self.body.rate_in_body_rad_s);
-            let desired = self.filter.update(&self.desired_rpy_rad, h);
-            let tau_bar = virtual_input(&sc.attitude, &trig.rpy, &rpy_rate, &desired);
+            let (torque_in_body_nm, _) = attitude_loop_step(
+                &sc.attitude,
+                &sc.vehicle.inertia_kg_m2,
+                &mut self.filter,
+                &self.body.world_from_body,
+                &self.body.rate_in_body_rad_s,
+                &self.desired_rpy_rad,
+                h,
+            );
             let torque_command_in_body_nm =
-                torque_with(&sc.vehicle.inertia_kg_m2, &trig, &rpy_rate, &tau_bar)
-                    * change.torque_factor
-                    + change.torque_in_body_nm;
+                torque_in_body_nm * change.torque_factor + change.torque_in_body_nm;
             self.body = step_rotation(
                 &self.body,
                 &sc.vehicle.inertia_kg_m2,
