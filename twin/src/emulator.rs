@@ -60,6 +60,25 @@ pub struct Pause {
 impl EmulatorOptions {
     /// Checks the options' numbers, naming the command-line option at fault.
     pub fn validate(&self) -> anyhow::Result<()> {
+        let faults = &self.server.faults;
+        for (name, p) in [
+            ("--loss", faults.loss),
+            ("--duplicate", faults.duplicate),
+            ("--reorder", faults.reorder),
+            ("--truncate", faults.truncate),
+            ("--garbage", faults.garbage),
+        ] {
+            anyhow::ensure!(
+                (0.0..=1.0).contains(&p),
+                "{name} {p}: must be a probability in [0, 1]"
+            );
+        }
+        let total =
+            faults.loss + faults.duplicate + faults.reorder + faults.truncate + faults.garbage;
+        anyhow::ensure!(
+            total <= 1.0,
+            "packet fault probabilities sum to {total}: at most one fault per datagram, so at most 1"
+        );
         anyhow::ensure!(
             self.speed.is_finite() && self.speed > 0.0,
             "--speed {}: must be > 0",
