@@ -14,6 +14,8 @@ use std::net::SocketAddr;
 use std::time::Duration;
 
 use anyhow::Context as _;
+
+use crate::TwinError;
 use nalgebra::{Point3, UnitQuaternion};
 use quadtwin_ingest::UpAxis;
 use quadtwin_ingest::frame_convention::z_up_to_y_up;
@@ -59,7 +61,7 @@ pub struct Pause {
 
 impl EmulatorOptions {
     /// Checks the options' numbers, naming the command-line option at fault.
-    pub fn validate(&self) -> anyhow::Result<()> {
+    pub fn validate(&self) -> Result<(), TwinError> {
         let faults = &self.server.faults;
         for (name, p) in [
             ("--loss", faults.loss),
@@ -68,38 +70,36 @@ impl EmulatorOptions {
             ("--truncate", faults.truncate),
             ("--garbage", faults.garbage),
         ] {
-            anyhow::ensure!(
-                (0.0..=1.0).contains(&p),
-                "{name} {p}: must be a probability in [0, 1]"
-            );
+            if !(0.0..=1.0).contains(&p) {
+                return Err(TwinError::option(
+                    name,
+                    p,
+                    "must be a probability in [0, 1]",
+                ));
+            }
         }
         let total =
             faults.loss + faults.duplicate + faults.reorder + faults.truncate + faults.garbage;
-        anyhow::ensure!(
-            total <= 1.0,
-            "packet fault probabilities sum to {total}: at most one fault per datagram, so at most 1"
-        );
-        anyhow::ensure!(
-            self.speed.is_finite() && self.speed > 0.0,
-            "--speed {}: must be > 0",
-            self.speed
-        );
-        anyhow::ensure!(
-            self.skip_s.is_finite() && self.skip_s >= 0.0,
-            "--skip-s {}: must be ≥ 0",
-            self.skip_s
-        );
+        if total > 1.0 {
+            return Err(TwinError::option(
+                "packet fault probabilities sum to",
+                total,
+                "at most one fault per datagram, so at most 1",
+            ));
+        }
+        if !(self.speed.is_finite() && self.speed > 0.0) {
+            return Err(TwinError::option("--speed", self.speed, "must be > 0"));
+        }
+        if !(self.skip_s.is_finite() && self.skip_s >= 0.0) {
+            return Err(TwinError::option("--skip-s", self.skip_s, "must be ≥ 0"));
+        }
         if let Some(p) = self.pause {
-            anyhow::ensure!(
-                p.at_s.is_finite() && p.at_s >= 0.0,
-                "--pause-at-s {}: must be ≥ 0",
-                p.at_s
-            );
-            anyhow::ensure!(
-                p.for_s.is_finite() && p.for_s > 0.0,
-                "--pause-s {}: must be > 0",
-                p.for_s
-            );
+            if !(p.at_s.is_finite() && p.at_s >= 0.0) {
+                return Err(TwinError::option("--pause-at-s", p.at_s, "must be ≥ 0"));
+            }
+            if !(p.for_s.is_finite() && p.for_s > 0.0) {
+                return Err(TwinError::option("--pause-s", p.for_s, "must be > 0"));
+            }
         }
         Ok(())
     }
@@ -186,13 +186,24 @@ pub fn natnet_frame(
 }
 
 /// Streams the simulated flight of `scenario` over NatNet until it ends. `ready` is called
-/// with the command address once the server listens (before waiting for a client).
+/// with the command address once the server listens (before waiting for a client). What fails
+/// is the output's ([`TwinError::Output`]: the network).
 pub async fn serve(
     scenario: Scenario,
     options: EmulatorOptions,
     ready: impl FnOnce(SocketAddr),
-) -> anyhow::Result<EmulatorSummary> {
+) -> Result<EmulatorSummary, TwinError> {
     options.validate()?;
+    stream_flight(scenario, options, ready)
+        .await
+        .map_err(|e| TwinError::output(&*e))
+}
+
+async fn stream_flight(
+    scenario: Scenario,
+    options: EmulatorOptions,
+    ready: impl FnOnce(SocketAddr),
+) -> anyhow::Result<EmulatorSummary> {
     let clock_hz = options.server.clock_hz;
     let mut server = EmulatorServer::bind(options.server.clone(), rigid_bodies(&scenario))
         .await

@@ -11,6 +11,7 @@
 //! - [`twin_section`]: the twin's own keys of a config file (`[twin]`, a drone's `source`, a
 //!   recorded reference), taken out before the model reads the rest.
 //! - [`engine`]: the lockstep twin, its detectors and its output types.
+//! - [`error`]: [`TwinError`], the one error type of the library, by kind (input or output).
 //! - [`replay`]: a recording through the twin into the sinks; [`align`]: its
 //!   `reference.start = "auto"`.
 //! - [`flight_input`]: the flight's files opened for the replay, the configured drones without
@@ -31,6 +32,7 @@ pub mod check;
 pub mod diagnosis;
 pub mod emulator;
 pub mod engine;
+pub mod error;
 pub mod flight_input;
 pub mod html_report;
 pub mod input_status;
@@ -46,3 +48,4 @@ pub mod scenario_file;
 pub mod trajectory_file;
 pub mod twin_config;
 pub mod twin_section;
+pub use error::TwinError;

@@ -9,6 +9,7 @@ use anyhow::Context as _;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use quadtwin_ingest::{FlightSource, IngestReport, ReadItem, TimeSource};
 
+use crate::TwinError;
 use crate::check::formation_report;
 use crate::diagnosis::sink::{Diagnoser, DiagnosisState};
 use crate::engine::{
@@ -139,8 +140,17 @@ pub struct ReplayOptions {
 }
 
 /// Replays the flight of `source` (one MCAP file, several, or a rosbag2 bag) through the twin
-/// of `config` into `sink`.
+/// of `config` into `sink`; what fails is the input's ([`TwinError::Input`]).
 pub fn replay(
+    source: &FlightSource,
+    config: &TwinConfig,
+    sink: &mut dyn TwinSink,
+    options: ReplayOptions,
+) -> Result<ReplayStats, TwinError> {
+    replay_flight(source, config, sink, options).map_err(|e| TwinError::input(&*e))
+}
+
+fn replay_flight(
     source: &FlightSource,
     config: &TwinConfig,
     sink: &mut dyn TwinSink,

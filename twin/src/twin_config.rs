@@ -5,13 +5,13 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use anyhow::Context as _;
 use quadtwin_ingest::{OnboardChannel, ReaderOptions};
 use quadtwin_model::reference::Reference;
 use quadtwin_model::reference_config::ReferenceStart;
 use quadtwin_model::scenario::{Scenario, ScenarioConfig};
 
 use crate::engine::TwinParams;
+use crate::error::TwinError;
 use crate::scenario_file::{self, ConfigFile};
 use crate::twin_section::{RecordedReferenceConfig, TwinSection};
 
@@ -53,18 +53,27 @@ pub const DEFAULT_REFERENCE_WINDOW_S: f64 = 0.05;
 pub const MAX_REFERENCE_WINDOW_S: f64 = 60.0;
 
 /// Loads `path`, or the built-in paper-circle config when `None`.
-pub fn load(path: Option<&Path>) -> anyhow::Result<TwinConfig> {
+pub fn load(path: Option<&Path>) -> Result<TwinConfig, TwinError> {
     let (origin, config) = match path {
         Some(p) => (p.display().to_string(), scenario_file::load_config(p)?),
-        None => (
-            "built-in paper-circle".to_owned(),
-            ConfigFile::from_toml(DEFAULT_CONFIG)?,
-        ),
+        None => {
+            let origin = "built-in paper-circle".to_owned();
+            let config =
+                ConfigFile::from_toml(DEFAULT_CONFIG).map_err(|error| TwinError::Model {
+                    origin: origin.clone(),
+                    error,
+                })?;
+            (origin, config)
+        }
     };
     from_config(origin, config)
 }
 
-fn from_config(origin: String, config: ConfigFile) -> anyhow::Result<TwinConfig> {
+fn from_config(origin: String, config: ConfigFile) -> Result<TwinConfig, TwinError> {
+    let model = |error| TwinError::Model {
+        origin: origin.clone(),
+        error,
+    };
     let ConfigFile {
         model: mut checked,
         twin,
@@ -76,10 +85,13 @@ fn from_config(origin: String, config: ConfigFile) -> anyhow::Result<TwinConfig>
         .transpose()?;
     let auto_start = take_auto_start(&origin, &mut checked)?;
     if !checked.faults.is_empty() {
-        anyhow::bail!(
-            "{origin}: faults: a twin config must not contain the simulator's faults (they are the \
-             ground truth the twin has to find); use the formation file, e.g. data/formation/"
-        );
+        return Err(TwinError::Config {
+            origin: origin.clone(),
+            reason: "faults: a twin config must not contain the simulator's faults (they are the \
+                     ground truth the twin has to find); use the formation file, e.g. \
+                     data/formation/"
+                .into(),
+        });
     }
     let scenario = match reference_channel {
         // Before its first sample a recorded reference is the origin at rest (the engine's
@@ -89,14 +101,11 @@ fn from_config(origin: String, config: ConfigFile) -> anyhow::Result<TwinConfig>
         }),
         None => checked.validate(),
     }
-    .with_context(|| origin.clone())?;
+    .map_err(model)?;
     let section = &twin.section;
-    let params = TwinParams::from_section(section).with_context(|| origin.clone())?;
-    let time_source = section
-        .time_source
-        .resolve()
-        .with_context(|| origin.clone())?;
-    let up_axis = section.up_axis.resolve().with_context(|| origin.clone())?;
+    let params = TwinParams::from_section(section).map_err(model)?;
+    let time_source = section.time_source.resolve().map_err(model)?;
+    let up_axis = section.up_axis.resolve().map_err(model)?;
     let bodies: BTreeMap<String, String> = twin
         .sources
         .iter()
@@ -139,7 +148,7 @@ fn shown_toml(config: &ConfigFile) -> String {
 }
 
 /// Takes `reference.start = "auto"` out of `config` (the model resolves the other starts).
-fn take_auto_start(origin: &str, config: &mut ScenarioConfig) -> anyhow::Result<bool> {
+fn take_auto_start(origin: &str, config: &mut ScenarioConfig) -> Result<bool, TwinError> {
     let Some(r) = config.reference.as_mut() else {
         return Ok(false);
     };
@@ -148,7 +157,10 @@ fn take_auto_start(origin: &str, config: &mut ScenarioConfig) -> anyhow::Result<
     };
     let start = start
         .resolve("reference.start")
-        .with_context(|| origin.to_owned())?;
+        .map_err(|error| TwinError::Model {
+            origin: origin.to_owned(),
+            error,
+        })?;
     if start == ReferenceStart::Auto {
         r.start = None;
         return Ok(true);
@@ -161,28 +173,36 @@ fn take_auto_start(origin: &str, config: &mut ScenarioConfig) -> anyhow::Result<
 fn reference_channel(
     origin: &str,
     r: &RecordedReferenceConfig,
-) -> anyhow::Result<ReferenceChannel> {
+) -> Result<ReferenceChannel, TwinError> {
+    let invalid = |reason: String| TwinError::Config {
+        origin: origin.to_owned(),
+        reason,
+    };
     if r.start.is_some() {
-        anyhow::bail!(
-            "{origin}: reference.start: not for kind = \"channel\" (its samples carry their own \
-             times)"
-        );
+        return Err(invalid(
+            "reference.start: not for kind = \"channel\" (its samples carry their own times)"
+                .into(),
+        ));
     }
     let topic = r
         .topic
         .clone()
         .unwrap_or_else(|| quadtwin_ingest::DEFAULT_REFERENCE_TOPIC.to_owned());
     if topic.is_empty() {
-        anyhow::bail!("{origin}: reference.topic = \"\": must name the recorded topic");
+        return Err(invalid(
+            "reference.topic = \"\": must name the recorded topic".into(),
+        ));
     }
     let window_s = r.window_s.unwrap_or(DEFAULT_REFERENCE_WINDOW_S);
     if !(window_s.is_finite() && window_s > 0.0) {
-        anyhow::bail!("{origin}: reference.window_s = {window_s}: must be > 0");
+        return Err(invalid(format!(
+            "reference.window_s = {window_s}: must be > 0"
+        )));
     }
     if window_s > MAX_REFERENCE_WINDOW_S {
-        anyhow::bail!(
-            "{origin}: reference.window_s = {window_s}: must be in (0, {MAX_REFERENCE_WINDOW_S}]"
-        );
+        return Err(invalid(format!(
+            "reference.window_s = {window_s}: must be in (0, {MAX_REFERENCE_WINDOW_S}]"
+        )));
     }
     Ok(ReferenceChannel { topic, window_s })
 }
@@ -192,7 +212,7 @@ fn onboard_channels(
     origin: &str,
     config: &ScenarioConfig,
     section: &TwinSection,
-) -> anyhow::Result<BTreeMap<String, OnboardChannel>> {
+) -> Result<BTreeMap<String, OnboardChannel>, TwinError> {
     let names: Vec<&str> = config.drones.iter().map(|d| d.name.as_str()).collect();
     section
         .onboard
@@ -200,16 +220,22 @@ fn onboard_channels(
         .map(|(topic, entry)| {
             let key = format!("twin.onboard.{topic:?}");
             if !names.contains(&entry.drone.as_str()) {
-                anyhow::bail!(
-                    "{origin}: {key}.drone = {:?}: not a drone of this config ({})",
-                    entry.drone,
-                    names.join(", ")
-                );
+                return Err(TwinError::Config {
+                    origin: origin.to_owned(),
+                    reason: format!(
+                        "{key}.drone = {:?}: not a drone of this config ({})",
+                        entry.drone,
+                        names.join(", ")
+                    ),
+                });
             }
             let kind = entry
                 .kind
                 .resolve(&format!("{key}.kind"))
-                .with_context(|| origin.to_owned())?;
+                .map_err(|error| TwinError::Model {
+                    origin: origin.to_owned(),
+                    error,
+                })?;
             Ok((
                 topic.clone(),
                 OnboardChannel {
@@ -246,9 +272,12 @@ mod tests {
             let config = ConfigFile::from_toml(&text);
             let error = match config {
                 Ok(c) => from_config("test".to_owned(), c).map(|_| ()).unwrap_err(),
-                Err(e) => anyhow::Error::from(e),
+                Err(error) => TwinError::Model {
+                    origin: "test".to_owned(),
+                    error,
+                },
             };
-            let text = format!("{error:#}");
+            let text = error.to_string();
             assert!(text.contains(named), "{key}: {text}");
         }
     }

@@ -85,7 +85,7 @@ fn record_flight(
         skip_diagnosis: true,
         ..ReplayOptions::default()
     };
-    replay(&source, config, &mut recorder, options).map_err(failed)?;
+    replay(&source, config, &mut recorder, options).map_err(|e| failed(e.into()))?;
     let mut flight = recorder.flight;
     flight.label = path.display().to_string();
     Ok(flight)

@@ -5,6 +5,7 @@ use std::path::PathBuf;
 
 use quadtwin_ingest::UpAxis;
 use quadtwin_ingest::natnet;
+use quadtwin_twin::TwinError;
 use quadtwin_twin::html_report::HtmlSink;
 
 use super::{
@@ -114,10 +115,10 @@ fn live_command(
     } = options;
     use quadtwin_twin::{live, replay, report};
     if let Some(d) = duration_s.filter(|d| !(d.is_finite() && *d > 0.0)) {
-        return Err(input(anyhow::anyhow!("--duration-s {d}: must be > 0")));
+        return Err(TwinError::option("--duration-s", d, "must be > 0").into());
     }
     let config = twin_config(config, threshold_deg)?;
-    let reference_udp = live::reference::live_reference(&config, reference_udp).map_err(input)?;
+    let reference_udp = live::reference::live_reference(&config, reference_udp)?;
     create_output_parents(report_args, rerun_args, record.as_deref())?;
     let client = natnet::ClientConfig {
         server_ip: natnet_args.server,
@@ -170,7 +171,7 @@ fn live_command(
     }
     let mut fanout = replay::Fanout(sinks);
     let mut stdout = std::io::stdout();
-    let mut session = live::run(&config, &options, &mut fanout, &mut stdout).map_err(runtime)?;
+    let mut session = live::run(&config, &options, &mut fanout, &mut stdout)?;
     drop(fanout);
     session.rerun_frames_skipped = rerun_sink
         .as_ref()

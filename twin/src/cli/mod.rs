@@ -8,6 +8,7 @@ use std::path::PathBuf;
 use anyhow::Context as _;
 use quadtwin_ingest::UpAxis;
 use quadtwin_ingest::natnet;
+use quadtwin_twin::TwinError;
 use quadtwin_twin::html_report::HtmlSink;
 
 /// `print!` that hands a failed write (disk full, closed pipe) to the caller as a [`Failure`].
@@ -141,6 +142,21 @@ pub(crate) struct Failure {
     pub(crate) error: anyhow::Error,
 }
 
+/// A library error's exit code is its kind's: bad input 3, output 1.
+impl From<TwinError> for Failure {
+    fn from(error: TwinError) -> Self {
+        Self {
+            code: if error.is_input() {
+                EXIT_INPUT
+            } else {
+                EXIT_RUNTIME
+            },
+            error: error.into(),
+        }
+    }
+}
+
+/// A failure in what the user gave (exit 3), for errors of other crates.
 pub(crate) fn input(error: impl Into<anyhow::Error>) -> Failure {
     Failure {
         code: EXIT_INPUT,
@@ -148,6 +164,7 @@ pub(crate) fn input(error: impl Into<anyhow::Error>) -> Failure {
     }
 }
 
+/// A failure producing the output (exit 1), for errors of other crates.
 pub(crate) fn runtime(error: impl Into<anyhow::Error>) -> Failure {
     Failure {
         code: EXIT_RUNTIME,
@@ -175,10 +192,10 @@ pub(crate) fn twin_config(
     config: Option<&std::path::Path>,
     threshold_deg: Option<f64>,
 ) -> Result<quadtwin_twin::twin_config::TwinConfig, Failure> {
-    let mut config = quadtwin_twin::twin_config::load(config).map_err(input)?;
+    let mut config = quadtwin_twin::twin_config::load(config)?;
     if let Some(deg) = threshold_deg {
         if !(deg.is_finite() && deg > 0.0) {
-            return Err(input(anyhow::anyhow!("--threshold-deg {deg}: must be > 0")));
+            return Err(TwinError::option("--threshold-deg", deg, "must be > 0").into());
         }
         config.params.threshold_rad = deg.to_radians();
     }

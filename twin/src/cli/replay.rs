@@ -85,7 +85,7 @@ fn replay_command(
         sinks.push(s);
     }
     let mut fanout = replay::Fanout(sinks);
-    let stats = replay::replay(&source, &config, &mut fanout, replay_options).map_err(input)?;
+    let stats = replay::replay(&source, &config, &mut fanout, replay_options)?;
     drop(fanout);
     let mut summary = report_sink.report();
     stats.fill_report(&mut summary, &source);

@@ -9,7 +9,7 @@ use std::path::PathBuf;
 use anyhow::Context as _;
 use quadtwin_ingest::UpAxis;
 use quadtwin_ingest::natnet;
-use quadtwin_twin::{record, scenario_file};
+use quadtwin_twin::{TwinError, record, scenario_file};
 
 use super::{
     Failure, MulticastArgs, create_parent, input, parse_up_axis, parse_version, runtime,
@@ -66,7 +66,9 @@ pub(crate) fn run(args: SimArgs) -> Result<(), Failure> {
         natnet_serve,
         natnet,
     } = args;
-    let mut config = scenario_file::load(&scenario).map_err(input)?.config;
+    let mut config = scenario_file::load(&scenario)
+        .map_err(TwinError::from)?
+        .config;
     if let Some(v) = duration_s {
         config.model.sim.duration_s = v;
     }
@@ -195,7 +197,7 @@ fn serve_natnet(
             .zip(args.pause_s)
             .map(|(at_s, for_s)| emulator::Pause { at_s, for_s }),
     };
-    options.validate().map_err(input)?;
+    options.validate()?;
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
@@ -216,8 +218,7 @@ fn serve_natnet(
                 "NatNet server (emulated Motive) on {addr}, NatNet {}.{}, {mode}; waiting for a client\n",
                 version.major, version.minor
             ));
-        }))
-        .map_err(runtime)?;
+        }))?;
     let s = &summary.server;
     let json = serde_json::json!({
         "frames": summary.frames,

@@ -3,9 +3,9 @@
 use std::path::PathBuf;
 
 use anyhow::Context as _;
-use quadtwin_twin::{check, scenario_file};
+use quadtwin_twin::{TwinError, check, scenario_file};
 
-use super::{Failure, create_parent, input, runtime};
+use super::{Failure, create_parent, runtime};
 
 /// The arguments of `quadtwin blueprint`.
 #[derive(clap::Args)]
@@ -20,7 +20,7 @@ pub(crate) struct BlueprintArgs {
 
 /// `quadtwin check`: validates a scenario and prints its formation analysis.
 pub(crate) fn check(scenario: &std::path::Path) -> Result<(), Failure> {
-    let loaded = scenario_file::load(scenario).map_err(input)?;
+    let loaded = scenario_file::load(scenario).map_err(TwinError::from)?;
     say!("{}", check::formation_report(&loaded.scenario));
     Ok(())
 }

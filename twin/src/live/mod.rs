@@ -361,7 +361,18 @@ impl Twin<'_> {
 
 /// Runs a live session of the twin of `config` into `sink`, printing events and alerts to
 /// `out` as they happen. Returns when the session ends (Ctrl-C, SIGTERM or `duration_s`).
+///
+/// What fails is the session's output ([`TwinError::Output`]: the network, the recording).
 pub fn run(
+    config: &TwinConfig,
+    options: &LiveOptions,
+    sink: &mut dyn TwinSink,
+    out: &mut dyn Write,
+) -> Result<LiveSessionReport, crate::TwinError> {
+    run_session(config, options, sink, out).map_err(|e| crate::TwinError::output(&*e))
+}
+
+fn run_session(
     config: &TwinConfig,
     options: &LiveOptions,
     sink: &mut dyn TwinSink,

@@ -33,21 +33,31 @@ use crate::twin_config::TwinConfig;
 pub fn live_reference(
     config: &TwinConfig,
     reference_udp: Option<SocketAddr>,
-) -> anyhow::Result<Option<(SocketAddr, f64)>> {
+) -> Result<Option<(SocketAddr, f64)>, crate::TwinError> {
     let stream = match (&config.reference_channel, reference_udp) {
         (Some(channel), Some(address)) => Some((address, channel.window_s)),
-        (Some(channel), None) => anyhow::bail!(
-            "{}: reference.kind = \"channel\" (topic {}) needs the reference live: start \
-             quadtwin live with --reference-udp IP:PORT and publish r(t) there (see the \
-             README's \"Live reference stream\"), or use an analytic reference kind",
-            config.origin,
-            channel.topic
-        ),
-        (None, Some(address)) => anyhow::bail!(
-            "--reference-udp {address}: {} has an analytic reference; set reference.kind = \
-             \"channel\" in the config to take r(t) from the stream",
-            config.origin
-        ),
+        (Some(channel), None) => {
+            return Err(crate::TwinError::Config {
+                origin: config.origin.clone(),
+                reason: format!(
+                    "reference.kind = \"channel\" (topic {}) needs the reference live: start \
+                     quadtwin live with --reference-udp IP:PORT and publish r(t) there (see \
+                     the README's \"Live reference stream\"), or use an analytic reference kind",
+                    channel.topic
+                ),
+            });
+        }
+        (None, Some(address)) => {
+            return Err(crate::TwinError::option(
+                "--reference-udp",
+                address,
+                &format!(
+                    "{} has an analytic reference; set reference.kind = \"channel\" in the \
+                     config to take r(t) from the stream",
+                    config.origin
+                ),
+            ));
+        }
         (None, None) => None,
     };
     Ok(stream)
