@@ -9,8 +9,8 @@ use quadtwin_twin::TwinError;
 use quadtwin_twin::html_report::HtmlSink;
 
 use super::{
-    Failure, MulticastArgs, ReportArgs, RerunArgs, create_output_parents, input, parse_up_axis,
-    parse_version, print_web_url, runtime, twin_config, write_summary,
+    Failure, MulticastArgs, ReportArgs, RerunArgs, create_output_parents, fan_out, input,
+    parse_up_axis, parse_version, print_web_url, runtime, twin_config, write_summary,
 };
 
 /// The arguments of `quadtwin live`.
@@ -113,7 +113,7 @@ fn live_command(
         reference_udp,
         threshold_deg,
     } = options;
-    use quadtwin_twin::{live, replay, report};
+    use quadtwin_twin::{live, report};
     if let Some(d) = duration_s.filter(|d| !(d.is_finite() && *d > 0.0)) {
         return Err(TwinError::option("--duration-s", d, "must be > 0").into());
     }
@@ -162,14 +162,10 @@ fn live_command(
     };
     print_web_url(&web)?;
     let mut html_sink = report_args.html.as_ref().map(|_| HtmlSink::new());
-    let mut sinks: Vec<&mut dyn quadtwin_twin::engine::TwinSink> = vec![&mut report_sink];
-    if let Some(s) = rerun_sink.as_mut() {
-        sinks.push(s);
-    }
-    if let Some(s) = html_sink.as_mut() {
-        sinks.push(s);
-    }
-    let mut fanout = replay::Fanout(sinks);
+    let rerun = rerun_sink
+        .as_mut()
+        .map(|s| s as &mut dyn quadtwin_twin::engine::TwinSink);
+    let mut fanout = fan_out(&mut report_sink, rerun, html_sink.as_mut());
     let mut stdout = std::io::stdout();
     let mut session = live::run(&config, &options, &mut fanout, &mut stdout)?;
     drop(fanout);

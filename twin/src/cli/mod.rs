@@ -223,6 +223,20 @@ pub(crate) fn create_output_parents(
     Ok(())
 }
 
+/// The report, Rerun and HTML sinks as one.
+pub(crate) fn fan_out<'a>(
+    report: &'a mut quadtwin_twin::report::ReportSink,
+    rerun: Option<&'a mut dyn quadtwin_twin::engine::TwinSink>,
+    html: Option<&'a mut HtmlSink>,
+) -> quadtwin_twin::replay::Fanout<'a> {
+    let mut sinks: Vec<&'a mut dyn quadtwin_twin::engine::TwinSink> = vec![report];
+    sinks.extend(rerun);
+    if let Some(html) = html {
+        sinks.push(html);
+    }
+    quadtwin_twin::replay::Fanout(sinks)
+}
+
 /// Prints where the web viewer is served, if it is.
 pub(crate) fn print_web_url(sinks: &quadtwin_twin::rerun_sink::RerunSinks) -> Result<(), Failure> {
     if let Some(serve) = &sinks.serve_web {

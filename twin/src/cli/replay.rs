@@ -4,9 +4,11 @@ use std::path::PathBuf;
 
 use quadtwin_twin::html_report::HtmlSink;
 
+use quadtwin_twin::engine::TwinSink;
+
 use super::{
-    EXIT_PARTIAL, Failure, ReportArgs, RerunArgs, create_output_parents, input, print_web_url,
-    runtime, twin_config, write_summary,
+    EXIT_PARTIAL, Failure, ReportArgs, RerunArgs, create_output_parents, fan_out, input,
+    print_web_url, runtime, twin_config, write_summary,
 };
 
 /// The arguments of `quadtwin replay`.
@@ -77,14 +79,8 @@ fn replay_command(
     let mut rerun_sink = rerun_sink(&name, &rerun_sinks).map_err(runtime)?;
     print_web_url(&rerun_sinks)?;
     let mut html_sink = report_args.html.as_ref().map(|_| HtmlSink::new());
-    let mut sinks: Vec<&mut dyn quadtwin_twin::engine::TwinSink> = vec![&mut report_sink];
-    if let Some(s) = rerun_sink.as_mut() {
-        sinks.push(s);
-    }
-    if let Some(s) = html_sink.as_mut() {
-        sinks.push(s);
-    }
-    let mut fanout = replay::Fanout(sinks);
+    let rerun = rerun_sink.as_mut().map(|s| s as &mut dyn TwinSink);
+    let mut fanout = fan_out(&mut report_sink, rerun, html_sink.as_mut());
     let stats = replay::replay(&source, &config, &mut fanout, replay_options)?;
     drop(fanout);
     let mut summary = report_sink.report();
