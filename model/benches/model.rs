@@ -38,9 +38,7 @@ fn main() {
 
 fn paper_circle() -> Scenario {
     // The file's `[twin]` section is the twin's (its reading of recordings), not the model's.
-    let mut file: toml::Table = PAPER_CIRCLE.parse().unwrap();
-    file.remove("twin");
-    ScenarioConfig::from_table(file)
+    ScenarioConfig::from_toml_without(PAPER_CIRCLE, &["twin"])
         .unwrap()
         .validate()
         .unwrap()

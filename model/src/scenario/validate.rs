@@ -36,6 +36,18 @@ impl ScenarioConfig {
             .map_err(|e: toml::de::Error| ModelError::Parse(e.to_string()))
     }
 
+    /// Parses a scenario from a file that also holds other programs' sections (`foreign`, e.g.
+    /// the twin's `[twin]`), leaving those out.
+    pub fn from_toml_without(text: &str, foreign: &[&str]) -> Result<Self, ModelError> {
+        let mut table: toml::Table = text
+            .parse()
+            .map_err(|e: toml::de::Error| ModelError::Parse(e.to_string()))?;
+        for section in foreign {
+            table.remove(*section);
+        }
+        Self::from_table(table)
+    }
+
     /// Parses and validates in one go.
     pub fn parse_scenario(text: &str) -> Result<Scenario, ModelError> {
         Self::from_toml(text)?.validate()
