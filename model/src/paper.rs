@@ -36,8 +36,8 @@ use crate::control::{AxisController, TABLE_I};
 use crate::error::ModelError;
 use crate::scenario::{
     AltitudeConfig, AttitudeConfig, ControllerConfig, DroneConfig, EstimatorConfig,
-    FeedForwardConfig, FormationConfig, MocapConfig, ReferenceConfig, Scenario, ScenarioConfig,
-    SimConfig, VehicleConfig,
+    FeedForwardConfig, FeedForwardSource, FormationConfig, MocapConfig, ReferenceConfig, Scenario,
+    ScenarioConfig, SimConfig, VehicleConfig,
 };
 use crate::sim::Simulation;
 
@@ -115,7 +115,7 @@ pub fn aggregation_scenario(controller: AxisController) -> Result<Scenario, Mode
         controller: ControllerConfig {
             preset: Some(TABLE_I[0].name.into()),
             feed_forward: FeedForwardConfig {
-                source: "zero".into(),
+                source: FeedForwardSource::Zero,
                 lowpass_cutoff_hz: None,
             },
             ..ControllerConfig::default()

@@ -95,12 +95,41 @@ pub struct ControllerConfig {
     pub feed_forward: FeedForwardConfig,
 }
 
+/// `controller.feed_forward.source`. `Unknown` holds a value outside the list, refused by the
+/// validation naming key and value.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FeedForwardSource {
+    /// No feed-forward.
+    Zero,
+    /// The neighbours' commands of the previous round.
+    NeighbourCommands,
+    /// Eq. (17) solved jointly for the current round.
+    Joint,
+    /// Any other value.
+    #[serde(untagged)]
+    Unknown(String),
+}
+
+/// `attitude.derivatives`: how Θ̇^d, Θ̈^d are formed (`Unknown`: as in [`FeedForwardSource`]).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DerivativesMode {
+    /// Θ^d raw, derivatives 0.
+    Zero,
+    /// Through the desired-attitude filter.
+    Filtered,
+    /// Any other value.
+    #[serde(untagged)]
+    Unknown(String),
+}
+
 /// Source of the feed-forward Ẍ^d.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FeedForwardConfig {
     /// `zero`, `neighbour-commands` or `joint`.
-    pub source: String,
+    pub source: FeedForwardSource,
     /// Low-pass cut-off for `neighbour-commands`, Hz; absent = unfiltered.
     pub lowpass_cutoff_hz: Option<f64>,
 }
@@ -108,7 +137,7 @@ pub struct FeedForwardConfig {
 impl Default for FeedForwardConfig {
     fn default() -> Self {
         Self {
-            source: "zero".into(),
+            source: FeedForwardSource::Zero,
             lowpass_cutoff_hz: None,
         }
     }
@@ -125,7 +154,7 @@ pub struct AttitudeConfig {
     /// ε ∈ (0, 1].
     pub epsilon: f64,
     /// How Θ̇^d, Θ̈^d are formed: `zero` or `filtered`.
-    pub derivatives: String,
+    pub derivatives: DerivativesMode,
     /// Natural frequency of the derivative filter, Hz (for `filtered`).
     pub derivative_cutoff_hz: Option<f64>,
 }
@@ -137,7 +166,7 @@ impl Default for AttitudeConfig {
             k1: [4.0, 4.0, 1.0],
             k2: [2.8, 2.8, 1.4],
             epsilon: 0.1,
-            derivatives: "filtered".into(),
+            derivatives: DerivativesMode::Filtered,
             derivative_cutoff_hz: Some(8.0),
         }
     }

@@ -134,22 +134,22 @@ impl FeedForwardConfig {
     /// The feed-forward source this section describes.
     pub fn resolve(&self) -> Result<FeedForward, ModelError> {
         let key = "controller.feed_forward.lowpass_cutoff_hz";
-        match self.source.as_str() {
-            "zero" => {
+        match &self.source {
+            FeedForwardSource::Zero => {
                 forbidden(key, &self.lowpass_cutoff_hz, "with source = \"zero\"")?;
                 Ok(FeedForward::Zero)
             }
-            "joint" => {
+            FeedForwardSource::Joint => {
                 forbidden(key, &self.lowpass_cutoff_hz, "with source = \"joint\"")?;
                 Ok(FeedForward::JointSolve)
             }
-            "neighbour-commands" => Ok(FeedForward::NeighbourCommands {
+            FeedForwardSource::NeighbourCommands => Ok(FeedForward::NeighbourCommands {
                 lowpass_cutoff_hz: self
                     .lowpass_cutoff_hz
                     .map(|f| bounds::CUTOFF_HZ.check(key, f))
                     .transpose()?,
             }),
-            other => Err(ModelError::Invalid {
+            FeedForwardSource::Unknown(other) => Err(ModelError::Invalid {
                 key: "controller.feed_forward.source".into(),
                 reason: format!("unknown source {other:?} (zero, neighbour-commands, joint)"),
             }),
@@ -175,8 +175,8 @@ impl AttitudeConfig {
             });
         }
         let key = "attitude.derivative_cutoff_hz";
-        let derivatives = match self.derivatives.as_str() {
-            "zero" => {
+        let derivatives = match &self.derivatives {
+            DerivativesMode::Zero => {
                 forbidden(
                     key,
                     &self.derivative_cutoff_hz,
@@ -184,7 +184,7 @@ impl AttitudeConfig {
                 )?;
                 DesiredDerivatives::Zero
             }
-            "filtered" => DesiredDerivatives::Filtered {
+            DerivativesMode::Filtered => DesiredDerivatives::Filtered {
                 cutoff_hz: bounds::CUTOFF_HZ.check(
                     key,
                     required(
@@ -194,7 +194,7 @@ impl AttitudeConfig {
                     )?,
                 )?,
             },
-            other => {
+            DerivativesMode::Unknown(other) => {
                 return Err(ModelError::Invalid {
                     key: "attitude.derivatives".into(),
                     reason: format!("unknown mode {other:?} (zero, filtered)"),
@@ -469,5 +469,32 @@ impl FaultConfig {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn feed_forward_and_derivative_modes_are_typed_and_unknown_ones_named() {
+        let ff: FeedForwardConfig = toml::from_str("source = \"joint\"").unwrap();
+        assert_eq!(ff.source, FeedForwardSource::Joint);
+        assert_eq!(ff.resolve(), Ok(FeedForward::JointSolve));
+        let ff: FeedForwardConfig = toml::from_str("source = \"psychic\"").unwrap();
+        assert_eq!(
+            ff.resolve().unwrap_err().to_string(),
+            "controller.feed_forward.source: unknown source \"psychic\" (zero, neighbour-commands, joint)"
+        );
+        let mut attitude = AttitudeConfig::default();
+        assert_eq!(
+            toml::to_string(&attitude).unwrap().lines().nth(3),
+            Some("derivatives = \"filtered\"")
+        );
+        attitude.derivatives = DerivativesMode::Unknown("later".into());
+        assert_eq!(
+            attitude.resolve().unwrap_err().to_string(),
+            "attitude.derivatives: unknown mode \"later\" (zero, filtered)"
+        );
     }
 }
