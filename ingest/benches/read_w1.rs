@@ -58,8 +58,12 @@ fn digest_item(h: &mut Fnv, item: &ReadItem) {
             h.u64(p.log_time.0);
             h.stamp(p.stamp);
             h.str(&p.frame_id);
-            h.f64s(&[p.position_m.x, p.position_m.y, p.position_m.z]);
-            let q = p.world_from_body;
+            h.f64s(&[
+                p.pose.position_in_world_m.x,
+                p.pose.position_in_world_m.y,
+                p.pose.position_in_world_m.z,
+            ]);
+            let q = p.pose.world_from_body;
             h.f64s(&[q.w, q.i, q.j, q.k]);
         }
         ReadItem::Onboard(o) => {

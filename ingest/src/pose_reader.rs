@@ -67,6 +67,7 @@ use std::sync::Arc;
 
 use mcap::records::{MessageHeader, Record, op};
 use nalgebra::{Point3, UnitQuaternion};
+use quadtwin_model::MeasuredPose;
 
 use crate::bag::Compression;
 use crate::decode::attitude::{AttitudeSchema, AttitudeValue};
@@ -121,10 +122,8 @@ pub struct PoseMessage {
     pub stamp: Option<Nanos>,
     /// The frame the pose was expressed in (header `frame_id`, parent frame).
     pub frame_id: Arc<str>,
-    /// Body origin in the world, metres.
-    pub position_m: Point3<f64>,
-    /// Rotation from body to world.
-    pub world_from_body: UnitQuaternion<f64>,
+    /// The pose, in the world frame (Z up).
+    pub pose: MeasuredPose,
 }
 
 /// What [`PoseReader::next_item`] yields.
@@ -845,7 +844,7 @@ impl Core {
         if (norm - 1.0).abs() > NORM_ROUND_OFF {
             self.report.renormalized_quaternions += 1;
         }
-        let (position_m, world_from_body) =
+        let (position_in_world_m, world_from_body) =
             to_z_up(self.options.up_axis, p, UnitQuaternion::new_normalize(q));
 
         let time = self.order_time(log_time, pose.stamp);
@@ -906,8 +905,7 @@ impl Core {
             log_time,
             stamp: pose.stamp,
             frame_id,
-            position_m,
-            world_from_body,
+            pose: MeasuredPose::new(position_in_world_m, world_from_body),
         };
         self.buffer(
             time,

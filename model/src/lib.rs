@@ -16,6 +16,7 @@
 //!   section (kinds, trajectory files, segments, start).
 //! - [`estimator`]: velocity from mocap positions.
 //! - [`onboard`]: the drones' outer loops, shared by the simulator and the twin.
+//! - [`pose`]: [`MeasuredPose`], the one measured-pose type of the twin, ingest and simulator.
 //! - [`mocap`], [`faults`], [`scenario`], [`sim`]: the flight simulator.
 //! - [`paper`]: the Section IV-A comparison of Table I.
 //! - [`config_bounds`]: the documented range of each physical config key.
@@ -45,9 +46,11 @@ pub mod integrate;
 pub mod mocap;
 pub mod onboard;
 pub mod paper;
+pub mod pose;
 pub mod reference;
 pub mod reference_config;
 pub mod scenario;
 pub mod sim;
 
 pub use error::ModelError;
+pub use pose::MeasuredPose;

@@ -6,14 +6,7 @@ use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, Normal};
 use rand_pcg::Pcg64Mcg;
 
-/// A pose as a mocap system reports it (world frame, Z up).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Pose {
-    /// Position, m.
-    pub position_m: Vector3<f64>,
-    /// Attitude, body to world.
-    pub world_from_body: UnitQuaternion<f64>,
-}
+use crate::pose::MeasuredPose;
 
 /// Why a mocap sample is wrong or missing.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -41,7 +34,7 @@ impl MocapEvent {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MocapSample {
     /// The reported pose; `None` for a dropout or tracking loss.
-    pub pose: Option<Pose>,
+    pub pose: Option<MeasuredPose>,
     /// What was done to this sample, if anything.
     pub event: Option<MocapEvent>,
 }
@@ -112,7 +105,7 @@ impl MocapEmulator {
     }
 
     /// Samples the frame captured at `time_s` from the true poses, one per drone in order.
-    pub fn capture(&mut self, time_s: f64, truth: &[Pose]) -> Vec<MocapSample> {
+    pub fn capture(&mut self, time_s: f64, truth: &[MeasuredPose]) -> Vec<MocapSample> {
         let position_noise = gaussian(self.settings.position_noise_m);
         let orientation_noise = gaussian(self.settings.orientation_noise_rad);
         let mut out = Vec::with_capacity(truth.len());
@@ -140,15 +133,15 @@ impl MocapEmulator {
                 });
                 continue;
             }
-            let mut reported = Pose {
-                position_m: pose.position_m + dp,
+            let mut reported = MeasuredPose {
+                position_in_world_m: pose.position_in_world_m + dp,
                 world_from_body: UnitQuaternion::from_scaled_axis(dq) * pose.world_from_body,
             };
             let mut event = None;
             for (k, glitch) in self.settings.glitches.iter().enumerate() {
                 if glitch.drone == drone && !self.glitch_done[k] && time_s >= glitch.time_s {
                     self.glitch_done[k] = true;
-                    reported.position_m += glitch.offset_m;
+                    reported.position_in_world_m += glitch.offset_m;
                     event = Some(MocapEvent::Glitch);
                 }
             }
@@ -193,10 +186,7 @@ mod tests {
     #[test]
     fn noise_statistics_dropouts_glitch_and_loss() {
         let mut mocap = MocapEmulator::new(settings(), 3);
-        let truth = [Pose {
-            position_m: Vector3::zeros(),
-            world_from_body: UnitQuaternion::identity(),
-        }; 2];
+        let truth = [MeasuredPose::identity(); 2];
         let (mut sum_sq, mut count, mut dropouts, mut glitches, mut losses) = (0.0, 0, 0, 0, 0);
         for k in 0..2400 {
             let t = k as f64 / 240.0;
@@ -209,11 +199,11 @@ mod tests {
                     }
                     Some(MocapEvent::Glitch) => {
                         glitches += 1;
-                        assert!((s.pose.unwrap().position_m.x - 0.3).abs() < 0.01);
+                        assert!((s.pose.unwrap().position_in_world_m.x - 0.3).abs() < 0.01);
                     }
                     None => {
-                        let p = s.pose.unwrap().position_m;
-                        sum_sq += p.norm_squared();
+                        let p = s.pose.unwrap().position_in_world_m;
+                        sum_sq += p.coords.norm_squared();
                         count += 3;
                     }
                 }
@@ -232,10 +222,7 @@ mod tests {
 
     #[test]
     fn neighbouring_seeds_give_different_noise() {
-        let truth = [Pose {
-            position_m: Vector3::zeros(),
-            world_from_body: UnitQuaternion::identity(),
-        }];
+        let truth = [MeasuredPose::identity()];
         let a = MocapEmulator::new(settings(), 2).capture(0.0, &truth);
         let b = MocapEmulator::new(settings(), 3).capture(0.0, &truth);
         assert_ne!(a, b);
@@ -243,10 +230,10 @@ mod tests {
 
     #[test]
     fn same_seed_same_frames() {
-        let truth = [Pose {
-            position_m: Vector3::new(1.0, 2.0, 3.0),
-            world_from_body: UnitQuaternion::identity(),
-        }];
+        let truth = [MeasuredPose::new(
+            nalgebra::Point3::new(1.0, 2.0, 3.0),
+            UnitQuaternion::identity(),
+        )];
         let mut a = MocapEmulator::new(settings(), 9);
         let mut b = MocapEmulator::new(settings(), 9);
         for k in 0..100 {

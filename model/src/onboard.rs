@@ -6,7 +6,7 @@
 //! body's position from the broadcast and its neighbours' commands as they were broadcast at
 //! the previous round (that is what eq. 17's feed-forward can use onboard).
 
-use nalgebra::{Vector2, Vector3};
+use nalgebra::{Point3, Vector2, Vector3};
 
 use crate::altitude::AltitudeController;
 use crate::attitude::desired_attitude;
@@ -119,9 +119,9 @@ impl OuterLoops {
 
     /// Feeds drone `drone`'s mocap position captured at `capture_time_s` to the velocity
     /// estimate every drone keeps of it.
-    pub fn measure(&mut self, drone: usize, capture_time_s: f64, position_m: Vector3<f64>) {
-        let v = self.estimators[drone].update(capture_time_s, position_m);
-        self.heights[drone] = (position_m.z, v.z);
+    pub fn measure(&mut self, drone: usize, capture_time_s: f64, position_in_world_m: Point3<f64>) {
+        let v = self.estimators[drone].update(capture_time_s, position_in_world_m.coords);
+        self.heights[drone] = (position_in_world_m.z, v.z);
     }
 
     /// Restarts the velocity estimate every drone keeps of body `drone` from the position
@@ -130,11 +130,11 @@ impl OuterLoops {
         &mut self,
         drone: usize,
         t_s: f64,
-        position_m: Vector3<f64>,
+        position_in_world_m: Point3<f64>,
         velocity_m_s: Vector3<f64>,
     ) {
-        self.estimators[drone].restart(t_s, position_m, velocity_m_s);
-        self.heights[drone] = (position_m.z, velocity_m_s.z);
+        self.estimators[drone].restart(t_s, position_in_world_m.coords, velocity_m_s);
+        self.heights[drone] = (position_in_world_m.z, velocity_m_s.z);
     }
 
     /// Restarts what drone `drone`'s feed-forward remembers: its broadcast command becomes

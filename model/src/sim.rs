@@ -21,8 +21,9 @@ use crate::dynamics::{BodyState, Wrench, motor_loss_disturbance, step_with_inver
 use crate::error::ModelError;
 use crate::faults::FaultKind;
 use crate::formation::{PlanarState, formation_error, tracking_error};
-use crate::mocap::{MocapEmulator, MocapSample, Pose};
+use crate::mocap::{MocapEmulator, MocapSample};
 use crate::onboard::OuterLoops;
+use crate::pose::MeasuredPose;
 use crate::scenario::Scenario;
 
 /// One mocap frame as captured, with when it reaches the drones.
@@ -223,12 +224,9 @@ impl Simulation {
                 ..*b
             })
             .collect();
-        let poses: Vec<Pose> = interpolated
+        let poses: Vec<MeasuredPose> = interpolated
             .iter()
-            .map(|b| Pose {
-                position_m: b.position_m,
-                world_from_body: b.world_from_body,
-            })
+            .map(|b| MeasuredPose::new(b.position_m.into(), b.world_from_body))
             .collect();
         let samples = self.mocap.capture(capture_t, &poses);
         let frame = MocapFrame {
@@ -277,7 +275,8 @@ impl Simulation {
     fn control_round(&mut self, frame: &MocapFrame, t: f64) {
         for (j, sample) in frame.samples.iter().enumerate() {
             if let Some(pose) = sample.pose {
-                self.outer.measure(j, frame.capture_time_s, pose.position_m);
+                self.outer
+                    .measure(j, frame.capture_time_s, pose.position_in_world_m);
             }
         }
         let now: Vec<Broadcast> = (0..self.outer.len())

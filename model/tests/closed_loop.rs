@@ -268,7 +268,7 @@ fn digest(frames: &[SimFrame]) -> String {
         for sample in &frame.mocap.samples {
             match sample.pose {
                 Some(pose) => {
-                    pose.position_m.iter().for_each(|&x| put(x));
+                    pose.position_in_world_m.iter().for_each(|&x| put(x));
                     pose.world_from_body.coords.iter().for_each(|&x| put(x));
                 }
                 None => put(f64::from_bits(u64::MAX)),
@@ -474,8 +474,8 @@ fn round_as_broadcast_equals_a_round_with_a_no_op_patch() {
         let t = f64::from(k) / 240.0;
         for (i, d) in scenario.drones.iter().enumerate() {
             let wobble = Vector3::new((3.0 * t + i as f64).sin(), (2.0 * t).cos(), 0.01 * t);
-            patched.measure(i, t, d.initial_position_m + wobble);
-            plain.measure(i, t, d.initial_position_m + wobble);
+            patched.measure(i, t, (d.initial_position_m + wobble).into());
+            plain.measure(i, t, (d.initial_position_m + wobble).into());
         }
         let reference = scenario.reference.sample(t);
         patched.round_with_reference(t, &reference, &mut |_, _, _| {});

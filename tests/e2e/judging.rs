@@ -43,7 +43,7 @@ fn rewrite(
         match item {
             ReadItem::Pose(p) => {
                 let stamp = p.stamp.unwrap_or(p.log_time);
-                let mut position = p.position_m;
+                let mut position = p.pose.position_in_world_m;
                 match edit(&p.body, stamp.0) {
                     Edit::Keep => {}
                     Edit::Drop => continue,
@@ -59,7 +59,7 @@ fn rewrite(
                         stamp,
                         &p.frame_id,
                         position,
-                        p.world_from_body,
+                        p.pose.world_from_body,
                     )
                     .unwrap();
             }

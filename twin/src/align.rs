@@ -23,6 +23,7 @@
 
 use anyhow::Context as _;
 use nalgebra::Vector2;
+use quadtwin_ingest::Nanos;
 use quadtwin_model::alignment::{LeaderTrack, estimate_start};
 use quadtwin_model::reference::Reference;
 use quadtwin_model::scenario::Scenario;
@@ -86,19 +87,19 @@ impl AlignmentReport {
     }
 }
 
-/// The frames an estimate is made from: recording time (ns) and each drone's pose.
-pub type Frames = [(u64, Vec<Option<MeasuredPose>>)];
+/// The frames an estimate is made from: recording time and each drone's pose.
+pub type Frames = [(Nanos, Vec<Option<MeasuredPose>>)];
 
 /// Estimates the start of the reference of `scenario` from `frames` (flight time 0 at
-/// `origin_ns`), which must reach [`WINDOW_S`] past the leader's onset of motion or the end of
+/// `origin`), which must reach [`WINDOW_S`] past the leader's onset of motion or the end of
 /// the flight. Returns the shifted reference and the estimate.
 pub fn estimate(
     scenario: &Scenario,
     params: &TwinParams,
-    origin_ns: u64,
+    origin: Nanos,
     frames: &Frames,
 ) -> anyhow::Result<(Reference, AlignmentReport)> {
-    let seconds = |ns: u64| (i128::from(ns) - i128::from(origin_ns)) as f64 * 1e-9;
+    let seconds = |at: Nanos| (i128::from(at.0) - i128::from(origin.0)) as f64 * 1e-9;
     let graph = &scenario.graph;
     let tracks: Vec<LeaderTrack> = (0..graph.len())
         .filter(|&i| graph.is_leader(i))
@@ -108,7 +109,7 @@ pub fn estimate(
             samples: frames
                 .iter()
                 .filter_map(|(ns, poses)| {
-                    let p = poses.get(i).copied().flatten()?.position_m;
+                    let p = poses.get(i).copied().flatten()?.position_in_world_m;
                     Some((seconds(*ns), Vector2::new(p.x, p.y)))
                 })
                 .collect(),
@@ -125,7 +126,7 @@ pub fn estimate(
     let trial = Trial {
         scenario,
         params,
-        origin_ns,
+        origin,
         frames: &window,
         from_s: guess.onset_s - COST_LEAD_S,
         until_s,
@@ -155,7 +156,7 @@ pub fn estimate(
 struct Trial<'a> {
     scenario: &'a Scenario,
     params: &'a TwinParams,
-    origin_ns: u64,
+    origin: Nanos,
     frames: &'a Frames,
     /// Residuals are summed over this span of flight time, s.
     from_s: f64,
@@ -172,7 +173,7 @@ impl Trial<'_> {
         };
         let mut engine = Engine::new(scenario, self.params.clone())
             .context("reference.start = \"auto\": the twin's trial run")?;
-        engine.set_time_origin(self.origin_ns);
+        engine.set_time_origin(self.origin);
         let mut sink = CostSink {
             from_s: self.from_s,
             block_s: (self.until_s - self.from_s) / BLOCKS as f64,

@@ -131,7 +131,7 @@ pub fn natnet_frame(
             let tracked = sample
                 .pose
                 .as_ref()
-                .map(|p| (Point3::from(p.position_m), p.world_from_body));
+                .map(|p| (p.position_in_world_m, p.world_from_body));
             if let (Some(pose), Some(slot)) = (tracked, last.get_mut(i)) {
                 *slot = Some(pose);
             }

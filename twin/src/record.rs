@@ -169,13 +169,12 @@ pub fn record_simulation<W: Write + Seek>(
             let stats = &mut summary.drones[i];
             match sample.pose {
                 Some(pose) => {
-                    let p = pose.position_m;
                     writer.write_pose(
                         &names[i],
                         log_time,
                         stamp,
                         "world",
-                        Point3::new(p.x, p.y, p.z),
+                        pose.position_in_world_m,
                         pose.world_from_body,
                     )?;
                     stats.poses += 1;

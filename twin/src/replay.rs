@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use quadtwin_ingest::{FlightSource, IngestReport, ReadItem, TimeSource};
+use quadtwin_ingest::{FlightSource, IngestReport, Nanos, ReadItem, TimeSource};
 
 use crate::check::formation_report;
 use crate::diagnosis::sink::{Diagnoser, DiagnosisState};
@@ -31,21 +31,21 @@ const BATCHES_IN_FLIGHT: usize = 4;
 /// strings cross threads for the poses of configured drones (freeing another thread's
 /// allocations is slow).
 enum Incoming {
-    /// A pose of configured drone `drone` at `time_ns`.
+    /// A pose of configured drone `drone` at `time`.
     Pose {
-        time_ns: u64,
+        time: Nanos,
         drone: usize,
         pose: MeasuredPose,
     },
     /// A pose of a body that is no configured drone.
-    Unknown { time_ns: u64, body: Arc<str> },
+    Unknown { time: Nanos, body: Arc<str> },
     /// An onboard attitude sample of a configured drone.
     Onboard(RawOnboard),
     /// An onboard sample of a drone that is not configured (its name, for the count).
     OnboardUnknown(String),
     /// A sample of the recorded reference channel: time, (x, y) in m.
     Reference {
-        time_ns: u64,
+        time: Nanos,
         xy_m: nalgebra::Vector2<f64>,
     },
 }
@@ -208,11 +208,9 @@ pub fn replay(
     let mut duplicates = 0u64;
 
     let time_source = config.reader.time_source;
-    let time_of = move |stamp: Option<quadtwin_ingest::Nanos>, log_time: quadtwin_ingest::Nanos| {
-        match time_source {
-            TimeSource::HeaderStamp => stamp.unwrap_or(log_time).0,
-            TimeSource::LogTime => log_time.0,
-        }
+    let time_of = move |stamp: Option<Nanos>, log_time: Nanos| match time_source {
+        TimeSource::HeaderStamp => stamp.unwrap_or(log_time),
+        TimeSource::LogTime => log_time,
     };
     let mut frame: Vec<Option<MeasuredPose>> = vec![None; names.len()];
     let mut grouping = FrameGrouping::new(names.len());
@@ -234,19 +232,16 @@ pub fn replay(
                 let incoming = match poses.next_item()? {
                     None => break,
                     Some(ReadItem::Pose(pose)) => {
-                        first_log_time.get_or_init(|| poses.lost_data().then_some(pose.log_time.0));
-                        let time_ns = time_of(pose.stamp, pose.log_time);
+                        first_log_time.get_or_init(|| poses.lost_data().then_some(pose.log_time));
+                        let time = time_of(pose.stamp, pose.log_time);
                         match index.get(&*pose.body) {
                             Some(&drone) => Incoming::Pose {
-                                time_ns,
+                                time,
                                 drone,
-                                pose: MeasuredPose {
-                                    position_m: pose.position_m.coords,
-                                    world_from_body: pose.world_from_body,
-                                },
+                                pose: pose.pose,
                             },
                             None => Incoming::Unknown {
-                                time_ns,
+                                time,
                                 body: pose.body,
                             },
                         }
@@ -255,13 +250,13 @@ pub fn replay(
                         Some(&drone) => Incoming::Onboard(RawOnboard {
                             drone,
                             kind: sample.kind,
-                            time_ns: time_of(sample.stamp, sample.log_time),
+                            time_ns: time_of(sample.stamp, sample.log_time).0,
                             rpy_rad: sample.rpy_rad,
                         }),
                         None => Incoming::OnboardUnknown(sample.drone),
                     },
                     Some(ReadItem::Reference(sample)) => Incoming::Reference {
-                        time_ns: time_of(sample.stamp, sample.log_time),
+                        time: time_of(sample.stamp, sample.log_time),
                         xy_m: nalgebra::Vector2::new(sample.position_m.x, sample.position_m.y),
                     },
                 };
@@ -284,9 +279,7 @@ pub fn replay(
         loop {
             let next = incoming.next();
             let time = match &next {
-                Some(Incoming::Pose { time_ns, .. } | Incoming::Unknown { time_ns, .. }) => {
-                    Some(*time_ns)
-                }
+                Some(Incoming::Pose { time, .. } | Incoming::Unknown { time, .. }) => Some(*time),
                 Some(Incoming::Onboard(raw)) => {
                     *onboard_samples
                         .entry(format!("{} {}", names[raw.drone], raw.kind))
@@ -299,8 +292,8 @@ pub fn replay(
                     *onboard_unknown.entry(drone.clone()).or_default() += 1;
                     continue;
                 }
-                Some(Incoming::Reference { time_ns, xy_m }) => {
-                    engine.push_reference(*time_ns, *xy_m);
+                Some(Incoming::Reference { time, xy_m }) => {
+                    engine.push_reference(*time, *xy_m);
                     reference_samples += 1;
                     continue;
                 }
@@ -312,20 +305,20 @@ pub fn replay(
                 _ => None,
             };
             let placement = time.map_or(Placement::CloseThenJoin, |t| grouping.place(drone, t));
-            if let Some(t0) = grouping.frame_time_ns()
+            if let Some(t0) = grouping.frame_time()
                 && placement == Placement::CloseThenJoin
             {
                 if !set_up {
-                    let epoch_ns = time_origin(
+                    let epoch = time_origin(
                         t0,
                         first_log_time.get().copied().flatten(),
-                        recording_start_ns,
+                        recording_start_ns.map(Nanos),
                     );
-                    engine.set_time_origin(epoch_ns);
+                    engine.set_time_origin(epoch);
                     matcher.setup(&engine.setup(
                         config.toml.clone(),
                         formation_report(&config.scenario),
-                        epoch_ns,
+                        epoch.0,
                     ))?;
                     set_up = true;
                 }
@@ -338,23 +331,19 @@ pub fn replay(
             for raw in onboard.drain(..) {
                 matcher.sample(raw)?;
             }
-            let (time_ns, i, pose) = match next {
+            let (time, i, pose) = match next {
                 Some(Incoming::Unknown { body, .. }) => {
                     *unknown.entry(body).or_default() += 1;
                     continue;
                 }
-                Some(Incoming::Pose {
-                    time_ns,
-                    drone,
-                    pose,
-                }) => (time_ns, drone, pose),
+                Some(Incoming::Pose { time, drone, pose }) => (time, drone, pose),
                 _ => break,
             };
             if placement == Placement::Duplicate {
                 duplicates += 1;
                 continue;
             }
-            grouping.joined(Some(i), time_ns);
+            grouping.joined(Some(i), time);
             frame[i] = Some(pose);
             // The clock is read once per 256 frames, not per pose (it was ~1 % of the twin's CPU).
             if !shown
@@ -449,18 +438,20 @@ pub fn replay(
     Ok(stats)
 }
 
-/// Flight time 0 on the clock of the frames: the first frame's time `first_frame_ns`, moved back
+/// Flight time 0 on the clock of the frames: the first frame's time `first_frame`, moved back
 /// by however much later than the recording's own start (the summary's statistics) the first
-/// pose read was logged, when `first_log_ns` is given (part of the file before it was lost) —
+/// pose read was logged, when `first_log` is given (part of the file before it was lost) —
 /// so that a lost first chunk does not shift flight time, and with it the reference's phase.
 /// Otherwise (or without the statistics) the first frame.
 fn time_origin(
-    first_frame_ns: u64,
-    first_log_ns: Option<u64>,
-    recording_start_ns: Option<u64>,
-) -> u64 {
-    match (first_log_ns, recording_start_ns) {
-        (Some(first), Some(start)) if first > start => first_frame_ns.saturating_sub(first - start),
-        _ => first_frame_ns,
+    first_frame: Nanos,
+    first_log: Option<Nanos>,
+    recording_start: Option<Nanos>,
+) -> Nanos {
+    match (first_log, recording_start) {
+        (Some(first), Some(start)) if first > start => {
+            Nanos(first_frame.0.saturating_sub(first.0 - start.0))
+        }
+        _ => first_frame,
     }
 }

@@ -51,7 +51,7 @@
 //! assert_eq!(events[1], ClientEvent::ModelsUpdated { names: vec!["uav1".into()] });
 //! let ClientEvent::Frame(live) = &events[2] else { panic!() };
 //! assert_eq!(live.bodies[0].name, "uav1");
-//! assert_eq!(live.bodies[0].position_m, nalgebra::Point3::new(1.0, 2.0, 1.5)); // Z up
+//! assert_eq!(live.bodies[0].pose.position_in_world_m, nalgebra::Point3::new(1.0, 2.0, 1.5)); // Z up
 //! ```
 
 pub mod client;

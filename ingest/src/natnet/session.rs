@@ -22,6 +22,7 @@ use std::collections::{HashMap, VecDeque};
 use std::net::{Ipv4Addr, SocketAddr};
 
 use nalgebra::{Point3, Quaternion, UnitQuaternion};
+use quadtwin_model::MeasuredPose;
 
 use super::codec::{
     ConnectRequest, FrameOfData, Message, ModelDefinitions, Response, ServerInfo, Version, encode,
@@ -120,10 +121,8 @@ pub struct LivePose {
     pub name: String,
     /// Streaming id.
     pub id: i32,
-    /// Position in the Z-up world, metres.
-    pub position_m: Point3<f64>,
-    /// Orientation in the Z-up world.
-    pub world_from_body: UnitQuaternion<f64>,
+    /// The pose in the Z-up world.
+    pub pose: MeasuredPose,
     /// Mean marker error, metres.
     pub mean_error_m: f64,
     /// Whether Motive solved the body in this frame (when false the pose is stale).
@@ -588,13 +587,12 @@ impl Session {
                 continue;
             };
             let position = Point3::from(rb.position.map(f64::from));
-            let (position_m, world_from_body) =
+            let (position_in_world_m, world_from_body) =
                 to_z_up(self.config.up_axis, position, world_from_body);
             bodies.push(LivePose {
                 name: name.clone(),
                 id: rb.id,
-                position_m,
-                world_from_body,
+                pose: MeasuredPose::new(position_in_world_m, world_from_body),
                 mean_error_m: f64::from(rb.mean_error_m),
                 tracking_valid: rb.tracking_valid,
             });

@@ -247,8 +247,11 @@ fn assert_clean(run: &Run, n: i32) {
         assert!((f.latency_s.unwrap() - 0.003).abs() < 1e-9);
         for b in &f.bodies {
             let (p, q) = truth(f.frame_number, b.id);
-            assert!((b.position_m - p).norm() < 1e-5, "{b:?} vs {p}");
-            assert!(b.world_from_body.angle_to(&q) < 1e-5);
+            assert!(
+                (b.pose.position_in_world_m - p).norm() < 1e-5,
+                "{b:?} vs {p}"
+            );
+            assert!(b.pose.world_from_body.angle_to(&q) < 1e-5);
             assert_eq!(b.name, format!("uav{}", b.id));
         }
     }

@@ -391,9 +391,9 @@ fn poses_are_converted_to_z_up_and_latency_comes_from_the_ticks() {
     let b = &frame.bodies[0];
     assert_eq!(b.name, "uav1");
     // Motive (0.5, 1.25, −0.75), Y up → (0.5, 0.75, 1.25), Z up.
-    assert_eq!(b.position_m, Point3::new(0.5, 0.75, 1.25));
+    assert_eq!(b.pose.position_in_world_m, Point3::new(0.5, 0.75, 1.25));
     // 90° about Motive's +y (up) is 90° about +z (up).
-    let (roll, pitch, yaw) = b.world_from_body.euler_angles();
+    let (roll, pitch, yaw) = b.pose.world_from_body.euler_angles();
     assert!(roll.abs() < 1e-6 && pitch.abs() < 1e-6, "{roll} {pitch}");
     assert!((yaw - std::f64::consts::FRAC_PI_2).abs() < 1e-6, "{yaw}");
     assert!((b.mean_error_m - 0.0002).abs() < 1e-9);
@@ -409,7 +409,10 @@ fn poses_are_converted_to_z_up_and_latency_comes_from_the_ticks() {
     let [ClientEvent::Frame(frame)] = &ev[..] else {
         panic!("{ev:?}")
     };
-    assert_eq!(frame.bodies[0].position_m, Point3::new(0.5, 1.25, -0.75));
+    assert_eq!(
+        frame.bodies[0].pose.position_in_world_m,
+        Point3::new(0.5, 1.25, -0.75)
+    );
 }
 
 #[test]

@@ -337,12 +337,12 @@ fn nan_non_unit_and_zero_quaternions() {
     assert_eq!(report.skips(SkipReason::NonUnitQuaternion), 2);
     assert_eq!(report.renormalized_quaternions, 2);
     assert_eq!(poses.len(), 4);
-    let renormalised = xyzw(poses[1].world_from_body);
+    let renormalised = xyzw(poses[1].pose.world_from_body);
     let n = (0.36 + (0.8f64 * 1.000_625).powi(2)).sqrt();
     assert!((renormalised[2] - 0.6 / n).abs() < 1e-15);
     assert!((renormalised[3] - 0.8 * 1.000_625 / n).abs() < 1e-15);
     for pose in &poses {
-        assert!((pose.world_from_body.norm() - 1.0).abs() < 1e-15);
+        assert!((pose.pose.world_from_body.norm() - 1.0).abs() < 1e-15);
     }
     let zero = report
         .skipped
@@ -366,7 +366,7 @@ fn duplicate_timestamps_of_a_body_keep_the_first() {
     w.message(a, t2, &pose_bytes(t2, "world", [3.0, 0.0, 0.0], q));
     let (poses, report) = read(&w.finish(), ReaderOptions::default());
     assert_eq!(report.skips(SkipReason::DuplicateTimestamp), 1);
-    let xs: Vec<f64> = poses.iter().map(|p| p.position_m.x).collect();
+    let xs: Vec<f64> = poses.iter().map(|p| p.pose.position_in_world_m.x).collect();
     assert_eq!(xs, [1.0, 2.0, 3.0]);
 }
 
@@ -395,7 +395,7 @@ fn out_of_order_within_the_window_is_sorted_beyond_it_dropped() {
     }
     let bytes = w.finish();
     let (poses, report) = read(&bytes, ReaderOptions::default());
-    let times: Vec<f64> = poses.iter().map(|p| p.position_m.x).collect();
+    let times: Vec<f64> = poses.iter().map(|p| p.pose.position_in_world_m.x).collect();
     assert_eq!(times, [0.0, 20.0, 30.0, 50.0, 80.0, 290.0, 300.0, 310.0]);
     assert_eq!(report.skips(SkipReason::OutOfOrder), 2);
     assert_eq!(report.clock_jump_count, 0);

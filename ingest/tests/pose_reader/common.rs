@@ -282,8 +282,11 @@ pub fn assert_same_poses(poses: &[PoseMessage], samples: &[Sample]) {
         assert_eq!(pose.log_time, s.log_time, "pose {n} log time");
         assert_eq!(pose.stamp, Some(s.stamp), "pose {n} stamp");
         assert_eq!(&*pose.frame_id, "world", "pose {n} frame");
-        assert_eq!(pose.position_m, s.position, "pose {n} position");
-        let angle = pose.world_from_body.angle_to(&s.world_from_body);
+        assert_eq!(
+            pose.pose.position_in_world_m, s.position,
+            "pose {n} position"
+        );
+        let angle = pose.pose.world_from_body.angle_to(&s.world_from_body);
         assert!(angle < 1e-12, "pose {n} attitude off by {angle} rad");
     }
 }

@@ -46,8 +46,8 @@ fn read_anything(bytes: &[u8], source: TimeSource) {
     assert_sorted(&poses, source);
     assert_eq!(reader.report().poses_emitted, poses.len() as u64);
     for pose in &poses {
-        assert!((pose.world_from_body.norm() - 1.0).abs() < 1e-12);
-        assert!(pose.position_m.iter().all(|c| c.is_finite()));
+        assert!((pose.pose.world_from_body.norm() - 1.0).abs() < 1e-12);
+        assert!(pose.pose.position_in_world_m.iter().all(|c| c.is_finite()));
     }
 }
 

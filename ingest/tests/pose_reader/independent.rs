@@ -69,7 +69,7 @@ fn assert_matches_manifest(poses: &[PoseMessage], manifest: &[Value]) {
             "{what}"
         );
         let p = &expected["position"];
-        for (axis, found) in pose.position_m.iter().enumerate() {
+        for (axis, found) in pose.pose.position_in_world_m.iter().enumerate() {
             assert!(
                 (found - f64_at(p, axis)).abs() < 1e-12,
                 "{what}: axis {axis} = {found}"
@@ -82,7 +82,7 @@ fn assert_matches_manifest(poses: &[PoseMessage], manifest: &[Value]) {
             f64_at(q, 1),
             f64_at(q, 2),
         ));
-        let angle = pose.world_from_body.angle_to(&expected_q);
+        let angle = pose.pose.world_from_body.angle_to(&expected_q);
         assert!(angle < 1e-9, "{what}: attitude off by {angle} rad");
     }
 }

@@ -251,10 +251,10 @@ fn every_schema_in_one_file_is_decoded_named_and_merged_in_order() {
         for (step, pose) in list.iter().enumerate() {
             let expected = k_of(name) + step as f64 / 100.0;
             assert!(
-                (pose.position_m.x - expected).abs() < 1e-12,
+                (pose.pose.position_in_world_m.x - expected).abs() < 1e-12,
                 "{name} step {step}"
             );
-            assert_eq!(pose.world_from_body, UnitQuaternion::identity());
+            assert_eq!(pose.pose.world_from_body, UnitQuaternion::identity());
             assert_eq!(pose.stamp, Some(Nanos(START_NS + step as u64 * 10_000_000)));
         }
     }
@@ -316,25 +316,34 @@ fn motive_y_up_recording_is_converted_to_z_up() {
         ..ReaderOptions::default()
     };
     let (poses, _) = read(&bytes, options);
-    assert_eq!(poses[0].position_m, Point3::new(1.0, -2.0, 1.5));
-    let (roll, pitch, heading) = poses[0].world_from_body.euler_angles();
+    assert_eq!(
+        poses[0].pose.position_in_world_m,
+        Point3::new(1.0, -2.0, 1.5)
+    );
+    let (roll, pitch, heading) = poses[0].pose.world_from_body.euler_angles();
     assert!(roll.abs() < 1e-12 && pitch.abs() < 1e-12);
     assert!(
         (heading - std::f64::consts::FRAC_PI_2).abs() < 1e-12,
         "yaw {heading}"
     );
-    assert_eq!(poses[1].position_m, Point3::new(0.0, 0.0, 0.5));
-    let (_, pitch, _) = poses[1].world_from_body.euler_angles();
+    assert_eq!(
+        poses[1].pose.position_in_world_m,
+        Point3::new(0.0, 0.0, 0.5)
+    );
+    let (_, pitch, _) = poses[1].pose.world_from_body.euler_angles();
     assert!((pitch - 30f64.to_radians()).abs() < 1e-12, "pitch {pitch}");
     // The same function converts everywhere.
     assert_eq!(
-        (poses[0].position_m, poses[0].world_from_body),
+        (
+            poses[0].pose.position_in_world_m,
+            poses[0].pose.world_from_body
+        ),
         y_up_to_z_up(Point3::new(1.0, 1.5, 2.0), yaw)
     );
 
     let (z_up, _) = read(&bytes, ReaderOptions::default());
     assert_eq!(
-        z_up[0].position_m,
+        z_up[0].pose.position_in_world_m,
         Point3::new(1.0, 1.5, 2.0),
         "Z up: untouched"
     );

@@ -73,10 +73,8 @@ impl TwinSink for Recorder {
             .drones
             .iter()
             .map(|d| {
-                d.measured.then_some(MeasuredPose {
-                    position_m: d.position_m,
-                    world_from_body: d.world_from_body,
-                })
+                d.measured
+                    .then_some(MeasuredPose::new(d.position_m.into(), d.world_from_body))
             })
             .collect();
         for (i, d) in frame.drones.iter().enumerate() {

@@ -27,7 +27,7 @@ pub fn run(
     let n = scenario.drones.len();
     let mut engine = Engine::new(scenario, params.clone()).ok()?;
     if let Some(origin) = flight.origin_ns() {
-        engine.set_time_origin(origin);
+        engine.set_time_origin(quadtwin_ingest::Nanos(origin));
     }
     let mut sink = Collect {
         frame: 0,
@@ -36,7 +36,11 @@ pub fn run(
     for (k, frame) in flight.frames.iter().enumerate() {
         sink.frame = k;
         engine
-            .process_frame(frame.time_ns, &frame.poses, &mut sink)
+            .process_frame(
+                quadtwin_ingest::Nanos(frame.time_ns),
+                &frame.poses,
+                &mut sink,
+            )
             .ok()?;
     }
     Some(sink.residuals)

@@ -6,6 +6,7 @@
 //! which judges them by its joining rule as any twin from its first frame.
 
 use nalgebra::Vector2;
+use quadtwin_ingest::Nanos;
 use quadtwin_model::alignment::ONSET_M;
 
 use super::{Engine, MeasuredPose, TwinSink};
@@ -21,7 +22,7 @@ const REST_SAMPLES: usize = 10;
 #[derive(Debug, Clone)]
 pub(super) struct AutoStart {
     leader: usize,
-    frames: Vec<(u64, Vec<Option<MeasuredPose>>)>,
+    frames: Vec<(Nanos, Vec<Option<MeasuredPose>>)>,
     rest: Vec<Vector2<f64>>,
     onset_s: Option<f64>,
 }
@@ -37,9 +38,9 @@ impl AutoStart {
     }
 
     /// Holds a frame; true once the window after the onset is complete.
-    fn hold(&mut self, time_ns: u64, t_s: f64, poses: &[Option<MeasuredPose>]) -> bool {
+    fn hold(&mut self, time: Nanos, t_s: f64, poses: &[Option<MeasuredPose>]) -> bool {
         if let Some(p) = poses.get(self.leader).copied().flatten() {
-            let p = Vector2::new(p.position_m.x, p.position_m.y);
+            let p = Vector2::new(p.position_in_world_m.x, p.position_in_world_m.y);
             if self.rest.len() < REST_SAMPLES {
                 self.rest.push(p);
             } else if self.onset_s.is_none() {
@@ -49,7 +50,7 @@ impl AutoStart {
                 }
             }
         }
-        self.frames.push((time_ns, poses.to_vec()));
+        self.frames.push((time, poses.to_vec()));
         self.onset_s
             .is_some_and(|onset| t_s >= onset + align::WINDOW_S)
     }
@@ -74,11 +75,11 @@ impl Engine {
         self.auto_start.is_some()
     }
 
-    /// Holds the frame at `time_ns` (flight time `t_s`); makes the estimate when it completes
+    /// Holds the frame at `time` (flight time `t_s`); makes the estimate when it completes
     /// the window.
     pub(super) fn hold_for_alignment(
         &mut self,
-        time_ns: u64,
+        time: Nanos,
         t_s: f64,
         poses: &[Option<MeasuredPose>],
         sink: &mut dyn TwinSink,
@@ -86,7 +87,7 @@ impl Engine {
         let Some(auto) = self.auto_start.as_mut() else {
             return Ok(false);
         };
-        let complete = auto.hold(time_ns, t_s, poses);
+        let complete = auto.hold(time, t_s, poses);
         if auto.frames.len() > MAX_HELD_FRAMES {
             anyhow::bail!(
                 "reference.start = \"auto\": the leader {} did not move by {ONSET_M} m in the \
@@ -108,21 +109,21 @@ impl Engine {
         let Some(auto) = self.auto_start.take() else {
             return Ok(());
         };
-        let origin_ns = self
+        let origin = self
             .first_ns
             .or_else(|| auto.frames.first().map(|f| f.0))
-            .unwrap_or(0);
+            .unwrap_or_default();
         let (reference, report) =
-            align::estimate(&self.scenario, &self.params, origin_ns, &auto.frames)?;
+            align::estimate(&self.scenario, &self.params, origin, &auto.frames)?;
         let mut scenario = self.scenario.clone();
         scenario.reference = reference;
         let mut fresh = Engine::new(scenario, self.params.clone())?;
-        fresh.set_time_origin(origin_ns);
+        fresh.set_time_origin(origin);
         fresh.alignment = Some(report);
         *self = fresh;
         sink.aligned(&report)?;
-        for (time_ns, poses) in &auto.frames {
-            self.process_frame(*time_ns, poses, sink)?;
+        for (time, poses) in &auto.frames {
+            self.process_frame(*time, poses, sink)?;
         }
         Ok(())
     }

@@ -61,7 +61,7 @@ pub(super) fn disturbance_update(
     judge: bool,
 ) -> Option<detect::Span> {
     let vehicle = &scenario.vehicle;
-    let v = est.velocity.update(t, pose.position_m);
+    let v = est.velocity.update(t, pose.position_in_world_m.coords);
     let dt = est.last_t.map_or(0.0, |t0| t - t0);
     est.last_t = Some(t);
     let rpy = measured_rpy_rad;

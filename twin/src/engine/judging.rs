@@ -24,7 +24,7 @@
 //! the gap (an excursion that began in the gap is dropped, one under way before it is ended
 //! at the gap's start) until the input is back and the twin has re-converged.
 
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::{Point3, UnitQuaternion};
 use quadtwin_model::feedforward::FeedForward;
 use quadtwin_model::formation::ReferenceSample;
 use quadtwin_model::scenario::Scenario;
@@ -67,7 +67,7 @@ struct DroneJudging {
     judgement: Judgement,
     agree_since_s: Option<f64>,
     /// The last sample fed to the twins: (time, position).
-    last_sample: Option<(f64, Vector3<f64>)>,
+    last_sample: Option<(f64, Point3<f64>)>,
     /// The shadow's velocity estimate is restarted from a finite difference at the next sample.
     seed_velocity: bool,
 }
@@ -251,7 +251,7 @@ impl Judging {
         };
         for (i, pose) in poses.iter().enumerate() {
             if let Some(p) = pose {
-                shadow.outer_mut().measure(i, t, p.position_m);
+                shadow.outer_mut().measure(i, t, p.position_in_world_m);
                 if !shadow.has_model(i) && primary.has_model(i) {
                     shadow.start_model(i, model_params, tilted(p, &self.params));
                 }
@@ -262,8 +262,10 @@ impl Judging {
                 continue;
             };
             if d.seed_velocity && t > t0 {
-                let v = (p.position_m - p0) / (t - t0);
-                shadow.outer_mut().restart_estimate(i, t, p.position_m, v);
+                let v = (p.position_in_world_m - p0) / (t - t0);
+                shadow
+                    .outer_mut()
+                    .restart_estimate(i, t, p.position_in_world_m, v);
                 d.seed_velocity = false;
             }
         }
@@ -299,7 +301,7 @@ impl Judging {
     fn note_samples(&mut self, t: f64, poses: &[Option<MeasuredPose>]) {
         for (d, pose) in self.drones.iter_mut().zip(poses) {
             if let Some(p) = pose {
-                d.last_sample = Some((t, p.position_m));
+                d.last_sample = Some((t, p.position_in_world_m));
             }
         }
     }

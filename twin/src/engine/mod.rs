@@ -16,7 +16,8 @@ pub mod pipeline;
 
 use std::collections::VecDeque;
 
-use nalgebra::{UnitQuaternion, Vector2, Vector3};
+use nalgebra::{Point3, UnitQuaternion, Vector2, Vector3};
+use quadtwin_ingest::Nanos;
 use quadtwin_model::ModelError;
 use quadtwin_model::attitude::{euler_zyx, wrap_angle};
 use quadtwin_model::config_bounds as bounds;
@@ -34,14 +35,7 @@ pub use self::output::{
 };
 use self::pipeline::Pipeline;
 
-/// A measured pose, world frame (Z up).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct MeasuredPose {
-    /// Position, m.
-    pub position_m: Vector3<f64>,
-    /// Attitude, body to world.
-    pub world_from_body: UnitQuaternion<f64>,
-}
+pub use quadtwin_model::MeasuredPose;
 
 /// The twin's settings, validated from the `[twin]` section.
 #[derive(Debug, Clone, PartialEq)]
@@ -134,7 +128,7 @@ impl TwinParams {
 /// Per-drone bookkeeping of the engine.
 #[derive(Debug, Clone)]
 struct DroneState {
-    last_accepted: Option<(f64, Vector3<f64>)>,
+    last_accepted: Option<(f64, Point3<f64>)>,
     last_pose: Option<MeasuredPose>,
     missing: Option<MissingRun>,
     glitch: Option<(f64, f64)>,
@@ -183,7 +177,7 @@ pub struct Engine {
     primary: Pipeline,
     judging: Judging,
     drones: Vec<DroneState>,
-    first_ns: Option<u64>,
+    first_ns: Option<Nanos>,
     last_frame_s: Option<f64>,
     period_s: Option<f64>,
     last_time_s: f64,
@@ -208,7 +202,7 @@ pub struct Engine {
 #[derive(Debug, Clone)]
 struct RecordedReference {
     fit: SampledReference,
-    incoming: VecDeque<(u64, Vector2<f64>)>,
+    incoming: VecDeque<(Nanos, Vector2<f64>)>,
 }
 
 impl Engine {
@@ -291,12 +285,12 @@ impl Engine {
         });
     }
 
-    /// One sample of the recorded reference at recording time `time_ns` (same clock as the
+    /// One sample of the recorded reference at recording time `time` (same clock as the
     /// frames); used from the first frame at or after it. Ignored without
     /// [`Self::use_recorded_reference`].
-    pub fn push_reference(&mut self, time_ns: u64, position_m: Vector2<f64>) {
+    pub fn push_reference(&mut self, time: Nanos, position_m: Vector2<f64>) {
         if let Some(r) = self.recorded_reference.as_mut() {
-            r.incoming.push_back((time_ns, position_m));
+            r.incoming.push_back((time, position_m));
         }
     }
 
@@ -308,22 +302,22 @@ impl Engine {
         }
     }
 
-    /// Moves the recorded reference samples up to `time_ns` into the fit.
-    fn take_reference_samples(&mut self, time_ns: u64, first_ns: u64) {
+    /// Moves the recorded reference samples up to `time` into the fit.
+    fn take_reference_samples(&mut self, time: Nanos, first: Nanos) {
         if let Some(r) = self.recorded_reference.as_mut() {
-            while r.incoming.front().is_some_and(|(ns, _)| *ns <= time_ns) {
-                if let Some((ns, p)) = r.incoming.pop_front() {
-                    let t = (i128::from(ns) - i128::from(first_ns)) as f64 * 1e-9;
+            while r.incoming.front().is_some_and(|(at, _)| *at <= time) {
+                if let Some((at, p)) = r.incoming.pop_front() {
+                    let t = (i128::from(at.0) - i128::from(first.0)) as f64 * 1e-9;
                     r.fit.push(t, p);
                 }
             }
         }
     }
 
-    /// Puts flight time 0 at recording time `origin_ns` (the recording's own start) rather than
+    /// Puts flight time 0 at recording time `origin` (the recording's own start) rather than
     /// at the first frame; to be called before the first frame.
-    pub fn set_time_origin(&mut self, origin_ns: u64) {
-        self.first_ns.get_or_insert(origin_ns);
+    pub fn set_time_origin(&mut self, origin: Nanos) {
+        self.first_ns.get_or_insert(origin);
     }
 
     /// Flight time of the last frame processed, s.
@@ -350,17 +344,17 @@ impl Engine {
         }
     }
 
-    /// Processes one frame at recording time `time_ns`: `poses[i]` is drone i's measurement,
+    /// Processes one frame at recording time `time`: `poses[i]` is drone i's measurement,
     /// or `None` if it is missing from the frame. Frames must come in increasing time; a frame
     /// that does not advance is ignored (returns `Ok(false)`).
     pub fn process_frame(
         &mut self,
-        time_ns: u64,
+        time: Nanos,
         poses: &[Option<MeasuredPose>],
         sink: &mut dyn TwinSink,
     ) -> anyhow::Result<bool> {
-        let first = *self.first_ns.get_or_insert(time_ns);
-        let Some(offset) = time_ns.checked_sub(first) else {
+        let first = *self.first_ns.get_or_insert(time);
+        let Some(offset) = time.0.checked_sub(first.0) else {
             return Ok(false);
         };
         let t = offset as f64 * 1e-9;
@@ -368,12 +362,12 @@ impl Engine {
             return Ok(false);
         }
         if self.auto_start.is_some() {
-            return self.hold_for_alignment(time_ns, t, poses, sink);
+            return self.hold_for_alignment(time, t, poses, sink);
         }
         self.primary.advance_to(&self.model_params, t);
         self.judging.advance_to(&self.model_params, t);
         self.note_frame_gap(t);
-        self.take_reference_samples(time_ns, first);
+        self.take_reference_samples(time, first);
 
         let n = self.drones.len();
         let mut events = std::mem::take(&mut self.events);
@@ -391,7 +385,9 @@ impl Engine {
         let poses = poses.get(..n).unwrap_or(poses);
         for (i, pose) in poses.iter().enumerate() {
             if let Some(p) = pose {
-                self.primary.outer_mut().measure(i, t, p.position_m);
+                self.primary
+                    .outer_mut()
+                    .measure(i, t, p.position_in_world_m);
             }
         }
         let act_s = t + self.params.latency_s;
@@ -424,7 +420,7 @@ impl Engine {
                 .map(|&(a, b)| (drones[a].position_m - drones[b].position_m).norm()),
         );
         frame.time_s = t;
-        frame.log_time_ns = time_ns;
+        frame.log_time_ns = time.0;
         frame.reference_m = Vector3::new(reference.position_m.x, reference.position_m.y, z_ref);
         let delivered = sink
             .frame(&frame)
@@ -573,7 +569,7 @@ impl Engine {
         }
         // A jump no drone can make between accepted samples is a glitch.
         let glitch = d.last_accepted.is_some_and(|(t0, p0)| {
-            let jump = (pose.position_m - p0).norm();
+            let jump = (pose.position_in_world_m - p0).norm();
             jump > params.glitch_min_jump_m && jump / (t - t0).max(1e-6) > params.glitch_speed_m_s
         });
         if glitch {
@@ -588,7 +584,7 @@ impl Engine {
                     end_s,
                 });
             }
-            d.last_accepted = Some((t, pose.position_m));
+            d.last_accepted = Some((t, pose.position_in_world_m));
         }
         if !self.primary.has_model(i) {
             self.primary
@@ -645,10 +641,10 @@ impl Engine {
     /// The frame of a drone without a measurement: its last pose, the model's prediction.
     fn held_frame(&self, i: usize) -> DroneFrame {
         let d = &self.drones[i];
-        let pose = d.last_pose.unwrap_or(MeasuredPose {
-            position_m: self.scenario.drones[i].initial_position_m,
-            world_from_body: UnitQuaternion::identity(),
-        });
+        let pose = d.last_pose.unwrap_or(MeasuredPose::new(
+            self.scenario.drones[i].initial_position_m.into(),
+            UnitQuaternion::identity(),
+        ));
         let predicted = self
             .primary
             .predicted_rpy_rad(i)
@@ -670,7 +666,7 @@ impl Engine {
     ) -> DroneFrame {
         DroneFrame {
             measured,
-            position_m: pose.position_m,
+            position_m: pose.position_in_world_m.coords,
             world_from_body: pose.world_from_body,
             velocity_m_s: self.primary.outer().velocity_m_s(i),
             measured_rpy_rad,

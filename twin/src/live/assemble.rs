@@ -181,10 +181,7 @@ impl FrameAssembler {
                 self.counts.duplicate_poses += 1;
                 continue;
             }
-            poses[i] = Some(MeasuredPose {
-                position_m: body.position_m.coords,
-                world_from_body: body.world_from_body,
-            });
+            poses[i] = Some(body.pose);
         }
         let offset_ns = (mapped_s.max(0.0) * 1e9).round() as u64;
         Some(AssembledFrame {
@@ -208,8 +205,7 @@ mod tests {
         LivePose {
             name: name.to_owned(),
             id: 1,
-            position_m: Point3::new(1.0, 2.0, 1.0),
-            world_from_body: UnitQuaternion::identity(),
+            pose: MeasuredPose::new(Point3::new(1.0, 2.0, 1.0), UnitQuaternion::identity()),
             mean_error_m: 0.0003,
             tracking_valid: tracked,
         }

@@ -36,6 +36,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use quadtwin_ingest::Nanos;
 use quadtwin_ingest::natnet::{ClientConfig, ClientEvent, ClientStats, NatNetClient};
 use serde::Serialize;
 
@@ -322,7 +323,7 @@ impl Twin<'_> {
         };
         if self
             .engine
-            .process_frame(frame.time_ns, &frame.poses, &mut diagnoser)?
+            .process_frame(Nanos(frame.time_ns), &frame.poses, &mut diagnoser)?
         {
             self.frames_processed += 1;
             let latency = received.elapsed();
@@ -573,7 +574,7 @@ async fn readable(reference: Option<&ReferenceReceiver>) {
 /// after each frame is taken, so the twin has every sample sent before the frame).
 fn pass_reference(network: &mut Network, engine: &mut Engine) {
     for (time_ns, xy_m) in network.reference_ready.drain(..) {
-        engine.push_reference(time_ns, xy_m);
+        engine.push_reference(Nanos(time_ns), xy_m);
     }
 }
 
@@ -879,8 +880,10 @@ mod tests {
             bodies: vec![LivePose {
                 name: "uav1".to_owned(),
                 id: 1,
-                position_m: Point3::new(0.0, 0.0, 1.0),
-                world_from_body: UnitQuaternion::identity(),
+                pose: quadtwin_model::MeasuredPose::new(
+                    Point3::new(0.0, 0.0, 1.0),
+                    UnitQuaternion::identity(),
+                ),
                 mean_error_m: 0.0,
                 tracking_valid: true,
             }],

@@ -93,8 +93,8 @@ impl LiveRecorder {
                 Nanos(wall_ns),
                 Nanos(time_ns),
                 "world",
-                body.position_m,
-                body.world_from_body,
+                body.pose.position_in_world_m,
+                body.pose.world_from_body,
             )?;
             self.poses += 1;
             self.unflushed = true;
@@ -279,8 +279,10 @@ mod tests {
         let body = |name: &str, tracked| LivePose {
             name: name.to_owned(),
             id: 1,
-            position_m: nalgebra::Point3::new(f64::from(k) * 0.01, 0.0, 1.0),
-            world_from_body: nalgebra::UnitQuaternion::identity(),
+            pose: quadtwin_model::MeasuredPose::new(
+                nalgebra::Point3::new(f64::from(k) * 0.01, 0.0, 1.0),
+                nalgebra::UnitQuaternion::identity(),
+            ),
             mean_error_m: 0.0,
             tracking_valid: tracked,
         };

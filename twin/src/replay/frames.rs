@@ -7,6 +7,8 @@
 //! (poses of one capture stamped by different publishers), but never more than half the
 //! shortest interval seen between two poses of one drone, so frames closer than 1 ms stay apart.
 
+use quadtwin_ingest::Nanos;
+
 /// Widest grouping window, ns: poses closer than this may belong to one frame.
 pub const MAX_FRAME_WINDOW_NS: u64 = 1_000_000;
 
@@ -25,11 +27,11 @@ pub enum Placement {
 #[derive(Debug, Clone)]
 pub struct FrameGrouping {
     /// Time of the open frame's first pose.
-    frame_time_ns: Option<u64>,
+    frame_time: Option<Nanos>,
     /// Per drone, the time of its pose in the open frame.
-    in_frame: Vec<Option<u64>>,
+    in_frame: Vec<Option<Nanos>>,
     /// Per drone, the time of its last pose.
-    last_ns: Vec<Option<u64>>,
+    last: Vec<Option<Nanos>>,
     window_ns: u64,
 }
 
@@ -37,49 +39,49 @@ impl FrameGrouping {
     /// Grouping for `drones` drones.
     pub fn new(drones: usize) -> Self {
         Self {
-            frame_time_ns: None,
+            frame_time: None,
             in_frame: vec![None; drones],
-            last_ns: vec![None; drones],
+            last: vec![None; drones],
             window_ns: MAX_FRAME_WINDOW_NS,
         }
     }
 
     /// The open frame's time.
-    pub fn frame_time_ns(&self) -> Option<u64> {
-        self.frame_time_ns
+    pub fn frame_time(&self) -> Option<Nanos> {
+        self.frame_time
     }
 
-    /// Where a pose of `drone` (`None`: a body that is no configured drone) at `time_ns` goes.
-    pub fn place(&self, drone: Option<usize>, time_ns: u64) -> Placement {
-        let Some(t0) = self.frame_time_ns else {
+    /// Where a pose of `drone` (`None`: a body that is no configured drone) at `time` goes.
+    pub fn place(&self, drone: Option<usize>, time: Nanos) -> Placement {
+        let Some(t0) = self.frame_time else {
             return Placement::Join;
         };
         let in_frame = drone.and_then(|i| self.in_frame.get(i).copied().flatten());
         match in_frame {
-            Some(t) if t == time_ns => Placement::Duplicate,
+            Some(t) if t == time => Placement::Duplicate,
             Some(_) => Placement::CloseThenJoin,
-            None if time_ns > t0.saturating_add(self.window_ns) => Placement::CloseThenJoin,
+            None if time.0 > t0.0.saturating_add(self.window_ns) => Placement::CloseThenJoin,
             None => Placement::Join,
         }
     }
 
     /// The open frame was handed over.
     pub fn closed(&mut self) {
-        self.frame_time_ns = None;
+        self.frame_time = None;
         self.in_frame.iter_mut().for_each(|t| *t = None);
     }
 
-    /// A pose of `drone` at `time_ns` joined the open frame (after [`Self::place`]).
-    pub fn joined(&mut self, drone: Option<usize>, time_ns: u64) {
-        self.frame_time_ns.get_or_insert(time_ns);
+    /// A pose of `drone` at `time` joined the open frame (after [`Self::place`]).
+    pub fn joined(&mut self, drone: Option<usize>, time: Nanos) {
+        self.frame_time.get_or_insert(time);
         let Some(i) = drone.filter(|i| *i < self.in_frame.len()) else {
             return;
         };
-        self.in_frame[i] = Some(time_ns);
-        if let Some(last) = self.last_ns[i].replace(time_ns)
-            && time_ns > last
+        self.in_frame[i] = Some(time);
+        if let Some(last) = self.last[i].replace(time)
+            && time > last
         {
-            self.window_ns = self.window_ns.min((time_ns - last) / 2);
+            self.window_ns = self.window_ns.min((time.0 - last.0) / 2);
         }
     }
 }
@@ -93,7 +95,7 @@ mod tests {
         let mut grouping = FrameGrouping::new(4);
         let mut out: Vec<Vec<u64>> = Vec::new();
         for &(drone, t) in poses {
-            match grouping.place(Some(drone), t) {
+            match grouping.place(Some(drone), Nanos(t)) {
                 Placement::Duplicate => continue,
                 Placement::CloseThenJoin => {
                     grouping.closed();
@@ -102,7 +104,7 @@ mod tests {
                 Placement::Join if out.is_empty() => out.push(Vec::new()),
                 Placement::Join => {}
             }
-            grouping.joined(Some(drone), t);
+            grouping.joined(Some(drone), Nanos(t));
             if let Some(frame) = out.last_mut() {
                 frame.push(t);
             }
