@@ -11,7 +11,9 @@ use crate::decode::attitude::{
     vector3_stamped_ros2msg,
 };
 use crate::decode::reference::{POINT_STAMPED_ROS2MSG, POINT_STAMPED_SCHEMA_NAME};
-use crate::decode::ros2::{PointStamped, QuaternionStamped, Vector3, Vector3Stamped, encode_cdr};
+use crate::decode::ros2_msgs::{
+    PointStamped, QuaternionStamped, Vector3, Vector3Stamped, encode_cdr,
+};
 use crate::error::{IngestError, Result};
 use crate::onboard::OnboardKind;
 use crate::ros2::{

@@ -9,7 +9,7 @@ use quadtwin_ingest::PoseSchema;
 use quadtwin_ingest::decode::attitude::AttitudeSchema;
 use quadtwin_ingest::decode::FoxgloveEncoding;
 use quadtwin_ingest::decode::reference::ReferenceSchema;
-use quadtwin_ingest::decode::ros2::{NamedPoseLayout, named_pose_layout};
+use quadtwin_ingest::decode::ros2_msgs::{NamedPoseLayout, named_pose_layout};
 
 fn pose_schemas() -> Vec<PoseSchema> {
     let mut schemas = vec![

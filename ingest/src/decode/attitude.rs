@@ -12,8 +12,11 @@
 
 use nalgebra::{Quaternion, Vector3};
 
+use super::cdr_layout::{IMU, QUATERNION_STAMPED, VECTOR3_STAMPED, decode_cdr};
+use super::ros2_msgs::{Imu, QuaternionStamped, Vector3Stamped, header_stamp};
 use crate::error::Result;
 use crate::ros2::{CDR_MESSAGE_ENCODING, ROS2MSG_SCHEMA_ENCODING};
+use crate::ros2::{Header, Quaternion as RosQuaternion};
 use crate::time::Nanos;
 
 /// ROS type name of `geometry_msgs/QuaternionStamped`.
@@ -153,10 +156,51 @@ impl AttitudeSchema {
     /// Decodes one message. Malformed bytes are an `Err`, never a panic.
     pub fn decode(self, bytes: &[u8]) -> Result<DecodedAttitude> {
         match self {
-            Self::QuaternionStamped => super::ros2::decode_quaternion_stamped(bytes),
-            Self::Vector3Stamped => super::ros2::decode_vector3_stamped(bytes),
-            Self::Imu => super::ros2::decode_imu(bytes),
+            Self::QuaternionStamped => decode_quaternion_stamped(bytes),
+            Self::Vector3Stamped => decode_vector3_stamped(bytes),
+            Self::Imu => decode_imu(bytes),
         }
+    }
+}
+
+/// Decodes `geometry_msgs/msg/QuaternionStamped`.
+pub fn decode_quaternion_stamped(bytes: &[u8]) -> Result<DecodedAttitude> {
+    let msg: QuaternionStamped =
+        decode_cdr(bytes, QUATERNION_STAMPED, QUATERNION_STAMPED_SCHEMA_NAME)?;
+    Ok(attitude_in_header(
+        &msg.header,
+        AttitudeValue::Quaternion(to_quaternion(msg.quaternion)),
+    ))
+}
+
+/// Decodes `geometry_msgs/msg/Vector3Stamped` as (roll, pitch, yaw) in radians.
+pub fn decode_vector3_stamped(bytes: &[u8]) -> Result<DecodedAttitude> {
+    let msg: Vector3Stamped = decode_cdr(bytes, VECTOR3_STAMPED, VECTOR3_STAMPED_SCHEMA_NAME)?;
+    let v = msg.vector;
+    Ok(attitude_in_header(
+        &msg.header,
+        AttitudeValue::RollPitchYaw(nalgebra::Vector3::new(v.x, v.y, v.z)),
+    ))
+}
+
+/// Decodes `sensor_msgs/msg/Imu`: its `orientation` (the rest is parsed past).
+pub fn decode_imu(bytes: &[u8]) -> Result<DecodedAttitude> {
+    let msg: Imu = decode_cdr(bytes, IMU, IMU_SCHEMA_NAME)?;
+    Ok(attitude_in_header(
+        &msg.header,
+        AttitudeValue::Quaternion(to_quaternion(msg.orientation)),
+    ))
+}
+
+fn to_quaternion(q: RosQuaternion) -> Quaternion<f64> {
+    Quaternion::new(q.w, q.x, q.y, q.z)
+}
+
+fn attitude_in_header(header: &Header, value: AttitudeValue) -> DecodedAttitude {
+    DecodedAttitude {
+        stamp: header_stamp(header.stamp),
+        frame_id: header.frame_id.clone(),
+        value,
     }
 }
 
@@ -164,10 +208,8 @@ impl AttitudeSchema {
 mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
-    use crate::decode::ros2::{
-        Imu, QuaternionStamped, Vector3 as RosVector3, Vector3Stamped, encode_cdr,
-    };
-    use crate::ros2::{Header, Quaternion as RosQuaternion, Time};
+    use crate::decode::ros2_msgs::{Vector3 as RosVector3, encode_cdr};
+    use crate::ros2::Time;
 
     fn header() -> Header {
         Header {

@@ -19,9 +19,11 @@
 //! | `foxglove.FrameTransforms` | same | one per transform | `child_frame_id` |
 
 pub mod attitude;
+mod cdr_layout;
 pub mod foxglove;
 pub mod reference;
 pub mod ros2;
+pub mod ros2_msgs;
 
 use nalgebra::{Point3, Quaternion};
 
@@ -30,7 +32,7 @@ use crate::ros2::{CDR_MESSAGE_ENCODING, POSE_STAMPED_SCHEMA_NAME, ROS2MSG_SCHEMA
 use crate::time::Nanos;
 use crate::truth::{GROUND_TRUTH_SCHEMA_NAME, JSON_MESSAGE_ENCODING, JSON_SCHEMA_ENCODING};
 
-pub use ros2::NamedPoseLayout;
+pub use ros2_msgs::NamedPoseLayout;
 
 /// Schema and message encoding of protobuf channels.
 pub const PROTOBUF_ENCODING: &str = "protobuf";
@@ -148,7 +150,7 @@ impl PoseSchema {
             "nav_msgs/Odometry" => Some(Ok(Self::Odometry)),
             "geometry_msgs/PoseWithCovarianceStamped" => Some(Ok(Self::PoseWithCovarianceStamped)),
             "motion_capture_tracking_interfaces/NamedPoseArray" => Some(
-                ros2::named_pose_layout(&String::from_utf8_lossy(schema_data))
+                ros2_msgs::named_pose_layout(&String::from_utf8_lossy(schema_data))
                     .map(Self::NamedPoseArray),
             ),
             _ => None,
@@ -198,11 +200,11 @@ impl PoseSchema {
     pub fn schema_name(self) -> &'static str {
         match self {
             Self::PoseStamped => POSE_STAMPED_SCHEMA_NAME,
-            Self::TransformStamped => ros2::TRANSFORM_STAMPED_SCHEMA_NAME,
-            Self::TfMessage => ros2::TF_MESSAGE_SCHEMA_NAME,
-            Self::Odometry => ros2::ODOMETRY_SCHEMA_NAME,
-            Self::PoseWithCovarianceStamped => ros2::POSE_WITH_COVARIANCE_STAMPED_SCHEMA_NAME,
-            Self::NamedPoseArray(_) => ros2::NAMED_POSE_ARRAY_SCHEMA_NAME,
+            Self::TransformStamped => ros2_msgs::TRANSFORM_STAMPED_SCHEMA_NAME,
+            Self::TfMessage => ros2_msgs::TF_MESSAGE_SCHEMA_NAME,
+            Self::Odometry => ros2_msgs::ODOMETRY_SCHEMA_NAME,
+            Self::PoseWithCovarianceStamped => ros2_msgs::POSE_WITH_COVARIANCE_STAMPED_SCHEMA_NAME,
+            Self::NamedPoseArray(_) => ros2_msgs::NAMED_POSE_ARRAY_SCHEMA_NAME,
             Self::PoseInFrame(_) => foxglove::POSE_IN_FRAME_SCHEMA_NAME,
             Self::PosesInFrame(_) => foxglove::POSES_IN_FRAME_SCHEMA_NAME,
             Self::FrameTransform(_) => foxglove::FRAME_TRANSFORM_SCHEMA_NAME,

@@ -8,6 +8,8 @@
 
 use nalgebra::Point3;
 
+use super::cdr_layout::{VECTOR3_STAMPED, decode_cdr};
+use super::ros2_msgs::{PointStamped, header_stamp};
 use crate::error::Result;
 use crate::ros2::{CDR_MESSAGE_ENCODING, POSE_STAMPED_SCHEMA_NAME, ROS2MSG_SCHEMA_ENCODING};
 use crate::time::Nanos;
@@ -96,16 +98,26 @@ impl ReferenceSchema {
     /// Decodes one message. Malformed bytes are an `Err`, never a panic.
     pub fn decode(self, bytes: &[u8]) -> Result<DecodedReference> {
         match self {
-            Self::PointStamped => super::ros2::decode_point_stamped(bytes),
+            Self::PointStamped => decode_point_stamped(bytes),
             Self::PoseStamped => {
                 let msg = crate::ros2::decode_pose_stamped(bytes)?;
                 let p = msg.pose.position;
                 Ok(DecodedReference {
-                    stamp: super::ros2::header_stamp(msg.header.stamp),
+                    stamp: header_stamp(msg.header.stamp),
                     frame_id: msg.header.frame_id,
                     position_m: Point3::new(p.x, p.y, p.z),
                 })
             }
         }
     }
+}
+
+/// Decodes `geometry_msgs/msg/PointStamped`.
+pub fn decode_point_stamped(bytes: &[u8]) -> Result<DecodedReference> {
+    let msg: PointStamped = decode_cdr(bytes, VECTOR3_STAMPED, POINT_STAMPED_SCHEMA_NAME)?;
+    Ok(DecodedReference {
+        stamp: header_stamp(msg.header.stamp),
+        frame_id: msg.header.frame_id,
+        position_m: msg.point.into(),
+    })
 }

@@ -487,7 +487,7 @@ fn not_mcap_or_empty_is_an_error_and_an_empty_recording_is_not() {
 
 #[test]
 fn bodies_beyond_the_limit_are_skipped_and_counted() {
-    use quadtwin_ingest::decode::ros2::{NamedPose, NamedPoseArray, encode_cdr};
+    use quadtwin_ingest::decode::ros2_msgs::{NamedPose, NamedPoseArray, encode_cdr};
     use quadtwin_ingest::pose_reader::MAX_BODIES;
     use quadtwin_ingest::ros2::Header;
     let t = Nanos(START_NS);

@@ -9,7 +9,7 @@ use quadtwin_ingest::decode::foxglove::{
     ProtoFrameTransform, ProtoPose, ProtoPoseInFrame, ProtoPosesInFrame, ProtoQuaternion,
     ProtoTimestamp, ProtoVector3,
 };
-use quadtwin_ingest::decode::ros2::{
+use quadtwin_ingest::decode::ros2_msgs::{
     self as ros2_decode, NamedPose, NamedPoseArray, Odometry, TfMessage, Transform,
     TransformStamped, Vector3 as RosVector3,
 };
