@@ -76,7 +76,7 @@ pub(crate) fn open_chunk(
         offset,
         detail,
     };
-    crate::pose_reader::check_record_strings(op::CHUNK, body).map_err(bad)?;
+    crate::mcap_framing::check_record_strings(op::CHUNK, body).map_err(bad)?;
     let Record::Chunk { header, data } =
         mcap::parse_record(op::CHUNK, body).map_err(|e| bad(e.to_string()))?
     else {
@@ -275,7 +275,7 @@ impl OpenChunk {
                 declared(channel) && (self.start_time..=self.end_time).contains(&log_time)
             }
             op::SCHEMA | op::CHANNEL => {
-                crate::pose_reader::check_record_strings(opcode, body).is_ok()
+                crate::mcap_framing::check_record_strings(opcode, body).is_ok()
             }
             _ => false,
         }

@@ -477,3 +477,81 @@ fn hex(bytes: &[u8]) -> String {
         .collect::<Vec<_>>()
         .join(" ")
 }
+
+/// Checks the length-prefixed strings of schema, channel and chunk records against the
+/// record's size before `mcap` parses them (its parser reserves whatever a length claims).
+pub(crate) fn check_record_strings(opcode: u8, body: &[u8]) -> std::result::Result<(), String> {
+    let (start, strings) = match opcode {
+        op::SCHEMA => (2, 2),  // id: u16; name, encoding
+        op::CHANNEL => (4, 2), // id, schema_id: u16; topic, message_encoding
+        op::CHUNK => (28, 1),  // start, end, uncompressed size: u64; crc: u32; compression
+        _ => return Ok(()),
+    };
+    let mut pos = start;
+    let field = |pos: usize| -> std::result::Result<usize, String> {
+        let len_bytes = body.get(pos..pos + 4).ok_or_else(|| {
+            format!(
+                "record of {} bytes ends before byte {}",
+                body.len(),
+                pos + 4
+            )
+        })?;
+        let len = u32::from_le_bytes([len_bytes[0], len_bytes[1], len_bytes[2], len_bytes[3]]);
+        let end = (pos + 4).saturating_add(usize::try_from(len).unwrap_or(usize::MAX));
+        if end > body.len() {
+            return Err(format!(
+                "length {len} at byte {pos} runs past the record's {} bytes",
+                body.len()
+            ));
+        }
+        Ok(end)
+    };
+    for _ in 0..strings {
+        pos = field(pos)?;
+    }
+    if opcode == op::CHANNEL {
+        // Metadata: a byte length, then key and value strings filling it exactly.
+        let map_end = field(pos)?;
+        pos += 4;
+        while pos < map_end {
+            pos = field(pos)?;
+            pos = field(pos)?;
+        }
+        if pos != map_end {
+            return Err(format!(
+                "channel metadata strings end at byte {pos}, the map at {map_end}"
+            ));
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn record_string_checks_catch_lying_lengths() {
+        // A channel: id 1, schema 1, topic "/a", encoding "cdr", empty metadata.
+        let mut channel = vec![1, 0, 1, 0];
+        channel.extend_from_slice(&2u32.to_le_bytes());
+        channel.extend_from_slice(b"/a");
+        channel.extend_from_slice(&3u32.to_le_bytes());
+        channel.extend_from_slice(b"cdr");
+        channel.extend_from_slice(&0u32.to_le_bytes());
+        assert_eq!(check_record_strings(op::CHANNEL, &channel), Ok(()));
+
+        let mut huge_topic = channel.clone();
+        huge_topic[4..8].copy_from_slice(&u32::MAX.to_le_bytes());
+        assert!(check_record_strings(op::CHANNEL, &huge_topic).is_err());
+
+        let mut bad_map = channel.clone();
+        let n = bad_map.len();
+        bad_map[n - 4..].copy_from_slice(&8u32.to_le_bytes());
+        bad_map.extend_from_slice(&[1, 0, 0, 0, b'k', 9, 0, 0]);
+        assert!(check_record_strings(op::CHANNEL, &bad_map).is_err());
+
+        assert!(check_record_strings(op::SCHEMA, &[1, 0, 5, 0]).is_err());
+        assert_eq!(check_record_strings(op::MESSAGE, &[]), Ok(()));
+    }
+}

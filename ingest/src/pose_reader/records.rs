@@ -2,9 +2,10 @@
 //! and walked, every range not read recorded with where and why, and the summary section's
 //! schemas, channels and start time taken in.
 
-use mcap::records::op;
+use mcap::records::{Record, op};
 
 use super::Core;
+use super::channels::SchemaInfo;
 use crate::error::IngestError;
 use crate::mcap_chunk::{ChunkStep, open_chunk};
 use crate::mcap_framing::{InputEvent, RECORD_PREFIX_LEN};
@@ -233,5 +234,35 @@ impl Core {
         if let Some((offset, length, from, reason)) = self.lost_tail.take() {
             self.unread(offset, length, Some(from), reason, false);
         }
+    }
+}
+
+impl Core {
+    /// Handles a schema, channel or message record; `Err` if it does not parse.
+    pub(super) fn record(
+        &mut self,
+        opcode: u8,
+        body: &[u8],
+        offset: u64,
+    ) -> std::result::Result<(), String> {
+        crate::mcap_framing::check_record_strings(opcode, body)?;
+        let record = mcap::parse_record(opcode, body)
+            .map_err(|e| format!("opcode {opcode:#04x}, {} bytes: {e}", body.len()))?;
+        match record {
+            // Schema id 0 is reserved for "no schema".
+            Record::Schema { header, data } if header.id != 0 => {
+                // The first declaration stands (the summary's, when the reader has it).
+                let keep = header.name.contains("NamedPoseArray");
+                self.schemas.entry(header.id).or_insert_with(|| SchemaInfo {
+                    name: header.name,
+                    encoding: header.encoding,
+                    data: if keep { data.into_owned() } else { Vec::new() },
+                });
+            }
+            Record::Channel(channel) => self.add_channel(channel, offset),
+            Record::Message { header, data } => self.message(&header, &data, offset),
+            _ => {}
+        }
+        Ok(())
     }
 }
