@@ -41,6 +41,9 @@ pub enum TwinError {
         /// What it must be.
         reason: String,
     },
+    /// Recording a simulation failed (writing the MCAP file).
+    #[error(transparent)]
+    Record(#[from] crate::record::RecordError),
     /// The recording or the stream cannot be used as the config asks (unreadable, a drone or
     /// channel missing): the whole chain of causes, rendered.
     #[error("{0}")]
@@ -58,7 +61,7 @@ impl TwinError {
         match self {
             Self::File(_) | Self::Model { .. } | Self::Config { .. } | Self::Option { .. } => true,
             Self::Input(_) => true,
-            Self::Output(_) => false,
+            Self::Output(_) | Self::Record(_) => false,
         }
     }
 

@@ -9,8 +9,8 @@ use quadtwin_twin::TwinError;
 use quadtwin_twin::html_report::HtmlSink;
 
 use super::{
-    Failure, MulticastArgs, ReportArgs, RerunArgs, create_output_parents, fan_out, input,
-    parse_up_axis, parse_version, print_web_url, runtime, twin_config, write_summary,
+    Failure, MulticastArgs, ReportArgs, RerunArgs, create_output_parents, fan_out, parse_up_axis,
+    parse_version, print_web_url, runtime, twin_config, write_summary,
 };
 
 /// The arguments of `quadtwin live`.
@@ -148,7 +148,7 @@ fn live_command(
     let mut report_sink = report::ReportSink::new(source);
     // Small batches even to a file (a second of flight each), built and encoded on a thread of
     // the lowest priority (with Rerun's own threads), so that the twin never waits for Rerun.
-    let rerun_sinks = rerun_args.sinks().map_err(input)?;
+    let rerun_sinks = rerun_args.sinks()?;
     let web = rerun_sinks.clone();
     let mut rerun_sink = if rerun_sinks.is_empty() {
         None

@@ -118,7 +118,7 @@ pub(crate) struct RerunArgs {
 
 impl RerunArgs {
     /// The Rerun outputs asked for.
-    pub(crate) fn sinks(&self) -> anyhow::Result<quadtwin_twin::rerun_sink::RerunSinks> {
+    pub(crate) fn sinks(&self) -> Result<quadtwin_twin::rerun_sink::RerunSinks, TwinError> {
         let serve_web = if self.serve_web {
             Some(quadtwin_twin::rerun_sink::WebServe::new(
                 self.web_bind,
@@ -268,7 +268,7 @@ pub(crate) fn write_summary(
         sayln!("wrote {}", path.display());
     }
     if let (Some(path), Some(html)) = (&report_args.html, html) {
-        quadtwin_twin::html_report::write(path, summary, html).map_err(runtime)?;
+        quadtwin_twin::html_report::write(path, summary, html)?;
         sayln!("wrote {}", path.display());
     }
     if let Some(path) = &rerun_args.save {

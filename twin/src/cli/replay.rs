@@ -75,8 +75,8 @@ fn replay_command(
     let name = flight
         .first()
         .map_or_else(|| "flight".to_owned(), |f| recording_name(f));
-    let rerun_sinks = rerun_args.sinks().map_err(input)?;
-    let mut rerun_sink = rerun_sink(&name, &rerun_sinks).map_err(runtime)?;
+    let rerun_sinks = rerun_args.sinks()?;
+    let mut rerun_sink = rerun_sink(&name, &rerun_sinks)?;
     print_web_url(&rerun_sinks)?;
     let mut html_sink = report_args.html.as_ref().map(|_| HtmlSink::new());
     let rerun = rerun_sink.as_mut().map(|s| s as &mut dyn TwinSink);
@@ -120,7 +120,7 @@ fn recording_name(flight: &std::path::Path) -> String {
 fn rerun_sink(
     name: &str,
     sinks: &quadtwin_twin::rerun_sink::RerunSinks,
-) -> anyhow::Result<Option<quadtwin_twin::rerun_sink::RerunSink>> {
+) -> Result<Option<quadtwin_twin::rerun_sink::RerunSink>, quadtwin_twin::TwinError> {
     if sinks.is_empty() {
         return Ok(None);
     }

@@ -255,7 +255,7 @@ fn sim_to_file(
     let started = std::time::Instant::now();
     let (summary, writer) =
         record::record_simulation(scenario, scenario_toml, BufWriter::new(file), options)
-            .map_err(runtime)?;
+            .map_err(TwinError::from)?;
     writer
         .into_inner()
         .map_err(|e| runtime(e.into_error()))?

@@ -21,10 +21,12 @@ table{border-collapse:collapse;margin:.5em 0}td,th{border:1px solid #ccc;padding
 text-align:right}th{background:#f0f0f0}td.text,th.text{text-align:left}tr.deviated td{background:#fde4e4}\
 figure{margin:.6em 0}figcaption{font-size:90%;color:#555}code{background:#f4f4f4;padding:0 .2em}";
 
-/// Writes the report to `path`.
-pub fn write(path: &Path, report: &Report, sink: &HtmlSink) -> anyhow::Result<()> {
-    let html = render(report, sink)?;
-    std::fs::write(path, html).with_context(|| format!("writing {}", path.display()))
+/// Writes the report to `path`; what fails is the output's ([`crate::TwinError::Output`]).
+pub fn write(path: &Path, report: &Report, sink: &HtmlSink) -> Result<(), crate::TwinError> {
+    let html = render(report, sink).map_err(|e| crate::TwinError::output(&*e))?;
+    std::fs::write(path, html)
+        .with_context(|| format!("writing {}", path.display()))
+        .map_err(|e| crate::TwinError::output(&*e))
 }
 
 /// The whole page.

@@ -182,8 +182,13 @@ impl Default for BatchLimits {
 
 impl RerunSink {
     /// Opens the sinks: creates the file, spawns the viewer, connects, serves the web viewer.
-    /// `recording_name` names the recording in the viewer (e.g. the flight's file stem).
-    pub fn new(sinks: &RerunSinks, recording_name: &str) -> anyhow::Result<Self> {
+    /// `recording_name` names the recording in the viewer (e.g. the flight's file stem). What
+    /// fails is the output's ([`crate::TwinError::Output`]).
+    pub fn new(sinks: &RerunSinks, recording_name: &str) -> Result<Self, crate::TwinError> {
+        Self::open(sinks, recording_name).map_err(|e| crate::TwinError::output(&*e))
+    }
+
+    fn open(sinks: &RerunSinks, recording_name: &str) -> anyhow::Result<Self> {
         let mut log_sinks: Vec<Box<dyn LogSink>> = Vec::new();
         if let Some(path) = &sinks.save {
             let file = FileSink::new(path.clone())

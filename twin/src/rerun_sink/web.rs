@@ -23,9 +23,13 @@ pub struct WebServe {
 
 impl WebServe {
     /// Both ports on `bind`: `web_port` and, for the data, the one after it.
-    pub fn new(bind: IpAddr, web_port: u16) -> anyhow::Result<Self> {
-        let grpc_port = web_port.checked_add(1).with_context(|| {
-            format!("--web-port {web_port}: the data port after it is past 65535")
+    pub fn new(bind: IpAddr, web_port: u16) -> Result<Self, crate::TwinError> {
+        let grpc_port = web_port.checked_add(1).ok_or_else(|| {
+            crate::TwinError::option(
+                "--web-port",
+                web_port,
+                "the data port after it is past 65535",
+            )
         })?;
         Ok(Self {
             bind,
