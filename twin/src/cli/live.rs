@@ -120,22 +120,7 @@ fn live_command(
     let config = twin_config(config, threshold_deg)?;
     let reference_udp = live::reference::live_reference(&config, reference_udp)?;
     create_output_parents(report_args, rerun_args, record.as_deref())?;
-    let client = natnet::ClientConfig {
-        server_ip: natnet_args.server,
-        command_port: natnet_args.command_port,
-        local_ip: natnet_args.local,
-        transport: if natnet_args.multicast.multicast {
-            natnet::Transport::Multicast {
-                group: natnet_args.multicast.group,
-                data_port: natnet_args.multicast.data_port,
-            }
-        } else {
-            natnet::Transport::Unicast
-        },
-        up_axis: natnet_args.up_axis,
-        requested_bitstream: natnet_args.bitstream,
-        ..natnet::ClientConfig::new(natnet_args.server)
-    };
+    let client = client_config(natnet_args);
     let options = live::LiveOptions {
         client,
         duration_s,
@@ -184,4 +169,24 @@ fn live_command(
     }
     summary.live = Some(session);
     write_summary(&summary, report_args, rerun_args, html_sink.as_ref())
+}
+
+/// The NatNet client's configuration from the arguments.
+fn client_config(natnet_args: &NatNetClientArgs) -> natnet::ClientConfig {
+    natnet::ClientConfig {
+        server_ip: natnet_args.server,
+        command_port: natnet_args.command_port,
+        local_ip: natnet_args.local,
+        transport: if natnet_args.multicast.multicast {
+            natnet::Transport::Multicast {
+                group: natnet_args.multicast.group,
+                data_port: natnet_args.multicast.data_port,
+            }
+        } else {
+            natnet::Transport::Unicast
+        },
+        up_axis: natnet_args.up_axis,
+        requested_bitstream: natnet_args.bitstream,
+        ..natnet::ClientConfig::new(natnet_args.server)
+    }
 }

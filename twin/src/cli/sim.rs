@@ -161,42 +161,7 @@ fn serve_natnet(
     args: &NatNetServeArgs,
 ) -> Result<(), Failure> {
     use quadtwin_twin::emulator;
-    let faults = natnet::PacketFaults {
-        loss: args.loss,
-        duplicate: args.duplicate,
-        reorder: args.reorder,
-        truncate: args.truncate,
-        garbage: args.garbage,
-        seed: args.fault_seed,
-    };
-    let server = natnet::ServerConfig {
-        bind_ip: args.bind,
-        command_port: args.command_port,
-        version: args.natnet_version,
-        transport: if args.multicast.multicast {
-            natnet::ServerTransport::Multicast {
-                group: args.multicast.group,
-                data_port: args.multicast.data_port,
-                interface: args.bind,
-            }
-        } else {
-            natnet::ServerTransport::Unicast
-        },
-        faults,
-        ..natnet::ServerConfig::default()
-    };
-    let options = emulator::EmulatorOptions {
-        server,
-        speed: args.speed,
-        up_axis: args.up_axis,
-        wait_for_client_s: (args.wait_for_client_s > 0.0).then_some(args.wait_for_client_s),
-        reference_to: args.reference_udp_to,
-        skip_s: args.skip_s,
-        pause: args
-            .pause_at_s
-            .zip(args.pause_s)
-            .map(|(at_s, for_s)| emulator::Pause { at_s, for_s }),
-    };
+    let options = emulator_options(args);
     options.validate()?;
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
@@ -240,6 +205,47 @@ fn serve_natnet(
     );
     sayln!("emulator summary: {json}");
     Ok(())
+}
+
+/// The emulator's options from the arguments (checked by [`quadtwin_twin::emulator`]).
+fn emulator_options(args: &NatNetServeArgs) -> quadtwin_twin::emulator::EmulatorOptions {
+    use quadtwin_twin::emulator;
+    let faults = natnet::PacketFaults {
+        loss: args.loss,
+        duplicate: args.duplicate,
+        reorder: args.reorder,
+        truncate: args.truncate,
+        garbage: args.garbage,
+        seed: args.fault_seed,
+    };
+    let server = natnet::ServerConfig {
+        bind_ip: args.bind,
+        command_port: args.command_port,
+        version: args.natnet_version,
+        transport: if args.multicast.multicast {
+            natnet::ServerTransport::Multicast {
+                group: args.multicast.group,
+                data_port: args.multicast.data_port,
+                interface: args.bind,
+            }
+        } else {
+            natnet::ServerTransport::Unicast
+        },
+        faults,
+        ..natnet::ServerConfig::default()
+    };
+    emulator::EmulatorOptions {
+        server,
+        speed: args.speed,
+        up_axis: args.up_axis,
+        wait_for_client_s: (args.wait_for_client_s > 0.0).then_some(args.wait_for_client_s),
+        reference_to: args.reference_udp_to,
+        skip_s: args.skip_s,
+        pause: args
+            .pause_at_s
+            .zip(args.pause_s)
+            .map(|(at_s, for_s)| emulator::Pause { at_s, for_s }),
+    }
 }
 
 fn sim_to_file(
