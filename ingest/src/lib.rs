@@ -1,4 +1,5 @@
-//! Getting poses into and out of quadtwin recordings.
+//! Getting poses into and out of quadtwin recordings. Every pose read (MCAP or NatNet) is the
+//! model's [`quadtwin_model::MeasuredPose`], in the Z-up world; times from files are [`Nanos`].
 //!
 //! A recording is one MCAP file (profile `ros2`) with two channels per drone:
 //! `/<name>/pose` carries `geometry_msgs/msg/PoseStamped` in ROS 2 CDR, so ROS tools and

@@ -104,35 +104,7 @@ pub(crate) fn open_chunk(
         compression: header.compression.clone(),
         detail,
     };
-    let mut lost = None;
-    let records = match header.compression.as_str() {
-        "" => data.into_owned(),
-        "zstd" => match zstd::bulk::decompress(&data, size) {
-            Ok(records) => records,
-            Err(e) => {
-                let (prefix, error) = zstd_prefix(&data, size);
-                if prefix.is_empty() {
-                    return Err(failed(format!("{e} (declared {size} bytes)")));
-                }
-                lost = Some(LostTail {
-                    from: prefix.len() as u64,
-                    declared: size as u64,
-                    error,
-                });
-                prefix
-            }
-        },
-        "lz4" => {
-            let mut decoder = lz4::Decoder::new(&data[..]).map_err(|e| failed(e.to_string()))?;
-            let mut out = Vec::with_capacity(size);
-            (&mut decoder)
-                .take(size as u64 + 1)
-                .read_to_end(&mut out)
-                .map_err(|e| failed(e.to_string()))?;
-            out
-        }
-        other => return Err(failed(format!("unsupported compression {other:?}"))),
-    };
+    let (records, lost) = decompress(&header.compression, &data, size, &failed)?;
     if lost.is_none() {
         if records.len() != size {
             return Err(failed(format!(
@@ -160,6 +132,46 @@ pub(crate) fn open_chunk(
         end_time: header.message_end_time,
     };
     Ok((chunk, lost))
+}
+
+/// The records of a chunk compressed with `compression` (declared `size` bytes decompressed);
+/// a zstd stream damaged part-way gives what came before the damage and the lost tail.
+fn decompress(
+    compression: &str,
+    data: &[u8],
+    size: usize,
+    failed: impl Fn(String) -> IngestError,
+) -> Result<(Vec<u8>, Option<LostTail>)> {
+    let mut lost = None;
+    let records = match compression {
+        "" => data.to_vec(),
+        "zstd" => match zstd::bulk::decompress(data, size) {
+            Ok(records) => records,
+            Err(e) => {
+                let (prefix, error) = zstd_prefix(data, size);
+                if prefix.is_empty() {
+                    return Err(failed(format!("{e} (declared {size} bytes)")));
+                }
+                lost = Some(LostTail {
+                    from: prefix.len() as u64,
+                    declared: size as u64,
+                    error,
+                });
+                prefix
+            }
+        },
+        "lz4" => {
+            let mut decoder = lz4::Decoder::new(data).map_err(|e| failed(e.to_string()))?;
+            let mut out = Vec::with_capacity(size);
+            (&mut decoder)
+                .take(size as u64 + 1)
+                .read_to_end(&mut out)
+                .map_err(|e| failed(e.to_string()))?;
+            out
+        }
+        other => return Err(failed(format!("unsupported compression {other:?}"))),
+    };
+    Ok((records, lost))
 }
 
 /// What a zstd stream decompresses to before its first error (at most `size` bytes), and the

@@ -124,7 +124,9 @@ impl Default for Quaternion {
     }
 }
 
-/// `geometry_msgs/Pose`: position and orientation of a body in its header's frame.
+/// `geometry_msgs/Pose`: position and orientation of a body in its header's frame, as the
+/// wire carries them (the measured pose the reader makes of it is
+/// [`quadtwin_model::MeasuredPose`]).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct Pose {
     /// Body origin in the frame.

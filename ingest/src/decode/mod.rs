@@ -37,7 +37,9 @@ pub use ros2_msgs::NamedPoseLayout;
 /// Schema and message encoding of protobuf channels.
 pub const PROTOBUF_ENCODING: &str = "protobuf";
 
-/// One pose as a message carries it: not yet validated, normalised or converted.
+/// One pose as a message carries it: not yet validated, normalised or converted — the raw
+/// values (a quaternion of any norm, maybe NaN), so not a measured pose yet: the reader makes
+/// each admitted one the [`quadtwin_model::MeasuredPose`] of a [`crate::PoseMessage`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct DecodedPose {
     /// The schema's own name for the body, if it has one (`NamedPose.name`, `child_frame_id`).

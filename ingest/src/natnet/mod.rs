@@ -1,12 +1,14 @@
 //! OptiTrack NatNet (bitstreams 3.0 – 4.1): getting live poses from Motive.
 //!
-//! - [`codec`]: sans-IO [`parse`] / [`encode`] of every message (no sockets).
+//! - the sans-IO codec (no sockets): [`message`] (the message types), [`mod@parse`]
+//!   ([`parse()`]: one datagram into a [`Message`]), [`mod@encode`] ([`encode()`]: a [`Message`]
+//!   into one datagram), over `wire` (the bounds-checked byte reader and the writer).
 //! - [`session`]: the sans-IO client state machine ([`Session`]): handshake, model
 //!   definitions, keep-alive, reconnect, frame bookkeeping, poses in the Z-up world.
 //! - [`client`]: [`NatNetClient`], the thin tokio adapter that drives a [`Session`] with sockets.
 //! - [`server`]: [`EmulatorServer`], the network side of a Motive emulator, with packet faults.
 //!
-//! The protocol reference is `shared/natnet-protocol.md`.
+//! The protocol reference is `docs/natnet-protocol.md`.
 //!
 //! The session is plain data in, data out, so it runs without sockets:
 //!
@@ -55,19 +57,24 @@
 //! ```
 
 pub mod client;
-pub mod codec;
+pub mod encode;
+pub mod message;
+pub mod parse;
 pub mod server;
 pub mod session;
+mod wire;
 
 pub use crate::error::NatNetError;
 pub use client::{ClientConfig, NatNetClient, Transport};
-pub use codec::{
+pub use encode::{encode, try_encode};
+pub use message::{
     AnalogData, Asset, AssetDescription, AssetMarkerDescription, CameraDescription, ConnectRequest,
     DataDescription, DeviceDescription, ForcePlateDescription, FrameOfData, FrameParams,
     LabeledMarker, MarkerSet, MarkerSetDescription, Message, ModelDefinitions, Response, RigidBody,
     RigidBodyDescription, RigidBodyMarkerDescription, ServerInfo, Skeleton, SkeletonDescription,
-    Version, encode, parse, try_encode,
+    Version,
 };
+pub use parse::parse;
 pub use server::{EmulatorServer, PacketFaults, ServerConfig, ServerStats, ServerTransport};
 pub use session::{
     ClientEvent, ClientStats, DecodeErrorCounts, LiveFrame, LivePose, Session, SessionConfig,

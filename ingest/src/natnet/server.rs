@@ -28,10 +28,12 @@ use socket2::{Domain, Protocol, Socket, Type};
 use tokio::net::UdpSocket;
 use tokio::task::JoinHandle;
 
-use super::codec::{
+use super::encode::try_encode;
+use super::message::{
     FrameOfData, FrameParams, Message, ModelDefinitions, Response, RigidBodyDescription,
-    ServerInfo, Version, parse, try_encode,
+    ServerInfo, Version,
 };
+use super::parse::parse;
 use super::{DEFAULT_DATA_PORT, DEFAULT_MULTICAST_GROUP};
 use crate::error::{IngestError, Result};
 
@@ -456,42 +458,53 @@ fn answer(shared: &mut Shared, from: SocketAddr, datagram: &[u8]) -> Option<Mess
             shared.clients.retain(|c| c.addr != from);
             None
         }
-        Message::Request(text) => {
-            let (command, arg) = match text.split_once(',') {
-                Some((c, a)) => (c, Some(a)),
-                None => (text.as_str(), None),
-            };
-            let reply = match (command, arg) {
-                ("FrameRate", _) => Response::Value(shared.config.frame_rate_hz),
-                ("UnitsToMillimeters", _) => Response::Value(1000.0),
-                ("Bitstream", None) => Response::Text(format!("Bitstream,{client_version}")),
-                ("Bitstream", Some(arg)) => {
-                    let target = parse_bitstream_arg(arg).filter(|v| v.is_supported());
-                    let entry = shared.clients.iter_mut().find(|c| c.addr == from);
-                    match (target, entry) {
-                        (Some(v), Some(entry)) if unicast && server_version >= Version::V4_0 => {
-                            entry.version = v;
-                            Response::Status(0)
-                        }
-                        _ => Response::Status(1),
-                    }
-                }
-                ("TimelinePlay" | "TimelineStop" | "SubscribeToData" | "SubscribeByID", _) => {
-                    Response::Status(0)
-                }
-                _ => {
-                    shared.stats.unrecognized += 1;
-                    return Some(Message::UnrecognizedRequest);
-                }
-            };
-            Some(Message::Response(reply))
-        }
+        Message::Request(text) => Some(answer_request(shared, from, &text, client_version)),
         Message::RequestFrameOfData | Message::EchoRequest(_) => None,
         _ => {
             shared.stats.unrecognized += 1;
             Some(Message::UnrecognizedRequest)
         }
     }
+}
+
+/// The reply to a NAT_REQUEST command (`FrameRate`, `UnitsToMillimeters`, `Bitstream[,M.m]`,
+/// the timeline and subscription commands); an unknown command is unrecognized.
+fn answer_request(
+    shared: &mut Shared,
+    from: SocketAddr,
+    text: &str,
+    client_version: Version,
+) -> Message {
+    let unicast = matches!(shared.config.transport, ServerTransport::Unicast);
+    let server_version = shared.config.version;
+    let (command, arg) = match text.split_once(',') {
+        Some((c, a)) => (c, Some(a)),
+        None => (text, None),
+    };
+    let reply = match (command, arg) {
+        ("FrameRate", _) => Response::Value(shared.config.frame_rate_hz),
+        ("UnitsToMillimeters", _) => Response::Value(1000.0),
+        ("Bitstream", None) => Response::Text(format!("Bitstream,{client_version}")),
+        ("Bitstream", Some(arg)) => {
+            let target = parse_bitstream_arg(arg).filter(|v| v.is_supported());
+            let entry = shared.clients.iter_mut().find(|c| c.addr == from);
+            match (target, entry) {
+                (Some(v), Some(entry)) if unicast && server_version >= Version::V4_0 => {
+                    entry.version = v;
+                    Response::Status(0)
+                }
+                _ => Response::Status(1),
+            }
+        }
+        ("TimelinePlay" | "TimelineStop" | "SubscribeToData" | "SubscribeByID", _) => {
+            Response::Status(0)
+        }
+        _ => {
+            shared.stats.unrecognized += 1;
+            return Message::UnrecognizedRequest;
+        }
+    };
+    Message::Response(reply)
 }
 
 async fn serve_commands(socket: Arc<UdpSocket>, shared: Arc<Mutex<Shared>>) {

@@ -2,6 +2,7 @@
 //! unit quaternion, the body's clock), named, converted to the Z-up world and put in time
 //! order — or skipped, counted in the report with why.
 
+use std::borrow::Cow;
 use std::sync::Arc;
 
 use mcap::records::MessageHeader;
@@ -14,14 +15,30 @@ use super::{
     QUATERNION_NORM_TOLERANCE, ReadItem, ReferenceMessage, TimeSource,
 };
 use crate::bag::Compression;
-use crate::decode::PoseRef;
-use crate::decode::attitude::AttitudeValue;
+use crate::decode::attitude::{AttitudeSchema, AttitudeValue};
+use crate::decode::reference::ReferenceSchema;
+use crate::decode::{PoseRef, PoseSchema};
 use crate::discovery::{PoseOrigin, body_name};
 use crate::frame_convention::to_z_up;
 use crate::onboard::OnboardChannel;
 use crate::reorder::Admit;
 use crate::report::{ClockJump, SkipReason, TopicReport};
 use crate::time::Nanos;
+
+/// What a channel's messages are decoded as (at most one is set).
+struct Decoders {
+    pose: Option<PoseSchema>,
+    onboard: Option<(AttitudeSchema, OnboardChannel)>,
+    reference: Option<ReferenceSchema>,
+}
+
+/// Where a message is: its topic, log time and file offset (for the report).
+#[derive(Clone, Copy)]
+struct At<'a> {
+    topic: &'a Arc<str>,
+    log_time: Nanos,
+    offset: u64,
+}
 
 impl Core {
     pub(super) fn message(&mut self, header: &MessageHeader, data: &[u8], offset: u64) {
@@ -40,10 +57,11 @@ impl Core {
             return;
         };
         let topic = channel.topic.clone();
-        let decoder = channel.decoder;
-        let onboard = channel.onboard.clone();
-        let reference = channel.reference;
-        let decoded_here = decoder.is_some() || onboard.is_some() || reference.is_some();
+        let decoders = Decoders {
+            pose: channel.decoder,
+            onboard: channel.onboard.clone(),
+            reference: channel.reference,
+        };
         // Looked up before inserting: no allocation per message for a known topic.
         match self.report.topics.get_mut(&*topic) {
             Some(topic_report) => topic_report.messages += 1,
@@ -58,76 +76,83 @@ impl Core {
                 );
             }
         }
-        let decompressed;
-        let data = match self.options.message_compression {
-            Compression::None => data,
-            _ if !decoded_here => data,
+        let at = At {
+            topic: &topic,
+            log_time,
+            offset,
+        };
+        if let Some(data) = self.plain(data, &decoders, &at) {
+            self.decode(header.channel_id, decoders, &data, &at);
+        }
+    }
+
+    /// The message's bytes, decompressed if the bag compressed each message and the channel is
+    /// decoded; `None` (counted) when they do not decompress.
+    fn plain<'d>(
+        &mut self,
+        data: &'d [u8],
+        decoders: &Decoders,
+        at: &At<'_>,
+    ) -> Option<Cow<'d, [u8]>> {
+        let decoded_here =
+            decoders.pose.is_some() || decoders.onboard.is_some() || decoders.reference.is_some();
+        match self.options.message_compression {
+            Compression::None => Some(Cow::Borrowed(data)),
+            _ if !decoded_here => Some(Cow::Borrowed(data)),
             compression => match compression.decompress(data, self.options.max_record_bytes) {
-                Ok(plain) => {
-                    decompressed = plain;
-                    &decompressed[..]
-                }
+                Ok(plain) => Some(Cow::Owned(plain)),
                 Err(error) => {
-                    let schema = channel_schema(decoder, onboard.as_ref(), reference);
-                    self.decode_failed(schema, data, &error, &topic, log_time, offset);
-                    return;
+                    let schema = channel_schema(
+                        decoders.pose,
+                        decoders.onboard.as_ref(),
+                        decoders.reference,
+                    );
+                    self.decode_failed(schema, data, &error, at.topic, at.log_time, at.offset);
+                    None
                 }
             },
-        };
-        if let Some(schema) = reference {
+        }
+    }
+
+    /// Decodes one message by its channel's decoder and admits what it holds.
+    fn decode(&mut self, channel_id: u16, decoders: Decoders, data: &[u8], at: &At<'_>) {
+        let At {
+            topic,
+            log_time,
+            offset,
+        } = *at;
+        if let Some(schema) = decoders.reference {
             match schema.decode(data) {
-                Ok(sample) => self.admit_reference(&topic, log_time, sample, offset),
+                Ok(sample) => self.admit_reference(topic, log_time, sample, offset),
                 Err(error) => {
-                    self.decode_failed(
-                        schema.schema_name(),
-                        data,
-                        &error,
-                        &topic,
-                        log_time,
-                        offset,
-                    );
+                    self.decode_failed(schema.schema_name(), data, &error, topic, log_time, offset);
                 }
             }
             return;
         }
-        if let Some((schema, onboard)) = onboard {
+        if let Some((schema, onboard)) = decoders.onboard {
             match schema.decode(data) {
-                Ok(sample) => self.admit_onboard(&topic, onboard, log_time, sample, offset),
+                Ok(sample) => self.admit_onboard(topic, onboard, log_time, sample, offset),
                 Err(error) => {
-                    self.decode_failed(
-                        schema.schema_name(),
-                        data,
-                        &error,
-                        &topic,
-                        log_time,
-                        offset,
-                    );
+                    self.decode_failed(schema.schema_name(), data, &error, topic, log_time, offset);
                 }
             }
             return;
         }
-        let Some(decoder) = decoder else {
-            if let Some(ignored) = self.report.ignored_channels.get_mut(&*topic) {
+        let Some(decoder) = decoders.pose else {
+            if let Some(ignored) = self.report.ignored_channels.get_mut(&**topic) {
                 ignored.messages += 1;
             }
             return;
         };
-        let channel_id = header.channel_id;
         match decoder.decode(data) {
             Ok(poses) => {
                 for pose in &poses {
-                    self.admit(channel_id, &topic, log_time, pose.view(), offset);
+                    self.admit(channel_id, topic, log_time, pose.view(), offset);
                 }
             }
             Err(error) => {
-                self.decode_failed(
-                    decoder.schema_name(),
-                    data,
-                    &error,
-                    &topic,
-                    log_time,
-                    offset,
-                );
+                self.decode_failed(decoder.schema_name(), data, &error, topic, log_time, offset);
             }
         }
     }
@@ -172,90 +197,29 @@ impl Core {
         let skip = |core: &mut Self, reason, detail| {
             core.skip(reason, topic, Some(log_time), offset, detail);
         };
-
-        let p = pose.position_m;
-        let q = pose.orientation;
-        let finite = p.iter().chain(q.coords.iter()).all(|c| c.is_finite());
-        if !finite {
-            let detail = format!(
-                "position ({}, {}, {}), quaternion (w {}, x {}, y {}, z {})",
-                p.x, p.y, p.z, q.w, q.i, q.j, q.k
-            );
-            return skip(self, SkipReason::NanPose, detail);
-        }
-        let norm = q.norm();
-        if norm == 0.0 || (norm - 1.0).abs() > QUATERNION_NORM_TOLERANCE {
-            let detail = format!(
-                "|q| = {norm} (w {}, x {}, y {}, z {}); accepted within {QUATERNION_NORM_TOLERANCE} of 1",
-                q.w, q.i, q.j, q.k
-            );
-            return skip(self, SkipReason::NonUnitQuaternion, detail);
-        }
-        if (norm - 1.0).abs() > NORM_ROUND_OFF {
-            self.report.renormalized_quaternions += 1;
-        }
-        let (position_in_world_m, world_from_body) =
-            to_z_up(self.options.up_axis, p, UnitQuaternion::new_normalize(q));
-
+        let measured = match self.measured(&pose) {
+            Ok(measured) => measured,
+            Err((reason, detail)) => return skip(self, reason, detail),
+        };
         let time = self.order_time(log_time, pose.stamp);
-        let last = self
-            .channels
-            .get(&channel_id)
-            .and_then(|c| c.last_body.as_ref())
-            .filter(|last| last.names(&pose));
         let NamedBody {
             body,
             body_id,
             frame_id,
-        } = match last {
-            Some(last) => last.named.clone(),
-            None => {
-                let named = match self.name_body(topic, &pose, time) {
-                    Ok(named) => named,
-                    Err(detail) => return skip(self, SkipReason::TooManyBodies, detail),
-                };
-                if let Some(channel) = self.channels.get_mut(&channel_id) {
-                    channel.last_body = Some(LastBody {
-                        name: pose.name.map(str::to_owned),
-                        array_index: pose.array_index,
-                        named: named.clone(),
-                    });
-                }
-                named
-            }
+        } = match self.channel_body(channel_id, topic, &pose, time) {
+            Ok(named) => named,
+            Err(detail) => return skip(self, SkipReason::TooManyBodies, detail),
         };
-
-        // The body's own clock.
-        let window = self.options.reorder_window_ns;
-        let before = std::mem::replace(&mut self.body_clocks[body_id as usize], time.0);
-        let backward = time.0.saturating_add(window) < before;
-        let forward = time.0 > before.saturating_add(CLOCK_GAP_NS);
-        if backward || forward {
-            self.report.clock_jump(ClockJump {
-                topic: topic.to_string(),
-                body: body.to_string(),
-                file_offset: Some(offset),
-                log_time,
-                before: Nanos(before),
-                after: time,
-            });
-        }
-        if backward {
-            let detail = format!(
-                "{body}: time went back from {before} ns to {} ns ({} ns, window {window} ns)",
-                time.0,
-                before - time.0
-            );
+        if let Err(detail) = self.body_clock(topic, &body, body_id, time, log_time, offset) {
             return skip(self, SkipReason::ClockJump, detail);
         }
-
         let message = PoseMessage {
             topic: topic.clone(),
             body,
             log_time,
             stamp: pose.stamp,
             frame_id,
-            pose: MeasuredPose::new(position_in_world_m, world_from_body),
+            pose: measured,
         };
         self.buffer(
             time,
@@ -265,6 +229,100 @@ impl Core {
             log_time,
             offset,
         );
+    }
+
+    /// The measured pose of a decoded one: finite, its quaternion of unit norm within
+    /// [`QUATERNION_NORM_TOLERANCE`] (renormalised, counted past round-off), in the Z-up world;
+    /// else why it is skipped.
+    fn measured(&mut self, pose: &PoseRef<'_>) -> Result<MeasuredPose, (SkipReason, String)> {
+        let p = pose.position_m;
+        let q = pose.orientation;
+        let finite = p.iter().chain(q.coords.iter()).all(|c| c.is_finite());
+        if !finite {
+            let detail = format!(
+                "position ({}, {}, {}), quaternion (w {}, x {}, y {}, z {})",
+                p.x, p.y, p.z, q.w, q.i, q.j, q.k
+            );
+            return Err((SkipReason::NanPose, detail));
+        }
+        let norm = q.norm();
+        if norm == 0.0 || (norm - 1.0).abs() > QUATERNION_NORM_TOLERANCE {
+            let detail = format!(
+                "|q| = {norm} (w {}, x {}, y {}, z {}); accepted within {QUATERNION_NORM_TOLERANCE} of 1",
+                q.w, q.i, q.j, q.k
+            );
+            return Err((SkipReason::NonUnitQuaternion, detail));
+        }
+        if (norm - 1.0).abs() > NORM_ROUND_OFF {
+            self.report.renormalized_quaternions += 1;
+        }
+        let (position_in_world_m, world_from_body) =
+            to_z_up(self.options.up_axis, p, UnitQuaternion::new_normalize(q));
+        Ok(MeasuredPose::new(position_in_world_m, world_from_body))
+    }
+
+    /// The body of `pose` on channel `channel_id`: the channel's last one when the pose is named
+    /// as its last pose was, else named afresh (and remembered); `Err` past [`MAX_BODIES`].
+    fn channel_body(
+        &mut self,
+        channel_id: u16,
+        topic: &str,
+        pose: &PoseRef<'_>,
+        time: Nanos,
+    ) -> Result<NamedBody, String> {
+        let last = self
+            .channels
+            .get(&channel_id)
+            .and_then(|c| c.last_body.as_ref())
+            .filter(|last| last.names(pose));
+        if let Some(last) = last {
+            return Ok(last.named.clone());
+        }
+        let named = self.name_body(topic, pose, time)?;
+        if let Some(channel) = self.channels.get_mut(&channel_id) {
+            channel.last_body = Some(LastBody {
+                name: pose.name.map(str::to_owned),
+                array_index: pose.array_index,
+                named: named.clone(),
+            });
+        }
+        Ok(named)
+    }
+
+    /// Moves the body's own clock to `time`, reporting a jump back by more than the reorder
+    /// window or forward by more than [`CLOCK_GAP_NS`]; `Err` (the pose is skipped) for a jump
+    /// back.
+    fn body_clock(
+        &mut self,
+        topic: &str,
+        body: &str,
+        body_id: u32,
+        time: Nanos,
+        log_time: Nanos,
+        offset: u64,
+    ) -> Result<(), String> {
+        let window = self.options.reorder_window_ns;
+        let before = std::mem::replace(&mut self.body_clocks[body_id as usize], time.0);
+        let backward = time.0.saturating_add(window) < before;
+        let forward = time.0 > before.saturating_add(CLOCK_GAP_NS);
+        if backward || forward {
+            self.report.clock_jump(ClockJump {
+                topic: topic.to_owned(),
+                body: body.to_owned(),
+                file_offset: Some(offset),
+                log_time,
+                before: Nanos(before),
+                after: time,
+            });
+        }
+        if backward {
+            return Err(format!(
+                "{body}: time went back from {before} ns to {} ns ({} ns, window {window} ns)",
+                time.0,
+                before - time.0
+            ));
+        }
+        Ok(())
     }
 
     /// Names the body of `pose` on `topic` (a first pose at `time` starts its clock): its name,

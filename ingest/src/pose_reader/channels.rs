@@ -163,56 +163,8 @@ impl Core {
             };
             return (schema_name, schema_encoding, found);
         }
-        let mapped = self.options.onboard.get(&channel.topic);
-        let onboard = mapped
-            .cloned()
-            .or_else(|| conventional_channel(&channel.topic));
-        if let Some(onboard) = onboard {
-            match AttitudeSchema::identify(
-                &schema_name,
-                &schema_encoding,
-                &channel.message_encoding,
-            ) {
-                Some(Ok(AttitudeSchema::Imu)) if onboard.kind == OnboardKind::Setpoint => {
-                    let why = format!(
-                        "{schema_name} on the onboard set-point channel of {}: an IMU message \
-                         carries an estimate (QuaternionStamped or Vector3Stamped for a set-point)",
-                        onboard.drone
-                    );
-                    return (
-                        schema_name,
-                        schema_encoding,
-                        Found::Other(SchemaMatch::Unknown(why)),
-                    );
-                }
-                Some(Ok(schema)) => {
-                    return (
-                        schema_name,
-                        schema_encoding,
-                        Found::Onboard(schema, onboard),
-                    );
-                }
-                Some(Err(why)) => {
-                    return (
-                        schema_name,
-                        schema_encoding,
-                        Found::Other(SchemaMatch::Unknown(why)),
-                    );
-                }
-                None if mapped.is_some() => {
-                    let why = format!(
-                        "{schema_name:?} on the onboard {} channel of {} is not an attitude \
-                         schema (QuaternionStamped, Vector3Stamped, Imu)",
-                        onboard.kind, onboard.drone
-                    );
-                    return (
-                        schema_name,
-                        schema_encoding,
-                        Found::Other(SchemaMatch::Unknown(why)),
-                    );
-                }
-                None => {}
-            }
+        if let Some(found) = self.identify_onboard(channel, &schema_name, &schema_encoding) {
+            return (schema_name, schema_encoding, found);
         }
         if channel.topic == TF_STATIC_TOPIC {
             return (
@@ -228,6 +180,39 @@ impl Core {
             schema_data,
         );
         (schema_name, schema_encoding, Found::Other(found))
+    }
+
+    /// What an onboard channel (mapped by the options, or by the topic convention) carries:
+    /// its attitude schema, or why not; `None` when the channel is no onboard channel (or a
+    /// conventional topic of a schema that is not an attitude).
+    fn identify_onboard(
+        &self,
+        channel: &mcap::records::Channel,
+        schema_name: &str,
+        schema_encoding: &str,
+    ) -> Option<Found> {
+        let mapped = self.options.onboard.get(&channel.topic);
+        let onboard = mapped
+            .cloned()
+            .or_else(|| conventional_channel(&channel.topic))?;
+        let unknown = |why: String| Some(Found::Other(SchemaMatch::Unknown(why)));
+        match AttitudeSchema::identify(schema_name, schema_encoding, &channel.message_encoding) {
+            Some(Ok(AttitudeSchema::Imu)) if onboard.kind == OnboardKind::Setpoint => {
+                unknown(format!(
+                    "{schema_name} on the onboard set-point channel of {}: an IMU message \
+                 carries an estimate (QuaternionStamped or Vector3Stamped for a set-point)",
+                    onboard.drone
+                ))
+            }
+            Some(Ok(schema)) => Some(Found::Onboard(schema, onboard)),
+            Some(Err(why)) => unknown(why),
+            None if mapped.is_some() => unknown(format!(
+                "{schema_name:?} on the onboard {} channel of {} is not an attitude \
+                 schema (QuaternionStamped, Vector3Stamped, Imu)",
+                onboard.kind, onboard.drone
+            )),
+            None => None,
+        }
     }
 }
 

@@ -4,7 +4,7 @@ use quadtwin_ingest::natnet::*;
 
 use crate::common::*;
 
-/// `shared/natnet-protocol.md` §9, verbatim.
+/// `docs/natnet-protocol.md` §9, verbatim.
 const WORKED_EXAMPLE_4_1: &str = "
 07 00 c6 00 d2 04 00 00 00 00 00 00 00 00 00 00
 00 00 00 00 00 00 00 00 02 00 00 00 4c 00 00 00
@@ -57,6 +57,26 @@ fn worked_example_4_1_is_byte_exact() {
     assert!(frame.rigid_bodies[0].tracking_valid);
     assert!(!frame.rigid_bodies[1].tracking_valid);
     assert!(!frame.params.models_changed() && !frame.params.recording());
+}
+
+/// The bytes of the worked example as the committed protocol notes print them (§9's hex dump,
+/// offsets dropped): the test's copy and the document the code cites are the same frame.
+#[test]
+fn worked_example_4_1_is_the_protocol_notes_section_9() {
+    let path = quadtwin_test_support::workspace_root().join("docs/natnet-protocol.md");
+    let notes = std::fs::read_to_string(&path).unwrap();
+    let section = notes
+        .split("\n## 9.")
+        .nth(1)
+        .and_then(|s| s.split("\n## 10.").next())
+        .unwrap_or_else(|| panic!("{}: no section 9", path.display()));
+    let dump = section.split("```").nth(1).expect("§9's hex dump");
+    let from_notes: Vec<u8> = dump
+        .lines()
+        .flat_map(|line| line.split_whitespace().skip(1))
+        .map(|b| u8::from_str_radix(b, 16).unwrap())
+        .collect();
+    assert_eq!(from_notes, hex(WORKED_EXAMPLE_4_1));
 }
 
 #[test]

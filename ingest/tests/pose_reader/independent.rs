@@ -18,7 +18,7 @@ use serde_json::Value;
 use crate::common::assert_sorted;
 
 /// Runs `scripts/pytools/<script> OUT.mcap`; returns the file and the manifest's poses.
-fn fixture(script: &str, dir: &Path) -> (PathBuf, Vec<Value>) {
+pub fn fixture(script: &str, dir: &Path) -> (PathBuf, Vec<Value>) {
     let (path, manifest) = fixture_manifest(script, dir);
     (path, manifest["poses"].as_array().unwrap().clone())
 }

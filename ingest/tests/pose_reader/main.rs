@@ -8,6 +8,8 @@ mod bad_input;
 mod common;
 /// Damaged copies of the bundled sample, against the official reader's recovery.
 mod corruption;
+/// Snapshots of the decoded poses of the bundled sample and the fixtures (insta).
+mod decoded;
 /// Pseudo-random and mutated files never panic.
 mod fuzz;
 /// Fixtures written by the official Python encoders (needs scripts/setup-test-tools.sh).
