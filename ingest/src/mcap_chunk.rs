@@ -104,7 +104,7 @@ pub(crate) fn open_chunk(
         compression: header.compression.clone(),
         detail,
     };
-    let (records, lost) = decompress(&header.compression, &data, size, &failed)?;
+    let (records, lost) = decompress(&header.compression, &data, size, failed)?;
     if lost.is_none() {
         if records.len() != size {
             return Err(failed(format!(

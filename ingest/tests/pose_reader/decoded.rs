@@ -57,20 +57,25 @@ fn bundled_sample_first_poses() {
     insta::assert_snapshot!("paper_circle", table(&poses, reader.report(), 3));
 }
 
+/// The first two poses of each topic of the fixture `script` writes.
+fn fixture_table(script: &str) -> String {
+    let dir = tempfile::tempdir().unwrap();
+    let (path, _) = fixture(script, dir.path());
+    let (poses, report) = read(&path);
+    table(&poses, &report, 2)
+}
+
 #[test]
 fn ros2_fixture_of_the_official_python_writer() {
-    let dir = tempfile::tempdir().unwrap();
-    let (path, _) = fixture("write_ros2_fixture.py", dir.path());
-    let (poses, report) = read(&path);
-    insta::assert_snapshot!("ros2_fixture", table(&poses, &report, 2));
+    insta::assert_snapshot!("ros2_fixture", fixture_table("write_ros2_fixture.py"));
 }
 
 #[test]
 fn foxglove_fixture_in_protobuf_and_json() {
-    let dir = tempfile::tempdir().unwrap();
-    let (path, _) = fixture("write_foxglove_fixture.py", dir.path());
-    let (poses, report) = read(&path);
-    insta::assert_snapshot!("foxglove_fixture", table(&poses, &report, 2));
+    insta::assert_snapshot!(
+        "foxglove_fixture",
+        fixture_table("write_foxglove_fixture.py")
+    );
 }
 
 #[test]
