@@ -57,7 +57,10 @@ fuzz_target!(|data: &[u8]| {
             let mut poses = 0u64;
             while let Ok(Some(pose)) = reader.next_pose() {
                 // The reader's contract: only finite positions and unit attitudes come out.
-                assert!(pose.pose.position_in_world_m.iter().all(|c| c.is_finite()), "{pose:?}");
+                assert!(
+                    pose.pose.position_in_world_m.iter().all(|c| c.is_finite()),
+                    "{pose:?}"
+                );
                 let norm = pose.pose.world_from_body.quaternion().norm();
                 assert!((norm - 1.0).abs() < 1e-9, "{pose:?}: |q| = {norm}");
                 poses += 1;
