@@ -36,8 +36,8 @@ use crate::control::{AxisController, TABLE_I};
 use crate::error::ModelError;
 use crate::scenario::{
     AltitudeConfig, AttitudeConfig, ControllerConfig, DroneConfig, EstimatorConfig,
-    FeedForwardConfig, FormationConfig, MocapConfig, ReferenceConfig, Scenario, ScenarioConfig,
-    SimConfig, VehicleConfig,
+    FeedForwardConfig, FeedForwardSource, FormationConfig, MocapConfig, ReferenceConfig, Scenario,
+    ScenarioConfig, SimConfig, VehicleConfig,
 };
 use crate::sim::Simulation;
 
@@ -99,7 +99,6 @@ pub fn aggregation_scenario(controller: AxisController) -> Result<Scenario, Mode
                 START_CENTRE_M[1] + START_SCALE * d[1],
                 altitude.target_m,
             ]),
-            source: None,
         })
         .collect();
     let edge = |a: usize, b: usize| [names[a].to_owned(), names[b].to_owned()];
@@ -116,7 +115,7 @@ pub fn aggregation_scenario(controller: AxisController) -> Result<Scenario, Mode
         controller: ControllerConfig {
             preset: Some(TABLE_I[0].name.into()),
             feed_forward: FeedForwardConfig {
-                source: "zero".into(),
+                source: FeedForwardSource::Zero,
                 lowpass_cutoff_hz: None,
             },
             ..ControllerConfig::default()
@@ -127,7 +126,7 @@ pub fn aggregation_scenario(controller: AxisController) -> Result<Scenario, Mode
             gravity_m_s2: 10.0,
             ..VehicleConfig::default()
         },
-        reference: ReferenceConfig::fixed(REFERENCE_POINT_M),
+        reference: Some(ReferenceConfig::fixed(REFERENCE_POINT_M)),
         estimator: EstimatorConfig::default(),
         sim: SimConfig {
             duration_s: DURATION_S,
@@ -140,7 +139,6 @@ pub fn aggregation_scenario(controller: AxisController) -> Result<Scenario, Mode
         },
         faults: Vec::new(),
         drone: Default::default(),
-        twin: Default::default(),
     };
     let mut scenario = config.validate()?;
     scenario.controller = controller;

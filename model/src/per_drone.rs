@@ -197,12 +197,17 @@ mod tests {
 
     const BASE: &str = include_str!("../../data/formation/paper-circle.toml");
 
+    /// The formation file with `extra`, without the twin's own section.
+    fn parse(extra: &str) -> Result<crate::scenario::Scenario, crate::ModelError> {
+        ScenarioConfig::from_toml_without(&format!("{BASE}{extra}"), &["twin"])?.validate()
+    }
+
     #[test]
     fn a_drone_flies_its_own_values_over_the_fleets() {
-        let text = format!(
-            "{BASE}[drone.uav2.attitude]\nk1 = [2.0, 2.5, 1.0]\n[drone.uav2.vehicle]\nmass_kg = 0.5\n"
-        );
-        let s = ScenarioConfig::parse_scenario(&text).unwrap();
+        let s = parse(
+            "[drone.uav2.attitude]\nk1 = [2.0, 2.5, 1.0]\n[drone.uav2.vehicle]\nmass_kg = 0.5\n",
+        )
+        .unwrap();
         let (a, b) = (s.drone_model(0), s.drone_model(1));
         assert_eq!(a.attitude, s.attitude);
         assert_eq!(a.vehicle, s.vehicle);
@@ -214,20 +219,17 @@ mod tests {
 
     #[test]
     fn bad_own_values_are_errors_naming_the_drone_and_key() {
-        let unknown = format!("{BASE}[drone.uav9.attitude]\nk1 = [2.0, 2.5, 1.0]\n");
-        let err = ScenarioConfig::parse_scenario(&unknown)
-            .unwrap_err()
-            .to_string();
+        let err = parse("[drone.uav9.attitude]\nk1 = [2.0, 2.5, 1.0]\n").unwrap_err();
+        let err = err.to_string();
         assert!(
             err.contains("drone.uav9") && err.contains("unknown drone"),
             "{err}"
         );
-        let negative = format!("{BASE}[drone.uav2.vehicle]\nmass_kg = -1.0\n");
-        let err = ScenarioConfig::parse_scenario(&negative)
-            .unwrap_err()
-            .to_string();
-        assert!(err.contains("drone.uav2.vehicle.mass_kg"), "{err}");
-        let typo = format!("{BASE}[drone.uav2.vehicle]\nmas_kg = 1.0\n");
-        assert!(ScenarioConfig::parse_scenario(&typo).is_err());
+        let err = parse("[drone.uav2.vehicle]\nmass_kg = -1.0\n").unwrap_err();
+        assert!(
+            err.to_string().contains("drone.uav2.vehicle.mass_kg"),
+            "{err}"
+        );
+        assert!(parse("[drone.uav2.vehicle]\nmas_kg = 1.0\n").is_err());
     }
 }

@@ -16,14 +16,15 @@ use std::collections::VecDeque;
 use nalgebra::{Matrix3, Vector2, Vector3};
 
 use crate::altitude::thrust_with_tilt;
-use crate::attitude::{DesiredAttitudeFilter, EulerTrig, euler_zyx, torque_with, virtual_input};
+use crate::attitude::{DesiredAttitudeFilter, attitude_loop_step, euler_zyx};
 use crate::dynamics::{BodyState, Wrench, motor_loss_disturbance, step_with_inverse};
 use crate::error::ModelError;
 use crate::faults::FaultKind;
 use crate::formation::{PlanarState, formation_error, tracking_error};
-use crate::mocap::{MocapEmulator, MocapSample, Pose};
-use crate::onboard::OuterLoops;
+use crate::mocap::{MocapEmulator, MocapSample};
+use crate::outer_loops::OuterLoops;
 use crate::per_drone::DroneModel;
+use crate::pose::MeasuredPose;
 use crate::scenario::Scenario;
 
 /// One mocap frame as captured, with when it reaches the drones.
@@ -229,12 +230,9 @@ impl Simulation {
                 ..*b
             })
             .collect();
-        let poses: Vec<Pose> = interpolated
+        let poses: Vec<MeasuredPose> = interpolated
             .iter()
-            .map(|b| Pose {
-                position_m: b.position_m,
-                world_from_body: b.world_from_body,
-            })
+            .map(|b| MeasuredPose::new(b.position_m.into(), b.world_from_body))
             .collect();
         let samples = self.mocap.capture(capture_t, &poses);
         let frame = MocapFrame {
@@ -283,7 +281,8 @@ impl Simulation {
     fn control_round(&mut self, frame: &MocapFrame, t: f64) {
         for (j, sample) in frame.samples.iter().enumerate() {
             if let Some(pose) = sample.pose {
-                self.outer.measure(j, frame.capture_time_s, pose.position_m);
+                self.outer
+                    .measure(j, frame.capture_time_s, pose.position_in_world_m);
             }
         }
         let now: Vec<Broadcast> = (0..self.outer.len())
@@ -367,12 +366,16 @@ impl Simulation {
                     _ => {}
                 }
             }
-            let trig = EulerTrig::from_attitude(&body.world_from_body);
-            let rpy_rate = trig.euler_rate(&body.rate_in_body_rad_s);
-            let desired = self.attitude_filters[i].update(&outer.desired_rpy_rad, self.dt_s);
-            let tau_bar = virtual_input(&own.attitude, &trig.rpy, &rpy_rate, &desired);
-            wrench.torque_command_in_body_nm = torque_effectiveness
-                * torque_with(&own.vehicle.inertia_kg_m2, &trig, &rpy_rate, &tau_bar);
+            let (torque_in_body_nm, trig) = attitude_loop_step(
+                &own.attitude,
+                &own.vehicle.inertia_kg_m2,
+                &mut self.attitude_filters[i],
+                &body.world_from_body,
+                &body.rate_in_body_rad_s,
+                &outer.desired_rpy_rad,
+                self.dt_s,
+            );
+            wrench.torque_command_in_body_nm = torque_effectiveness * torque_in_body_nm;
             wrench.thrust_command_n = thrust_with_tilt(
                 own.vehicle.mass_kg,
                 own.vehicle.gravity_m_s2,

@@ -37,7 +37,11 @@ use sha2::{Digest, Sha256};
 const PAPER_CIRCLE: &str = include_str!("../../data/formation/paper-circle.toml");
 
 fn paper_circle() -> Scenario {
-    ScenarioConfig::parse_scenario(PAPER_CIRCLE).unwrap()
+    // The file's `[twin]` section is the twin's (its reading of recordings), not the model's.
+    ScenarioConfig::from_toml_without(PAPER_CIRCLE, &["twin"])
+        .unwrap()
+        .validate()
+        .unwrap()
 }
 
 fn fly(scenario: Scenario) -> Vec<SimFrame> {
@@ -268,7 +272,7 @@ fn digest(frames: &[SimFrame]) -> String {
         for sample in &frame.mocap.samples {
             match sample.pose {
                 Some(pose) => {
-                    pose.position_m.iter().for_each(|&x| put(x));
+                    pose.position_in_world_m.iter().for_each(|&x| put(x));
                     pose.world_from_body.coords.iter().for_each(|&x| put(x));
                 }
                 None => put(f64::from_bits(u64::MAX)),
@@ -466,7 +470,7 @@ fn displaced_drone_shows_a_formation_error() {
 /// bit.
 #[test]
 fn round_as_broadcast_equals_a_round_with_a_no_op_patch() {
-    use quadtwin_model::onboard::OuterLoops;
+    use quadtwin_model::outer_loops::OuterLoops;
     let scenario = paper_circle();
     let mut patched = OuterLoops::new(&scenario).unwrap();
     let mut plain = OuterLoops::new(&scenario).unwrap();
@@ -474,8 +478,8 @@ fn round_as_broadcast_equals_a_round_with_a_no_op_patch() {
         let t = f64::from(k) / 240.0;
         for (i, d) in scenario.drones.iter().enumerate() {
             let wobble = Vector3::new((3.0 * t + i as f64).sin(), (2.0 * t).cos(), 0.01 * t);
-            patched.measure(i, t, d.initial_position_m + wobble);
-            plain.measure(i, t, d.initial_position_m + wobble);
+            patched.measure(i, t, (d.initial_position_m + wobble).into());
+            plain.measure(i, t, (d.initial_position_m + wobble).into());
         }
         let reference = scenario.reference.sample(t);
         patched.round_with_reference(t, &reference, &mut |_, _, _| {});

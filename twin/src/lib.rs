@@ -8,7 +8,10 @@
 //! - [`diagnosis`]: what each deviation is (fault hypotheses fitted over the event).
 //! - [`check`]: the formation report of `quadtwin check` (G, eigenvalues, Proposition 5).
 //! - [`twin_config`]: the twin's formation config (`--config`, default the paper's circle).
+//! - [`twin_section`]: the twin's own keys of a config file (`[twin]`, a drone's `source`, a
+//!   recorded reference), taken out before the model reads the rest.
 //! - [`engine`]: the lockstep twin, its detectors and its output types.
+//! - [`error`]: [`TwinError`], the one error type of the library, by kind (input or output).
 //! - [`replay`]: a recording through the twin into the sinks; [`align`]: its
 //!   `reference.start = "auto"`.
 //! - [`flight_input`]: the flight's files opened for the replay, the configured drones without
@@ -29,6 +32,7 @@ pub mod check;
 pub mod diagnosis;
 pub mod emulator;
 pub mod engine;
+pub mod error;
 pub mod flight_input;
 pub mod html_report;
 pub mod input_status;
@@ -43,3 +47,5 @@ pub mod rerun_sink;
 pub mod scenario_file;
 pub mod trajectory_file;
 pub mod twin_config;
+pub mod twin_section;
+pub use error::TwinError;
