@@ -9,6 +9,8 @@
 //! - [`check`]: the formation report of `quadtwin check` (G, eigenvalues, Proposition 5).
 //! - [`twin_config`]: the twin's formation config (`--config`, default the paper's circle).
 //! - [`engine`]: the lockstep twin, its detectors and its output types.
+//! - [`frames`]: the frame pipeline of replay and live: poses onto drones, into frames,
+//!   through the twin, out to the sinks.
 //! - [`replay`]: a recording through the twin into the sinks; [`align`]: its
 //!   `reference.start = "auto"`.
 //! - [`flight_input`]: the flight's files opened for the replay, the configured drones without
@@ -30,6 +32,7 @@ pub mod diagnosis;
 pub mod emulator;
 pub mod engine;
 pub mod flight_input;
+pub mod frames;
 pub mod html_report;
 pub mod input_status;
 pub mod least_squares;

@@ -1,94 +1,26 @@
 //! `quadtwin replay`: a recording, read as a stream of frames, through the lockstep twin into
 //! the sinks.
 
-use std::collections::{BTreeMap, HashMap};
-use std::sync::Arc;
+use std::borrow::Cow;
+use std::collections::BTreeMap;
+use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use quadtwin_ingest::{FlightSource, IngestReport, ReadItem, TimeSource};
+use quadtwin_ingest::{FlightSource, IngestReport};
 
-use crate::check::formation_report;
-use crate::diagnosis::sink::{Diagnoser, DiagnosisState};
-use crate::engine::{
-    Engine, MeasuredPose, OnboardSample, TwinEvent, TwinFrame, TwinSetup, TwinSink,
-};
+use crate::engine::TwinSink;
 use crate::flight_input;
+pub use crate::frames::Fanout;
+use crate::frames::grouping::{FrameGrouping, Placement};
+use crate::frames::{DroneIndex, FrameBuilder, FramePipeline};
 use crate::onboard::{OnboardMatcher, RawOnboard};
 use crate::twin_config::TwinConfig;
 
-mod frames;
+mod reading;
 
-use frames::{FrameGrouping, Placement};
-
-/// Poses the reading thread hands over at once, and batches it may have in flight: the
-/// decoding runs beside the twin, a bounded few thousand poses ahead.
-const POSE_BATCH: usize = 1024;
-const BATCHES_IN_FLIGHT: usize = 4;
-
-/// What the reading thread hands over, in stream order: names resolved there, so that no
-/// strings cross threads for the poses of configured drones (freeing another thread's
-/// allocations is slow).
-enum Incoming {
-    /// A pose of configured drone `drone` at `time_ns`.
-    Pose {
-        time_ns: u64,
-        drone: usize,
-        pose: MeasuredPose,
-    },
-    /// A pose of a body that is no configured drone.
-    Unknown { time_ns: u64, body: Arc<str> },
-    /// An onboard attitude sample of a configured drone.
-    Onboard(RawOnboard),
-    /// An onboard sample of a drone that is not configured (its name, for the count).
-    OnboardUnknown(String),
-    /// A sample of the recorded reference channel: time, (x, y) in m.
-    Reference {
-        time_ns: u64,
-        xy_m: nalgebra::Vector2<f64>,
-    },
-}
-
-/// Forwards everything to several sinks, in order.
-pub struct Fanout<'a>(pub Vec<&'a mut dyn TwinSink>);
-
-impl TwinSink for Fanout<'_> {
-    fn setup(&mut self, setup: &TwinSetup) -> anyhow::Result<()> {
-        self.0.iter_mut().try_for_each(|s| s.setup(setup))
-    }
-    fn frame(&mut self, frame: &TwinFrame) -> anyhow::Result<()> {
-        self.0.iter_mut().try_for_each(|s| s.frame(frame))
-    }
-    fn event(&mut self, event: &TwinEvent) -> anyhow::Result<()> {
-        self.0.iter_mut().try_for_each(|s| s.event(event))
-    }
-    fn finish(&mut self) -> anyhow::Result<()> {
-        self.0.iter_mut().try_for_each(|s| s.finish())
-    }
-    fn onboard(&mut self, sample: &OnboardSample) -> anyhow::Result<()> {
-        self.0.iter_mut().try_for_each(|s| s.onboard(sample))
-    }
-    fn aligned(&mut self, alignment: &crate::align::AlignmentReport) -> anyhow::Result<()> {
-        self.0.iter_mut().try_for_each(|s| s.aligned(alignment))
-    }
-
-    fn diagnosis(
-        &mut self,
-        event: &TwinEvent,
-        diagnosis: &crate::diagnosis::Diagnosis,
-    ) -> anyhow::Result<()> {
-        self.0
-            .iter_mut()
-            .try_for_each(|s| s.diagnosis(event, diagnosis))
-    }
-
-    fn monitor_note(&mut self, time_s: f64, text: &str, warning: bool) -> anyhow::Result<()> {
-        self.0
-            .iter_mut()
-            .try_for_each(|s| s.monitor_note(time_s, text, warning))
-    }
-}
+use reading::{BATCHES_IN_FLIGHT, Incoming};
 
 /// What a replay read and skipped.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -152,301 +84,312 @@ pub fn replay(
     } else {
         Vec::new()
     };
-    let reduced;
     let config = if missing.is_empty() {
-        config
+        Cow::Borrowed(config)
     } else {
-        reduced = flight_input::without_drones(config, &missing)
-            .with_context(|| format!("{label}: --allow-missing-drones"))?;
-        &reduced
+        Cow::Owned(
+            flight_input::without_drones(config, &missing)
+                .with_context(|| format!("{label}: --allow-missing-drones"))?,
+        )
     };
-    let progress = options.progress;
-    let mut diagnosis = DiagnosisState::new(&config.scenario, &config.params);
-    let mut diagnoser = Diagnoser {
-        inner: sink,
-        state: &mut diagnosis,
-    };
-    let sink: &mut dyn TwinSink = if options.skip_diagnosis {
-        diagnoser.inner
-    } else {
-        &mut diagnoser
-    };
-    let mut matcher = OnboardMatcher::new(sink, config.params.latency_s);
-    // Hidden until the replay has taken a second; indicatif also stays silent off a terminal.
-    let bar =
-        ProgressBar::with_draw_target(Some(source.bytes_on_disk()), ProgressDrawTarget::hidden());
-    bar.set_style(
-        ProgressStyle::with_template("{spinner} replaying {bar:40} {bytes}/{total_bytes} ({eta})")
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
-    let started = Instant::now();
-    let mut shown = false;
-    let (poses, recording_start_ns) =
-        flight_input::open(source, &flight_input::reader_options(source, config), &bar)?;
+    let config = config.as_ref();
+    let progress = Progress::new(source, options.progress);
+    let (poses, recording_start_ns) = flight_input::open(
+        source,
+        &flight_input::reader_options(source, config),
+        &progress.bar,
+    )?;
+    // The reader has applied the config's renames (by topic, frame id or body name).
+    let index = DroneIndex::new(drone_names(config), None);
     // The log time of the first pose read, set by the reading thread before it hands it over,
     // when part of the file before it could not be read (else the first frame is the start).
-    let first_log_time = std::sync::OnceLock::new();
-    let first_log_time = &first_log_time;
-
-    let names: Vec<String> = config
-        .scenario
-        .drones
-        .iter()
-        .map(|d| d.name.clone())
-        .collect();
-    let index: HashMap<&str, usize> = names
-        .iter()
-        .enumerate()
-        .map(|(i, n)| (n.as_str(), i))
-        .collect();
-    let mut stats = ReplayStats::default();
-    let mut engine = Engine::new(config.scenario.clone(), config.params.clone())?;
-    if config.auto_start {
-        engine.align_start_automatically();
-    }
-    let mut unknown: BTreeMap<Arc<str>, u64> = BTreeMap::new();
-    let mut duplicates = 0u64;
-
-    let time_source = config.reader.time_source;
-    let time_of = move |stamp: Option<quadtwin_ingest::Nanos>, log_time: quadtwin_ingest::Nanos| {
-        match time_source {
-            TimeSource::HeaderStamp => stamp.unwrap_or(log_time).0,
-            TimeSource::LogTime => log_time.0,
-        }
+    let first_log_time = OnceLock::new();
+    let mut matcher = OnboardMatcher::new(sink, config.params.latency_s);
+    let mut run = ReplayRun {
+        pipeline: FramePipeline::new(
+            config,
+            config.reference_channel.as_ref().map(|r| r.window_s),
+            !options.skip_diagnosis,
+        )?,
+        grouping: FrameGrouping::new(index.len()),
+        frame: FrameBuilder::new(index.len()),
+        matcher: &mut matcher,
+        onboard: Vec::new(),
+        counts: RunCounts::default(),
+        recording_start_ns,
+        first_log_time: &first_log_time,
+        progress,
     };
-    let mut frame: Vec<Option<MeasuredPose>> = vec![None; names.len()];
-    let mut grouping = FrameGrouping::new(names.len());
-    let mut set_up = false;
-    let mut onboard_unknown: BTreeMap<String, u64> = BTreeMap::new();
-    let mut reference_samples = 0u64;
-    if let Some(r) = &config.reference_channel {
-        engine.use_recorded_reference(r.window_s);
-    }
-    let mut onboard_samples: BTreeMap<String, u64> = BTreeMap::new();
-    let mut onboard: Vec<RawOnboard> = Vec::new();
     // The file is read and decoded on its own thread; the twin takes the poses in order.
     let (sender, receiver) = std::sync::mpsc::sync_channel(BATCHES_IN_FLIGHT);
-    let read_poses = move || -> quadtwin_ingest::Result<IngestReport> {
-        let mut poses = poses;
-        loop {
-            let mut batch = Vec::with_capacity(POSE_BATCH);
-            while batch.len() < POSE_BATCH {
-                let incoming = match poses.next_item()? {
-                    None => break,
-                    Some(ReadItem::Pose(pose)) => {
-                        first_log_time.get_or_init(|| poses.lost_data().then_some(pose.log_time.0));
-                        let time_ns = time_of(pose.stamp, pose.log_time);
-                        match index.get(&*pose.body) {
-                            Some(&drone) => Incoming::Pose {
-                                time_ns,
-                                drone,
-                                pose: MeasuredPose {
-                                    position_m: pose.position_m.coords,
-                                    world_from_body: pose.world_from_body,
-                                },
-                            },
-                            None => Incoming::Unknown {
-                                time_ns,
-                                body: pose.body,
-                            },
-                        }
-                    }
-                    Some(ReadItem::Onboard(sample)) => match index.get(sample.drone.as_str()) {
-                        Some(&drone) => Incoming::Onboard(RawOnboard {
-                            drone,
-                            kind: sample.kind,
-                            time_ns: time_of(sample.stamp, sample.log_time),
-                            rpy_rad: sample.rpy_rad,
-                        }),
-                        None => Incoming::OnboardUnknown(sample.drone),
-                    },
-                    Some(ReadItem::Reference(sample)) => Incoming::Reference {
-                        time_ns: time_of(sample.stamp, sample.log_time),
-                        xy_m: nalgebra::Vector2::new(sample.position_m.x, sample.position_m.y),
-                    },
-                };
-                batch.push(incoming);
-            }
-            let last = batch.len() < POSE_BATCH;
-            // The receiver is gone only when the twin stopped on an error: stop reading.
-            if sender.send(batch).is_err() || last {
-                return Ok(poses.into_report());
-            }
-        }
-    };
+    let time_source = config.reader.time_source;
     let report = std::thread::scope(|scope| -> anyhow::Result<IngestReport> {
         let reader = std::thread::Builder::new()
             .name("mcap-reader".to_owned())
-            .spawn_scoped(scope, read_poses)
+            .spawn_scoped(scope, || {
+                reading::read_all(poses, &index, time_source, &first_log_time, sender)
+            })
             .context("starting the MCAP reading thread")?;
         // Owned here, so that an early return drops it and the reading thread stops.
         let mut incoming = receiver.into_iter().flatten();
-        loop {
-            let next = incoming.next();
-            let time = match &next {
-                Some(Incoming::Pose { time_ns, .. } | Incoming::Unknown { time_ns, .. }) => {
-                    Some(*time_ns)
-                }
-                Some(Incoming::Onboard(raw)) => {
-                    *onboard_samples
-                        .entry(format!("{} {}", names[raw.drone], raw.kind))
-                        .or_default() += 1;
-                    // Handed over once the frames before it are out (below).
-                    onboard.push(*raw);
-                    continue;
-                }
-                Some(Incoming::OnboardUnknown(drone)) => {
-                    *onboard_unknown.entry(drone.clone()).or_default() += 1;
-                    continue;
-                }
-                Some(Incoming::Reference { time_ns, xy_m }) => {
-                    engine.push_reference(*time_ns, *xy_m);
-                    reference_samples += 1;
-                    continue;
-                }
-                None => None,
-            };
-            // A pose of the next capture (or the end of the file) closes the current frame.
-            let drone = match &next {
-                Some(Incoming::Pose { drone, .. }) => Some(*drone),
-                _ => None,
-            };
-            let placement = time.map_or(Placement::CloseThenJoin, |t| grouping.place(drone, t));
-            if let Some(t0) = grouping.frame_time_ns()
-                && placement == Placement::CloseThenJoin
-            {
-                if !set_up {
-                    let epoch_ns = time_origin(
-                        t0,
-                        first_log_time.get().copied().flatten(),
-                        recording_start_ns,
-                    );
-                    engine.set_time_origin(epoch_ns);
-                    matcher.setup(&engine.setup(
-                        config.toml.clone(),
-                        formation_report(&config.scenario),
-                        epoch_ns,
-                    ))?;
-                    set_up = true;
-                }
-                if engine.process_frame(t0, &frame, &mut matcher)? {
-                    stats.frames += 1;
-                }
-                frame.iter_mut().for_each(|f| *f = None);
-                grouping.closed();
-            }
-            for raw in onboard.drain(..) {
-                matcher.sample(raw)?;
-            }
-            let (time_ns, i, pose) = match next {
-                Some(Incoming::Unknown { body, .. }) => {
-                    *unknown.entry(body).or_default() += 1;
-                    continue;
-                }
-                Some(Incoming::Pose {
-                    time_ns,
-                    drone,
-                    pose,
-                }) => (time_ns, drone, pose),
-                _ => break,
-            };
-            if placement == Placement::Duplicate {
-                duplicates += 1;
-                continue;
-            }
-            grouping.joined(Some(i), time_ns);
-            frame[i] = Some(pose);
-            // The clock is read once per 256 frames, not per pose (it was ~1 % of the twin's CPU).
-            if !shown
-                && progress
-                && stats.frames % 256 == 0
-                && started.elapsed() > Duration::from_secs(1)
-            {
-                bar.set_draw_target(ProgressDrawTarget::stderr());
-                shown = true;
-            }
-        }
+        while run.take(incoming.next(), &index)? {}
         drop(incoming);
         reader
             .join()
             .map_err(|_| anyhow::anyhow!("the MCAP reading thread panicked"))?
             .map_err(anyhow::Error::from)
     })?;
-    if !set_up {
-        anyhow::bail!(
-            "{label}: no pose of a configured drone ({}) found{}{}",
-            names.join(", "),
-            flight_input::why_no_pose(&report),
-            if unknown.is_empty() {
-                String::new()
-            } else {
-                format!(
-                    "; bodies seen: {}",
-                    unknown.keys().cloned().collect::<Vec<_>>().join(", ")
-                )
-            }
-        );
-    }
-    if let Some(r) = &config.reference_channel
-        && reference_samples == 0
-    {
-        let why = report.ignored_channels.get(&r.topic).map_or_else(
-            || "the recording has no such channel".to_owned(),
-            |c| format!("its channel is not read: {}", c.reason),
-        );
-        anyhow::bail!(
-            "{label}: reference.kind = \"channel\": no sample of the reference topic {:?} ({why})",
-            r.topic
-        );
-    }
-    let never_seen = flight_input::missing_drones(config, &report);
-    if !never_seen.is_empty() {
-        return Err(flight_input::missing_error(
-            &label,
-            config,
-            &never_seen,
-            &report,
-        ));
-    }
-    if engine.is_aligning() {
+    run.check_input(&label, config, &index, &report)?;
+    if run.pipeline.is_aligning() {
         // The flight ended within the estimate's window: estimated from what there is.
-        engine
-            .finish(&mut matcher)
+        run.pipeline
+            .finish(run.matcher)
             .with_context(|| format!("{label}: {}", config.origin))?;
     } else {
-        engine.finish(&mut matcher)?;
+        run.pipeline.finish(run.matcher)?;
     }
-    bar.finish_and_clear();
+    run.progress.bar.finish_and_clear();
+    Ok(run.stats(missing, &report))
+}
 
-    stats.skips = flight_input::input_skips(&report);
-    stats.missing_drones = missing;
-    for (body, n) in unknown {
-        stats.skips.insert(
-            format!("pose of unknown body {body:?} (not a configured drone)"),
-            n,
+/// The configured drones' names, in config order.
+fn drone_names(config: &TwinConfig) -> Vec<String> {
+    config
+        .scenario
+        .drones
+        .iter()
+        .map(|d| d.name.clone())
+        .collect()
+}
+
+/// The progress bar, hidden until the replay has taken a second; indicatif also stays silent
+/// off a terminal.
+struct Progress {
+    bar: ProgressBar,
+    enabled: bool,
+    started: Instant,
+    shown: bool,
+}
+
+impl Progress {
+    fn new(source: &FlightSource, enabled: bool) -> Self {
+        let bar = ProgressBar::with_draw_target(
+            Some(source.bytes_on_disk()),
+            ProgressDrawTarget::hidden(),
         );
-    }
-    if duplicates > 0 {
-        stats
-            .skips
-            .insert("second pose of a drone in one frame".to_owned(), duplicates);
-    }
-    if matcher.before_first_frame > 0 {
-        stats.skips.insert(
-            "onboard sample before the first frame".to_owned(),
-            matcher.before_first_frame,
+        bar.set_style(
+            ProgressStyle::with_template(
+                "{spinner} replaying {bar:40} {bytes}/{total_bytes} ({eta})",
+            )
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
         );
+        Self {
+            bar,
+            enabled,
+            started: Instant::now(),
+            shown: false,
+        }
     }
-    for (drone, n) in onboard_unknown {
-        stats.skips.insert(
-            format!("onboard sample of unknown drone {drone:?} (not a configured drone)"),
-            n,
-        );
+
+    /// Shows the bar once the replay has taken a second. The clock is read once per 256
+    /// frames, not per pose (it was ~1 % of the twin's CPU).
+    fn tick(&mut self, frames: u64) {
+        if !self.shown
+            && self.enabled
+            && frames.is_multiple_of(256)
+            && self.started.elapsed() > Duration::from_secs(1)
+        {
+            self.bar.set_draw_target(ProgressDrawTarget::stderr());
+            self.shown = true;
+        }
     }
-    stats.onboard_samples = onboard_samples;
-    stats.truncated_at_offset = report.truncated_at_offset;
-    stats.input_read = crate::input_status::InputRead::new(&report, stats.frames);
-    Ok(stats)
+}
+
+/// What the replay counted beside the frames.
+#[derive(Default)]
+struct RunCounts {
+    onboard_samples: BTreeMap<String, u64>,
+    onboard_unknown: BTreeMap<String, u64>,
+    reference_samples: u64,
+}
+
+/// The replay's loop state: the pipeline, the frame being grouped, the onboard samples
+/// waiting for the frames before them.
+struct ReplayRun<'r, 's> {
+    pipeline: FramePipeline,
+    grouping: FrameGrouping,
+    frame: FrameBuilder,
+    matcher: &'r mut OnboardMatcher<'s>,
+    /// Onboard samples read since the last pose, handed over once the frames before them are.
+    onboard: Vec<RawOnboard>,
+    counts: RunCounts,
+    recording_start_ns: Option<u64>,
+    first_log_time: &'r OnceLock<Option<u64>>,
+    progress: Progress,
+}
+
+impl ReplayRun<'_, '_> {
+    /// Takes the next item (`None`: the end of the file); `Ok(false)` at the end.
+    fn take(&mut self, next: Option<Incoming>, index: &DroneIndex) -> anyhow::Result<bool> {
+        let (time_ns, drone) = match &next {
+            Some(Incoming::Pose { time_ns, drone, .. }) => (*time_ns, Some(*drone)),
+            Some(Incoming::Unknown { time_ns, .. }) => (*time_ns, None),
+            Some(Incoming::Onboard(raw)) => {
+                let key = format!("{} {}", index.names()[raw.drone], raw.kind);
+                *self.counts.onboard_samples.entry(key).or_default() += 1;
+                self.onboard.push(*raw);
+                return Ok(true);
+            }
+            Some(Incoming::OnboardUnknown(drone)) => {
+                *self
+                    .counts
+                    .onboard_unknown
+                    .entry(drone.clone())
+                    .or_default() += 1;
+                return Ok(true);
+            }
+            Some(Incoming::Reference { time_ns, xy_m }) => {
+                self.pipeline.push_reference(*time_ns, *xy_m);
+                self.counts.reference_samples += 1;
+                return Ok(true);
+            }
+            None => {
+                self.close_frame()?;
+                self.pass_onboard()?;
+                return Ok(false);
+            }
+        };
+        // A pose of the next capture (or the end of the file) closes the current frame.
+        let placement = self.grouping.place(drone, time_ns);
+        if placement == Placement::CloseThenJoin {
+            self.close_frame()?;
+        }
+        self.pass_onboard()?;
+        match next {
+            Some(Incoming::Unknown { body, .. }) => self.frame.unknown(&body),
+            // A duplicate (the drone's slot is taken at this time) is counted by `put`.
+            Some(Incoming::Pose { drone, pose, .. }) if self.frame.put(drone, pose) => {
+                self.grouping.joined(Some(drone), time_ns);
+                self.progress.tick(self.pipeline.frames());
+            }
+            _ => {}
+        }
+        Ok(true)
+    }
+
+    /// Hands the open frame to the twin (setting the sinks up at the first).
+    fn close_frame(&mut self) -> anyhow::Result<()> {
+        let Some(t0) = self.grouping.frame_time_ns() else {
+            return Ok(());
+        };
+        if !self.pipeline.is_set_up() {
+            let first_log_ns = self.first_log_time.get().copied().flatten();
+            self.pipeline
+                .set_time_origin(time_origin(t0, first_log_ns, self.recording_start_ns));
+        }
+        self.pipeline
+            .process(t0, self.frame.poses(), self.matcher)?;
+        self.frame.clear();
+        self.grouping.closed();
+        Ok(())
+    }
+
+    /// The onboard samples read before this point, to the matcher.
+    fn pass_onboard(&mut self) -> anyhow::Result<()> {
+        for raw in self.onboard.drain(..) {
+            self.matcher.sample(raw)?;
+        }
+        Ok(())
+    }
+
+    /// The errors of a flight that gave the twin nothing to work on: no pose of a configured
+    /// drone, no sample of the recorded reference, configured drones never seen.
+    fn check_input(
+        &self,
+        label: &str,
+        config: &TwinConfig,
+        index: &DroneIndex,
+        report: &IngestReport,
+    ) -> anyhow::Result<()> {
+        if !self.pipeline.is_set_up() {
+            let unknown = &self.frame.counts().unknown_bodies;
+            anyhow::bail!(
+                "{label}: no pose of a configured drone ({}) found{}{}",
+                index.names().join(", "),
+                flight_input::why_no_pose(report),
+                if unknown.is_empty() {
+                    String::new()
+                } else {
+                    format!(
+                        "; bodies seen: {}",
+                        unknown.keys().cloned().collect::<Vec<_>>().join(", ")
+                    )
+                }
+            );
+        }
+        if let Some(r) = &config.reference_channel
+            && self.counts.reference_samples == 0
+        {
+            let why = report.ignored_channels.get(&r.topic).map_or_else(
+                || "the recording has no such channel".to_owned(),
+                |c| format!("its channel is not read: {}", c.reason),
+            );
+            anyhow::bail!(
+                "{label}: reference.kind = \"channel\": no sample of the reference topic {:?} \
+                 ({why})",
+                r.topic
+            );
+        }
+        let never_seen = flight_input::missing_drones(config, report);
+        if !never_seen.is_empty() {
+            return Err(flight_input::missing_error(
+                label,
+                config,
+                &never_seen,
+                report,
+            ));
+        }
+        Ok(())
+    }
+
+    /// What the replay read and skipped.
+    fn stats(self, missing_drones: Vec<String>, report: &IngestReport) -> ReplayStats {
+        let mut skips = flight_input::input_skips(report);
+        let poses = self.frame.counts();
+        for (body, n) in &poses.unknown_bodies {
+            skips.insert(
+                format!("pose of unknown body {body:?} (not a configured drone)"),
+                *n,
+            );
+        }
+        if poses.duplicate_poses > 0 {
+            skips.insert(
+                "second pose of a drone in one frame".to_owned(),
+                poses.duplicate_poses,
+            );
+        }
+        if self.matcher.before_first_frame > 0 {
+            skips.insert(
+                "onboard sample before the first frame".to_owned(),
+                self.matcher.before_first_frame,
+            );
+        }
+        for (drone, n) in self.counts.onboard_unknown {
+            skips.insert(
+                format!("onboard sample of unknown drone {drone:?} (not a configured drone)"),
+                n,
+            );
+        }
+        let frames = self.pipeline.frames();
+        ReplayStats {
+            frames,
+            onboard_samples: self.counts.onboard_samples,
+            skips,
+            truncated_at_offset: report.truncated_at_offset,
+            input_read: crate::input_status::InputRead::new(report, frames),
+            missing_drones,
+        }
+    }
 }
 
 /// Flight time 0 on the clock of the frames: the first frame's time `first_frame_ns`, moved back

@@ -1,6 +1,7 @@
-//! The external-force estimate of one drone: the measured velocity change against the one the
-//! model's thrust (eq. 9 with motor lag, at the measured attitude, with drag) gives, over a
-//! sliding window; the part across body z is an external push.
+//! The external-force estimate of one drone, the disturbance residual: the measured velocity
+//! change against the one the model's thrust (eq. 9, F_T = m(g + u^Z)/(cos θ cos φ), with
+//! motor lag, at the measured attitude, with drag) gives, over a sliding window; the part
+//! across body z is an external push.
 
 use std::collections::VecDeque;
 
@@ -47,19 +48,46 @@ impl DisturbanceEstimator {
     }
 }
 
-/// One step of the disturbance estimate; returns a finished disturbance event.
-#[allow(clippy::too_many_arguments)]
+/// What one frame gives a drone's disturbance estimate.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct DisturbanceSample<'a> {
+    /// Flight time of the frame, s.
+    pub(super) t_s: f64,
+    /// The drone's measured pose.
+    pub(super) pose: &'a MeasuredPose,
+    /// Its measured (roll, pitch, yaw), rad.
+    pub(super) measured_rpy_rad: &'a Vector3<f64>,
+    /// The altitude command u^Z in force (eq. 10), m/s².
+    pub(super) u_z_m_s2: f64,
+    /// Whether the drone is judged (else the detector is reset).
+    pub(super) judged: bool,
+}
+
+/// The formation's vehicle and plant, and the twin's detector settings.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct DisturbanceModel<'a> {
+    /// The formation config (vehicle, plant, velocity estimator).
+    pub(super) scenario: &'a Scenario,
+    /// The twin's settings (window, threshold).
+    pub(super) params: &'a TwinParams,
+}
+
+/// One step of the disturbance residual (eq. 9 against the measured velocity change); returns
+/// a finished disturbance event.
 pub(super) fn disturbance_update(
     est: &mut DisturbanceEstimator,
-    scenario: &Scenario,
-    t: f64,
-    pose: &MeasuredPose,
-    measured_rpy_rad: &Vector3<f64>,
-    u_z_m_s2: f64,
-    mass_kg: f64,
-    params: &TwinParams,
-    judge: bool,
+    model: &DisturbanceModel<'_>,
+    sample: &DisturbanceSample<'_>,
 ) -> Option<detect::Span> {
+    let DisturbanceModel { scenario, params } = *model;
+    let DisturbanceSample {
+        t_s: t,
+        pose,
+        measured_rpy_rad,
+        u_z_m_s2,
+        judged: judge,
+    } = *sample;
+    let mass_kg = scenario.vehicle.mass_kg;
     let vehicle = &scenario.vehicle;
     let v = est.velocity.update(t, pose.position_m);
     let dt = est.last_t.map_or(0.0, |t0| t - t0);

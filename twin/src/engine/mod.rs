@@ -11,27 +11,29 @@ mod auto_start;
 pub mod detect;
 mod disturbance;
 pub mod judging;
+mod measure;
 pub mod output;
+mod params;
 pub mod pipeline;
 
 use std::collections::VecDeque;
 
 use nalgebra::{UnitQuaternion, Vector2, Vector3};
 use quadtwin_model::ModelError;
-use quadtwin_model::attitude::{euler_zyx, wrap_angle};
-use quadtwin_model::config_bounds as bounds;
 use quadtwin_model::formation::ReferenceSample;
 use quadtwin_model::reference::SampledReference;
-use quadtwin_model::scenario::{Scenario, TwinSection};
+use quadtwin_model::scenario::Scenario;
 
 use self::attitude_model::AttitudeModelParams;
 use self::detect::{MissingRun, ThresholdDetector};
-use self::disturbance::{DisturbanceEstimator, disturbance_update};
+use self::disturbance::DisturbanceEstimator;
 use self::judging::{EngineRound, InputState, Judging, JudgingParams};
+use self::measure::{DroneState, missing_event};
 pub use self::output::{
     ActiveAlert, Axis, DroneFrame, Judgement, MocapIssue, NotJudgedReason, OnboardSample,
     TwinEvent, TwinFrame, TwinSetup, TwinSink,
 };
+pub use self::params::TwinParams;
 use self::pipeline::Pipeline;
 
 /// A measured pose, world frame (Z up).
@@ -41,136 +43,6 @@ pub struct MeasuredPose {
     pub position_m: Vector3<f64>,
     /// Attitude, body to world.
     pub world_from_body: UnitQuaternion<f64>,
-}
-
-/// The twin's settings, validated from the `[twin]` section.
-#[derive(Debug, Clone, PartialEq)]
-pub struct TwinParams {
-    /// Delay from capture to the drones acting on it, s.
-    pub latency_s: f64,
-    /// Attitude model substep rate, Hz.
-    pub model_rate_hz: f64,
-    /// Deviation threshold, rad.
-    pub threshold_rad: f64,
-    /// Hysteresis release fraction.
-    pub release_fraction: f64,
-    /// Deviation persistence, s.
-    pub persistence_s: f64,
-    /// Least time a drone is not judged after (re)initialization, s (the judging rule decides
-    /// when after that).
-    pub warmup_s: f64,
-    /// The judging rule's twins agree within this fraction of the threshold…
-    pub judge_agree_fraction: f64,
-    /// …for this long, s.
-    pub judge_agree_s: f64,
-    /// Inputs missing this long make the drones they reach not judged, s (`None`: from the
-    /// estimator and attitude-loop time constants, see [`judging`]).
-    pub stale_input_s: Option<f64>,
-    /// Glitch speed, m/s.
-    pub glitch_speed_m_s: f64,
-    /// Glitch minimum jump, m.
-    pub glitch_min_jump_m: f64,
-    /// Missing frames that make a dropout.
-    pub dropout_min_frames: u32,
-    /// Gap that makes a tracking loss, s.
-    pub tracking_loss_s: f64,
-    /// Disturbance force threshold, N.
-    pub disturbance_threshold_n: f64,
-    /// Disturbance persistence, s.
-    pub disturbance_persistence_s: f64,
-    /// Disturbance comparison window, s.
-    pub disturbance_window_s: f64,
-}
-
-impl TwinParams {
-    /// Validates the `[twin]` section (time source and up axis are the reader's business).
-    pub fn from_section(t: &TwinSection) -> Result<Self, ModelError> {
-        let latency_s = bounds::LATENCY_S.check("twin.latency_s", t.latency_s)?;
-        let release_fraction =
-            bounds::FRACTION.check("twin.release_fraction", t.release_fraction)?;
-        if t.dropout_min_frames > bounds::DROPOUT_MIN_FRAMES {
-            return Err(ModelError::OutOfRange {
-                key: "twin.dropout_min_frames".into(),
-                value: f64::from(t.dropout_min_frames),
-                range: format!("[0, {}]", bounds::DROPOUT_MIN_FRAMES),
-            });
-        }
-        let dropout_min_frames = t.dropout_min_frames.max(1);
-        Ok(Self {
-            latency_s,
-            model_rate_hz: bounds::MODEL_RATE_HZ.check("twin.model_rate_hz", t.model_rate_hz)?,
-            threshold_rad: bounds::THRESHOLD_DEG
-                .check("twin.threshold_deg", t.threshold_deg)?
-                .to_radians(),
-            release_fraction,
-            persistence_s: bounds::TWIN_DURATION_S.check("twin.persistence_s", t.persistence_s)?,
-            warmup_s: bounds::WARMUP_S.check("twin.warmup_s", t.warmup_s)?,
-            judge_agree_fraction: bounds::FRACTION
-                .check("twin.judge_agree_fraction", t.judge_agree_fraction)?,
-            judge_agree_s: bounds::TWIN_DURATION_S.check("twin.judge_agree_s", t.judge_agree_s)?,
-            stale_input_s: t
-                .stale_input_s
-                .map(|v| bounds::TWIN_DURATION_S.check("twin.stale_input_s", v))
-                .transpose()?,
-            glitch_speed_m_s: bounds::GLITCH_SPEED_M_S
-                .check("twin.glitch_speed_m_s", t.glitch_speed_m_s)?,
-            glitch_min_jump_m: bounds::GLITCH_MIN_JUMP_M
-                .check("twin.glitch_min_jump_m", t.glitch_min_jump_m)?,
-            dropout_min_frames,
-            tracking_loss_s: bounds::TWIN_DURATION_S
-                .check("twin.tracking_loss_s", t.tracking_loss_s)?,
-            disturbance_threshold_n: bounds::DISTURBANCE_THRESHOLD_N
-                .check("twin.disturbance_threshold_n", t.disturbance_threshold_n)?,
-            disturbance_persistence_s: bounds::TWIN_DURATION_S.check(
-                "twin.disturbance_persistence_s",
-                t.disturbance_persistence_s,
-            )?,
-            disturbance_window_s: bounds::TWIN_DURATION_S
-                .check("twin.disturbance_window_s", t.disturbance_window_s)?,
-        })
-    }
-}
-
-/// Per-drone bookkeeping of the engine.
-#[derive(Debug, Clone)]
-struct DroneState {
-    last_accepted: Option<(f64, Vector3<f64>)>,
-    last_pose: Option<MeasuredPose>,
-    missing: Option<MissingRun>,
-    glitch: Option<(f64, f64)>,
-    detectors: [ThresholdDetector; 2],
-    disturbance: DisturbanceEstimator,
-}
-
-impl DroneState {
-    /// Ends the deviation and disturbance detectors of drone `i` with `close` (the end of the
-    /// flight, or a cut where judging stops), pushing the events that were under way.
-    fn close_detectors(
-        &mut self,
-        i: usize,
-        events: &mut Vec<TwinEvent>,
-        close: impl Fn(&mut ThresholdDetector) -> Option<detect::Span>,
-    ) {
-        for (axis_index, axis) in [Axis::Roll, Axis::Pitch].into_iter().enumerate() {
-            if let Some(span) = close(&mut self.detectors[axis_index]) {
-                events.push(TwinEvent::Deviation {
-                    drone: i,
-                    axis,
-                    start_s: span.start_s,
-                    end_s: span.end_s,
-                    peak_rad: span.peak,
-                });
-            }
-        }
-        if let Some(span) = close(&mut self.disturbance.detector) {
-            events.push(TwinEvent::Disturbance {
-                drone: i,
-                start_s: span.start_s,
-                end_s: span.end_s,
-                peak_force_n: self.disturbance.peak_force_n,
-            });
-        }
-    }
 }
 
 /// The lockstep twin of a formation.
@@ -370,33 +242,17 @@ impl Engine {
         if self.auto_start.is_some() {
             return self.hold_for_alignment(time_ns, t, poses, sink);
         }
-        self.primary.advance_to(&self.model_params, t);
-        self.judging.advance_to(&self.model_params, t);
+        self.predict_attitudes(t);
         self.note_frame_gap(t);
         self.take_reference_samples(time_ns, first);
 
-        let n = self.drones.len();
         let mut events = std::mem::take(&mut self.events);
         events.clear();
         self.judge_inputs(t, poses, &mut events);
         let mut frame = std::mem::replace(&mut self.frame, empty_frame());
-        frame.drones.clear();
-        for i in 0..n {
-            let pose = poses.get(i).copied().flatten();
-            let drone = self.measure_drone(i, t, pose, &mut events);
-            frame.drones.push(drone);
-        }
-        // The drones' outer loops ran on this broadcast once it reached them, glitches
-        // included: the twin does the same so that it commands what they commanded.
-        let poses = poses.get(..n).unwrap_or(poses);
-        for (i, pose) in poses.iter().enumerate() {
-            if let Some(p) = pose {
-                self.primary.outer_mut().measure(i, t, p.position_m);
-            }
-        }
-        let act_s = t + self.params.latency_s;
-        let reference_act = self.reference_at(act_s);
-        self.primary.round(act_s, &reference_act);
+        self.measure_drones(t, poses, &mut frame, &mut events);
+        let poses = poses.get(..self.drones.len()).unwrap_or(poses);
+        let (act_s, reference_act) = self.run_outer_loops(t, poses);
         self.judging.end_frame(&EngineRound {
             t,
             act_s,
@@ -405,7 +261,70 @@ impl Engine {
             primary: &self.primary,
             model_params: &self.model_params,
         });
+        self.fill_outputs(&mut frame, t, time_ns);
+        let delivered = sink
+            .frame(&frame)
+            .and_then(|()| events.iter().try_for_each(|e| sink.event(e)));
+        self.frame = frame;
+        self.events = events;
+        delivered?;
+        self.last_frame_s = Some(t);
+        self.last_time_s = t;
+        Ok(true)
+    }
 
+    /// The attitude models (eqs. 7–8: each drone's attitude loop and rotational dynamics,
+    /// [`attitude_model`]) integrated from the last frame to `t`, each round's set-points
+    /// applied when they reach the drones (`latency_s` after their capture): the predicted
+    /// roll and pitch at this frame. The judging rule's shadow twin too.
+    fn predict_attitudes(&mut self, t: f64) {
+        self.primary.advance_to(&self.model_params, t);
+        self.judging.advance_to(&self.model_params, t);
+    }
+
+    /// Each drone's part of the frame at `t` ([`measure`]): mocap judging, residuals,
+    /// detectors, the disturbance residual.
+    fn measure_drones(
+        &mut self,
+        t: f64,
+        poses: &[Option<MeasuredPose>],
+        frame: &mut TwinFrame,
+        events: &mut Vec<TwinEvent>,
+    ) {
+        frame.drones.clear();
+        for i in 0..self.drones.len() {
+            let pose = poses.get(i).copied().flatten();
+            let drone = self.measure_drone(i, t, pose, events);
+            frame.drones.push(drone);
+        }
+    }
+
+    /// The drones' outer loops on this frame's broadcast, as the drones run them when it
+    /// reaches them at `act_s` = `t + latency_s`: the velocity estimates from the positions,
+    /// the formation error (eq. 5) against r(act_s), the CNF commands u^X, u^Y (eqs. 15, 23),
+    /// the desired attitude (eq. 12) and the altitude command (eq. 10); their set-points are
+    /// queued for the attitude models. Returns `act_s` and r there.
+    fn run_outer_loops(
+        &mut self,
+        t: f64,
+        poses: &[Option<MeasuredPose>],
+    ) -> (f64, ReferenceSample) {
+        // The drones' outer loops ran on this broadcast once it reached them, glitches
+        // included: the twin does the same so that it commands what they commanded.
+        for (i, pose) in poses.iter().enumerate() {
+            if let Some(p) = pose {
+                self.primary.outer_mut().measure(i, t, p.position_m);
+            }
+        }
+        let act_s = t + self.params.latency_s;
+        let reference_act = self.reference_at(act_s);
+        self.primary.round(act_s, &reference_act);
+        (act_s, reference_act)
+    }
+
+    /// The frame's outputs once the round has run: each drone's set-point, command, formation
+    /// error and slot, the edges' lengths, the time and the reference r(t).
+    fn fill_outputs(&self, frame: &mut TwinFrame, t: f64, time_ns: u64) {
         let reference = self.reference_at(t);
         let z_ref = self.scenario.altitude.target_m;
         for (i, drone) in frame.drones.iter_mut().enumerate() {
@@ -426,15 +345,6 @@ impl Engine {
         frame.time_s = t;
         frame.log_time_ns = time_ns;
         frame.reference_m = Vector3::new(reference.position_m.x, reference.position_m.y, z_ref);
-        let delivered = sink
-            .frame(&frame)
-            .and_then(|()| events.iter().try_for_each(|e| sink.event(e)));
-        self.frame = frame;
-        self.events = events;
-        delivered?;
-        self.last_frame_s = Some(t);
-        self.last_time_s = t;
-        Ok(true)
     }
 
     /// Replaces `alerts` with the events under way after the last frame, in a stable order
@@ -533,157 +443,6 @@ impl Engine {
             }
         }
     }
-
-    fn measure_drone(
-        &mut self,
-        i: usize,
-        t: f64,
-        pose: Option<MeasuredPose>,
-        events: &mut Vec<TwinEvent>,
-    ) -> DroneFrame {
-        let params = &self.params;
-        let model_params = &self.model_params;
-        let mass_kg = self.scenario.vehicle.mass_kg;
-        let d = &mut self.drones[i];
-        let Some(pose) = pose else {
-            d.missing
-                .get_or_insert(MissingRun {
-                    start_s: t,
-                    frames: 0,
-                })
-                .frames += 1;
-            return self.held_frame(i);
-        };
-        if let Some(run) = d.missing.take() {
-            let event = missing_event(i, run, t, params);
-            let lost = matches!(
-                event,
-                TwinEvent::Mocap {
-                    issue: MocapIssue::TrackingLoss,
-                    ..
-                }
-            );
-            if lost && self.primary.has_model(i) {
-                self.primary
-                    .start_model(i, model_params, pose.world_from_body);
-            }
-            if run.frames >= params.dropout_min_frames || lost {
-                events.push(event);
-            }
-        }
-        // A jump no drone can make between accepted samples is a glitch.
-        let glitch = d.last_accepted.is_some_and(|(t0, p0)| {
-            let jump = (pose.position_m - p0).norm();
-            jump > params.glitch_min_jump_m && jump / (t - t0).max(1e-6) > params.glitch_speed_m_s
-        });
-        if glitch {
-            let span = d.glitch.get_or_insert((t, t));
-            span.1 = t;
-        } else {
-            if let Some((start_s, end_s)) = d.glitch.take() {
-                events.push(TwinEvent::Mocap {
-                    drone: i,
-                    issue: MocapIssue::Glitch,
-                    start_s,
-                    end_s,
-                });
-            }
-            d.last_accepted = Some((t, pose.position_m));
-        }
-        if !self.primary.has_model(i) {
-            self.primary
-                .start_model(i, model_params, pose.world_from_body);
-        }
-        let measured_rpy = euler_zyx(&pose.world_from_body);
-        let predicted_rpy = self.primary.predicted_rpy_rad(i).unwrap_or(measured_rpy);
-        let residual = Vector2::new(
-            wrap_angle(measured_rpy.x - predicted_rpy.x),
-            wrap_angle(measured_rpy.y - predicted_rpy.y),
-        );
-        let judged = self.judging.judgement(i).is_judged();
-        if !judged {
-            d.detectors.iter_mut().for_each(ThresholdDetector::reset);
-        } else if !glitch {
-            for (axis_index, axis) in [Axis::Roll, Axis::Pitch].into_iter().enumerate() {
-                if let Some(span) = d.detectors[axis_index].update(t, residual[axis_index]) {
-                    events.push(TwinEvent::Deviation {
-                        drone: i,
-                        axis,
-                        start_s: span.start_s,
-                        end_s: span.end_s,
-                        peak_rad: span.peak,
-                    });
-                }
-            }
-        }
-        if !glitch {
-            let u_z = self.primary.output(i).u_z_m_s2;
-            let d = &mut self.drones[i];
-            if let Some(span) = disturbance_update(
-                &mut d.disturbance,
-                &self.scenario,
-                t,
-                &pose,
-                &measured_rpy,
-                u_z,
-                mass_kg,
-                params,
-                judged,
-            ) {
-                events.push(TwinEvent::Disturbance {
-                    drone: i,
-                    start_s: span.start_s,
-                    end_s: span.end_s,
-                    peak_force_n: d.disturbance.peak_force_n,
-                });
-            }
-        }
-        self.drones[i].last_pose = Some(pose);
-        self.drone_frame(i, pose, !glitch, measured_rpy, predicted_rpy, residual)
-    }
-
-    /// The frame of a drone without a measurement: its last pose, the model's prediction.
-    fn held_frame(&self, i: usize) -> DroneFrame {
-        let d = &self.drones[i];
-        let pose = d.last_pose.unwrap_or(MeasuredPose {
-            position_m: self.scenario.drones[i].initial_position_m,
-            world_from_body: UnitQuaternion::identity(),
-        });
-        let predicted = self
-            .primary
-            .predicted_rpy_rad(i)
-            .unwrap_or_else(Vector3::zeros);
-        let measured = euler_zyx(&pose.world_from_body);
-        self.drone_frame(i, pose, false, measured, predicted, Vector2::zeros())
-    }
-
-    /// A drone's frame from its pose and prediction; the outer loops' outputs and the slot are
-    /// filled in once the round has run.
-    fn drone_frame(
-        &self,
-        i: usize,
-        pose: MeasuredPose,
-        measured: bool,
-        measured_rpy_rad: Vector3<f64>,
-        predicted_rpy_rad: Vector3<f64>,
-        residual_rad: Vector2<f64>,
-    ) -> DroneFrame {
-        DroneFrame {
-            measured,
-            position_m: pose.position_m,
-            world_from_body: pose.world_from_body,
-            velocity_m_s: self.primary.outer().velocity_m_s(i),
-            measured_rpy_rad,
-            predicted_rpy_rad,
-            desired_rpy_rad: Vector3::zeros(),
-            residual_rad,
-            formation_error_m: Vector2::zeros(),
-            command_u_m_s2: Vector2::zeros(),
-            slot_m: Vector3::zeros(),
-            disturbance_force_n: self.drones[i].disturbance.force_n,
-            judgement: self.judging.judgement(i),
-        }
-    }
 }
 
 /// A frame without drones or edges (allocates nothing): the placeholder while the reused frame
@@ -696,19 +455,5 @@ fn empty_frame() -> TwinFrame {
         drones: Vec::new(),
         edge_distances_m: Vec::new(),
         edge_desired_distances_m: Vec::new(),
-    }
-}
-
-fn missing_event(drone: usize, run: MissingRun, t: f64, params: &TwinParams) -> TwinEvent {
-    let issue = if t - run.start_s >= params.tracking_loss_s {
-        MocapIssue::TrackingLoss
-    } else {
-        MocapIssue::Dropout
-    };
-    TwinEvent::Mocap {
-        drone,
-        issue,
-        start_s: run.start_s,
-        end_s: t,
     }
 }

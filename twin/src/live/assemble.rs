@@ -17,12 +17,11 @@
 //! [`COARSE_STAMP_STEP_S`] after the previous one, the mapping unchanged. Duplicates and
 //! reordered datagrams by frame number are already dropped by the NatNet session.
 
-use std::collections::{BTreeMap, HashMap};
-
 use quadtwin_ingest::natnet::LiveFrame;
 use serde::Serialize;
 
 use crate::engine::MeasuredPose;
+use crate::frames::{DroneIndex, Frame, FrameBuilder, PoseCounts};
 
 /// A backward step of the stream's clock larger than this is a restart, not a late frame, s.
 pub const RESTART_BACKWARD_S: f64 = 1.0;
@@ -30,17 +29,6 @@ pub const RESTART_BACKWARD_S: f64 = 1.0;
 pub const MAX_FORWARD_JUMP_S: f64 = 5.0;
 /// Where a frame with the next number but no later stamp is put after the previous one, s.
 pub const COARSE_STAMP_STEP_S: f64 = 1e-6;
-
-/// One frame ready for the twin.
-#[derive(Debug, Clone, PartialEq)]
-pub struct AssembledFrame {
-    /// Twin time: wall-clock ns, following the stream's clock.
-    pub time_ns: u64,
-    /// NatNet frame number.
-    pub frame_number: i32,
-    /// Per drone, in config order; `None` when missing or not tracked.
-    pub poses: Vec<Option<MeasuredPose>>,
-}
 
 /// What the assembler counted.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
@@ -60,19 +48,15 @@ pub struct AssemblyCounts {
     /// Frames with the next frame number whose stamp did not advance (within a frame period),
     /// kept just after the previous frame.
     pub coarse_stamps: u64,
-    /// Poses with the tracking-valid flag clear (treated as missing).
-    pub untracked_poses: u64,
-    /// A second pose of one drone in a frame (ignored).
-    pub duplicate_poses: u64,
-    /// Poses of rigid bodies that are no configured drone, by name.
-    pub unknown_bodies: BTreeMap<String, u64>,
+    /// Poses that went into no frame: untracked, second poses of a drone, unknown bodies.
+    #[serde(flatten)]
+    pub poses: PoseCounts,
 }
 
-/// Turns [`LiveFrame`]s into [`AssembledFrame`]s.
+/// Turns [`LiveFrame`]s into [`Frame`]s on the twin's clock.
 #[derive(Debug, Clone)]
 pub struct FrameAssembler {
-    drone_of_body: HashMap<String, usize>,
-    drones: usize,
+    drones: DroneIndex,
     /// (stream timestamp, wall ns) of the first accepted frame.
     epoch: Option<(f64, u64)>,
     /// Added to the stream's clock after clock jumps, s.
@@ -84,22 +68,10 @@ pub struct FrameAssembler {
 }
 
 impl FrameAssembler {
-    /// An assembler for `drones` (config order); `mapping` renames rigid bodies to drones
-    /// (Motive name → drone name), other bodies are matched by the drone's own name.
-    pub fn new(drones: &[String], mapping: Option<&BTreeMap<String, String>>) -> Self {
-        let mut drone_of_body: HashMap<String, usize> = drones
-            .iter()
-            .enumerate()
-            .map(|(i, n)| (n.clone(), i))
-            .collect();
-        for (body, drone) in mapping.into_iter().flatten() {
-            if let Some(i) = drones.iter().position(|d| d == drone) {
-                drone_of_body.insert(body.clone(), i);
-            }
-        }
+    /// An assembler for `drones` (its renames map Motive's rigid-body names to drones).
+    pub fn new(drones: DroneIndex) -> Self {
         Self {
-            drone_of_body,
-            drones: drones.len(),
+            drones,
             epoch: None,
             offset_s: 0.0,
             last: None,
@@ -123,7 +95,7 @@ impl FrameAssembler {
     }
 
     /// Maps `frame`, received at wall-clock `wall_ns`, or drops it (counted).
-    pub fn accept(&mut self, frame: &LiveFrame, wall_ns: u64) -> Option<AssembledFrame> {
+    pub fn accept(&mut self, frame: &LiveFrame, wall_ns: u64) -> Option<Frame> {
         self.counts.frames_in += 1;
         let ts = frame.server_timestamp_s;
         if !ts.is_finite() {
@@ -163,40 +135,36 @@ impl FrameAssembler {
         self.last = Some((frame.frame_number, mapped_s));
         self.counts.frames_accepted += 1;
 
-        let mut poses = vec![None; self.drones];
+        let counts = std::mem::take(&mut self.counts.poses);
+        let mut poses = FrameBuilder::counting_on(self.drones.len(), counts);
         for body in &frame.bodies {
-            let Some(&i) = self.drone_of_body.get(&body.name) else {
-                *self
-                    .counts
-                    .unknown_bodies
-                    .entry(body.name.clone())
-                    .or_default() += 1;
+            let Some(i) = self.drones.drone(&body.name) else {
+                poses.unknown(&body.name);
                 continue;
             };
             if !body.tracking_valid {
-                self.counts.untracked_poses += 1;
+                poses.untracked();
                 continue;
             }
-            if poses[i].is_some() {
-                self.counts.duplicate_poses += 1;
-                continue;
-            }
-            poses[i] = Some(MeasuredPose {
-                position_m: body.position_m.coords,
-                world_from_body: body.world_from_body,
-            });
+            poses.put(
+                i,
+                MeasuredPose {
+                    position_m: body.position_m.coords,
+                    world_from_body: body.world_from_body,
+                },
+            );
         }
         let offset_ns = (mapped_s.max(0.0) * 1e9).round() as u64;
-        Some(AssembledFrame {
-            time_ns: epoch_wall_ns.saturating_add(offset_ns),
-            frame_number: frame.frame_number,
-            poses,
-        })
+        let (frame, counts) = poses.finish(epoch_wall_ns.saturating_add(offset_ns));
+        self.counts.poses = counts;
+        Some(frame)
     }
 }
 
 #[cfg(test)]
 mod tests {
+    use std::collections::BTreeMap;
+
     use nalgebra::{Point3, UnitQuaternion};
     use quadtwin_ingest::natnet::LivePose;
 
@@ -228,7 +196,7 @@ mod tests {
     fn assembler() -> FrameAssembler {
         let drones = vec!["uav1".to_owned(), "uav2".to_owned()];
         let mapping = BTreeMap::from([("Rigid Body 2".to_owned(), "uav2".to_owned())]);
-        FrameAssembler::new(&drones, Some(&mapping))
+        FrameAssembler::new(DroneIndex::new(drones, Some(&mapping)))
     }
 
     #[test]
@@ -264,9 +232,9 @@ mod tests {
         assert!(f.poses[0].is_some());
         assert!(f.poses[1].is_none(), "untracked is missing");
         let c = a.counts();
-        assert_eq!(c.untracked_poses, 1);
-        assert_eq!(c.duplicate_poses, 1);
-        assert_eq!(c.unknown_bodies.get("wand"), Some(&1));
+        assert_eq!(c.poses.untracked_poses, 1);
+        assert_eq!(c.poses.duplicate_poses, 1);
+        assert_eq!(c.poses.unknown_bodies.get("wand"), Some(&1));
         let g = a
             .accept(&frame(2, 0.004, vec![pose("Rigid Body 2", true)]), WALL_NS)
             .unwrap();

@@ -1,0 +1,131 @@
+//! The twin's side of the frame pipeline: the engine set up once, the sinks' set-up at the
+//! first frame, and the deviations diagnosed in front of the sinks.
+
+use nalgebra::Vector2;
+
+use crate::check::formation_report;
+use crate::diagnosis::sink::{Diagnoser, DiagnosisState};
+use crate::engine::{Engine, MeasuredPose, TwinSink};
+use crate::twin_config::TwinConfig;
+
+/// The lockstep twin of a config, fed frame by frame; see the [module docs](self).
+pub struct FramePipeline {
+    engine: Engine,
+    /// The frames kept for diagnosing deviations as they end (`None`: not diagnosed).
+    diagnosis: Option<DiagnosisState>,
+    config_toml: String,
+    /// Made at construction (an eigen-decomposition of G: milliseconds for 100 drones, which
+    /// a live first frame would otherwise wait for); handed to the sinks at the first frame.
+    formation_report: String,
+    /// Flight time 0 on the frames' clock, when not the first frame's time.
+    time_origin_ns: Option<u64>,
+    set_up: bool,
+    frames: u64,
+}
+
+impl FramePipeline {
+    /// The twin of `config`; `recorded_reference_window_s`: r(t) comes from samples
+    /// ([`Self::push_reference`]) fitted over this window; `diagnose`: deviations are
+    /// diagnosed as they end ([`crate::diagnosis`]).
+    pub fn new(
+        config: &TwinConfig,
+        recorded_reference_window_s: Option<f64>,
+        diagnose: bool,
+    ) -> anyhow::Result<Self> {
+        let mut engine = Engine::new(config.scenario.clone(), config.params.clone())?;
+        if let Some(window_s) = recorded_reference_window_s {
+            engine.use_recorded_reference(window_s);
+        }
+        if config.auto_start {
+            // Frames are held until the leader has moved; then the twin re-initializes.
+            engine.align_start_automatically();
+        }
+        Ok(Self {
+            engine,
+            diagnosis: diagnose.then(|| DiagnosisState::new(&config.scenario, &config.params)),
+            config_toml: config.toml.clone(),
+            formation_report: formation_report(&config.scenario),
+            time_origin_ns: None,
+            set_up: false,
+            frames: 0,
+        })
+    }
+
+    /// The engine (its alerts, last frame time, alignment).
+    pub fn engine(&self) -> &Engine {
+        &self.engine
+    }
+
+    /// Puts flight time 0 at `origin_ns` on the frames' clock instead of at the first frame;
+    /// to be called before the first frame.
+    pub fn set_time_origin(&mut self, origin_ns: u64) {
+        if !self.set_up {
+            self.time_origin_ns = Some(origin_ns);
+        }
+    }
+
+    /// One sample of the recorded reference ([`Engine::push_reference`]).
+    pub fn push_reference(&mut self, time_ns: u64, position_m: Vector2<f64>) {
+        self.engine.push_reference(time_ns, position_m);
+    }
+
+    /// Whether the sinks have been set up (a frame has come).
+    pub fn is_set_up(&self) -> bool {
+        self.set_up
+    }
+
+    /// Whether frames are held for `reference.start = "auto"`.
+    pub fn is_aligning(&self) -> bool {
+        self.engine.is_aligning()
+    }
+
+    /// Frames the twin processed.
+    pub fn frames(&self) -> u64 {
+        self.frames
+    }
+
+    /// Runs the frame at `time_ns` with `poses` (per drone, config order) into `sink`, setting
+    /// the sinks up first at the first frame. `Ok(false)`: the frame did not advance time and
+    /// was ignored.
+    pub fn process(
+        &mut self,
+        time_ns: u64,
+        poses: &[Option<MeasuredPose>],
+        sink: &mut dyn TwinSink,
+    ) -> anyhow::Result<bool> {
+        if !self.set_up {
+            let epoch_ns = self.time_origin_ns.unwrap_or(time_ns);
+            self.engine.set_time_origin(epoch_ns);
+            let report = std::mem::take(&mut self.formation_report);
+            sink.setup(&self.engine.setup(
+                std::mem::take(&mut self.config_toml),
+                report,
+                epoch_ns,
+            ))?;
+            self.set_up = true;
+        }
+        let processed = match self.diagnosis.as_mut() {
+            Some(state) => {
+                let mut diagnoser = Diagnoser { inner: sink, state };
+                self.engine.process_frame(time_ns, poses, &mut diagnoser)?
+            }
+            None => self.engine.process_frame(time_ns, poses, sink)?,
+        };
+        if processed {
+            self.frames += 1;
+        }
+        Ok(processed)
+    }
+
+    /// Ends the flight: the engine's open events, then the sinks' `finish` (only that when no
+    /// frame came).
+    pub fn finish(&mut self, sink: &mut dyn TwinSink) -> anyhow::Result<()> {
+        if !self.set_up {
+            return sink.finish();
+        }
+        match self.diagnosis.as_mut() {
+            Some(state) => self.engine.finish(&mut Diagnoser { inner: sink, state }),
+            None => self.engine.finish(sink),
+        }
+    }
+}
