@@ -39,13 +39,7 @@ impl DroneState {
     ) {
         for (axis_index, axis) in [Axis::Roll, Axis::Pitch].into_iter().enumerate() {
             if let Some(span) = close(&mut self.detectors[axis_index]) {
-                events.push(TwinEvent::Deviation {
-                    drone: i,
-                    axis,
-                    start_s: span.start_s,
-                    end_s: span.end_s,
-                    peak_rad: span.peak,
-                });
+                events.push(deviation_event(i, axis, span));
             }
         }
         if let Some(span) = close(&mut self.disturbance.detector) {
@@ -133,13 +127,8 @@ impl Engine {
             let span = d.glitch.get_or_insert((t, t));
             span.1 = t;
         } else {
-            if let Some((start_s, end_s)) = d.glitch.take() {
-                events.push(TwinEvent::Mocap {
-                    drone: i,
-                    issue: MocapIssue::Glitch,
-                    start_s,
-                    end_s,
-                });
+            if let Some(span) = d.glitch.take() {
+                events.push(glitch_event(i, span));
             }
             d.last_accepted = Some((t, pose.position_m));
         }
@@ -181,13 +170,7 @@ impl Engine {
         } else if !glitch {
             for (axis_index, axis) in [Axis::Roll, Axis::Pitch].into_iter().enumerate() {
                 if let Some(span) = d.detectors[axis_index].update(t, residual[axis_index]) {
-                    events.push(TwinEvent::Deviation {
-                        drone: i,
-                        axis,
-                        start_s: span.start_s,
-                        end_s: span.end_s,
-                        peak_rad: span.peak,
-                    });
+                    events.push(deviation_event(i, axis, span));
                 }
             }
         }
@@ -288,5 +271,26 @@ pub(super) fn missing_event(
         issue,
         start_s: run.start_s,
         end_s: t,
+    }
+}
+
+/// The deviation event of drone `drone`'s `axis` over `span`.
+pub(super) fn deviation_event(drone: usize, axis: Axis, span: detect::Span) -> TwinEvent {
+    TwinEvent::Deviation {
+        drone,
+        axis,
+        start_s: span.start_s,
+        end_s: span.end_s,
+        peak_rad: span.peak,
+    }
+}
+
+/// The glitch event of drone `drone` over (`start_s`, `end_s`).
+pub(super) fn glitch_event(drone: usize, (start_s, end_s): (f64, f64)) -> TwinEvent {
+    TwinEvent::Mocap {
+        drone,
+        issue: MocapIssue::Glitch,
+        start_s,
+        end_s,
     }
 }

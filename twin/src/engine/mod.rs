@@ -28,7 +28,7 @@ use self::attitude_model::AttitudeModelParams;
 use self::detect::{MissingRun, ThresholdDetector};
 use self::disturbance::DisturbanceEstimator;
 use self::judging::{EngineRound, InputState, Judging, JudgingParams};
-use self::measure::{DroneState, missing_event};
+use self::measure::{DroneState, glitch_event, missing_event};
 pub use self::output::{
     ActiveAlert, Axis, DroneFrame, Judgement, MocapIssue, NotJudgedReason, OnboardSample,
     TwinEvent, TwinFrame, TwinSetup, TwinSink,
@@ -382,13 +382,8 @@ impl Engine {
             if let Some(run) = d.missing.take() {
                 events.push(missing_event(i, run, t, &self.params));
             }
-            if let Some((start_s, end_s)) = d.glitch.take() {
-                events.push(TwinEvent::Mocap {
-                    drone: i,
-                    issue: MocapIssue::Glitch,
-                    start_s,
-                    end_s,
-                });
+            if let Some(span) = d.glitch.take() {
+                events.push(glitch_event(i, span));
             }
         }
         for e in &events {
