@@ -8,9 +8,41 @@ use quadtwin_model::scenario::Scenario;
 /// Proposition 5.
 pub fn formation_report(scenario: &Scenario) -> String {
     let names: Vec<&str> = scenario.drones.iter().map(|d| d.name.as_str()).collect();
-    let graph = &scenario.graph;
     let mut out = String::new();
     let _ = writeln!(out, "scenario {:?}: {} drones", scenario.name, names.len());
+    write_topology(&mut out, scenario, &names);
+    write_controller(&mut out, scenario);
+    let _ = writeln!(out, "feed-forward Xdd^d: {:?}", scenario.feed_forward);
+    let _ = writeln!(
+        out,
+        "desired-attitude derivatives: {:?}",
+        scenario.desired_derivatives
+    );
+    let _ = writeln!(out, "reference: {}", scenario.reference.describe());
+    let _ = writeln!(
+        out,
+        "mocap: {:.0} Hz, latency {:.1} ms, {} glitch(es), {} tracking loss(es)",
+        scenario.mocap.rate_hz,
+        scenario.mocap.latency_s * 1e3,
+        scenario.mocap.glitches.len(),
+        scenario.mocap.tracking_losses.len()
+    );
+    for f in &scenario.faults {
+        let _ = writeln!(
+            out,
+            "fault on {}: {} from {:.2} s to {:.2} s",
+            names[f.drone],
+            f.kind.label(),
+            f.start_s,
+            f.end_s
+        );
+    }
+    out
+}
+
+/// The drones (role, offset, neighbours), G (eq. 1) and its eigenvalues.
+fn write_topology(out: &mut String, scenario: &Scenario, names: &[&str]) {
+    let graph = &scenario.graph;
     for (i, d) in scenario.drones.iter().enumerate() {
         let neighbours: Vec<&str> = graph.neighbours(i).iter().map(|&j| names[j]).collect();
         let role = if graph.is_leader(i) {
@@ -53,6 +85,10 @@ pub fn formation_report(scenario: &Scenario) -> String {
             eig.join(", ")
         );
     }
+}
+
+/// The formation controller, its bound (Prop. 4) and Proposition 5.
+fn write_controller(out: &mut String, scenario: &Scenario) {
     let c = &scenario.controller;
     let _ = writeln!(out, "formation controller: {c:?}");
     let _ = writeln!(
@@ -72,30 +108,4 @@ pub fn formation_report(scenario: &Scenario) -> String {
             p5.k1, p5.bound
         );
     }
-    let _ = writeln!(out, "feed-forward Xdd^d: {:?}", scenario.feed_forward);
-    let _ = writeln!(
-        out,
-        "desired-attitude derivatives: {:?}",
-        scenario.desired_derivatives
-    );
-    let _ = writeln!(out, "reference: {}", scenario.reference.describe());
-    let _ = writeln!(
-        out,
-        "mocap: {:.0} Hz, latency {:.1} ms, {} glitch(es), {} tracking loss(es)",
-        scenario.mocap.rate_hz,
-        scenario.mocap.latency_s * 1e3,
-        scenario.mocap.glitches.len(),
-        scenario.mocap.tracking_losses.len()
-    );
-    for f in &scenario.faults {
-        let _ = writeln!(
-            out,
-            "fault on {}: {} from {:.2} s to {:.2} s",
-            names[f.drone],
-            f.kind.label(),
-            f.start_s,
-            f.end_s
-        );
-    }
-    out
 }

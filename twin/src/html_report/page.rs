@@ -206,7 +206,20 @@ fn drone_section(out: &mut String, sink: &HtmlSink, i: usize, name: &str) -> any
         out.push('\n');
     }
     out.push_str("</figure>\n");
+    residual_figures(out, sink, i, name, samples)?;
+    out.push_str("</section>\n");
+    Ok(())
+}
 
+/// A drone's residual plots: one around each of its alerts, or one over the flight.
+fn residual_figures(
+    out: &mut String,
+    sink: &HtmlSink,
+    i: usize,
+    name: &str,
+    samples: &[Sample],
+) -> anyhow::Result<()> {
+    let color = drone_rgb(i);
     let alerts: Vec<&TwinEvent> = sink
         .events
         .iter()
@@ -264,7 +277,6 @@ fn drone_section(out: &mut String, sink: &HtmlSink, i: usize, name: &str) -> any
             esc(&title)
         );
     }
-    out.push_str("</section>\n");
     Ok(())
 }
 

@@ -127,29 +127,43 @@ impl EventLog {
                     )?;
                     return Ok(false);
                 }
-                let burst = &mut self.bursts[drone];
-                match burst {
-                    Some(b) if start_s - b.end_s < DROPOUT_BURST_GAP_S => {
-                        b.start_s = b.start_s.min(start_s);
-                        b.end_s = b.end_s.max(end_s);
-                        b.count += 1;
-                        b.longest_s = b.longest_s.max(end_s - start_s);
-                    }
-                    _ => {
-                        if let Some(done) = burst.take() {
-                            log_burst(rec, layout, drone, &done)?;
-                        }
-                        *burst = Some(Burst {
-                            start_s,
-                            end_s,
-                            count: 1,
-                            longest_s: end_s - start_s,
-                        });
-                    }
-                }
+                self.add_dropout(rec, layout, drone, start_s, end_s)?;
                 Ok(false)
             }
         }
+    }
+
+    /// A dropout of `drone`: it joins the drone's burst (dropouts less than
+    /// [`DROPOUT_BURST_GAP_S`] apart), or logs the burst before it and starts one.
+    fn add_dropout(
+        &mut self,
+        rec: &RecordingStream,
+        layout: &SinkLayout,
+        drone: usize,
+        start_s: f64,
+        end_s: f64,
+    ) -> anyhow::Result<()> {
+        let burst = &mut self.bursts[drone];
+        match burst {
+            Some(b) if start_s - b.end_s < DROPOUT_BURST_GAP_S => {
+                b.start_s = b.start_s.min(start_s);
+                b.end_s = b.end_s.max(end_s);
+                b.count += 1;
+                b.longest_s = b.longest_s.max(end_s - start_s);
+            }
+            _ => {
+                if let Some(done) = burst.take() {
+                    log_burst(rec, layout, drone, &done)?;
+                }
+                *burst = Some(Burst {
+                    start_s,
+                    end_s,
+                    count: 1,
+                    longest_s: end_s - start_s,
+                });
+            }
+        }
+        Ok(())
     }
 
     /// Logs the bursts that ended more than [`DROPOUT_BURST_GAP_S`] before `now_s` (a live
