@@ -11,6 +11,7 @@ use std::io::{Seek, Write};
 
 use nalgebra::{Point3, UnitQuaternion};
 use quadtwin_ingest::{GroundTruthRecord, IngestError, Nanos, RecordingOptions, RecordingWriter};
+use quadtwin_model::mocap::MocapSample;
 use quadtwin_model::sim::{DroneTruth, Simulation};
 use quadtwin_model::{ModelError, scenario::Scenario};
 use thiserror::Error;
@@ -105,33 +106,11 @@ pub fn record_simulation<W: Write + Seek>(
     let epoch_ns = options.epoch_ns;
     let truth_every = u64::from(options.truth_every_frames.max(1));
     let names: Vec<String> = scenario.drones.iter().map(|d| d.name.clone()).collect();
-    let mut writer = RecordingWriter::new(out, RecordingOptions::default())?;
-    for name in &names {
-        writer.add_drone(name)?;
-        if options.onboard {
-            writer.add_onboard_channels(name)?;
-        }
-    }
-    if options.reference {
-        writer.add_reference_channel(quadtwin_ingest::DEFAULT_REFERENCE_TOPIC)?;
-    }
+    let mut writer = open_writer(out, &scenario, scenario_toml, &options)?;
     let reference = scenario.reference.clone();
     let altitude_m = scenario.altitude.target_m;
-    let mut metadata = BTreeMap::new();
-    metadata.insert("name".to_owned(), scenario.name.clone());
-    metadata.insert("scenario_toml".to_owned(), scenario_toml.to_owned());
-    writer.write_metadata("quadtwin.scenario", metadata)?;
 
-    let mut summary = RecordSummary {
-        drones: names
-            .iter()
-            .map(|n| DroneStats {
-                name: n.clone(),
-                ..Default::default()
-            })
-            .collect(),
-        ..Default::default()
-    };
+    let mut summary = empty_summary(&names);
     let mut sum_sq = vec![0.0; names.len()];
     let mut last_faults: Vec<Vec<&'static str>> = vec![Vec::new(); names.len()];
     let to_ns = |t_s: f64| -> Result<Nanos, RecordError> {
@@ -167,24 +146,7 @@ pub fn record_simulation<W: Write + Seek>(
         }
         for (i, (sample, truth)) in frame.mocap.samples.iter().zip(&frame.truth).enumerate() {
             let stats = &mut summary.drones[i];
-            match sample.pose {
-                Some(pose) => {
-                    let p = pose.position_m;
-                    writer.write_pose(
-                        &names[i],
-                        log_time,
-                        stamp,
-                        "world",
-                        Point3::new(p.x, p.y, p.z),
-                        pose.world_from_body,
-                    )?;
-                    stats.poses += 1;
-                }
-                None => stats.missing += 1,
-            }
-            if sample.event == Some(quadtwin_model::mocap::MocapEvent::Glitch) {
-                stats.glitches += 1;
-            }
+            write_sample(&mut writer, &names[i], (log_time, stamp), sample, stats)?;
             let faults_changed = last_faults[i] != truth.faults;
             if frame.mocap.frame_number % truth_every == 0
                 || sample.event.is_some()
@@ -211,6 +173,74 @@ pub fn record_simulation<W: Write + Seek>(
         stats.formation_error_rms_m = (s / summary.frames.max(1) as f64).sqrt();
     }
     Ok((summary, writer.finish()?))
+}
+
+/// The summary before any frame, one entry per drone of `names`.
+fn empty_summary(names: &[String]) -> RecordSummary {
+    RecordSummary {
+        drones: names
+            .iter()
+            .map(|n| DroneStats {
+                name: n.clone(),
+                ..Default::default()
+            })
+            .collect(),
+        ..Default::default()
+    }
+}
+
+/// The recording's writer: a pose channel per drone (with its onboard channels and the
+/// reference channel when asked for), the scenario as metadata.
+fn open_writer<W: Write + Seek>(
+    out: W,
+    scenario: &Scenario,
+    scenario_toml: &str,
+    options: &RecordOptions,
+) -> Result<RecordingWriter<W>, RecordError> {
+    let mut writer = RecordingWriter::new(out, RecordingOptions::default())?;
+    for d in &scenario.drones {
+        writer.add_drone(&d.name)?;
+        if options.onboard {
+            writer.add_onboard_channels(&d.name)?;
+        }
+    }
+    if options.reference {
+        writer.add_reference_channel(quadtwin_ingest::DEFAULT_REFERENCE_TOPIC)?;
+    }
+    let mut metadata = BTreeMap::new();
+    metadata.insert("name".to_owned(), scenario.name.clone());
+    metadata.insert("scenario_toml".to_owned(), scenario_toml.to_owned());
+    writer.write_metadata("quadtwin.scenario", metadata)?;
+    Ok(writer)
+}
+
+/// Writes drone `name`'s mocap sample at (log time, stamp), counting it in `stats`.
+fn write_sample<W: Write + Seek>(
+    writer: &mut RecordingWriter<W>,
+    name: &str,
+    (log_time, stamp): (Nanos, Nanos),
+    sample: &MocapSample,
+    stats: &mut DroneStats,
+) -> Result<(), RecordError> {
+    match sample.pose {
+        Some(pose) => {
+            let p = pose.position_m;
+            writer.write_pose(
+                name,
+                log_time,
+                stamp,
+                "world",
+                Point3::new(p.x, p.y, p.z),
+                pose.world_from_body,
+            )?;
+            stats.poses += 1;
+        }
+        None => stats.missing += 1,
+    }
+    if sample.event == Some(quadtwin_model::mocap::MocapEvent::Glitch) {
+        stats.glitches += 1;
+    }
+    Ok(())
 }
 
 fn truth_record(time_s: f64, t: &DroneTruth, mocap_event: Option<&str>) -> GroundTruthRecord {
