@@ -129,3 +129,84 @@ impl FramePipeline {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use nalgebra::UnitQuaternion;
+
+    use super::*;
+    use crate::engine::{TwinEvent, TwinFrame, TwinSetup};
+
+    /// Counts what reaches it.
+    #[derive(Default)]
+    struct Count {
+        epochs_ns: Vec<u64>,
+        frames: Vec<f64>,
+        finished: u32,
+    }
+
+    impl TwinSink for Count {
+        fn setup(&mut self, setup: &TwinSetup) -> anyhow::Result<()> {
+            self.epochs_ns.push(setup.epoch_ns);
+            Ok(())
+        }
+        fn frame(&mut self, frame: &TwinFrame) -> anyhow::Result<()> {
+            self.frames.push(frame.time_s);
+            Ok(())
+        }
+        fn event(&mut self, _: &TwinEvent) -> anyhow::Result<()> {
+            Ok(())
+        }
+        fn finish(&mut self) -> anyhow::Result<()> {
+            self.finished += 1;
+            Ok(())
+        }
+    }
+
+    /// Every drone of `config` hovering at its start.
+    fn hover(config: &TwinConfig) -> Vec<Option<MeasuredPose>> {
+        config
+            .scenario
+            .drones
+            .iter()
+            .map(|d| {
+                Some(MeasuredPose {
+                    position_m: d.initial_position_m,
+                    world_from_body: UnitQuaternion::identity(),
+                })
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_sinks_are_set_up_once_at_the_first_frame_on_the_time_origin() {
+        let config = crate::twin_config::load(None).unwrap();
+        let poses = hover(&config);
+        let mut pipeline = FramePipeline::new(&config, None, true).unwrap();
+        let mut sink = Count::default();
+        pipeline.set_time_origin(1_000_000_000);
+        assert!(!pipeline.is_set_up());
+        assert!(pipeline.process(1_500_000_000, &poses, &mut sink).unwrap());
+        assert!(pipeline.process(1_504_166_667, &poses, &mut sink).unwrap());
+        // A frame that does not advance time is ignored, and not counted.
+        assert!(!pipeline.process(1_504_166_667, &poses, &mut sink).unwrap());
+        pipeline.set_time_origin(0); // too late: ignored
+        pipeline.finish(&mut sink).unwrap();
+        assert_eq!(sink.epochs_ns, [1_000_000_000]);
+        assert_eq!(pipeline.frames(), 2);
+        assert_eq!(sink.frames.len(), 2);
+        assert!((sink.frames[0] - 0.5).abs() < 1e-9, "{:?}", sink.frames);
+        assert_eq!(sink.finished, 1);
+    }
+
+    #[test]
+    fn without_a_frame_the_sinks_are_only_finished() {
+        let config = crate::twin_config::load(None).unwrap();
+        let mut pipeline = FramePipeline::new(&config, None, false).unwrap();
+        let mut sink = Count::default();
+        pipeline.finish(&mut sink).unwrap();
+        assert!(sink.epochs_ns.is_empty());
+        assert_eq!(sink.finished, 1);
+    }
+}
