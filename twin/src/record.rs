@@ -224,13 +224,12 @@ fn write_sample<W: Write + Seek>(
 ) -> Result<(), RecordError> {
     match sample.pose {
         Some(pose) => {
-            let p = pose.position_m;
             writer.write_pose(
                 name,
                 log_time,
                 stamp,
                 "world",
-                Point3::new(p.x, p.y, p.z),
+                pose.position_in_world_m,
                 pose.world_from_body,
             )?;
             stats.poses += 1;

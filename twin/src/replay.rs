@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use quadtwin_ingest::{FlightSource, IngestReport};
+use quadtwin_ingest::{FlightSource, IngestReport, Nanos};
 
 use crate::engine::TwinSink;
 use crate::flight_input;
@@ -116,7 +116,7 @@ pub fn replay(
         matcher: &mut matcher,
         onboard: Vec::new(),
         counts: RunCounts::default(),
-        recording_start_ns,
+        recording_start: recording_start_ns.map(Nanos),
         first_log_time: &first_log_time,
         progress,
     };
@@ -223,17 +223,17 @@ struct ReplayRun<'r, 's> {
     /// Onboard samples read since the last pose, handed over once the frames before them are.
     onboard: Vec<RawOnboard>,
     counts: RunCounts,
-    recording_start_ns: Option<u64>,
-    first_log_time: &'r OnceLock<Option<u64>>,
+    recording_start: Option<Nanos>,
+    first_log_time: &'r OnceLock<Option<Nanos>>,
     progress: Progress,
 }
 
 impl ReplayRun<'_, '_> {
     /// Takes the next item (`None`: the end of the file); `Ok(false)` at the end.
     fn take(&mut self, next: Option<Incoming>, index: &DroneIndex) -> anyhow::Result<bool> {
-        let (time_ns, drone) = match &next {
-            Some(Incoming::Pose { time_ns, drone, .. }) => (*time_ns, Some(*drone)),
-            Some(Incoming::Unknown { time_ns, .. }) => (*time_ns, None),
+        let (time, drone) = match &next {
+            Some(Incoming::Pose { time, drone, .. }) => (*time, Some(*drone)),
+            Some(Incoming::Unknown { time, .. }) => (*time, None),
             Some(Incoming::Onboard(raw)) => {
                 let key = format!("{} {}", index.names()[raw.drone], raw.kind);
                 *self.counts.onboard_samples.entry(key).or_default() += 1;
@@ -248,8 +248,8 @@ impl ReplayRun<'_, '_> {
                     .or_default() += 1;
                 return Ok(true);
             }
-            Some(Incoming::Reference { time_ns, xy_m }) => {
-                self.pipeline.push_reference(*time_ns, *xy_m);
+            Some(Incoming::Reference { time, xy_m }) => {
+                self.pipeline.push_reference(*time, *xy_m);
                 self.counts.reference_samples += 1;
                 return Ok(true);
             }
@@ -260,7 +260,7 @@ impl ReplayRun<'_, '_> {
             }
         };
         // A pose of the next capture (or the end of the file) closes the current frame.
-        let placement = self.grouping.place(drone, time_ns);
+        let placement = self.grouping.place(drone, time);
         if placement == Placement::CloseThenJoin {
             self.close_frame()?;
         }
@@ -269,7 +269,7 @@ impl ReplayRun<'_, '_> {
             Some(Incoming::Unknown { body, .. }) => self.frame.unknown(&body),
             // A duplicate (the drone's slot is taken at this time) is counted by `put`.
             Some(Incoming::Pose { drone, pose, .. }) if self.frame.put(drone, pose) => {
-                self.grouping.joined(Some(drone), time_ns);
+                self.grouping.joined(Some(drone), time);
                 self.progress.tick(self.pipeline.frames());
             }
             _ => {}
@@ -279,13 +279,13 @@ impl ReplayRun<'_, '_> {
 
     /// Hands the open frame to the twin (setting the sinks up at the first).
     fn close_frame(&mut self) -> anyhow::Result<()> {
-        let Some(t0) = self.grouping.frame_time_ns() else {
+        let Some(t0) = self.grouping.frame_time() else {
             return Ok(());
         };
         if !self.pipeline.is_set_up() {
-            let first_log_ns = self.first_log_time.get().copied().flatten();
+            let first_log = self.first_log_time.get().copied().flatten();
             self.pipeline
-                .set_time_origin(time_origin(t0, first_log_ns, self.recording_start_ns));
+                .set_time_origin(time_origin(t0, first_log, self.recording_start));
         }
         self.pipeline
             .process(t0, self.frame.poses(), self.matcher)?;
@@ -392,18 +392,20 @@ impl ReplayRun<'_, '_> {
     }
 }
 
-/// Flight time 0 on the clock of the frames: the first frame's time `first_frame_ns`, moved back
+/// Flight time 0 on the clock of the frames: the first frame's time `first_frame`, moved back
 /// by however much later than the recording's own start (the summary's statistics) the first
-/// pose read was logged, when `first_log_ns` is given (part of the file before it was lost) —
+/// pose read was logged, when `first_log` is given (part of the file before it was lost) —
 /// so that a lost first chunk does not shift flight time, and with it the reference's phase.
 /// Otherwise (or without the statistics) the first frame.
 fn time_origin(
-    first_frame_ns: u64,
-    first_log_ns: Option<u64>,
-    recording_start_ns: Option<u64>,
-) -> u64 {
-    match (first_log_ns, recording_start_ns) {
-        (Some(first), Some(start)) if first > start => first_frame_ns.saturating_sub(first - start),
-        _ => first_frame_ns,
+    first_frame: Nanos,
+    first_log: Option<Nanos>,
+    recording_start: Option<Nanos>,
+) -> Nanos {
+    match (first_log, recording_start) {
+        (Some(first), Some(start)) if first > start => {
+            Nanos(first_frame.0.saturating_sub(first.0 - start.0))
+        }
+        _ => first_frame,
     }
 }

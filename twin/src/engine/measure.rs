@@ -2,7 +2,7 @@
 //! the attitude residual (measured − predicted, the prediction of eqs. 7–8), the deviation
 //! detectors and the disturbance residual (eq. 9, [`super::disturbance`]).
 
-use nalgebra::{UnitQuaternion, Vector2, Vector3};
+use nalgebra::{Point3, UnitQuaternion, Vector2, Vector3};
 use quadtwin_model::attitude::{euler_zyx, wrap_angle};
 
 use super::detect::{self, MissingRun, ThresholdDetector};
@@ -15,7 +15,7 @@ use super::{Axis, DroneFrame, Engine, MeasuredPose, MocapIssue, TwinEvent, TwinP
 #[derive(Debug, Clone)]
 pub(super) struct DroneState {
     /// The last sample that was no glitch: (time, position).
-    pub(super) last_accepted: Option<(f64, Vector3<f64>)>,
+    pub(super) last_accepted: Option<(f64, Point3<f64>)>,
     /// The last pose measured.
     pub(super) last_pose: Option<MeasuredPose>,
     /// The run of missing samples under way.
@@ -120,7 +120,7 @@ impl Engine {
             }
         }
         let glitch = d.last_accepted.is_some_and(|(t0, p0)| {
-            let jump = (pose.position_m - p0).norm();
+            let jump = (pose.position_in_world_m - p0).norm();
             jump > params.glitch_min_jump_m && jump / (t - t0).max(1e-6) > params.glitch_speed_m_s
         });
         if glitch {
@@ -130,7 +130,7 @@ impl Engine {
             if let Some(span) = d.glitch.take() {
                 events.push(glitch_event(i, span));
             }
-            d.last_accepted = Some((t, pose.position_m));
+            d.last_accepted = Some((t, pose.position_in_world_m));
         }
         glitch
     }
@@ -212,10 +212,10 @@ impl Engine {
     /// The frame of a drone without a measurement: its last pose, the model's prediction.
     pub(super) fn held_frame(&self, i: usize) -> DroneFrame {
         let d = &self.drones[i];
-        let pose = d.last_pose.unwrap_or(MeasuredPose {
-            position_m: self.scenario.drones[i].initial_position_m,
-            world_from_body: UnitQuaternion::identity(),
-        });
+        let pose = d.last_pose.unwrap_or(MeasuredPose::new(
+            self.scenario.drones[i].initial_position_m.into(),
+            UnitQuaternion::identity(),
+        ));
         let predicted = self
             .primary
             .predicted_rpy_rad(i)
@@ -237,7 +237,7 @@ impl Engine {
     ) -> DroneFrame {
         DroneFrame {
             measured,
-            position_m: pose.position_m,
+            position_m: pose.position_in_world_m.coords,
             world_from_body: pose.world_from_body,
             velocity_m_s: self.primary.outer().velocity_m_s(i),
             measured_rpy_rad,

@@ -18,7 +18,8 @@ pub mod pipeline;
 
 use std::collections::VecDeque;
 
-use nalgebra::{UnitQuaternion, Vector2, Vector3};
+use nalgebra::{Vector2, Vector3};
+use quadtwin_ingest::Nanos;
 use quadtwin_model::ModelError;
 use quadtwin_model::formation::ReferenceSample;
 use quadtwin_model::reference::SampledReference;
@@ -36,14 +37,7 @@ pub use self::output::{
 pub use self::params::TwinParams;
 use self::pipeline::Pipeline;
 
-/// A measured pose, world frame (Z up).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct MeasuredPose {
-    /// Position, m.
-    pub position_m: Vector3<f64>,
-    /// Attitude, body to world.
-    pub world_from_body: UnitQuaternion<f64>,
-}
+pub use quadtwin_model::MeasuredPose;
 
 /// The lockstep twin of a formation.
 #[derive(Debug)]
@@ -55,7 +49,7 @@ pub struct Engine {
     primary: Pipeline,
     judging: Judging,
     drones: Vec<DroneState>,
-    first_ns: Option<u64>,
+    first_ns: Option<Nanos>,
     last_frame_s: Option<f64>,
     period_s: Option<f64>,
     last_time_s: f64,
@@ -80,7 +74,7 @@ pub struct Engine {
 #[derive(Debug, Clone)]
 struct RecordedReference {
     fit: SampledReference,
-    incoming: VecDeque<(u64, Vector2<f64>)>,
+    incoming: VecDeque<(Nanos, Vector2<f64>)>,
 }
 
 impl Engine {
@@ -163,12 +157,12 @@ impl Engine {
         });
     }
 
-    /// One sample of the recorded reference at recording time `time_ns` (same clock as the
+    /// One sample of the recorded reference at recording time `time` (same clock as the
     /// frames); used from the first frame at or after it. Ignored without
     /// [`Self::use_recorded_reference`].
-    pub fn push_reference(&mut self, time_ns: u64, position_m: Vector2<f64>) {
+    pub fn push_reference(&mut self, time: Nanos, position_m: Vector2<f64>) {
         if let Some(r) = self.recorded_reference.as_mut() {
-            r.incoming.push_back((time_ns, position_m));
+            r.incoming.push_back((time, position_m));
         }
     }
 
@@ -180,22 +174,22 @@ impl Engine {
         }
     }
 
-    /// Moves the recorded reference samples up to `time_ns` into the fit.
-    fn take_reference_samples(&mut self, time_ns: u64, first_ns: u64) {
+    /// Moves the recorded reference samples up to `time` into the fit.
+    fn take_reference_samples(&mut self, time: Nanos, first: Nanos) {
         if let Some(r) = self.recorded_reference.as_mut() {
-            while r.incoming.front().is_some_and(|(ns, _)| *ns <= time_ns) {
-                if let Some((ns, p)) = r.incoming.pop_front() {
-                    let t = (i128::from(ns) - i128::from(first_ns)) as f64 * 1e-9;
+            while r.incoming.front().is_some_and(|(at, _)| *at <= time) {
+                if let Some((at, p)) = r.incoming.pop_front() {
+                    let t = (i128::from(at.0) - i128::from(first.0)) as f64 * 1e-9;
                     r.fit.push(t, p);
                 }
             }
         }
     }
 
-    /// Puts flight time 0 at recording time `origin_ns` (the recording's own start) rather than
+    /// Puts flight time 0 at recording time `origin` (the recording's own start) rather than
     /// at the first frame; to be called before the first frame.
-    pub fn set_time_origin(&mut self, origin_ns: u64) {
-        self.first_ns.get_or_insert(origin_ns);
+    pub fn set_time_origin(&mut self, origin: Nanos) {
+        self.first_ns.get_or_insert(origin);
     }
 
     /// Flight time of the last frame processed, s.
@@ -222,17 +216,17 @@ impl Engine {
         }
     }
 
-    /// Processes one frame at recording time `time_ns`: `poses[i]` is drone i's measurement,
+    /// Processes one frame at recording time `time`: `poses[i]` is drone i's measurement,
     /// or `None` if it is missing from the frame. Frames must come in increasing time; a frame
     /// that does not advance is ignored (returns `Ok(false)`).
     pub fn process_frame(
         &mut self,
-        time_ns: u64,
+        time: Nanos,
         poses: &[Option<MeasuredPose>],
         sink: &mut dyn TwinSink,
     ) -> anyhow::Result<bool> {
-        let first = *self.first_ns.get_or_insert(time_ns);
-        let Some(offset) = time_ns.checked_sub(first) else {
+        let first = *self.first_ns.get_or_insert(time);
+        let Some(offset) = time.0.checked_sub(first.0) else {
             return Ok(false);
         };
         let t = offset as f64 * 1e-9;
@@ -240,11 +234,11 @@ impl Engine {
             return Ok(false);
         }
         if self.auto_start.is_some() {
-            return self.hold_for_alignment(time_ns, t, poses, sink);
+            return self.hold_for_alignment(time, t, poses, sink);
         }
         self.predict_attitudes(t);
         self.note_frame_gap(t);
-        self.take_reference_samples(time_ns, first);
+        self.take_reference_samples(time, first);
 
         let mut events = std::mem::take(&mut self.events);
         events.clear();
@@ -261,7 +255,7 @@ impl Engine {
             primary: &self.primary,
             model_params: &self.model_params,
         });
-        self.fill_outputs(&mut frame, t, time_ns);
+        self.fill_outputs(&mut frame, t, time);
         let delivered = sink
             .frame(&frame)
             .and_then(|()| events.iter().try_for_each(|e| sink.event(e)));
@@ -313,7 +307,9 @@ impl Engine {
         // included: the twin does the same so that it commands what they commanded.
         for (i, pose) in poses.iter().enumerate() {
             if let Some(p) = pose {
-                self.primary.outer_mut().measure(i, t, p.position_m);
+                self.primary
+                    .outer_mut()
+                    .measure(i, t, p.position_in_world_m);
             }
         }
         let act_s = t + self.params.latency_s;
@@ -324,7 +320,7 @@ impl Engine {
 
     /// The frame's outputs once the round has run: each drone's set-point, command, formation
     /// error and slot, the edges' lengths, the time and the reference r(t).
-    fn fill_outputs(&self, frame: &mut TwinFrame, t: f64, time_ns: u64) {
+    fn fill_outputs(&self, frame: &mut TwinFrame, t: f64, time: Nanos) {
         let reference = self.reference_at(t);
         let z_ref = self.scenario.altitude.target_m;
         for (i, drone) in frame.drones.iter_mut().enumerate() {
@@ -343,7 +339,7 @@ impl Engine {
                 .map(|&(a, b)| (drones[a].position_m - drones[b].position_m).norm()),
         );
         frame.time_s = t;
-        frame.log_time_ns = time_ns;
+        frame.log_time_ns = time.0;
         frame.reference_m = Vector3::new(reference.position_m.x, reference.position_m.y, z_ref);
     }
 

@@ -22,6 +22,7 @@ mod pipeline;
 
 use std::collections::{BTreeMap, HashMap};
 
+use quadtwin_ingest::Nanos;
 use serde::Serialize;
 
 use crate::engine::MeasuredPose;
@@ -31,8 +32,8 @@ pub use pipeline::FramePipeline;
 /// One frame for the twin: a time and each configured drone's pose.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Frame {
-    /// The frame's time on the input's clock (recording or twin time), ns.
-    pub time_ns: u64,
+    /// The frame's time on the input's clock (recording or twin time).
+    pub time: Nanos,
     /// Per drone, in config order; `None` when missing or not tracked.
     pub poses: Vec<Option<MeasuredPose>>,
 }
@@ -150,10 +151,10 @@ impl FrameBuilder {
         }
     }
 
-    /// The frame at `time_ns`, and the counts so far.
-    pub fn finish(self, time_ns: u64) -> (Frame, PoseCounts) {
+    /// The frame at `time`, and the counts so far.
+    pub fn finish(self, time: Nanos) -> (Frame, PoseCounts) {
         let frame = Frame {
-            time_ns,
+            time,
             poses: self.poses,
         };
         (frame, self.counts)
@@ -178,15 +179,12 @@ impl FrameBuilder {
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used)]
-    use nalgebra::{UnitQuaternion, Vector3};
+    use nalgebra::{Point3, UnitQuaternion};
 
     use super::*;
 
     fn pose(x: f64) -> MeasuredPose {
-        MeasuredPose {
-            position_m: Vector3::new(x, 0.0, 1.0),
-            world_from_body: UnitQuaternion::identity(),
-        }
+        MeasuredPose::new(Point3::new(x, 0.0, 1.0), UnitQuaternion::identity())
     }
 
     #[test]
@@ -213,8 +211,8 @@ mod tests {
         frame.unknown("wand");
         frame.untracked();
         assert_eq!(frame.poses(), &[None, Some(pose(1.0))]);
-        let (taken, counts) = frame.finish(42);
-        assert_eq!(taken.time_ns, 42);
+        let (taken, counts) = frame.finish(Nanos(42));
+        assert_eq!(taken.time, Nanos(42));
         assert_eq!(taken.poses, vec![None, Some(pose(1.0))]);
         assert_eq!((counts.duplicate_poses, counts.untracked_poses), (1, 1));
         assert_eq!(counts.unknown_bodies.get("wand"), Some(&2));

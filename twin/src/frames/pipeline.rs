@@ -2,6 +2,7 @@
 //! first frame, and the deviations diagnosed in front of the sinks.
 
 use nalgebra::Vector2;
+use quadtwin_ingest::Nanos;
 
 use crate::check::formation_report;
 use crate::diagnosis::sink::{Diagnoser, DiagnosisState};
@@ -18,7 +19,7 @@ pub struct FramePipeline {
     /// a live first frame would otherwise wait for); handed to the sinks at the first frame.
     formation_report: String,
     /// Flight time 0 on the frames' clock, when not the first frame's time.
-    time_origin_ns: Option<u64>,
+    time_origin: Option<Nanos>,
     set_up: bool,
     frames: u64,
 }
@@ -45,7 +46,7 @@ impl FramePipeline {
             diagnosis: diagnose.then(|| DiagnosisState::new(&config.scenario, &config.params)),
             config_toml: config.toml.clone(),
             formation_report: formation_report(&config.scenario),
-            time_origin_ns: None,
+            time_origin: None,
             set_up: false,
             frames: 0,
         })
@@ -56,17 +57,17 @@ impl FramePipeline {
         &self.engine
     }
 
-    /// Puts flight time 0 at `origin_ns` on the frames' clock instead of at the first frame;
-    /// to be called before the first frame.
-    pub fn set_time_origin(&mut self, origin_ns: u64) {
+    /// Puts flight time 0 at `origin` on the frames' clock instead of at the first frame; to
+    /// be called before the first frame.
+    pub fn set_time_origin(&mut self, origin: Nanos) {
         if !self.set_up {
-            self.time_origin_ns = Some(origin_ns);
+            self.time_origin = Some(origin);
         }
     }
 
     /// One sample of the recorded reference ([`Engine::push_reference`]).
-    pub fn push_reference(&mut self, time_ns: u64, position_m: Vector2<f64>) {
-        self.engine.push_reference(time_ns, position_m);
+    pub fn push_reference(&mut self, time: Nanos, position_m: Vector2<f64>) {
+        self.engine.push_reference(time, position_m);
     }
 
     /// Whether the sinks have been set up (a frame has come).
@@ -84,32 +85,29 @@ impl FramePipeline {
         self.frames
     }
 
-    /// Runs the frame at `time_ns` with `poses` (per drone, config order) into `sink`, setting
+    /// Runs the frame at `time` with `poses` (per drone, config order) into `sink`, setting
     /// the sinks up first at the first frame. `Ok(false)`: the frame did not advance time and
     /// was ignored.
     pub fn process(
         &mut self,
-        time_ns: u64,
+        time: Nanos,
         poses: &[Option<MeasuredPose>],
         sink: &mut dyn TwinSink,
     ) -> anyhow::Result<bool> {
         if !self.set_up {
-            let epoch_ns = self.time_origin_ns.unwrap_or(time_ns);
-            self.engine.set_time_origin(epoch_ns);
+            let epoch = self.time_origin.unwrap_or(time);
+            self.engine.set_time_origin(epoch);
             let report = std::mem::take(&mut self.formation_report);
-            sink.setup(&self.engine.setup(
-                std::mem::take(&mut self.config_toml),
-                report,
-                epoch_ns,
-            ))?;
+            let config_toml = std::mem::take(&mut self.config_toml);
+            sink.setup(&self.engine.setup(config_toml, report, epoch.0))?;
             self.set_up = true;
         }
         let processed = match self.diagnosis.as_mut() {
             Some(state) => {
                 let mut diagnoser = Diagnoser { inner: sink, state };
-                self.engine.process_frame(time_ns, poses, &mut diagnoser)?
+                self.engine.process_frame(time, poses, &mut diagnoser)?
             }
-            None => self.engine.process_frame(time_ns, poses, sink)?,
+            None => self.engine.process_frame(time, poses, sink)?,
         };
         if processed {
             self.frames += 1;
@@ -171,10 +169,10 @@ mod tests {
             .drones
             .iter()
             .map(|d| {
-                Some(MeasuredPose {
-                    position_m: d.initial_position_m,
-                    world_from_body: UnitQuaternion::identity(),
-                })
+                Some(MeasuredPose::new(
+                    d.initial_position_m.into(),
+                    UnitQuaternion::identity(),
+                ))
             })
             .collect()
     }
@@ -185,13 +183,14 @@ mod tests {
         let poses = hover(&config);
         let mut pipeline = FramePipeline::new(&config, None, true).unwrap();
         let mut sink = Count::default();
-        pipeline.set_time_origin(1_000_000_000);
+        pipeline.set_time_origin(Nanos(1_000_000_000));
         assert!(!pipeline.is_set_up());
-        assert!(pipeline.process(1_500_000_000, &poses, &mut sink).unwrap());
-        assert!(pipeline.process(1_504_166_667, &poses, &mut sink).unwrap());
+        let mut process = |ns| pipeline.process(Nanos(ns), &poses, &mut sink).unwrap();
+        assert!(process(1_500_000_000));
+        assert!(process(1_504_166_667));
         // A frame that does not advance time is ignored, and not counted.
-        assert!(!pipeline.process(1_504_166_667, &poses, &mut sink).unwrap());
-        pipeline.set_time_origin(0); // too late: ignored
+        assert!(!process(1_504_166_667));
+        pipeline.set_time_origin(Nanos(0)); // too late: ignored
         pipeline.finish(&mut sink).unwrap();
         assert_eq!(sink.epochs_ns, [1_000_000_000]);
         assert_eq!(pipeline.frames(), 2);

@@ -17,10 +17,10 @@
 //! [`COARSE_STAMP_STEP_S`] after the previous one, the mapping unchanged. Duplicates and
 //! reordered datagrams by frame number are already dropped by the NatNet session.
 
+use quadtwin_ingest::Nanos;
 use quadtwin_ingest::natnet::LiveFrame;
 use serde::Serialize;
 
-use crate::engine::MeasuredPose;
 use crate::frames::{DroneIndex, Frame, FrameBuilder, PoseCounts};
 
 /// A backward step of the stream's clock larger than this is a restart, not a late frame, s.
@@ -146,16 +146,10 @@ impl FrameAssembler {
                 poses.untracked();
                 continue;
             }
-            poses.put(
-                i,
-                MeasuredPose {
-                    position_m: body.position_m.coords,
-                    world_from_body: body.world_from_body,
-                },
-            );
+            poses.put(i, body.pose);
         }
         let offset_ns = (mapped_s.max(0.0) * 1e9).round() as u64;
-        let (frame, counts) = poses.finish(epoch_wall_ns.saturating_add(offset_ns));
+        let (frame, counts) = poses.finish(Nanos(epoch_wall_ns.saturating_add(offset_ns)));
         self.counts.poses = counts;
         Some(frame)
     }
@@ -169,6 +163,7 @@ mod tests {
     use quadtwin_ingest::natnet::LivePose;
 
     use super::*;
+    use crate::engine::MeasuredPose;
 
     const WALL_NS: u64 = 1_800_000_000_000_000_000;
 
@@ -176,8 +171,7 @@ mod tests {
         LivePose {
             name: name.to_owned(),
             id: 1,
-            position_m: Point3::new(1.0, 2.0, 1.0),
-            world_from_body: UnitQuaternion::identity(),
+            pose: MeasuredPose::new(Point3::new(1.0, 2.0, 1.0), UnitQuaternion::identity()),
             mean_error_m: 0.0003,
             tracking_valid: tracked,
         }
@@ -203,12 +197,12 @@ mod tests {
     fn time_follows_the_stream_clock_from_the_wall_time_of_the_first_frame() {
         let mut a = assembler();
         let first = a.accept(&frame(100, 50.0, vec![]), WALL_NS).unwrap();
-        assert_eq!(first.time_ns, WALL_NS);
+        assert_eq!(first.time.0, WALL_NS);
         // Received late (network jitter): the stream clock decides, not the wall clock.
         let second = a
             .accept(&frame(101, 50.004, vec![]), WALL_NS + 9_000_000)
             .unwrap();
-        assert_eq!(second.time_ns, WALL_NS + 4_000_000);
+        assert_eq!(second.time.0, WALL_NS + 4_000_000);
     }
 
     #[test]
@@ -267,19 +261,20 @@ mod tests {
                     WALL_NS,
                 )
                 .unwrap()
-                .time_ns;
+                .time
+                .0;
         }
         // Motive restarted: frame numbers and timestamps start over.
         let restarted = a.accept(&frame(0, 0.0, vec![]), WALL_NS).unwrap();
         assert_eq!(a.counts().clock_jumps, 1);
-        assert!(restarted.time_ns > last);
-        assert!(restarted.time_ns - last < 5_000_000, "one period later");
+        assert!(restarted.time.0 > last);
+        assert!(restarted.time.0 - last < 5_000_000, "one period later");
         let next = a.accept(&frame(1, 0.004, vec![]), WALL_NS).unwrap();
-        assert_eq!(next.time_ns - restarted.time_ns, 4_000_000);
+        assert_eq!(next.time.0 - restarted.time.0, 4_000_000);
         // A timestamp leaping an hour ahead between consecutive frames.
         let leap = a.accept(&frame(2, 3600.0, vec![]), WALL_NS).unwrap();
         assert_eq!(a.counts().clock_jumps, 2);
-        assert!(leap.time_ns - next.time_ns < 5_000_000);
+        assert!(leap.time.0 - next.time.0 < 5_000_000);
         assert_eq!(a.counts().late_frames, 0);
     }
 
@@ -293,7 +288,7 @@ mod tests {
             let f = a
                 .accept(&frame(k, 100.0 + stamp_s, vec![]), WALL_NS)
                 .unwrap();
-            times.push(f.time_ns);
+            times.push(f.time.0);
         }
         assert!(times.windows(2).all(|w| w[1] > w[0]), "strictly increasing");
         let c = a.counts();

@@ -38,6 +38,7 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
+use quadtwin_ingest::Nanos;
 use quadtwin_ingest::natnet::{ClientConfig, ClientStats, NatNetClient};
 use serde::Serialize;
 
@@ -344,7 +345,7 @@ async fn readable(reference: Option<&ReferenceReceiver>) {
 /// after each frame is taken, so the twin has every sample sent before the frame).
 fn pass_reference(network: &mut Network, pipeline: &mut FramePipeline) {
     for (time_ns, xy_m) in network.reference_ready.drain(..) {
-        pipeline.push_reference(time_ns, xy_m);
+        pipeline.push_reference(Nanos(time_ns), xy_m);
     }
 }
 

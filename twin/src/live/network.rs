@@ -67,10 +67,10 @@ impl Network {
                 let Some(assembled) = self.assembler.accept(&frame, wall) else {
                     return Ok(());
                 };
-                self.last_frame_ns = assembled.time_ns;
+                self.last_frame_ns = assembled.time.0;
                 let system_latency_s = frame.latency_s;
                 if let Some(r) = self.recorder.as_mut() {
-                    r.write(frame, assembled.time_ns, wall)?;
+                    r.write(frame, assembled.time.0, wall)?;
                 }
                 // The reference samples sent before this frame, recorded right after its poses.
                 self.take_reference(now_ns)?;
@@ -184,8 +184,10 @@ mod tests {
             bodies: vec![LivePose {
                 name: "uav1".to_owned(),
                 id: 1,
-                position_m: Point3::new(0.0, 0.0, 1.0),
-                world_from_body: UnitQuaternion::identity(),
+                pose: quadtwin_model::MeasuredPose::new(
+                    Point3::new(0.0, 0.0, 1.0),
+                    UnitQuaternion::identity(),
+                ),
                 mean_error_m: 0.0,
                 tracking_valid: true,
             }],
@@ -212,7 +214,7 @@ mod tests {
         }
         assert_eq!(network.backlog.len(), 3);
         assert_eq!(network.dropped, 2);
-        let times: Vec<u64> = network.backlog.iter().map(|p| p.frame.time_ns).collect();
+        let times: Vec<u64> = network.backlog.iter().map(|p| p.frame.time.0).collect();
         assert!(
             times.windows(2).all(|w| w[1] - w[0] == 4_000_000),
             "{times:?}"

@@ -68,7 +68,7 @@ impl<'o> Twin<'o> {
         let sinks: [&mut dyn TwinSink; 2] = [sink, &mut self.printer];
         if self
             .pipeline
-            .process(frame.time_ns, &frame.poses, &mut Fanout(sinks))?
+            .process(frame.time, &frame.poses, &mut Fanout(sinks))?
         {
             let latency = received.elapsed();
             let receipt_ns = nanos_since(self.started, received);

@@ -19,30 +19,30 @@ pub(super) const BATCHES_IN_FLIGHT: usize = 4;
 /// strings cross threads for the poses of configured drones (freeing another thread's
 /// allocations is slow).
 pub(super) enum Incoming {
-    /// A pose of configured drone `drone` at `time_ns`.
+    /// A pose of configured drone `drone` at `time`.
     Pose {
-        time_ns: u64,
+        time: Nanos,
         drone: usize,
         pose: MeasuredPose,
     },
     /// A pose of a body that is no configured drone.
-    Unknown { time_ns: u64, body: Arc<str> },
+    Unknown { time: Nanos, body: Arc<str> },
     /// An onboard attitude sample of a configured drone.
     Onboard(RawOnboard),
     /// An onboard sample of a drone that is not configured (its name, for the count).
     OnboardUnknown(String),
     /// A sample of the recorded reference channel: time, (x, y) in m.
     Reference {
-        time_ns: u64,
+        time: Nanos,
         xy_m: nalgebra::Vector2<f64>,
     },
 }
 
 /// The time of an item on the replay's time source.
-fn time_of(time_source: TimeSource, stamp: Option<Nanos>, log_time: Nanos) -> u64 {
+fn time_of(time_source: TimeSource, stamp: Option<Nanos>, log_time: Nanos) -> Nanos {
     match time_source {
-        TimeSource::HeaderStamp => stamp.unwrap_or(log_time).0,
-        TimeSource::LogTime => log_time.0,
+        TimeSource::HeaderStamp => stamp.unwrap_or(log_time),
+        TimeSource::LogTime => log_time,
     }
 }
 
@@ -53,23 +53,20 @@ fn incoming(
     poses: &FlightReader,
     index: &DroneIndex,
     time_source: TimeSource,
-    first_log_time: &OnceLock<Option<u64>>,
+    first_log_time: &OnceLock<Option<Nanos>>,
 ) -> Incoming {
     match item {
         ReadItem::Pose(pose) => {
-            first_log_time.get_or_init(|| poses.lost_data().then_some(pose.log_time.0));
-            let time_ns = time_of(time_source, pose.stamp, pose.log_time);
+            first_log_time.get_or_init(|| poses.lost_data().then_some(pose.log_time));
+            let time = time_of(time_source, pose.stamp, pose.log_time);
             match index.drone(&pose.body) {
                 Some(drone) => Incoming::Pose {
-                    time_ns,
+                    time,
                     drone,
-                    pose: MeasuredPose {
-                        position_m: pose.position_m.coords,
-                        world_from_body: pose.world_from_body,
-                    },
+                    pose: pose.pose,
                 },
                 None => Incoming::Unknown {
-                    time_ns,
+                    time,
                     body: pose.body,
                 },
             }
@@ -78,13 +75,13 @@ fn incoming(
             Some(drone) => Incoming::Onboard(RawOnboard {
                 drone,
                 kind: sample.kind,
-                time_ns: time_of(time_source, sample.stamp, sample.log_time),
+                time_ns: time_of(time_source, sample.stamp, sample.log_time).0,
                 rpy_rad: sample.rpy_rad,
             }),
             None => Incoming::OnboardUnknown(sample.drone),
         },
         ReadItem::Reference(sample) => Incoming::Reference {
-            time_ns: time_of(time_source, sample.stamp, sample.log_time),
+            time: time_of(time_source, sample.stamp, sample.log_time),
             xy_m: nalgebra::Vector2::new(sample.position_m.x, sample.position_m.y),
         },
     }
@@ -96,7 +93,7 @@ pub(super) fn read_all(
     mut poses: FlightReader,
     index: &DroneIndex,
     time_source: TimeSource,
-    first_log_time: &OnceLock<Option<u64>>,
+    first_log_time: &OnceLock<Option<Nanos>>,
     sender: SyncSender<Vec<Incoming>>,
 ) -> quadtwin_ingest::Result<IngestReport> {
     loop {
