@@ -37,7 +37,11 @@ fn main() {
 }
 
 fn paper_circle() -> Scenario {
-    ScenarioConfig::parse_scenario(PAPER_CIRCLE).unwrap()
+    // The file's `[twin]` section is the twin's (its reading of recordings), not the model's.
+    ScenarioConfig::from_toml_without(PAPER_CIRCLE, &["twin"])
+        .unwrap()
+        .validate()
+        .unwrap()
 }
 
 /// A lockstep twin of n drones: every drone's outer and inner loops from the given states, then

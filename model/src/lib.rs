@@ -15,7 +15,7 @@
 //! - [`reference`]: r(t) with analytic derivatives; [`reference_config`]: the `[reference]`
 //!   section (kinds, trajectory files, segments, start).
 //! - [`estimator`]: velocity from mocap positions.
-//! - [`onboard`]: the drones' outer loops, shared by the simulator and the twin.
+//! - [`outer_loops`]: the drones' outer loops, shared by the simulator and the twin.
 //! - [`pose`]: [`MeasuredPose`], the one measured-pose type of the twin, ingest and simulator.
 //! - [`mocap`], [`faults`], [`scenario`], [`sim`]: the flight simulator.
 //! - [`paper`]: the Section IV-A comparison of Table I.
@@ -44,7 +44,7 @@ pub mod formation;
 pub mod graph;
 pub mod integrate;
 pub mod mocap;
-pub mod onboard;
+pub mod outer_loops;
 pub mod paper;
 pub mod pose;
 pub mod reference;

@@ -37,7 +37,11 @@ use sha2::{Digest, Sha256};
 const PAPER_CIRCLE: &str = include_str!("../../data/formation/paper-circle.toml");
 
 fn paper_circle() -> Scenario {
-    ScenarioConfig::parse_scenario(PAPER_CIRCLE).unwrap()
+    // The file's `[twin]` section is the twin's (its reading of recordings), not the model's.
+    ScenarioConfig::from_toml_without(PAPER_CIRCLE, &["twin"])
+        .unwrap()
+        .validate()
+        .unwrap()
 }
 
 fn fly(scenario: Scenario) -> Vec<SimFrame> {
@@ -466,7 +470,7 @@ fn displaced_drone_shows_a_formation_error() {
 /// bit.
 #[test]
 fn round_as_broadcast_equals_a_round_with_a_no_op_patch() {
-    use quadtwin_model::onboard::OuterLoops;
+    use quadtwin_model::outer_loops::OuterLoops;
     let scenario = paper_circle();
     let mut patched = OuterLoops::new(&scenario).unwrap();
     let mut plain = OuterLoops::new(&scenario).unwrap();

@@ -8,7 +8,10 @@
 //! - [`diagnosis`]: what each deviation is (fault hypotheses fitted over the event).
 //! - [`check`]: the formation report of `quadtwin check` (G, eigenvalues, Proposition 5).
 //! - [`twin_config`]: the twin's formation config (`--config`, default the paper's circle).
+//! - [`twin_section`]: the twin's own keys of a config file (`[twin]`, a drone's `source`, a
+//!   recorded reference), taken out before the model reads the rest.
 //! - [`engine`]: the lockstep twin, its detectors and its output types.
+//! - [`error`]: [`TwinError`], the one error type of the library, by kind (input or output).
 //! - [`frames`]: the frame pipeline of replay and live: poses onto drones, into frames,
 //!   through the twin, out to the sinks.
 //! - [`replay`]: a recording through the twin into the sinks; [`align`]: its
@@ -31,6 +34,7 @@ pub mod check;
 pub mod diagnosis;
 pub mod emulator;
 pub mod engine;
+pub mod error;
 pub mod flight_input;
 pub mod frames;
 pub mod html_report;
@@ -46,3 +50,5 @@ pub mod rerun_sink;
 pub mod scenario_file;
 pub mod trajectory_file;
 pub mod twin_config;
+pub mod twin_section;
+pub use error::TwinError;

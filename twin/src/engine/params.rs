@@ -2,7 +2,8 @@
 
 use quadtwin_model::ModelError;
 use quadtwin_model::config_bounds as bounds;
-use quadtwin_model::scenario::TwinSection;
+
+use crate::twin_section::TwinSection;
 
 /// The twin's settings, validated from the `[twin]` section.
 #[derive(Debug, Clone, PartialEq)]
