@@ -9,8 +9,8 @@ use quadtwin_twin::TwinError;
 use quadtwin_twin::html_report::HtmlSink;
 
 use super::{
-    Failure, MulticastArgs, ReportArgs, RerunArgs, create_output_parents, fan_out, input,
-    parse_up_axis, parse_version, print_web_url, runtime, twin_config, write_summary,
+    Failure, MulticastArgs, ReportArgs, RerunArgs, create_output_parents, fan_out, parse_up_axis,
+    parse_version, print_web_url, runtime, twin_config, write_summary,
 };
 
 /// The arguments of `quadtwin live`.
@@ -120,22 +120,7 @@ fn live_command(
     let config = twin_config(config, threshold_deg)?;
     let reference_udp = live::reference::live_reference(&config, reference_udp)?;
     create_output_parents(report_args, rerun_args, record.as_deref())?;
-    let client = natnet::ClientConfig {
-        server_ip: natnet_args.server,
-        command_port: natnet_args.command_port,
-        local_ip: natnet_args.local,
-        transport: if natnet_args.multicast.multicast {
-            natnet::Transport::Multicast {
-                group: natnet_args.multicast.group,
-                data_port: natnet_args.multicast.data_port,
-            }
-        } else {
-            natnet::Transport::Unicast
-        },
-        up_axis: natnet_args.up_axis,
-        requested_bitstream: natnet_args.bitstream,
-        ..natnet::ClientConfig::new(natnet_args.server)
-    };
+    let client = client_config(natnet_args);
     let options = live::LiveOptions {
         client,
         duration_s,
@@ -148,7 +133,7 @@ fn live_command(
     let mut report_sink = report::ReportSink::new(source);
     // Small batches even to a file (a second of flight each), built and encoded on a thread of
     // the lowest priority (with Rerun's own threads), so that the twin never waits for Rerun.
-    let rerun_sinks = rerun_args.sinks().map_err(input)?;
+    let rerun_sinks = rerun_args.sinks()?;
     let web = rerun_sinks.clone();
     let mut rerun_sink = if rerun_sinks.is_empty() {
         None
@@ -184,4 +169,24 @@ fn live_command(
     }
     summary.live = Some(session);
     write_summary(&summary, report_args, rerun_args, html_sink.as_ref())
+}
+
+/// The NatNet client's configuration from the arguments.
+fn client_config(natnet_args: &NatNetClientArgs) -> natnet::ClientConfig {
+    natnet::ClientConfig {
+        server_ip: natnet_args.server,
+        command_port: natnet_args.command_port,
+        local_ip: natnet_args.local,
+        transport: if natnet_args.multicast.multicast {
+            natnet::Transport::Multicast {
+                group: natnet_args.multicast.group,
+                data_port: natnet_args.multicast.data_port,
+            }
+        } else {
+            natnet::Transport::Unicast
+        },
+        up_axis: natnet_args.up_axis,
+        requested_bitstream: natnet_args.bitstream,
+        ..natnet::ClientConfig::new(natnet_args.server)
+    }
 }
