@@ -12,6 +12,8 @@
 //!   recorded reference), taken out before the model reads the rest.
 //! - [`engine`]: the lockstep twin, its detectors and its output types.
 //! - [`error`]: [`TwinError`], the one error type of the library, by kind (input or output).
+//! - [`frames`]: the frame pipeline of replay and live: poses onto drones, into frames,
+//!   through the twin, out to the sinks.
 //! - [`replay`]: a recording through the twin into the sinks; [`align`]: its
 //!   `reference.start = "auto"`.
 //! - [`flight_input`]: the flight's files opened for the replay, the configured drones without
@@ -34,6 +36,7 @@ pub mod emulator;
 pub mod engine;
 pub mod error;
 pub mod flight_input;
+pub mod frames;
 pub mod html_report;
 pub mod input_status;
 pub mod least_squares;

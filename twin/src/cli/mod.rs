@@ -228,7 +228,7 @@ pub(crate) fn fan_out<'a>(
     report: &'a mut quadtwin_twin::report::ReportSink,
     rerun: Option<&'a mut dyn quadtwin_twin::engine::TwinSink>,
     html: Option<&'a mut HtmlSink>,
-) -> quadtwin_twin::replay::Fanout<'a> {
+) -> quadtwin_twin::replay::Fanout<Vec<&'a mut dyn quadtwin_twin::engine::TwinSink>> {
     let mut sinks: Vec<&'a mut dyn quadtwin_twin::engine::TwinSink> = vec![report];
     sinks.extend(rerun);
     if let Some(html) = html {
