@@ -399,6 +399,50 @@ pub fn gains_text(controller: &AxisController) -> String {
     }
 }
 
+/// One row of [`format_table`]: the controller, its gains and its metrics as text.
+fn table_cells(r: &ControllerMetrics) -> [String; 10] {
+    let opt = |x: Option<f64>, digits: usize| {
+        x.map_or_else(|| "—".to_owned(), |v| format!("{v:.digits$}"))
+    };
+    [
+        r.row.to_string(),
+        r.family.to_owned(),
+        gains_text(&r.controller),
+        opt(r.rise_time_s, 2),
+        format!("{:.1}", r.overshoot_percent),
+        opt(r.settling_time_s, 2),
+        format!("{:.4}", r.steady_position_variation_m),
+        format!("{:.3}", r.steady_command_variation_m_s2),
+        format!("{:.2}", r.max_abs_command_m_s2),
+        match r.prop5_holds {
+            Some(true) => "holds".to_owned(),
+            Some(false) => "violated".to_owned(),
+            None => "n/a".to_owned(),
+        },
+    ]
+}
+
+/// The legend under [`format_table`]: how each metric is measured.
+fn write_legend(out: &mut String) {
+    let _ = writeln!(
+        out,
+        "Measured on the true tracking error x_i − r − d_i0 of 4 drones × 2 axes; {DURATION_S} s \
+         flight, mocap 240 Hz."
+    );
+    let _ = writeln!(
+        out,
+        "rise: mean 10→90 % time; overshoot: max; settling: max, last exit from max({:.0} % |e0|, \
+         {:.0} cm), — = not settled {STEADY_WINDOW_S} s before the end.",
+        100.0 * SETTLING_FRACTION,
+        100.0 * SETTLING_FLOOR_M,
+    );
+    let _ = writeln!(
+        out,
+        "TV: total variation over the last {STEADY_WINDOW_S} s, mean per drone and axis; \
+         Prop. 5: k1 ≥ η1·k2·M (CNF only)."
+    );
+}
+
 /// A plain-text table of `rows`, one line per controller, with units in the header and a short
 /// legend of the metric definitions below.
 pub fn format_table(rows: &[ControllerMetrics]) -> String {
@@ -414,30 +458,7 @@ pub fn format_table(rows: &[ControllerMetrics]) -> String {
         "max|u| [m/s²]",
         "Prop. 5",
     ];
-    let opt = |x: Option<f64>, digits: usize| {
-        x.map_or_else(|| "—".to_owned(), |v| format!("{v:.digits$}"))
-    };
-    let cells: Vec<[String; 10]> = rows
-        .iter()
-        .map(|r| {
-            [
-                r.row.to_string(),
-                r.family.to_owned(),
-                gains_text(&r.controller),
-                opt(r.rise_time_s, 2),
-                format!("{:.1}", r.overshoot_percent),
-                opt(r.settling_time_s, 2),
-                format!("{:.4}", r.steady_position_variation_m),
-                format!("{:.3}", r.steady_command_variation_m_s2),
-                format!("{:.2}", r.max_abs_command_m_s2),
-                match r.prop5_holds {
-                    Some(true) => "holds".to_owned(),
-                    Some(false) => "violated".to_owned(),
-                    None => "n/a".to_owned(),
-                },
-            ]
-        })
-        .collect();
+    let cells: Vec<[String; 10]> = rows.iter().map(table_cells).collect();
     let mut widths = header.map(|h| h.chars().count());
     for row in &cells {
         for (w, c) in widths.iter_mut().zip(row) {
@@ -469,23 +490,7 @@ pub fn format_table(rows: &[ControllerMetrics]) -> String {
         out.push_str(&line(&items));
         out.push('\n');
     }
-    let _ = writeln!(
-        out,
-        "Measured on the true tracking error x_i − r − d_i0 of 4 drones × 2 axes; {DURATION_S} s \
-         flight, mocap 240 Hz."
-    );
-    let _ = writeln!(
-        out,
-        "rise: mean 10→90 % time; overshoot: max; settling: max, last exit from max({:.0} % |e0|, \
-         {:.0} cm), — = not settled {STEADY_WINDOW_S} s before the end.",
-        100.0 * SETTLING_FRACTION,
-        100.0 * SETTLING_FLOOR_M,
-    );
-    let _ = writeln!(
-        out,
-        "TV: total variation over the last {STEADY_WINDOW_S} s, mean per drone and axis; \
-         Prop. 5: k1 ≥ η1·k2·M (CNF only)."
-    );
+    write_legend(&mut out);
     out
 }
 

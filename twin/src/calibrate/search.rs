@@ -69,34 +69,7 @@ pub fn calibrate_flights(
     state.huber_rad = huber_scale(&before).max(MIN_HUBER_RAD);
 
     let mut fleet = state.fit_fleet(scenario, knobs, notes, tilted)?;
-    let nominal: Vec<usize> = all
-        .into_iter()
-        .filter(|&d| fleet.excluded[d].is_none())
-        .collect();
-    let (mut model, mut params) = fleet.applied(&config.params);
-    let mut own = state.with_params(&params).fit_own_gains(
-        &model,
-        &nominal,
-        tilted,
-        &samples::select(flights, &nominal),
-    )?;
-    let own_loops = own.drones();
-    if !own_loops.is_empty() {
-        // The fleet's values from the drones that fly them only, then the others' own again.
-        let shared: Vec<usize> = nominal
-            .iter()
-            .copied()
-            .filter(|d| !own_loops.contains(d))
-            .collect();
-        state.refit_fleet(&mut fleet, &samples::select(flights, &shared))?;
-        (model, params) = fleet.applied(&config.params);
-        own = state.with_params(&params).fit_own_gains(
-            &model,
-            &own_loops,
-            tilted,
-            &samples::select(flights, &own_loops),
-        )?;
-    }
+    let (mut model, mut params, own) = state.own_gains_stage(&mut fleet, &config.params, tilted)?;
     progress.inc(1);
     let own_search = state.with_params(&params);
     let after = own_search.stats(&model, &own.knobs, &own.x, names.len());

@@ -6,10 +6,11 @@
 
 use quadtwin_model::scenario::Scenario;
 
-use super::Search;
+use super::{FleetFit, Search};
 use crate::calibrate::CalibrateError;
 use crate::calibrate::fit::Sample;
 use crate::calibrate::knobs::{Knob, apply};
+use crate::calibrate::samples;
 use crate::engine::TwinParams;
 
 /// Evaluations per knob (+1) of the own-gains fit at most (it starts from the fleet's fit).
@@ -47,6 +48,45 @@ fn drone_of(knob: Knob) -> Option<usize> {
 }
 
 impl Search<'_> {
+    /// The own gains of the nominal drones after the fleet's fit. When a drone has gains of its
+    /// own, the fleet's values are refitted from the drones that fly them, and the own gains
+    /// fitted again against those. Returns the fleet's model and twin settings (`config` with
+    /// the fleet's latency) and the own gains (not applied).
+    pub(super) fn own_gains_stage(
+        &self,
+        fleet: &mut FleetFit,
+        config: &TwinParams,
+        tilted: [bool; 2],
+    ) -> Result<(Scenario, TwinParams, OwnGains), CalibrateError> {
+        let nominal: Vec<usize> = (0..fleet.excluded.len())
+            .filter(|&d| fleet.excluded[d].is_none())
+            .collect();
+        let (model, params) = fleet.applied(config);
+        let own = self.with_params(&params).fit_own_gains(
+            &model,
+            &nominal,
+            tilted,
+            &samples::select(self.flights, &nominal),
+        )?;
+        let own_loops = own.drones();
+        if own_loops.is_empty() {
+            return Ok((model, params, own));
+        }
+        let shared: Vec<usize> = nominal
+            .into_iter()
+            .filter(|d| !own_loops.contains(d))
+            .collect();
+        self.refit_fleet(fleet, &samples::select(self.flights, &shared))?;
+        let (model, params) = fleet.applied(config);
+        let own = self.with_params(&params).fit_own_gains(
+            &model,
+            &own_loops,
+            tilted,
+            &samples::select(self.flights, &own_loops),
+        )?;
+        Ok((model, params, own))
+    }
+
     /// Fits the own gains of `drones` on the axes `tilted` in `model` (the fleet's fit applied,
     /// with `self.params` its twin settings); keeps those of the drones that differ clearly.
     pub(super) fn fit_own_gains(
