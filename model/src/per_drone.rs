@@ -151,11 +151,6 @@ impl DroneOverrides {
         m.plant.linear_drag_n_s_m = self.linear_drag_n_s_m.unwrap_or(m.plant.linear_drag_n_s_m);
         m
     }
-
-    /// Whether the drone has no values of its own.
-    pub fn is_empty(&self) -> bool {
-        *self == Self::default()
-    }
 }
 
 /// `error` with `prefix` before the key it names.

@@ -57,6 +57,11 @@ pub struct AttitudeModelParams {
 }
 
 impl AttitudeModelParams {
+    /// Drone `i`'s gains, vehicle and plant (resolved once, not per frame).
+    pub fn drone(&self, i: usize) -> &DroneModel {
+        &self.drones[i]
+    }
+
     /// From the formation config and the substep rate.
     pub fn new(scenario: &Scenario, model_rate_hz: f64) -> Self {
         let drones: Vec<DroneModel> = (0..scenario.drones.len())

@@ -187,10 +187,9 @@ impl Engine {
         judged: bool,
         events: &mut Vec<TwinEvent>,
     ) {
-        let own = self.scenario.drone_model(i);
         let model = DisturbanceModel {
             scenario: &self.scenario,
-            own: &own,
+            own: self.model_params.drone(i),
             params: &self.params,
         };
         let sample = DisturbanceSample {

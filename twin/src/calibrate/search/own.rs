@@ -37,14 +37,10 @@ impl OwnGains {
 
     /// The drones that have gains of their own.
     pub fn drones(&self) -> Vec<usize> {
-        let mut d: Vec<usize> = self.knobs.iter().filter_map(|k| drone_of(*k)).collect();
+        let mut d: Vec<usize> = self.knobs.iter().filter_map(|k| k.drone()).collect();
         d.dedup();
         d
     }
-}
-
-fn drone_of(knob: Knob) -> Option<usize> {
-    knob.drone()
 }
 
 impl Search<'_> {
@@ -123,9 +119,9 @@ impl Search<'_> {
         let keep: Vec<usize> = drones
             .iter()
             .copied()
-            .filter(|&d| (0..knobs.len()).any(|j| drone_of(knobs[j]) == Some(d) && differs(j)))
+            .filter(|&d| (0..knobs.len()).any(|j| knobs[j].drone() == Some(d) && differs(j)))
             .collect();
-        let kept = |j: &usize| drone_of(knobs[*j]).is_some_and(|d| keep.contains(&d));
+        let kept = |j: &usize| knobs[*j].drone().is_some_and(|d| keep.contains(&d));
         let chosen: Vec<usize> = (0..knobs.len()).filter(kept).collect();
         Ok(OwnGains {
             knobs: chosen.iter().map(|&j| knobs[j]).collect(),
