@@ -1,7 +1,8 @@
 //! `quadtwin calibrate` on four more fleets whose firmware differs from the defaults in other
 //! ways (stiffer and faster, ε and a slower feed-forward low-pass with one drone's loop softer
 //! than the others', a heavier and slower-motored
-//! vehicle with a slower derivative filter, no feed-forward at all; the stiff one without
+//! vehicle with a slower derivative filter and one drone heavier still, with more drag and
+//! faster motors than the rest, no feed-forward at all; the stiff one without
 //! Θ̇^d/Θ̈^d feed-forward): calibrated from the
 //! default formation config on one nominal 30 s flight each, then replayed; a faulty flight of
 //! each replayed with its calibrated config.
@@ -23,7 +24,13 @@ struct Fleet {
     derivatives: &'static str,
     /// A drone whose attitude loop differs from the fleet's: (drone, id, true value).
     own: &'static [(&'static str, &'static str, f64)],
+    /// Drones whose drag/mass differs from the config's 0.05/0.42: (drone, the drag at the
+    /// config's 0.42 kg that gives the same drag/mass, N·s/m).
+    drag: &'static [(&'static str, f64)],
 }
+
+/// The config's drag, N·s/m (the simulated drones fly it unless [`Fleet::drag`] says).
+const CONFIG_DRAG_N_S_M: f64 = 0.05;
 
 const FLEETS: [Fleet; 4] = [
     Fleet {
@@ -46,6 +53,7 @@ const FLEETS: [Fleet; 4] = [
         feed_forward: "neighbour-commands, low-pass",
         derivatives: "zero",
         own: &[],
+        drag: &[],
     },
     Fleet {
         name: "epsilon",
@@ -72,11 +80,16 @@ const FLEETS: [Fleet; 4] = [
             ("uav3", "roll_k2_per_eps", 15.0),
             ("uav3", "pitch_k2_per_eps", 16.67),
         ],
+        drag: &[],
     },
     Fleet {
         name: "heavy",
+        // uav3 carries 0.18 kg more (its firmware knows: its thrust command scales with it),
+        // has 5× the drag and faster motors: drag/mass 0.25/0.6 = 0.175/0.42.
         firmware: "[vehicle]\nmotor_time_constant_s = 0.04\ninertia_kg_m2 = [3.0e-3, 3.5e-3, 5.5e-3]\n\
-                   [attitude]\nderivative_cutoff_hz = 5.0\n",
+                   [attitude]\nderivative_cutoff_hz = 5.0\n\
+                   [drone.uav3.vehicle]\nmass_kg = 0.6\nlinear_drag_n_s_m = 0.25\n\
+                   motor_time_constant_s = 0.02\n",
         latency_s: 0.006,
         truth: &[
             ("roll_k1_per_eps2", 400.0),
@@ -87,7 +100,8 @@ const FLEETS: [Fleet; 4] = [
         ],
         feed_forward: "neighbour-commands, low-pass",
         derivatives: "filtered",
-        own: &[],
+        own: &[("uav3", "motor_time_constant_s", 0.02)],
+        drag: &[("uav3", 0.175)],
     },
     Fleet {
         name: "no-feed-forward",
@@ -105,6 +119,7 @@ const FLEETS: [Fleet; 4] = [
         feed_forward: "zero",
         derivatives: "filtered",
         own: &[],
+        drag: &[],
     },
 ];
 
@@ -114,9 +129,13 @@ fn within(id: &str, fitted: f64, truth: f64) -> bool {
         "latency_s" => (fitted - truth).abs() <= 0.0015,
         "gravity_m_s2" => (fitted - truth).abs() <= 0.12,
         "motor_time_constant_s" | "velocity_cutoff_hz" => (fitted / truth - 1.0).abs() <= 0.25,
+        "linear_drag_n_s_m" => (fitted - truth).abs() <= DRAG_TOLERANCE_N_S_M,
         _ => (fitted / truth - 1.0).abs() <= 0.15,
     }
 }
+
+/// How far a fitted drag may be from the truth, N·s/m (a fifth of the config's).
+const DRAG_TOLERANCE_N_S_M: f64 = 0.01;
 
 fn worst_rms_deg(report: &Value) -> f64 {
     report["drones"]
@@ -184,6 +203,7 @@ fn check_fleet(fleet: &Fleet, dir: &Path) -> Vec<String> {
         }
     }
     wrong.extend(check_own_gains(fleet, &report));
+    wrong.extend(check_drag(fleet, &report));
     let chosen = report["feed_forward"].as_str().unwrap();
     if !chosen.starts_with(fleet.feed_forward) {
         wrong.push(format!("{}: feed-forward {chosen}", fleet.name));
@@ -217,6 +237,17 @@ fn check_fleet(fleet: &Fleet, dir: &Path) -> Vec<String> {
             fleet.name
         ));
     }
+    if let Some(e) = after["events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|e| e["kind"] == "disturbance")
+    {
+        wrong.push(format!("{}: false disturbance {e}", fleet.name));
+    }
+    if !fleet.drag.is_empty() {
+        wrong.extend(check_translational(fleet, &flight, &report));
+    }
     let (a, t) = (worst_rms_deg(&after), worst_rms_deg(&truth));
     if a > 1.5 * t {
         wrong.push(format!(
@@ -236,7 +267,7 @@ fn check_own_gains(fleet: &Fleet, report: &Value) -> Vec<String> {
         .as_array()
         .unwrap()
         .iter()
-        .filter(|p| !p["drone"].is_null())
+        .filter(|p| !p["drone"].is_null() && p["id"] != "linear_drag_n_s_m")
         .collect();
     for &(drone, id, truth) in fleet.own {
         match own.iter().find(|p| p["drone"] == drone && p["id"] == id) {
@@ -256,6 +287,72 @@ fn check_own_gains(fleet: &Fleet, report: &Value) -> Vec<String> {
         let differs = fleet.own.iter().any(|&(name, _, _)| d["name"] == name);
         if d["own_loop"] != differs || !d["excluded"].is_null() {
             wrong.push(format!("{}: {d}", fleet.name));
+        }
+    }
+    wrong
+}
+
+/// Every drone's drag identified at the drag/mass it flies, within [`DRAG_TOLERANCE_N_S_M`].
+fn check_drag(fleet: &Fleet, report: &Value) -> Vec<String> {
+    let mut wrong = Vec::new();
+    for d in report["drones"].as_array().unwrap() {
+        let name = d["name"].as_str().unwrap();
+        let truth = fleet
+            .drag
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map_or(CONFIG_DRAG_N_S_M, |&(_, v)| v);
+        let fitted = report["parameters"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|p| p["drone"] == name && p["id"] == "linear_drag_n_s_m");
+        match fitted {
+            Some(p)
+                if p["identified"] == true
+                    && within("linear_drag_n_s_m", p["value"].as_f64().unwrap(), truth) => {}
+            other => wrong.push(format!(
+                "{}: {name}'s drag {other:?} (true {truth})",
+                fleet.name
+            )),
+        }
+    }
+    wrong
+}
+
+/// A fleet with a drone whose drag/mass differs: the config's raises a false external force on
+/// it; with the calibrated config its external-force estimate (the translational residual) is
+/// within 1.5× of the other drones', whose calibrated twin has the true values (their drag is
+/// the config's; the fleet's lag, g and velocity cut-off recovered: asserted above).
+fn check_translational(fleet: &Fleet, flight: &Path, report: &Value) -> Vec<String> {
+    let mut wrong = Vec::new();
+    let formation = root().join("data/formation/paper-circle.toml");
+    let (_, given) = replay_report(flight, &["--config", formation.to_str().unwrap()]);
+    let drones = report["drones"].as_array().unwrap();
+    let odd = |d: &Value| fleet.drag.iter().any(|&(name, _)| d["name"] == name);
+    let mut others: Vec<f64> = drones
+        .iter()
+        .filter(|d| !odd(d))
+        .map(|d| d["disturbance_rms_after_n"].as_f64().unwrap())
+        .collect();
+    others.sort_by(f64::total_cmp);
+    let reference = others[others.len() / 2];
+    for d in drones.iter().filter(|d| odd(d)) {
+        let pushed = given["events"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|e| e["kind"] == "disturbance" && e["drone"] == d["name"]);
+        let (before, after) = (
+            d["disturbance_rms_before_n"].as_f64().unwrap(),
+            d["disturbance_rms_after_n"].as_f64().unwrap(),
+        );
+        if !pushed || after > 1.5 * reference || before < 1.5 * after {
+            wrong.push(format!(
+                "{}: {}: a false external force with the config's drag: {pushed}; \
+                 external-force RMS {before:.4} → {after:.4} N, the others' {reference:.4} N",
+                fleet.name, d["name"]
+            ));
         }
     }
     wrong

@@ -6,7 +6,10 @@
 //! keeps its configured value. Positive quantities are fitted as logarithms (scale-free steps,
 //! never negative); the latency as itself, clamped at 0. A drone whose loop differs from the
 //! fleet's gets its own k1Θ/ε², k2Θ/ε ([`Knob::OwnStiffness`], [`Knob::OwnDamping`]), written
-//! as `[drone.<name>.attitude]`.
+//! as `[drone.<name>.attitude]`; one whose motors differ its own motor lag
+//! ([`Knob::OwnMotorTimeConstant`], `[drone.<name>.vehicle] motor_time_constant_s`). Each
+//! drone's linear drag ([`Knob::OwnLinearDrag`]) is fitted apart, from the disturbance
+//! estimate (see `calibrate::translational`).
 
 use quadtwin_model::attitude::DesiredDerivatives;
 use quadtwin_model::feedforward::FeedForward;
@@ -33,10 +36,16 @@ pub enum Knob {
     DerivativeCutoff,
     /// Cut-off of the feed-forward low-pass, Hz.
     FeedForwardCutoff,
+    /// The yaw-to-roll inertia ratio J_zz/J_xx of the gyroscopic term ω×Jω (eq. 7).
+    InertiaRatio,
     /// One drone's own k1Θ/ε² of an axis (drone index, axis), 1/s².
     OwnStiffness(usize, usize),
     /// One drone's own k2Θ/ε of an axis (drone index, axis), 1/s.
     OwnDamping(usize, usize),
+    /// One drone's own first-order motor lag (drone index), s.
+    OwnMotorTimeConstant(usize),
+    /// One drone's own linear drag at its configured mass (drone index), N·s/m.
+    OwnLinearDrag(usize),
 }
 
 const AXES: [&str; 2] = ["roll", "pitch"];
@@ -83,8 +92,11 @@ impl Knob {
             Self::VelocityCutoff => "velocity estimator cut-off [Hz]".into(),
             Self::DerivativeCutoff => "Θ^d derivative filter [Hz]".into(),
             Self::FeedForwardCutoff => "feed-forward low-pass [Hz]".into(),
+            Self::InertiaRatio => "inertia ratio J_zz/J_xx [-]".into(),
             Self::OwnStiffness(_, a) => format!("{} k1Θ/ε² [1/s²]", AXES[a]),
             Self::OwnDamping(_, a) => format!("{} k2Θ/ε [1/s]", AXES[a]),
+            Self::OwnMotorTimeConstant(_) => "motor time constant [s]".into(),
+            Self::OwnLinearDrag(_) => "linear drag [N·s/m]".into(),
         }
     }
 
@@ -100,22 +112,28 @@ impl Knob {
             Self::VelocityCutoff => "velocity_cutoff_hz".into(),
             Self::DerivativeCutoff => "derivative_cutoff_hz".into(),
             Self::FeedForwardCutoff => "feed_forward_cutoff_hz".into(),
+            Self::InertiaRatio => "inertia_ratio_zz_xx".into(),
             Self::OwnStiffness(_, a) => format!("{}_k1_per_eps2", AXES[a]),
             Self::OwnDamping(_, a) => format!("{}_k2_per_eps", AXES[a]),
+            Self::OwnMotorTimeConstant(_) => "motor_time_constant_s".into(),
+            Self::OwnLinearDrag(_) => "linear_drag_n_s_m".into(),
         }
     }
 
     /// The drone whose own gain this is (`None`: the fleet's).
     pub fn drone(self) -> Option<usize> {
         match self {
-            Self::OwnStiffness(d, _) | Self::OwnDamping(d, _) => Some(d),
+            Self::OwnStiffness(d, _)
+            | Self::OwnDamping(d, _)
+            | Self::OwnMotorTimeConstant(d)
+            | Self::OwnLinearDrag(d) => Some(d),
             _ => None,
         }
     }
 
     /// Whether the knob is fitted as its logarithm.
     pub fn logarithmic(self) -> bool {
-        !matches!(self, Self::Latency | Self::Gravity)
+        !matches!(self, Self::Latency | Self::Gravity | Self::OwnLinearDrag(_))
     }
 
     /// Its value in the model.
@@ -138,8 +156,14 @@ impl Knob {
                 } => hz,
                 _ => f64::NAN,
             },
+            Self::InertiaRatio => {
+                let j = &scenario.vehicle.inertia_kg_m2;
+                j[(2, 2)] / j[(0, 0)]
+            }
             Self::OwnStiffness(d, a) => scenario.drone_model(d).attitude.k1[a] / (eps * eps),
             Self::OwnDamping(d, a) => scenario.drone_model(d).attitude.k2[a] / eps,
+            Self::OwnMotorTimeConstant(d) => scenario.drone_model(d).plant.motor_time_constant_s,
+            Self::OwnLinearDrag(d) => scenario.drone_model(d).plant.linear_drag_n_s_m,
         }
     }
 
@@ -150,7 +174,8 @@ impl Knob {
         match self {
             Self::Latency => (0.0, 0.05),
             Self::Gravity => (9.0, 11.0),
-            Self::MotorTimeConstant => (0.002, 0.2),
+            Self::MotorTimeConstant | Self::OwnMotorTimeConstant(_) => (0.002, 0.2),
+            Self::OwnLinearDrag(_) => (0.0, f64::INFINITY),
             _ => (prior / 5.0, prior * 5.0),
         }
     }
@@ -173,6 +198,10 @@ impl Knob {
                     lowpass_cutoff_hz: Some(value),
                 }
             }
+            Self::InertiaRatio => {
+                let j = &mut scenario.vehicle.inertia_kg_m2;
+                j[(2, 2)] = value * j[(0, 0)];
+            }
             Self::OwnStiffness(d, a) => {
                 let mut k1 = scenario.drone_model(d).attitude.k1;
                 k1[a] = value * eps * eps;
@@ -182,6 +211,12 @@ impl Knob {
                 let mut k2 = scenario.drone_model(d).attitude.k2;
                 k2[a] = value * eps;
                 scenario.drones[d].overrides.k2 = Some(k2);
+            }
+            Self::OwnMotorTimeConstant(d) => {
+                scenario.drones[d].overrides.motor_time_constant_s = Some(value)
+            }
+            Self::OwnLinearDrag(d) => {
+                scenario.drones[d].overrides.linear_drag_n_s_m = Some(value.max(0.0))
             }
         }
     }

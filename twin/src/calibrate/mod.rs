@@ -1,20 +1,23 @@
 //! `quadtwin calibrate`: identifies, from flights the lab believes nominal, the parameters the
 //! twin cannot know (the attitude loop's closed-loop gains, motor lag, latency, the firmware's
-//! g, filter cut-offs, the feed-forward source), and writes them as a config that `extends` the
+//! g, filter cut-offs, the feed-forward source, each drone's drag), and writes them as a config that `extends` the
 //! given one.
 //!
 //! - [`recorded`]: each flight replayed once with the given config, its frames kept in memory;
 //! - [`knobs`]: the identifiable parameters and where they live in the model;
 //! - [`residuals`]: one evaluation — the twin's own engine over the flights;
 //! - [`fit`]: Levenberg–Marquardt with a Huber loss, the covariance;
+//! - [`inertia`]: why the inertia ratio stays at its prior, with the flight's yaw excitation;
 //! - [`samples`]: which frames are fitted (warm-up, mocap events, gaps left out) and what the
 //!   flights excite;
 //! - [`rrd`]: `--save calib.rrd`, the residuals before and after;
 //! - [`threshold`]: the deviation threshold the calibrated twin can afford;
+//! - [`translational`]: each drone's linear drag from the disturbance estimate;
 //! - [`outcome`]: the fitted values, the per-drone residuals before and after, the written
 //!   config and the JSON report.
 
 pub mod fit;
+pub mod inertia;
 pub mod knobs;
 pub mod outcome;
 pub mod recorded;
@@ -23,6 +26,7 @@ pub mod rrd;
 pub mod samples;
 mod search;
 pub mod threshold;
+pub mod translational;
 
 use std::path::{Path, PathBuf};
 

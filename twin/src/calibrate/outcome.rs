@@ -70,8 +70,12 @@ pub struct DroneFit {
     pub after: [AxisStats; 2],
     /// Why the drone was left out of the fleet's parameters, if it was.
     pub excluded: Option<String>,
-    /// Whether its attitude loop differs from the fleet's (it has gains of its own).
+    /// Whether its attitude loop differs from the fleet's (it has gains and a motor lag of its
+    /// own).
     pub own_loop: bool,
+    /// RMS of its external-force estimate (the translational residual the disturbance detector
+    /// judges) with the given config and with the calibrated one, N.
+    pub force_rms_n: [f64; 2],
 }
 
 /// A calibration's result.
@@ -179,9 +183,14 @@ pub struct DroneReport {
     pub pitch_p99_after_deg: f64,
     /// Why it was excluded from the fleet parameters.
     pub excluded: Option<String>,
-    /// Whether its attitude loop differs from the fleet's: its own gains are in `parameters`
-    /// and in the calibrated config (`[drone.<name>.attitude]`).
+    /// Whether its attitude loop differs from the fleet's: its own gains and motor lag are in
+    /// `parameters` and in the calibrated config (`[drone.<name>.attitude]`,
+    /// `[drone.<name>.vehicle]`).
     pub own_loop: bool,
+    /// RMS of its external-force estimate with the given config, N.
+    pub disturbance_rms_before_n: f64,
+    /// …with the calibrated config, N.
+    pub disturbance_rms_after_n: f64,
 }
 
 impl Calibration {
@@ -222,6 +231,8 @@ impl Calibration {
                     pitch_p99_after_deg: d.after[1].p99_rad.to_degrees(),
                     excluded: d.excluded.clone(),
                     own_loop: d.own_loop,
+                    disturbance_rms_before_n: d.force_rms_n[0],
+                    disturbance_rms_after_n: d.force_rms_n[1],
                 })
                 .collect(),
             threshold: ThresholdReport {
@@ -288,11 +299,19 @@ impl Calibration {
             }
             if d.own_loop {
                 out += &format!(
-                    "  {}: its attitude loop differs from the fleet's: gains of its own\n",
+                    "  {}: its attitude loop differs from the fleet's: gains and motor lag of \
+                     its own\n",
                     d.name
                 );
             }
         }
+        out += "drone      external-force estimate RMS [N] before → after\n";
+        for d in &self.drones {
+            let [b, a] = d.force_rms_n;
+            out += &format!("{:<10} {b:.3} → {a:.3}\n", d.name);
+        }
+        out += "mass: kept as configured (only drag/mass acts: the firmware's thrust scales \
+                with its mass, eq. 9); the drag is fitted at the configured mass\n";
         out
     }
 
@@ -304,7 +323,9 @@ impl Calibration {
         for (flight, s) in &self.flights {
             text += &format!("#   {flight} ({s:.1} s)\n");
         }
-        text += "# Fitted by least squares (Huber loss) of the twin's pitch/roll residuals:\n";
+        text += "# Fitted by least squares (Huber loss) of the twin's pitch/roll residuals; each\n\
+                 # drone's linear drag from its external-force estimate (eq. 9), written below as\n\
+                 # [drone.<name>.vehicle] linear_drag_n_s_m at the configured mass_kg:\n";
         for line in self.summary().lines() {
             text += &format!("#   {line}\n");
         }
@@ -358,6 +379,7 @@ impl Calibration {
             }
         };
         text += &self.own_gains_toml();
+        text += &self.own_vehicle_toml();
         text += &format!("\n[twin]\nlatency_s = {}\n", self.params.latency_s);
         if self.threshold.lowered() {
             text += &format!(
@@ -385,6 +407,27 @@ impl Calibration {
                 a.k2.y,
                 a.k2.z
             );
+        }
+        text
+    }
+}
+
+impl Calibration {
+    /// `[drone.<name>.vehicle]` of the drones with a motor lag or drag of their own.
+    fn own_vehicle_toml(&self) -> String {
+        let mut text = String::new();
+        for (d, fit) in self.drones.iter().enumerate() {
+            let own = &self.scenario.drones[d].overrides;
+            if own.motor_time_constant_s.is_none() && own.linear_drag_n_s_m.is_none() {
+                continue;
+            }
+            text += &format!("\n[drone.{}.vehicle]\n", toml_key(&fit.name));
+            if let Some(tau) = own.motor_time_constant_s {
+                text += &format!("motor_time_constant_s = {tau}\n");
+            }
+            if let Some(drag) = own.linear_drag_n_s_m {
+                text += &format!("linear_drag_n_s_m = {drag}\n");
+            }
         }
         text
     }

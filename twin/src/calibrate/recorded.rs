@@ -3,8 +3,10 @@
 //! the fit's evaluations re-runs only the twin.
 
 use nalgebra::Vector3;
+use quadtwin_model::reference::Reference;
+use quadtwin_model::scenario::Scenario;
 
-use crate::engine::{MeasuredPose, TwinEvent, TwinFrame, TwinSetup, TwinSink};
+use crate::engine::{Engine, MeasuredPose, TwinEvent, TwinFrame, TwinParams, TwinSetup, TwinSink};
 
 /// One frame: recording time and each drone's pose (`None`: not measured in this frame).
 #[derive(Debug, Clone)]
@@ -41,6 +43,23 @@ impl RecordedFlight {
         let first = self.frames.first()?;
         let offset = (first.time_s * 1e9).round() as u64;
         first.time_ns.checked_sub(offset)
+    }
+
+    /// A fresh twin of `scenario`/`params` for this flight: its reference shifted by the start
+    /// the replay estimated, its time origin the recording's; `None` if the model is invalid.
+    pub fn engine(&self, scenario: &Scenario, params: &TwinParams) -> Option<Engine> {
+        let mut scenario = scenario.clone();
+        if let Some(offset_s) = self.start_offset_s {
+            scenario.reference = Reference::Shifted {
+                offset_s,
+                inner: Box::new(scenario.reference.clone()),
+            };
+        }
+        let mut engine = Engine::new(scenario, params.clone()).ok()?;
+        if let Some(origin) = self.origin_ns() {
+            engine.set_time_origin(quadtwin_ingest::Nanos(origin));
+        }
+        Some(engine)
     }
 
     /// Length of the flight, s.

@@ -1,11 +1,10 @@
 //! One evaluation of the fit: the twin's own engine re-run over the recorded flights with a
 //! candidate model, giving each drone's pitch/roll residual (measured − predicted) per frame.
 
-use quadtwin_model::reference::Reference;
 use quadtwin_model::scenario::Scenario;
 
 use super::recorded::RecordedFlight;
-use crate::engine::{Engine, TwinEvent, TwinFrame, TwinParams, TwinSetup, TwinSink};
+use crate::engine::{TwinEvent, TwinFrame, TwinParams, TwinSetup, TwinSink};
 
 /// Residuals of one flight: `[drone][frame]` = (roll, pitch), rad.
 pub type FlightResiduals = Vec<Vec<[f64; 2]>>;
@@ -17,18 +16,8 @@ pub fn run(
     scenario: &Scenario,
     params: &TwinParams,
 ) -> Option<FlightResiduals> {
-    let mut scenario = scenario.clone();
-    if let Some(offset_s) = flight.start_offset_s {
-        scenario.reference = Reference::Shifted {
-            offset_s,
-            inner: Box::new(scenario.reference.clone()),
-        };
-    }
     let n = scenario.drones.len();
-    let mut engine = Engine::new(scenario, params.clone()).ok()?;
-    if let Some(origin) = flight.origin_ns() {
-        engine.set_time_origin(quadtwin_ingest::Nanos(origin));
-    }
+    let mut engine = flight.engine(scenario, params)?;
     let mut sink = Collect {
         frame: 0,
         residuals: vec![vec![[f64::NAN; 2]; flight.frames.len()]; n],

@@ -1,6 +1,7 @@
 //! The calibration's course: the continuous knobs fitted with the config's discrete options,
 //! the feed-forward alternatives compared from there, drones that do not look nominal left
-//! out, knobs the flights do not pin down put back to their prior.
+//! out, knobs the flights do not pin down put back to their prior; each drone's drag from the
+//! disturbance estimate before (for which frames are fitted) and after (the values written).
 
 mod discrete;
 mod fleet;
@@ -16,6 +17,7 @@ use super::knobs::Knob;
 use super::outcome::{AxisStats, Calibration, DroneFit, FittedKnob};
 use super::recorded::RecordedFlight;
 use super::samples;
+use super::translational::{self, DragFit};
 use super::{CalibrateError, CalibrateOptions};
 use crate::engine::TwinParams;
 use crate::twin_config::TwinConfig;
@@ -51,6 +53,10 @@ pub fn calibrate_flights(
     let scenario = &config.scenario;
     let names: Vec<String> = scenario.drones.iter().map(|d| d.name.clone()).collect();
     check_data(flights, &names)?;
+    // A drag the config gets wrong raises false external forces, which would leave the
+    // drone's frames out of the attitude fit: they are found again with each drone's drag.
+    let first_pass = translational::fit_drag(flights, scenario, &config.params)?;
+    let flights = &translational::with_events(flights, &first_pass.events);
     let evaluations = AtomicUsize::new(0);
     let mut state = Search {
         flights,
@@ -88,7 +94,9 @@ pub fn calibrate_flights(
         .map(|(b, a)| b.into_iter().zip(a).collect())
         .unwrap_or_default();
     own.apply_to(&mut model, &mut params);
-    let knobs = results(&fleet, &own, (scenario, &config.params), (&model, &params));
+    let mut knobs = results(&fleet, &own, (scenario, &config.params), (&model, &params));
+    let drag = drag_stage(flights, &first_pass.drones, &mut model, &params)?;
+    knobs.extend(drag.iter().map(|d| d.knob.clone()));
     let drones = names
         .iter()
         .enumerate()
@@ -98,6 +106,7 @@ pub fn calibrate_flights(
             after: after[d],
             excluded: fleet.excluded[d].clone(),
             own_loop: own.drones().contains(&d),
+            force_rms_n: [drag[d].rms_before_n, drag[d].rms_after_n],
         })
         .collect();
     Ok(Calibration {
@@ -114,6 +123,25 @@ pub fn calibrate_flights(
             .collect(),
         residuals,
     })
+}
+
+/// Each drone's drag fitted in the calibrated `model` (and set there where identified); the
+/// residual before is `first`'s, with the given config.
+fn drag_stage(
+    flights: &[RecordedFlight],
+    first: &[DragFit],
+    model: &mut Scenario,
+    params: &TwinParams,
+) -> Result<Vec<DragFit>, CalibrateError> {
+    let mut drag = translational::fit_drag(flights, model, params)?.drones;
+    let mut scratch = params.clone();
+    for (fit, given) in drag.iter_mut().zip(first) {
+        fit.rms_before_n = given.rms_before_n;
+        if fit.knob.note.is_none() {
+            fit.knob.knob.set(model, &mut scratch, fit.knob.value);
+        }
+    }
+    Ok(drag)
 }
 
 /// The fleet's fit: the model with the discrete options chosen (the continuous knobs not yet
@@ -217,7 +245,8 @@ fn check_data(flights: &[RecordedFlight], names: &[String]) -> Result<(), Calibr
     Ok(())
 }
 
-/// The knobs of the config's model, minus the attitude gains of axes the flights do not tilt.
+/// The knobs of the config's model, minus the attitude gains of axes the flights do not tilt;
+/// the inertia ratio noted as left at its prior, with why.
 fn excited_knobs(
     scenario: &Scenario,
     flights: &[RecordedFlight],
@@ -254,6 +283,10 @@ fn excited_knobs(
             _ => true,
         })
         .collect();
+    notes.push((
+        Knob::InertiaRatio,
+        super::inertia::note(flights, samples_used),
+    ));
     Ok((knobs, notes))
 }
 
