@@ -84,12 +84,11 @@ const FLEETS: [Fleet; 4] = [
     },
     Fleet {
         name: "heavy",
-        // uav3 carries 0.18 kg more (its firmware knows: its thrust command scales with it),
-        // has 5× the drag and faster motors: drag/mass 0.25/0.6 = 0.175/0.42.
+        // uav3 carries 0.18 kg more (its firmware knows: its thrust command scales with it) and
+        // has 5× the drag: drag/mass 0.25/0.6 = 0.175/0.42.
         firmware: "[vehicle]\nmotor_time_constant_s = 0.04\ninertia_kg_m2 = [3.0e-3, 3.5e-3, 5.5e-3]\n\
                    [attitude]\nderivative_cutoff_hz = 5.0\n\
-                   [drone.uav3.vehicle]\nmass_kg = 0.6\nlinear_drag_n_s_m = 0.25\n\
-                   motor_time_constant_s = 0.02\n",
+                   [drone.uav3.vehicle]\nmass_kg = 0.6\nlinear_drag_n_s_m = 0.25\n",
         latency_s: 0.006,
         truth: &[
             ("roll_k1_per_eps2", 400.0),
@@ -100,7 +99,7 @@ const FLEETS: [Fleet; 4] = [
         ],
         feed_forward: "neighbour-commands, low-pass",
         derivatives: "filtered",
-        own: &[("uav3", "motor_time_constant_s", 0.02)],
+        own: &[],
         drag: &[("uav3", 0.175)],
     },
     Fleet {

@@ -6,9 +6,7 @@
 //! keeps its configured value. Positive quantities are fitted as logarithms (scale-free steps,
 //! never negative); the latency as itself, clamped at 0. A drone whose loop differs from the
 //! fleet's gets its own k1Θ/ε², k2Θ/ε ([`Knob::OwnStiffness`], [`Knob::OwnDamping`]), written
-//! as `[drone.<name>.attitude]`; one whose motors differ its own motor lag
-//! ([`Knob::OwnMotorTimeConstant`], `[drone.<name>.vehicle] motor_time_constant_s`). Each
-//! drone's linear drag ([`Knob::OwnLinearDrag`]) is fitted apart, from the disturbance
+//! as `[drone.<name>.attitude]`. Each drone's linear drag ([`Knob::OwnLinearDrag`]) is fitted apart, from the disturbance
 //! estimate (see `calibrate::translational`).
 
 use quadtwin_model::attitude::DesiredDerivatives;
@@ -42,8 +40,6 @@ pub enum Knob {
     OwnStiffness(usize, usize),
     /// One drone's own k2Θ/ε of an axis (drone index, axis), 1/s.
     OwnDamping(usize, usize),
-    /// One drone's own first-order motor lag (drone index), s.
-    OwnMotorTimeConstant(usize),
     /// One drone's own linear drag at its configured mass (drone index), N·s/m.
     OwnLinearDrag(usize),
 }
@@ -95,7 +91,6 @@ impl Knob {
             Self::InertiaRatio => "inertia ratio J_zz/J_xx [-]".into(),
             Self::OwnStiffness(_, a) => format!("{} k1Θ/ε² [1/s²]", AXES[a]),
             Self::OwnDamping(_, a) => format!("{} k2Θ/ε [1/s]", AXES[a]),
-            Self::OwnMotorTimeConstant(_) => "motor time constant [s]".into(),
             Self::OwnLinearDrag(_) => "linear drag [N·s/m]".into(),
         }
     }
@@ -115,7 +110,6 @@ impl Knob {
             Self::InertiaRatio => "inertia_ratio_zz_xx".into(),
             Self::OwnStiffness(_, a) => format!("{}_k1_per_eps2", AXES[a]),
             Self::OwnDamping(_, a) => format!("{}_k2_per_eps", AXES[a]),
-            Self::OwnMotorTimeConstant(_) => "motor_time_constant_s".into(),
             Self::OwnLinearDrag(_) => "linear_drag_n_s_m".into(),
         }
     }
@@ -123,10 +117,7 @@ impl Knob {
     /// The drone whose own gain this is (`None`: the fleet's).
     pub fn drone(self) -> Option<usize> {
         match self {
-            Self::OwnStiffness(d, _)
-            | Self::OwnDamping(d, _)
-            | Self::OwnMotorTimeConstant(d)
-            | Self::OwnLinearDrag(d) => Some(d),
+            Self::OwnStiffness(d, _) | Self::OwnDamping(d, _) | Self::OwnLinearDrag(d) => Some(d),
             _ => None,
         }
     }
@@ -162,7 +153,6 @@ impl Knob {
             }
             Self::OwnStiffness(d, a) => scenario.drone_model(d).attitude.k1[a] / (eps * eps),
             Self::OwnDamping(d, a) => scenario.drone_model(d).attitude.k2[a] / eps,
-            Self::OwnMotorTimeConstant(d) => scenario.drone_model(d).plant.motor_time_constant_s,
             Self::OwnLinearDrag(d) => scenario.drone_model(d).plant.linear_drag_n_s_m,
         }
     }
@@ -174,7 +164,7 @@ impl Knob {
         match self {
             Self::Latency => (0.0, 0.05),
             Self::Gravity => (9.0, 11.0),
-            Self::MotorTimeConstant | Self::OwnMotorTimeConstant(_) => (0.002, 0.2),
+            Self::MotorTimeConstant => (0.002, 0.2),
             Self::OwnLinearDrag(_) => (0.0, f64::INFINITY),
             _ => (prior / 5.0, prior * 5.0),
         }
@@ -211,9 +201,6 @@ impl Knob {
                 let mut k2 = scenario.drone_model(d).attitude.k2;
                 k2[a] = value * eps;
                 scenario.drones[d].overrides.k2 = Some(k2);
-            }
-            Self::OwnMotorTimeConstant(d) => {
-                scenario.drones[d].overrides.motor_time_constant_s = Some(value)
             }
             Self::OwnLinearDrag(d) => {
                 scenario.drones[d].overrides.linear_drag_n_s_m = Some(value.max(0.0))

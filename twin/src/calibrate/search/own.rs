@@ -1,9 +1,8 @@
-//! Each drone's own attitude loop: gains and motor lag. After the fleet's fit, k1Θ/ε² and
-//! k2Θ/ε of every nominal drone and tilted axis, and its motor time constant, are fitted with
-//! everything else fixed (one joint fit: a drone's values move only its own residuals). A
-//! drone keeps values of its own only where one differs clearly from the fleet's — beyond its
-//! 95 % interval and by more than [`MIN_DIFFERENCE`] ([`MIN_LAG_DIFFERENCE`] for the motor
-//! lag); the others fly the fleet's.
+//! Each drone's own attitude-loop gains. After the fleet's fit, k1Θ/ε² and k2Θ/ε of every
+//! nominal drone and tilted axis are fitted with everything else fixed (one joint fit: a
+//! drone's gains move only its own residuals). A drone keeps gains of its own only where they
+//! differ clearly from the fleet's — beyond their 95 % interval and by more than
+//! [`MIN_DIFFERENCE`]; the others fly the fleet's.
 
 use quadtwin_model::scenario::Scenario;
 
@@ -18,15 +17,11 @@ use crate::engine::TwinParams;
 const OWN_PATIENCE: usize = 6;
 /// Least relative difference from the fleet's value for a drone to keep a gain of its own.
 pub const MIN_DIFFERENCE: f64 = 0.05;
-/// …a motor lag of its own: drones' lags scatter by ~10 % around the fleet's from one flight
-/// (the lag trades against the gains), and a lag within 25 % of the truth fits as well.
-pub const MIN_LAG_DIFFERENCE: f64 = 0.25;
 
 /// The drones' own gains: the knobs, their internal values and 95 % half-widths.
 #[derive(Debug, Clone, Default)]
 pub struct OwnGains {
-    /// `Knob::OwnStiffness` / `Knob::OwnDamping` / `Knob::OwnMotorTimeConstant` of the drones
-    /// that keep their own.
+    /// `Knob::OwnStiffness` / `Knob::OwnDamping` of the drones that keep their own.
     pub knobs: Vec<Knob>,
     /// Internal (log) values.
     pub x: Vec<f64>,
@@ -70,14 +65,13 @@ impl Search<'_> {
             &samples::select(self.flights, &nominal),
         )?;
         let own_loops = own.drones();
-        let shared: Vec<usize> = nominal
-            .iter()
-            .copied()
-            .filter(|d| !own_loops.contains(d))
-            .collect();
-        if own_loops.is_empty() || shared.is_empty() {
+        if own_loops.is_empty() {
             return Ok((model, params, own));
         }
+        let shared: Vec<usize> = nominal
+            .into_iter()
+            .filter(|d| !own_loops.contains(d))
+            .collect();
         self.refit_fleet(fleet, &samples::select(self.flights, &shared))?;
         let (model, params) = fleet.applied(config);
         let own = self.with_params(&params).fit_own_gains(
@@ -98,31 +92,28 @@ impl Search<'_> {
         tilted: [bool; 2],
         samples_used: &[Sample],
     ) -> Result<OwnGains, CalibrateError> {
-        if !tilted.contains(&true) {
-            return Ok(OwnGains::default());
-        }
         let knobs: Vec<Knob> = drones
             .iter()
             .flat_map(|&d| {
                 (0..2)
                     .filter(move |&a| tilted[a])
                     .flat_map(move |a| [Knob::OwnStiffness(d, a), Knob::OwnDamping(d, a)])
-                    .chain([Knob::OwnMotorTimeConstant(d)])
             })
             .collect();
+        if knobs.is_empty() {
+            return Ok(OwnGains::default());
+        }
         self.progress
             .set_message("fitting each drone's own attitude loop");
         let fleet = super::prior_values(&knobs, model, self.params);
         let x = self.fit(model, &knobs, samples_used, &fleet, OWN_PATIENCE)?;
         let intervals = self.intervals(model, &knobs, samples_used, &x);
-        let reference = reference_values(&knobs, &x, &fleet, drones.len());
         let differs = |j: usize| {
-            let (own, of_fleet) = (knobs[j].from_internal(x[j]), reference[j]);
-            let least = match knobs[j] {
-                Knob::OwnMotorTimeConstant(_) => MIN_LAG_DIFFERENCE,
-                _ => MIN_DIFFERENCE,
-            };
-            let margin = intervals[j].map_or(f64::INFINITY, |ci| ci.max(least * of_fleet));
+            let (own, of_fleet) = (
+                knobs[j].from_internal(x[j]),
+                knobs[j].from_internal(fleet[j]),
+            );
+            let margin = intervals[j].map_or(f64::INFINITY, |ci| ci.max(MIN_DIFFERENCE * of_fleet));
             (own - of_fleet).abs() > margin
         };
         let keep: Vec<usize> = drones
@@ -138,29 +129,4 @@ impl Search<'_> {
             intervals: chosen.iter().map(|&j| intervals[j]).collect(),
         })
     }
-}
-
-/// What each own value is compared with: with three drones or more the median of the drones'
-/// own fitted values of that kind (one odd drone pulls the fleet's fit towards it, not the
-/// median), else the fleet's value `fleet` (internal).
-fn reference_values(knobs: &[Knob], x: &[f64], fleet: &[f64], drones: usize) -> Vec<f64> {
-    let kind = |k: Knob| match k {
-        Knob::OwnStiffness(_, a) => Knob::OwnStiffness(0, a),
-        Knob::OwnDamping(_, a) => Knob::OwnDamping(0, a),
-        Knob::OwnMotorTimeConstant(_) => Knob::OwnMotorTimeConstant(0),
-        other => other,
-    };
-    (0..knobs.len())
-        .map(|j| {
-            if drones < 3 {
-                return knobs[j].from_internal(fleet[j]);
-            }
-            let mut same: Vec<f64> = (0..knobs.len())
-                .filter(|&i| kind(knobs[i]) == kind(knobs[j]))
-                .map(|i| knobs[i].from_internal(x[i]))
-                .collect();
-            same.sort_by(f64::total_cmp);
-            same[same.len() / 2]
-        })
-        .collect()
 }
