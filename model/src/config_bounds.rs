@@ -17,6 +17,12 @@ pub const ARM_LENGTH_M: Bounds = Bounds::closed(0.01, 5.0);
 pub const YAW_TORQUE_PER_THRUST_M: Bounds = Bounds::closed(0.0, 1.0);
 /// `vehicle.motor_time_constant_s`.
 pub const MOTOR_TIME_CONSTANT_S: Bounds = Bounds::closed(0.0, 1.0);
+/// `vehicle.max_rotor_thrust_n`, `faults[k].max_rotor_thrust_n`.
+pub const ROTOR_THRUST_N: Bounds = Bounds::above(0.0, 10_000.0);
+/// `faults[k].added_mass_kg` (a payload).
+pub const ADDED_MASS_KG: Bounds = Bounds::closed(0.0, 100.0);
+/// `faults[k].inertia_factor` (a payload: the plant's inertia × this).
+pub const INERTIA_FACTOR: Bounds = Bounds::above(0.0, 100.0);
 /// `vehicle.linear_drag_n_s_m`.
 pub const LINEAR_DRAG_N_S_M: Bounds = Bounds::closed(0.0, 100.0);
 /// `sim.duration_s`: up to a day.

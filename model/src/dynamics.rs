@@ -19,6 +19,8 @@ pub struct VehicleParams {
     pub arm_length_m: f64,
     /// Yaw torque per newton of rotor thrust, m (rotor drag).
     pub yaw_torque_per_thrust_m: f64,
+    /// The most thrust one rotor gives, N (`None`: unlimited); see [`crate::mixer`].
+    pub max_rotor_thrust_n: Option<f64>,
 }
 
 impl VehicleParams {
@@ -409,6 +411,7 @@ mod tests {
             gravity_m_s2: 10.0,
             arm_length_m: 0.13,
             yaw_torque_per_thrust_m: 0.016,
+            max_rotor_thrust_n: None,
         }
     }
 

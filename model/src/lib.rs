@@ -11,6 +11,7 @@
 //! - [`altitude`]: eqs. (9)–(11).
 //! - [`attitude`]: desired attitude (eq. 12), attitude controller (eqs. 7–8), Euler kinematics.
 //! - [`dynamics`]: rigid-body quadrotor with motor lag, drag and disturbances.
+//! - [`mixer`]: thrust and torque → rotor thrusts, clamped at the rotors' limit.
 //! - [`integrate`]: the fixed-step RK4 integrator.
 //! - [`reference`]: r(t) with analytic derivatives; [`reference_config`]: the `[reference]`
 //!   section (kinds, trajectory files, segments, start).
@@ -43,6 +44,7 @@ pub mod feedforward;
 pub mod formation;
 pub mod graph;
 pub mod integrate;
+pub mod mixer;
 pub mod mocap;
 pub mod outer_loops;
 pub mod paper;

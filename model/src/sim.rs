@@ -7,7 +7,10 @@
 //!    (eq. 12) and altitude (eq. 10) controllers — so these run at the mocap rate;
 //! 2. each drone's attitude loop (eqs. 7–8) runs on its IMU (true attitude and body rate) and
 //!    the thrust of eq. (9) is formed;
-//! 3. the rigid bodies are integrated with the faults' disturbances;
+//!    where the rotors are limited (`[vehicle] max_rotor_thrust_n`, a `rotor-limit` fault) the
+//!    mixer clamps each rotor and the body gets what the rotors give ([`crate::mixer`]);
+//! 3. the rigid bodies are integrated with the faults' disturbances (a payload: with the
+//!    changed mass and inertia, the controllers keeping the nominal ones);
 //! 4. when a mocap capture time falls inside the step, the true poses are interpolated to it and
 //!    the emulator produces the frame, which is returned with the ground truth.
 
@@ -19,8 +22,9 @@ use crate::altitude::thrust_with_tilt;
 use crate::attitude::{DesiredAttitudeFilter, attitude_loop_step, euler_zyx};
 use crate::dynamics::{BodyState, Wrench, motor_loss_disturbance, step_with_inverse};
 use crate::error::ModelError;
-use crate::faults::FaultKind;
+use crate::faults::{FaultKind, PlantFaults};
 use crate::formation::{PlanarState, formation_error, tracking_error};
+use crate::mixer::Mixer;
 use crate::mocap::{MocapEmulator, MocapSample};
 use crate::outer_loops::OuterLoops;
 use crate::per_drone::DroneModel;
@@ -96,6 +100,8 @@ pub struct Simulation {
     steps_total: u64,
     step_index: u64,
     inertia_inverse: Vec<Matrix3<f64>>,
+    /// Each drone's mixer (used where its rotors are limited).
+    mixers: Vec<Mixer>,
     /// Each drone's attitude loop, vehicle and plant (the fleet's with its own values).
     models: Vec<DroneModel>,
     bodies: Vec<BodyState>,
@@ -148,6 +154,7 @@ impl Simulation {
             steps_total,
             step_index: 0,
             inertia_inverse,
+            mixers: models.iter().map(|m| Mixer::new(&m.vehicle)).collect(),
             models,
             before: bodies.clone(),
             bodies,
@@ -344,7 +351,12 @@ impl Simulation {
             let outer = self.outer.output(i);
             let mut torque_effectiveness = 1.0;
             let mut wrench = Wrench::default();
+            let mut plant = PlantFaults {
+                payload: None,
+                max_rotor_thrust_n: own.vehicle.max_rotor_thrust_n,
+            };
             for fault in sc.faults.iter().filter(|f| f.drone == i && f.is_active(t)) {
+                plant.add(&fault.kind);
                 match fault.kind {
                     FaultKind::AttitudeGainDegradation { factor } => torque_effectiveness *= factor,
                     FaultKind::MotorThrustLoss {
@@ -382,10 +394,25 @@ impl Simulation {
                 outer.u_z_m_s2,
                 trig.tilt_cos(),
             );
+            if let Some(max) = plant.max_rotor_thrust_n {
+                let given = self.mixers[i].deliver(
+                    wrench.thrust_command_n,
+                    &wrench.torque_command_in_body_nm,
+                    max,
+                );
+                wrench.thrust_command_n = given.thrust_n;
+                wrench.torque_command_in_body_nm = given.torque_in_body_nm;
+            }
+            // A payload changes the plant only: the controllers above kept the nominal values.
+            let payload = plant.plant_vehicle(&own.vehicle);
+            let (vehicle, inertia_inverse) = match &payload {
+                Some(v) => (v, v.inertia_inverse()),
+                None => (&own.vehicle, self.inertia_inverse[i]),
+            };
             self.bodies[i] = step_with_inverse(
                 &body,
-                &own.vehicle,
-                &self.inertia_inverse[i],
+                vehicle,
+                &inertia_inverse,
                 &own.plant,
                 &wrench,
                 self.dt_s,

@@ -223,6 +223,10 @@ pub struct VehicleConfig {
     pub motor_time_constant_s: f64,
     /// Linear drag, N·s/m.
     pub linear_drag_n_s_m: f64,
+    /// The most thrust one rotor gives, N (absent: unlimited); the simulator's mixer clamps
+    /// each rotor to it (`quadtwin_model::mixer`), the diagnosis tests saturation against it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_rotor_thrust_n: Option<f64>,
 }
 
 impl Default for VehicleConfig {
@@ -235,6 +239,7 @@ impl Default for VehicleConfig {
             yaw_torque_per_thrust_m: 0.016,
             motor_time_constant_s: 0.02,
             linear_drag_n_s_m: 0.05,
+            max_rotor_thrust_n: None,
         }
     }
 }
@@ -411,7 +416,7 @@ pub struct FaultConfig {
     /// Drone name.
     pub drone: String,
     /// `motor-thrust-loss`, `attitude-gain-degradation`, `wind-gust`,
-    /// `neighbour-link-delay` or `neighbour-link-loss`.
+    /// `neighbour-link-delay`, `neighbour-link-loss`, `payload` or `rotor-limit`.
     pub kind: String,
     /// Onset, s.
     pub start_s: f64,
@@ -429,4 +434,10 @@ pub struct FaultConfig {
     pub neighbour: Option<String>,
     /// `neighbour-link-delay`: delay, s.
     pub delay_s: Option<f64>,
+    /// `payload`: mass added to the plant, kg (default 0).
+    pub added_mass_kg: Option<f64>,
+    /// `payload`: the plant's inertia × this (default 1).
+    pub inertia_factor: Option<f64>,
+    /// `rotor-limit`: the most thrust one rotor gives over the window, N.
+    pub max_rotor_thrust_n: Option<f64>,
 }

@@ -227,17 +227,40 @@ impl VehicleConfig {
                 });
             }
         }
+        let mass_kg = bounds::MASS_KG.check("vehicle.mass_kg", self.mass_kg)?;
+        let gravity_m_s2 = bounds::GRAVITY_M_S2.check("vehicle.gravity_m_s2", self.gravity_m_s2)?;
         Ok(VehicleParams {
-            mass_kg: bounds::MASS_KG.check("vehicle.mass_kg", self.mass_kg)?,
+            mass_kg,
             inertia_kg_m2: Matrix3::from_diagonal(&inertia),
-            gravity_m_s2: bounds::GRAVITY_M_S2.check("vehicle.gravity_m_s2", self.gravity_m_s2)?,
+            gravity_m_s2,
             arm_length_m: bounds::ARM_LENGTH_M.check("vehicle.arm_length_m", self.arm_length_m)?,
             yaw_torque_per_thrust_m: bounds::YAW_TORQUE_PER_THRUST_M.check(
                 "vehicle.yaw_torque_per_thrust_m",
                 self.yaw_torque_per_thrust_m,
             )?,
+            max_rotor_thrust_n: self
+                .max_rotor_thrust_n
+                .map(|max| rotor_limit_lifts(max, mass_kg * gravity_m_s2))
+                .transpose()?,
         })
     }
+}
+
+/// `vehicle.max_rotor_thrust_n`, if four rotors at it lift the vehicle's weight.
+fn rotor_limit_lifts(max_n: f64, weight_n: f64) -> Result<f64, ModelError> {
+    let key = "vehicle.max_rotor_thrust_n";
+    let max_n = bounds::ROTOR_THRUST_N.check(key, max_n)?;
+    if 4.0 * max_n <= weight_n {
+        return Err(ModelError::OutOfRange {
+            key: key.into(),
+            value: max_n,
+            range: format!(
+                "({}, 10000]: four rotors at {max_n} N cannot lift the vehicle's weight of {weight_n} N",
+                weight_n / 4.0
+            ),
+        });
+    }
+    Ok(max_n)
 }
 
 impl ReferenceConfig {
@@ -351,6 +374,18 @@ impl FaultConfig {
                     peak_force_n: vec3(&field("peak_force_n"), f, bounds::FORCE_N)?,
                 }
             }
+            "payload" => {
+                used.extend(["added_mass_kg", "inertia_factor"]);
+                self.payload(&field, &ctx)?
+            }
+            "rotor-limit" => {
+                used.push("max_rotor_thrust_n");
+                let key = field("max_rotor_thrust_n");
+                let max = required(&key, self.max_rotor_thrust_n, &ctx)?;
+                FaultKind::RotorLimit {
+                    max_rotor_thrust_n: bounds::ROTOR_THRUST_N.check(&key, max)?,
+                }
+            }
             "neighbour-link-delay" | "neighbour-link-loss" => {
                 used.push("neighbour");
                 if self.kind == "neighbour-link-delay" {
@@ -363,7 +398,7 @@ impl FaultConfig {
                     key: field("kind"),
                     reason: format!(
                         "unknown fault {other:?} (motor-thrust-loss, attitude-gain-degradation, \
-                         wind-gust, neighbour-link-delay, neighbour-link-loss)"
+                         wind-gust, neighbour-link-delay, neighbour-link-loss, payload, rotor-limit)"
                     ),
                 });
             }
@@ -405,6 +440,29 @@ impl FaultConfig {
         Ok(FaultKind::MotorThrustLoss {
             motor,
             loss_fraction: loss,
+        })
+    }
+
+    /// `payload`: the mass added (default 0) and the inertia's factor (default 1), at least one
+    /// of them given.
+    fn payload(&self, field: &dyn Fn(&str) -> String, ctx: &str) -> Result<FaultKind, ModelError> {
+        if self.added_mass_kg.is_none() && self.inertia_factor.is_none() {
+            return Err(ModelError::Invalid {
+                key: field("added_mass_kg"),
+                reason: format!("give added_mass_kg and/or inertia_factor {ctx}"),
+            });
+        }
+        let added_mass_kg = self
+            .added_mass_kg
+            .map(|m| bounds::ADDED_MASS_KG.check(&field("added_mass_kg"), m))
+            .transpose()?;
+        let inertia_factor = self
+            .inertia_factor
+            .map(|f| bounds::INERTIA_FACTOR.check(&field("inertia_factor"), f))
+            .transpose()?;
+        Ok(FaultKind::Payload {
+            added_mass_kg: added_mass_kg.unwrap_or(0.0),
+            inertia_factor: inertia_factor.unwrap_or(1.0),
         })
     }
 
@@ -459,6 +517,9 @@ impl FaultConfig {
             ("peak_force_n", self.peak_force_n.is_some()),
             ("neighbour", self.neighbour.is_some()),
             ("delay_s", self.delay_s.is_some()),
+            ("added_mass_kg", self.added_mass_kg.is_some()),
+            ("inertia_factor", self.inertia_factor.is_some()),
+            ("max_rotor_thrust_n", self.max_rotor_thrust_n.is_some()),
         ];
         for (name, is_set) in present {
             if is_set && !used.contains(&name) {

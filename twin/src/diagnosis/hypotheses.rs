@@ -7,8 +7,10 @@ use quadtwin_model::attitude::euler_zyx;
 use quadtwin_model::dynamics::{VehicleParams, rotor_position_in_body};
 use quadtwin_model::scenario::Scenario;
 
-use super::{Diagnosis, DiagnosisFrame, Explanation};
-use crate::engine::attitude_model::{AttitudeModel, AttitudeModelParams, PlantChange};
+use super::{Diagnosis, DiagnosisFrame, Explanation, plant};
+use crate::engine::attitude_model::{
+    AttitudeModel, AttitudeModelParams, PlantChange, SaturationCount,
+};
 use crate::least_squares::DVector;
 
 /// The model starts this long before the fitted window (its transient from rest dies out).
@@ -61,38 +63,46 @@ pub fn diagnose(
     }
     let explained = |cost: f64| (1.0 - cost / base).clamp(0.0, 1.0);
 
+    let vehicle = &setting.model_params.drone(setting.drone).vehicle;
     let torque = |x: &[f64]| PlantChange {
         torque_in_body_nm: Vector3::new(x[0], x[1], x[2]) * TORQUE_UNIT_NM,
-        torque_factor: 1.0,
+        ..PlantChange::NONE
     };
     let (xt, cost_t) = least_squares(&[0.0; 3], &|x| run(&torque(x)));
     let gain = |x: &[f64]| PlantChange {
-        torque_in_body_nm: Vector3::zeros(),
         torque_factor: x[0].exp(),
+        ..PlantChange::NONE
     };
     let (xg, cost_g) = least_squares(&[0.0], &|x| run(&gain(x)));
-    let changes = [torque(&xt), gain(&xg)];
-    let explanations = vec![
-        rotor_loss(
-            &setting.scenario.drone_model(setting.drone).vehicle,
-            &torque(&xt).torque_in_body_nm,
-            explained(cost_t),
+    let mut candidates = vec![
+        (
+            rotor_loss(vehicle, &torque(&xt).torque_in_body_nm, explained(cost_t)),
+            torque(&xt),
         ),
-        Explanation {
-            kind: "attitude-gain-degradation".into(),
-            explained_fraction: explained(cost_g),
-            rotor: None,
-            loss_fraction: None,
-            gain_factor: Some(xg[0].exp()),
-            torque_in_body_nm: None,
-        },
+        (
+            Explanation {
+                gain_factor: Some(xg[0].exp()),
+                ..Explanation::new("attitude-gain-degradation", explained(cost_g))
+            },
+            gain(&xg),
+        ),
     ];
-    let mut ranked: Vec<(Explanation, PlantChange)> = explanations
+    let window_frames = in_window(window, (fit_from, fit_to));
+    candidates.push(plant::payload(vehicle, &window_frames, &run, &explained));
+    let run_saturating = |c: &PlantChange| {
+        residuals_and_saturation(setting, window, c, (change_from, fit_from), fit_to)
+    };
+    candidates.extend(plant::saturation(
+        vehicle,
+        &window_frames,
+        &run_saturating,
+        &explained,
+    ));
+    let mut ranked: Vec<(Explanation, PlantChange)> = candidates
         .into_iter()
-        .zip(changes)
-        .filter(|(e, _)| plausible(e))
+        .filter(|(e, _)| plausible(e, vehicle))
         .collect();
-    ranked.sort_by(|a, b| b.0.explained_fraction.total_cmp(&a.0.explained_fraction));
+    plant::rank(&mut ranked);
     let mut it = ranked.into_iter();
     let (best, change) = it.next()?;
     let explained_rad = run(&change)
@@ -130,9 +140,21 @@ fn explained_series(
 const MAX_GAIN_FACTOR: f64 = 1.2;
 
 /// Whether a fitted hypothesis is physically possible: a rotor cannot lose more than its
-/// thrust, a degraded loop cannot be stronger than nominal.
-fn plausible(e: &Explanation) -> bool {
-    e.loss_fraction.is_none_or(|l| l <= 1.0) && e.gain_factor.is_none_or(|g| g <= MAX_GAIN_FACTOR)
+/// thrust, a degraded loop cannot be stronger than nominal; a payload and a saturation as
+/// [`plant::plausible`] says.
+fn plausible(e: &Explanation, vehicle: &VehicleParams) -> bool {
+    e.loss_fraction.is_none_or(|l| l <= 1.0)
+        && e.gain_factor.is_none_or(|g| g <= MAX_GAIN_FACTOR)
+        && plant::plausible(e, vehicle)
+}
+
+/// The frames of the fitted window.
+fn in_window(frames: &[DiagnosisFrame], (fit_from, fit_to): (f64, f64)) -> Vec<DiagnosisFrame> {
+    frames
+        .iter()
+        .filter(|f| f.time_s >= fit_from && f.time_s <= fit_to)
+        .copied()
+        .collect()
 }
 
 /// The rotor whose lost lift gives the torque's roll/pitch direction, and how much it lost
@@ -150,12 +172,10 @@ fn rotor_loss(vehicle: &VehicleParams, torque_nm: &Vector3<f64>, explained: f64)
     let lost_n = xy.norm() / direction(rotor).norm().max(f64::EPSILON);
     let share_n = vehicle.mass_kg * vehicle.gravity_m_s2 / 4.0;
     Explanation {
-        kind: "rotor-thrust-loss".into(),
-        explained_fraction: explained,
         rotor: Some(rotor),
         loss_fraction: Some(lost_n / share_n),
-        gain_factor: None,
         torque_in_body_nm: Some([torque_nm.x, torque_nm.y, torque_nm.z]),
+        ..Explanation::new("rotor-thrust-loss", explained)
     }
 }
 
@@ -165,10 +185,22 @@ fn residuals(
     setting: &Setting<'_>,
     frames: &[DiagnosisFrame],
     change: &PlantChange,
-    (change_from, fit_from): (f64, f64),
+    window: (f64, f64),
     fit_to: f64,
 ) -> Option<Vec<f64>> {
+    residuals_and_saturation(setting, frames, change, window, fit_to).map(|(r, _)| r)
+}
+
+/// [`residuals`] and how often the rotors saturated from `fit_from` to `fit_to`.
+fn residuals_and_saturation(
+    setting: &Setting<'_>,
+    frames: &[DiagnosisFrame],
+    change: &PlantChange,
+    (change_from, fit_from): (f64, f64),
+    fit_to: f64,
+) -> Option<(Vec<f64>, SaturationCount)> {
     let first = frames.first()?;
+    let mut before_fit: Option<SaturationCount> = None;
     let mut model = AttitudeModel::new(setting.model_params, setting.drone, first.measured?);
     let mut now = first.time_s;
     let mut next_command = 0;
@@ -186,6 +218,9 @@ fn residuals(
         }
         step(&mut model, setting, now, frame.time_s, change, change_from);
         now = frame.time_s;
+        if frame.time_s >= fit_from {
+            before_fit.get_or_insert(model.saturation());
+        }
         if frame.time_s >= fit_from
             && let Some(measured) = frame.measured
         {
@@ -194,7 +229,10 @@ fn residuals(
             out.extend([m.x - p.x, m.y - p.y]);
         }
     }
-    out.iter().all(|v| v.is_finite()).then_some(out)
+    let saturation = model.saturation().since(&before_fit.unwrap_or_default());
+    out.iter()
+        .all(|v| v.is_finite())
+        .then_some((out, saturation))
 }
 
 /// Advances from `from` to `to`, with the change from `change_from` on.
@@ -221,7 +259,7 @@ fn step(
 
 /// Least squares of `f` from `x0` (forward differences); returns the parameters and Σr²
 /// (∞ when the fit fails).
-fn least_squares(x0: &[f64], f: &dyn Fn(&[f64]) -> Option<Vec<f64>>) -> (Vec<f64>, f64) {
+pub(super) fn least_squares(x0: &[f64], f: &dyn Fn(&[f64]) -> Option<Vec<f64>>) -> (Vec<f64>, f64) {
     let residuals = |x: &[f64]| f(x).map(DVector::from_vec);
     let (x, report) = crate::least_squares::minimize(x0, PATIENCE, &residuals, &|x, r0| {
         crate::least_squares::forward_differences(&residuals, x, r0, STEP)

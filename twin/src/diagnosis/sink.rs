@@ -46,6 +46,7 @@ impl DiagnosisState {
                 time_s: frame.time_s,
                 desired_rpy_rad: d.desired_rpy_rad,
                 measured: d.measured.then_some(d.world_from_body),
+                disturbance_force_n: d.disturbance_force_n,
             });
             while kept
                 .front()

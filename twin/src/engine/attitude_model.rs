@@ -10,8 +10,10 @@
 //! deviations the twin is there to flag.
 
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+use quadtwin_model::altitude::thrust_with_tilt;
 use quadtwin_model::attitude::{DesiredAttitudeFilter, DesiredDerivatives, attitude_loop_step};
 use quadtwin_model::dynamics::{RotationState, step_rotation};
+use quadtwin_model::mixer::Mixer;
 use quadtwin_model::per_drone::DroneModel;
 use quadtwin_model::scenario::Scenario;
 
@@ -23,6 +25,12 @@ pub struct PlantChange {
     /// The fraction of the commanded torque the rotors produce (1: nominal; below 1: the
     /// attitude loop's gain degraded, or the inertia grew by its inverse).
     pub torque_factor: f64,
+    /// The plant's inertia × this (a payload), the attitude loop keeping the nominal one.
+    pub inertia_factor: f64,
+    /// Each rotor gives at most this, N (`None`: unlimited): the commanded thrust (eq. 9 at
+    /// the model's tilt, u^Z = 0) and torque through the vehicle's mixer, clamped
+    /// ([`quadtwin_model::mixer`]).
+    pub max_rotor_thrust_n: Option<f64>,
 }
 
 impl PlantChange {
@@ -30,7 +38,55 @@ impl PlantChange {
     pub const NONE: Self = Self {
         torque_in_body_nm: Vector3::new(0.0, 0.0, 0.0),
         torque_factor: 1.0,
+        inertia_factor: 1.0,
+        max_rotor_thrust_n: None,
     };
+}
+
+/// How often a model run under a rotor limit asked the rotors for more than it.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct SaturationCount {
+    /// Substeps run under the limit.
+    pub steps: u64,
+    /// Of them, those where a rotor was clamped.
+    pub saturated: u64,
+    /// The largest rotor thrust asked for, N.
+    pub peak_rotor_thrust_n: f64,
+    /// The commanded thrust the clamp took away, integrated, N·s.
+    pub thrust_deficit_n_s: f64,
+    /// The time run under the limit, s.
+    pub duration_s: f64,
+}
+
+impl SaturationCount {
+    /// The count from `earlier` (a count of the same run) to this one; the peak is this one's.
+    pub fn since(&self, earlier: &Self) -> Self {
+        Self {
+            steps: self.steps - earlier.steps,
+            saturated: self.saturated - earlier.saturated,
+            peak_rotor_thrust_n: self.peak_rotor_thrust_n,
+            thrust_deficit_n_s: self.thrust_deficit_n_s - earlier.thrust_deficit_n_s,
+            duration_s: self.duration_s - earlier.duration_s,
+        }
+    }
+
+    /// The mean thrust the clamp took away, N (0 without any time run).
+    pub fn mean_thrust_deficit_n(&self) -> f64 {
+        if self.duration_s > 0.0 {
+            self.thrust_deficit_n_s / self.duration_s
+        } else {
+            0.0
+        }
+    }
+
+    /// The fraction of substeps saturated (0 without any).
+    pub fn fraction(&self) -> f64 {
+        if self.steps == 0 {
+            0.0
+        } else {
+            self.saturated as f64 / self.steps as f64
+        }
+    }
 }
 
 /// One drone's attitude model.
@@ -44,6 +100,8 @@ pub struct AttitudeModel {
     filter: DesiredAttitudeFilter,
     desired_rpy_rad: Vector3<f64>,
     u_z_m_s2: f64,
+    /// Saturation under [`PlantChange::max_rotor_thrust_n`] so far.
+    saturation: SaturationCount,
 }
 
 /// The parameters of every drone's attitude model.
@@ -52,6 +110,7 @@ pub struct AttitudeModelParams {
     /// Each drone's gains, vehicle and plant (the fleet's with its own values).
     drones: Vec<DroneModel>,
     inertia_inverse: Vec<Matrix3<f64>>,
+    mixers: Vec<Mixer>,
     derivatives: DesiredDerivatives,
     max_substep_s: f64,
 }
@@ -69,6 +128,7 @@ impl AttitudeModelParams {
             .collect();
         Self {
             inertia_inverse: drones.iter().map(|d| d.vehicle.inertia_inverse()).collect(),
+            mixers: drones.iter().map(|d| Mixer::new(&d.vehicle)).collect(),
             drones,
             derivatives: scenario.desired_derivatives,
             max_substep_s: 1.0 / model_rate_hz,
@@ -89,6 +149,7 @@ impl AttitudeModel {
             filter: DesiredAttitudeFilter::new(params.derivatives),
             desired_rpy_rad: Vector3::zeros(),
             u_z_m_s2: 0.0,
+            saturation: SaturationCount::default(),
         }
     }
 
@@ -120,9 +181,18 @@ impl AttitudeModel {
         let steps = (dt_s / params.max_substep_s).ceil().max(1.0);
         let h = dt_s / steps;
         let own = &params.drones[self.drone];
-        let inertia_inverse = &params.inertia_inverse[self.drone];
+        let (inertia, inertia_inverse) = if change.inertia_factor == 1.0 {
+            (
+                own.vehicle.inertia_kg_m2,
+                params.inertia_inverse[self.drone],
+            )
+        } else {
+            let f = change.inertia_factor;
+            let inverse = params.inertia_inverse[self.drone] / f;
+            (own.vehicle.inertia_kg_m2 * f, inverse)
+        };
         for _ in 0..steps as u64 {
-            let (torque_in_body_nm, _) = attitude_loop_step(
+            let (torque_in_body_nm, trig) = attitude_loop_step(
                 &own.attitude,
                 &own.vehicle.inertia_kg_m2,
                 &mut self.filter,
@@ -131,17 +201,39 @@ impl AttitudeModel {
                 &self.desired_rpy_rad,
                 h,
             );
-            let torque_command_in_body_nm =
+            let mut torque_command_in_body_nm =
                 torque_in_body_nm * change.torque_factor + change.torque_in_body_nm;
+            if let Some(max) = change.max_rotor_thrust_n {
+                let thrust_n = thrust_with_tilt(
+                    own.vehicle.mass_kg,
+                    own.vehicle.gravity_m_s2,
+                    self.u_z_m_s2,
+                    trig.tilt_cos(),
+                );
+                let given =
+                    params.mixers[self.drone].deliver(thrust_n, &torque_command_in_body_nm, max);
+                torque_command_in_body_nm = given.torque_in_body_nm;
+                let s = &mut self.saturation;
+                s.steps += 1;
+                s.saturated += u64::from(given.saturated);
+                s.peak_rotor_thrust_n = s.peak_rotor_thrust_n.max(given.peak_rotor_thrust_n);
+                s.thrust_deficit_n_s += (thrust_n - given.thrust_n) * h;
+                s.duration_s += h;
+            }
             self.body = step_rotation(
                 &self.body,
-                &own.vehicle.inertia_kg_m2,
-                inertia_inverse,
+                &inertia,
+                &inertia_inverse,
                 &own.plant,
                 &torque_command_in_body_nm,
                 h,
             );
         }
+    }
+
+    /// How often the rotors saturated since the model started (see [`SaturationCount`]).
+    pub fn saturation(&self) -> SaturationCount {
+        self.saturation
     }
 
     /// The predicted attitude.
