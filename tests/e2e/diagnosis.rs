@@ -1,7 +1,8 @@
 //! What each deviation is: the faulty bundled sample's faults (a 50 % thrust loss of uav2's
 //! rotor 1, uav4's attitude-loop gain at 8 %) diagnosed in the report; the gust and the mocap
 //! events keep their own kind; the residual each diagnosis explains is in the .rrd beside the
-//! measured one.
+//! measured one. Short simulated flights: a payload diagnosed as a payload, rotors at a lowered
+//! limit as saturation.
 
 use serde_json::Value;
 
@@ -82,4 +83,90 @@ fn the_faulty_samples_deviations_are_diagnosed_as_their_faults_and_other_events_
     }
     assert!(events(&report, "deviation", "uav3").is_empty(), "{report}");
     assert!(events(&report, "deviation", "uav1").is_empty(), "{report}");
+}
+
+/// A soft attitude loop (ω_n = 10 rad/s) and an altitude loop that can carry a payload, for the
+/// simulated drones and the twin alike.
+const SOFT_FIRMWARE: &str = "[attitude]\nk1 = [1.0, 1.0, 1.0]\nk2 = [1.4, 1.4, 1.4]\nepsilon = 0.1\n\
+    derivatives = \"filtered\"\nderivative_cutoff_hz = 8.0\n\
+    [altitude]\nk1 = 4.0\nk2 = 3.0\nbound_m_s2 = 3.0\ntarget_m = 1.0\n";
+
+/// Simulates the paper's circle for `duration_s` with `extra` TOML (firmware, faults) and
+/// replays it with `twin` TOML over the formation file; returns the report.
+fn simulate_and_replay(extra: &str, duration_s: f64, twin: &str) -> Value {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = dir.path().join("sim.toml");
+    std::fs::write(
+        &scenario,
+        format!(
+            "extends = {:?}\n{extra}[sim]\nduration_s = {duration_s}\nphysics_rate_hz = 1000.0\nseed = 3\n",
+            root().join("data/scenarios/paper-circle.toml")
+        ),
+    )
+    .unwrap();
+    let flight = dir.path().join("flight.mcap");
+    crate::support::simulate(&scenario, &flight, &[]);
+    let config = dir.path().join("twin.toml");
+    std::fs::write(
+        &config,
+        format!(
+            "extends = {:?}\n{twin}",
+            root().join("data/formation/paper-circle.toml")
+        ),
+    )
+    .unwrap();
+    replay_report(&flight, &["--config", config.to_str().unwrap()]).1
+}
+
+#[test]
+fn a_payload_is_diagnosed_as_a_payload_with_its_inertia_and_mass() {
+    let fault = "[[faults]]\ndrone = \"uav2\"\nkind = \"payload\"\nstart_s = 6.0\nend_s = 12.0\n\
+        added_mass_kg = 0.12\ninertia_factor = 3.0\n";
+    let report = simulate_and_replay(
+        &format!("{SOFT_FIRMWARE}{fault}"),
+        12.0,
+        &format!("{SOFT_FIRMWARE}[twin]\nthreshold_deg = 0.5\n"),
+    );
+    let uav2 = events(&report, "deviation", "uav2");
+    assert!(!uav2.is_empty(), "{report}");
+    for e in &uav2 {
+        assert!(e["start_s"].as_f64().unwrap() >= 6.0, "{e}");
+        let best = &e["diagnosis"]["best"];
+        assert_eq!(best["kind"], "payload", "{e}");
+        let factor = best["inertia_factor"].as_f64().unwrap();
+        assert!((factor / 3.0 - 1.0).abs() <= 0.3, "inertia ×{factor}: {e}");
+        let mass = best["added_mass_kg"].as_f64().unwrap();
+        assert!((mass / 0.12 - 1.0).abs() <= 0.3, "+{mass} kg: {e}");
+        assert!(
+            e["text"].as_str().unwrap().contains("payload: inertia ×"),
+            "{e}"
+        );
+    }
+    for drone in ["uav1", "uav3", "uav4"] {
+        assert!(events(&report, "deviation", drone).is_empty(), "{report}");
+    }
+}
+
+#[test]
+fn rotors_at_a_lowered_limit_are_diagnosed_as_saturation_with_the_limit_fitted() {
+    let fault = "[[faults]]\ndrone = \"uav2\"\nkind = \"rotor-limit\"\nstart_s = 6.0\nend_s = 10.0\n\
+        max_rotor_thrust_n = 1.2\n";
+    let report = simulate_and_replay(fault, 10.0, "");
+    let uav2 = events(&report, "deviation", "uav2");
+    assert!(!uav2.is_empty(), "{report}");
+    for e in &uav2 {
+        let best = &e["diagnosis"]["best"];
+        assert_eq!(best["kind"], "actuator-saturation", "{e}");
+        assert_eq!(best["limit_fitted"], true, "{e}");
+        let limit = best["max_rotor_thrust_n"].as_f64().unwrap();
+        assert!((limit / 1.2 - 1.0).abs() <= 0.3, "limit {limit} N: {e}");
+        assert!(best["saturated_fraction"].as_f64().unwrap() > 0.3, "{e}");
+        assert!(
+            e["text"].as_str().unwrap().contains("rotors saturated"),
+            "{e}"
+        );
+    }
+    for drone in ["uav1", "uav3", "uav4"] {
+        assert!(events(&report, "deviation", drone).is_empty(), "{report}");
+    }
 }

@@ -221,6 +221,7 @@ mod tests {
                 command_u_m_s2: Vector2::zeros(),
                 slot_m: zero,
                 disturbance_force_n: zero,
+                disturbance_along_body_z_n: 0.0,
                 judgement: Default::default(),
             }],
             edge_distances_m: Vec::new(),

@@ -31,8 +31,9 @@ pub struct DiagnosisFrame {
     pub desired_rpy_rad: Vector3<f64>,
     /// The measured attitude, if measured in this frame.
     pub measured: Option<UnitQuaternion<f64>>,
-    /// The disturbance estimate (measured − modelled acceleration × mass), world frame, N.
-    pub disturbance_force_n: Vector3<f64>,
+    /// The disturbance estimate's part along body z (measured − modelled acceleration × mass),
+    /// N: the thrust the model has that the drone lacks, negated.
+    pub force_along_body_z_n: f64,
 }
 
 /// One hypothesis, fitted.

@@ -70,14 +70,15 @@ pub(super) fn payload(
     (explanation, change(&x))
 }
 
-/// The mass the disturbance estimate says was added: −F_z/g over the frames, kg.
+/// The mass the disturbance estimate says was added: −F_z/g over the frames, kg (F_z its part
+/// along body z: the drone's own thrust law holds the altitude, so T ≈ (m + Δm) g, and the
+/// estimate m (a − (T/m − g)) is −T Δm/(m + Δm) ≈ −Δm g).
 fn added_mass_kg(vehicle: &VehicleParams, frames: &[DiagnosisFrame]) -> f64 {
     if frames.is_empty() {
         return 0.0;
     }
-    let mean_z_n =
-        frames.iter().map(|f| f.disturbance_force_n.z).sum::<f64>() / frames.len() as f64;
-    -mean_z_n / vehicle.gravity_m_s2
+    let mean_n = frames.iter().map(|f| f.force_along_body_z_n).sum::<f64>() / frames.len() as f64;
+    -mean_n / vehicle.gravity_m_s2
 }
 
 /// The saturation hypothesis, if the window's commands can reach a limit and the thrust it

@@ -46,7 +46,7 @@ impl DiagnosisState {
                 time_s: frame.time_s,
                 desired_rpy_rad: d.desired_rpy_rad,
                 measured: d.measured.then_some(d.world_from_body),
-                disturbance_force_n: d.disturbance_force_n,
+                force_along_body_z_n: d.disturbance_along_body_z_n,
             });
             while kept
                 .front()

@@ -26,6 +26,8 @@ pub(super) struct DisturbanceEstimator {
     pub(super) detector: ThresholdDetector,
     pub(super) peak_force_n: Vector3<f64>,
     pub(super) force_n: Vector3<f64>,
+    /// The estimate's part along body z, N (a thrust error, not flagged).
+    pub(super) along_body_z_n: f64,
 }
 
 impl DisturbanceEstimator {
@@ -45,6 +47,7 @@ impl DisturbanceEstimator {
             ),
             peak_force_n: Vector3::zeros(),
             force_n: Vector3::zeros(),
+            along_body_z_n: 0.0,
         }
     }
 }
@@ -135,8 +138,10 @@ pub(super) fn disturbance_update(
     }
     let force = ((v - v0) - (est.integral - a0)) * (mass_kg / (t - t0));
     // A thrust error acts along body z; what is left across it is an external push.
-    let lateral = force - body_z * force.dot(&body_z);
+    let along_body_z_n = force.dot(&body_z);
+    let lateral = force - body_z * along_body_z_n;
     est.force_n = lateral;
+    est.along_body_z_n = along_body_z_n;
     if !judge {
         est.detector.reset();
         return None;

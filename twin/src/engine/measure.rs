@@ -249,6 +249,7 @@ impl Engine {
             command_u_m_s2: Vector2::zeros(),
             slot_m: Vector3::zeros(),
             disturbance_force_n: self.drones[i].disturbance.force_n,
+            disturbance_along_body_z_n: self.drones[i].disturbance.along_body_z_n,
             judgement: self.judging.judgement(i),
         }
     }

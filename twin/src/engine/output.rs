@@ -53,6 +53,9 @@ pub struct DroneFrame {
     pub slot_m: Vector3<f64>,
     /// Estimated external force (measured − modelled acceleration, times mass), world frame, N.
     pub disturbance_force_n: Vector3<f64>,
+    /// The same estimate's part along body z, N (what the thrust model misses: −Δm g for a
+    /// payload of Δm, −the clamped thrust for saturated rotors).
+    pub disturbance_along_body_z_n: f64,
     /// Whether the drone's residuals were judged at this frame (see `engine::judging`).
     pub judgement: Judgement,
 }

@@ -123,6 +123,7 @@ fn frame(k: usize) -> TwinFrame {
                 command_u_m_s2: accel,
                 slot_m: slot,
                 disturbance_force_n: Vector3::new(0.02 * wobble, 0.0, 0.0),
+                disturbance_along_body_z_n: 0.0,
                 judgement: if k < JOINING_FRAMES {
                     Judgement::NotJudged {
                         since_s: 0.0,
