@@ -86,17 +86,9 @@ impl Mixer {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::Matrix3;
 
     fn vehicle() -> VehicleParams {
-        VehicleParams {
-            mass_kg: 0.42,
-            inertia_kg_m2: Matrix3::from_diagonal(&Vector3::new(2.2e-3, 2.9e-3, 4.8e-3)),
-            gravity_m_s2: 10.0,
-            arm_length_m: 0.13,
-            yaw_torque_per_thrust_m: 0.016,
-            max_rotor_thrust_n: None,
-        }
+        crate::scenario::VehicleConfig::default().resolve().unwrap()
     }
 
     #[test]

@@ -95,26 +95,22 @@ const SOFT_FIRMWARE: &str = "[attitude]\nk1 = [1.0, 1.0, 1.0]\nk2 = [1.4, 1.4, 1
 /// replays it with `twin` TOML over the formation file; returns the report.
 fn simulate_and_replay(extra: &str, duration_s: f64, twin: &str) -> Value {
     let dir = tempfile::tempdir().unwrap();
-    let scenario = dir.path().join("sim.toml");
-    std::fs::write(
-        &scenario,
-        format!(
-            "extends = {:?}\n{extra}[sim]\nduration_s = {duration_s}\nphysics_rate_hz = 1000.0\nseed = 3\n",
-            root().join("data/scenarios/paper-circle.toml")
-        ),
-    )
-    .unwrap();
+    let write = |name: &str, base: &str, body: String| {
+        let path = dir.path().join(name);
+        let text = format!("extends = {:?}\n{body}", root().join(base));
+        std::fs::write(&path, text).unwrap();
+        path
+    };
+    let sim =
+        format!("{extra}[sim]\nduration_s = {duration_s}\nphysics_rate_hz = 1000.0\nseed = 3\n");
+    let scenario = write("sim.toml", "data/scenarios/paper-circle.toml", sim);
+    let config = write(
+        "twin.toml",
+        "data/formation/paper-circle.toml",
+        twin.to_owned(),
+    );
     let flight = dir.path().join("flight.mcap");
     crate::support::simulate(&scenario, &flight, &[]);
-    let config = dir.path().join("twin.toml");
-    std::fs::write(
-        &config,
-        format!(
-            "extends = {:?}\n{twin}",
-            root().join("data/formation/paper-circle.toml")
-        ),
-    )
-    .unwrap();
     replay_report(&flight, &["--config", config.to_str().unwrap()]).1
 }
 
@@ -142,9 +138,7 @@ fn a_payload_is_diagnosed_as_a_payload_with_its_inertia_and_mass() {
             "{e}"
         );
     }
-    for drone in ["uav1", "uav3", "uav4"] {
-        assert!(events(&report, "deviation", drone).is_empty(), "{report}");
-    }
+    assert_only_uav2_deviates(&report);
 }
 
 #[test]
@@ -166,7 +160,11 @@ fn rotors_at_a_lowered_limit_are_diagnosed_as_saturation_with_the_limit_fitted()
             "{e}"
         );
     }
+    assert_only_uav2_deviates(&report);
+}
+
+fn assert_only_uav2_deviates(report: &Value) {
     for drone in ["uav1", "uav3", "uav4"] {
-        assert!(events(&report, "deviation", drone).is_empty(), "{report}");
+        assert!(events(report, "deviation", drone).is_empty(), "{report}");
     }
 }

@@ -181,16 +181,10 @@ impl AttitudeModel {
         let steps = (dt_s / params.max_substep_s).ceil().max(1.0);
         let h = dt_s / steps;
         let own = &params.drones[self.drone];
-        let (inertia, inertia_inverse) = if change.inertia_factor == 1.0 {
-            (
-                own.vehicle.inertia_kg_m2,
-                params.inertia_inverse[self.drone],
-            )
-        } else {
-            let f = change.inertia_factor;
-            let inverse = params.inertia_inverse[self.drone] / f;
-            (own.vehicle.inertia_kg_m2 * f, inverse)
-        };
+        // × 1 and / 1 are exact: the nominal plant's values bit for bit.
+        let f = change.inertia_factor;
+        let inertia = own.vehicle.inertia_kg_m2 * f;
+        let inertia_inverse = params.inertia_inverse[self.drone] / f;
         for _ in 0..steps as u64 {
             let (torque_in_body_nm, trig) = attitude_loop_step(
                 &own.attitude,
