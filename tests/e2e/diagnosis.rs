@@ -168,3 +168,37 @@ fn assert_only_uav2_deviates(report: &Value) {
         assert!(events(report, "deviation", drone).is_empty(), "{report}");
     }
 }
+
+#[test]
+fn rotors_at_the_configured_limit_are_diagnosed_as_saturation_at_that_limit() {
+    // The circle's last seconds ask ~1.2 N of a rotor: every drone of a vehicle whose rotors
+    // give 1.2 N saturates, and the twin, configured with the limit, says so.
+    let vehicle = "[vehicle]\nmass_kg = 0.42\ninertia_kg_m2 = [2.2e-3, 2.9e-3, 4.8e-3]\n\
+        gravity_m_s2 = 10.0\narm_length_m = 0.13\nyaw_torque_per_thrust_m = 0.016\n\
+        motor_time_constant_s = 0.02\nlinear_drag_n_s_m = 0.05\nmax_rotor_thrust_n = 1.2\n";
+    let report = simulate_and_replay(vehicle, 10.0, vehicle);
+    let deviations = events_of_kind(&report, "deviation");
+    assert!(deviations.len() >= 4, "{report}");
+    // The early deviations (5–7 s, rotors at the limit in turns) may go to a thrust loss by a
+    // little (0.859 against 0.858 on uav3; its fitted yaw torque is more than a rotor's drag
+    // can give): saturation is then the runner-up; 11 of 14 are saturation outright.
+    let mut best_saturated = 0;
+    for e in &deviations {
+        let d = &e["diagnosis"];
+        let saturation = [&d["best"], &d["runner_up"]]
+            .into_iter()
+            .find(|h| h["kind"] == "actuator-saturation")
+            .unwrap_or_else(|| panic!("{e}"));
+        assert_eq!(saturation["limit_fitted"], false, "{e}");
+        assert_eq!(saturation["max_rotor_thrust_n"], 1.2, "{e}");
+        best_saturated += usize::from(d["best"]["kind"] == "actuator-saturation");
+    }
+    assert!(best_saturated * 4 >= deviations.len() * 3, "{report}");
+    assert!(
+        deviations.iter().any(|e| e["text"]
+            .as_str()
+            .unwrap()
+            .contains("at 1.20 N (configured)")),
+        "{report}"
+    );
+}
