@@ -307,3 +307,68 @@ pub(super) fn window(key: &str, start_s: f64, end_s: f64) -> Result<(f64, f64), 
     }
     Ok((start, end))
 }
+
+#[cfg(test)]
+mod tests {
+    use crate::error::ModelError;
+    use crate::faults::{Fault, FaultKind};
+    use crate::graph::FormationGraph;
+    use crate::scenario::{FaultConfig, VehicleConfig};
+
+    fn fault(toml: &str) -> Result<Fault, ModelError> {
+        let config: FaultConfig = toml::from_str(&format!(
+            "drone = \"uav1\"\nstart_s = 1.0\nend_s = 2.0\n{toml}"
+        ))
+        .unwrap();
+        let index = |_: &str, _: &str| Ok(0);
+        config.resolve("faults[0]", &index, &FormationGraph::paper_ring())
+    }
+
+    #[test]
+    fn payload_and_rotor_limit_faults_and_the_vehicle_limit_are_validated_by_key() {
+        let payload = fault("kind = \"payload\"\nadded_mass_kg = 0.1\n").unwrap();
+        assert_eq!(
+            payload.kind,
+            FaultKind::Payload {
+                added_mass_kg: 0.1,
+                inertia_factor: 1.0
+            }
+        );
+        let e = fault("kind = \"payload\"\n").unwrap_err().to_string();
+        assert!(
+            e.starts_with("faults[0].added_mass_kg") && e.contains("inertia_factor"),
+            "{e}"
+        );
+        let e = fault("kind = \"payload\"\ninertia_factor = -2.0\n").unwrap_err();
+        assert!(
+            e.to_string().starts_with("faults[0].inertia_factor = -2"),
+            "{e}"
+        );
+        let e = fault("kind = \"rotor-limit\"\n").unwrap_err().to_string();
+        assert!(e.starts_with("faults[0].max_rotor_thrust_n"), "{e}");
+        let e = fault("kind = \"rotor-limit\"\nmax_rotor_thrust_n = 1.0\nfactor = 0.5\n");
+        assert!(e.unwrap_err().to_string().starts_with("faults[0].factor"));
+        let limit = fault("kind = \"rotor-limit\"\nmax_rotor_thrust_n = 1.0\n").unwrap();
+        assert_eq!(limit.kind.label(), "rotor-limit");
+
+        let mut vehicle = VehicleConfig {
+            max_rotor_thrust_n: Some(1.5),
+            ..VehicleConfig::default()
+        };
+        assert_eq!(vehicle.resolve().unwrap().max_rotor_thrust_n, Some(1.5));
+        // Four rotors at 1 N cannot lift 0.42 kg at 10 m/s².
+        vehicle.max_rotor_thrust_n = Some(1.0);
+        let e = vehicle.resolve().unwrap_err().to_string();
+        assert!(
+            e.starts_with("vehicle.max_rotor_thrust_n = 1") && e.contains("weight"),
+            "{e}"
+        );
+        assert_eq!(
+            VehicleConfig::default()
+                .resolve()
+                .unwrap()
+                .max_rotor_thrust_n,
+            None
+        );
+    }
+}
