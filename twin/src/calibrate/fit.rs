@@ -12,7 +12,7 @@ use super::knobs::{Knob, apply};
 use super::recorded::RecordedFlight;
 use super::residuals::{self, FlightResiduals};
 use crate::engine::TwinParams;
-use crate::least_squares::{self, DMatrix, DVector};
+use crate::least_squares::{self, DMatrix, DVector, Until};
 
 /// The scaled residual given to a sample whose prediction is not finite (and to every sample
 /// of a candidate out of bounds).
@@ -229,17 +229,36 @@ impl Outcome {
 /// Fits the knobs of `context` from the internal start `x0`, with at most `patience` × (knobs
 /// + 1) evaluations.
 pub fn fit(context: &Context<'_>, x0: &[f64], patience: usize) -> Outcome {
+    let until = Until {
+        patience,
+        ftol: least_squares::FTOL,
+        max_steps: None,
+    };
+    fit_until(context, x0, until)
+}
+
+/// A quick first fit from `x0`, at most [`PROBE.max_steps`](PROBE) steps: its cost is above
+/// the minimum's, near it once a step lowers the cost by less than 1 %.
+pub fn probe(context: &Context<'_>, x0: &[f64]) -> Outcome {
+    fit_until(context, x0, PROBE)
+}
+
+/// When a [`probe`] stops.
+const PROBE: Until = Until {
+    patience: 1,
+    ftol: 1e-2,
+    max_steps: Some(3),
+};
+
+fn fit_until(context: &Context<'_>, x0: &[f64], until: Until) -> Outcome {
     if x0.is_empty() {
-        let cost = context
-            .vector(x0)
-            .map_or(f64::NAN, |r| r.norm_squared() / 2.0);
         return Outcome {
             x: Vec::new(),
-            cost,
+            cost: cost_at(context, x0),
             termination: TerminationReason::NoParameters,
         };
     }
-    let (x, report) = least_squares::minimize(x0, patience, &|x| context.vector(x), &|x, r0| {
+    let (x, report) = least_squares::minimize_until(x0, until, &|x| context.vector(x), &|x, r0| {
         context.jacobian(x, r0)
     });
     Outcome {
@@ -247,6 +266,13 @@ pub fn fit(context: &Context<'_>, x0: &[f64], patience: usize) -> Outcome {
         cost: report.objective_function,
         termination: report.termination,
     }
+}
+
+/// ½Σψ² at `x` (NaN if the twin cannot be run there).
+pub fn cost_at(context: &Context<'_>, x: &[f64]) -> f64 {
+    context
+        .vector(x)
+        .map_or(f64::NAN, |r| r.norm_squared() / 2.0)
 }
 
 /// The covariance of the internal knob values at `x`: s² (JᵀJ)⁻¹, s² the residual variance per

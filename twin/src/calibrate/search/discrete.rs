@@ -72,8 +72,9 @@ impl DiscreteOption {
 }
 
 impl Search<'_> {
-    /// Tries the other forms of `option` from the fitted values; keeps the best (refitted from
-    /// the config's values: the fit made with the other form may sit in a minimum of its own).
+    /// Tries the other forms of `option` from the fitted values and from the config's (the fit
+    /// made with the other form may sit in a minimum of its own); keeps the best, refitted to
+    /// convergence.
     /// Returns each form compared with its cost, the config's first.
     pub(super) fn compare(
         &self,
@@ -85,8 +86,8 @@ impl Search<'_> {
     ) -> Result<Vec<(String, f64)>, CalibrateError> {
         self.progress
             .set_message(format!("comparing {} forms", option.label()));
-        let current = fit::fit(&self.context(model, knobs, samples_used), x, 1);
-        let mut compared = vec![(option.name(model), current.cost)];
+        let current_cost = fit::cost_at(&self.context(model, knobs, samples_used), x);
+        let mut compared = vec![(option.name(model), current_cost)];
         let mut best: Option<(Scenario, Vec<Knob>, Outcome)> = None;
         for candidate in option.alternatives(model) {
             let candidate_knobs: Vec<Knob> = Knob::applicable(&candidate)
@@ -105,30 +106,24 @@ impl Search<'_> {
             // config's values too.
             let from_prior = prior_values(&candidate_knobs, &candidate, self.params);
             let context = self.context(&candidate, &candidate_knobs, samples_used);
-            let first = fit::fit(&context, &from_fit, ALTERNATIVE_PATIENCE);
-            let second = fit::fit(&context, &from_prior, ALTERNATIVE_PATIENCE);
-            let outcome = if second.cost < first.cost {
-                second
-            } else {
-                first
-            };
+            let outcome = probe_then_fit(&context, [from_fit, from_prior], current_cost);
             self.progress.inc(1);
             compared.push((option.name(&candidate), outcome.cost));
             if outcome.usable()
-                && outcome.cost < current.cost * (1.0 - SWITCH_GAIN)
+                && outcome.cost < current_cost * (1.0 - SWITCH_GAIN)
                 && best.as_ref().is_none_or(|(_, _, b)| outcome.cost < b.cost)
             {
                 best = Some((candidate, candidate_knobs, outcome));
             }
         }
-        if let Some((candidate, candidate_knobs, _)) = best {
+        if let Some((candidate, candidate_knobs, outcome)) = best {
+            // Its fit already chose the better of two starts: go on from there to convergence.
             self.progress.inc_length(1);
-            let restart = prior_values(&candidate_knobs, &candidate, self.params);
             *x = self.fit(
                 &candidate,
                 &candidate_knobs,
                 samples_used,
-                &restart,
+                &outcome.x,
                 PATIENCE,
             )?;
             *model = candidate;
@@ -136,6 +131,39 @@ impl Search<'_> {
         }
         Ok(compared)
     }
+}
+
+/// A probe's cost must be below this multiple of the current form's for the fit to go on.
+const PROBE_LIMIT: f64 = 1.02;
+
+/// Fits an alternative form from two starts: a short probe from each (side by side, each on one
+/// thread, when there are two workers), then, if the better probe comes near `current_cost`, a longer fit from it. An
+/// alternative whose short fit stays far above the current form's cost cannot lower it by
+/// [`SWITCH_GAIN`]: its probe's cost is what is compared (an upper bound of its minimum).
+fn probe_then_fit(context: &fit::Context<'_>, starts: [Vec<f64>; 2], current_cost: f64) -> Outcome {
+    let alone = fit::Context {
+        workers: 1,
+        ..*context
+    };
+    let [first, second] = if context.workers < 2 {
+        starts.map(|x0| fit::probe(context, &x0))
+    } else {
+        std::thread::scope(|scope| {
+            let alone = &alone;
+            starts
+                .map(|x0| scope.spawn(move || fit::probe(alone, &x0)))
+                .map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
+        })
+    };
+    let best = if second.cost < first.cost {
+        second
+    } else {
+        first
+    };
+    if !best.usable() || best.cost >= current_cost * PROBE_LIMIT {
+        return best;
+    }
+    fit::fit(context, &best.x, ALTERNATIVE_PATIENCE)
 }
 
 /// The feed-forward forms other than `current`'s: zero, neighbour commands raw, low-passed.
