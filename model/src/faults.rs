@@ -2,9 +2,10 @@
 
 use nalgebra::Vector3;
 
-/// What goes wrong.
+/// What goes wrong; `N` names a neighbour: its index in the simulator and the twin, its name in
+/// a scenario file ([`crate::scenario::FaultConfig`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub enum FaultKind {
+pub enum FaultKind<N = usize> {
     /// One rotor loses a fraction of its thrust: a thrust loss plus a roll/pitch/yaw torque.
     MotorThrustLoss {
         /// Rotor 1–4 (see [`crate::dynamics::rotor_position_in_body`]).
@@ -27,19 +28,19 @@ pub enum FaultKind {
     },
     /// The radio link from `neighbour` delivers its state and command `delay_s` late.
     NeighbourLinkDelay {
-        /// Index of the neighbour whose messages are delayed.
-        neighbour: usize,
+        /// The neighbour whose messages are delayed.
+        neighbour: N,
         /// Extra delay, s.
         delay_s: f64,
     },
     /// The radio link from `neighbour` is lost: the drone keeps the last message it received.
     NeighbourLinkLoss {
-        /// Index of the neighbour whose messages are lost.
-        neighbour: usize,
+        /// The neighbour whose messages are lost.
+        neighbour: N,
     },
 }
 
-impl FaultKind {
+impl<N> FaultKind<N> {
     /// A short label, as used in configs and ground truth.
     pub fn label(&self) -> &'static str {
         match self {
@@ -52,17 +53,17 @@ impl FaultKind {
     }
 }
 
-/// A fault on one drone over [start_s, end_s).
+/// A fault on one drone over [start_s, end_s); `N` names the drones as in [`FaultKind`].
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Fault {
-    /// Index of the faulty drone.
-    pub drone: usize,
+pub struct Fault<N = usize> {
+    /// The faulty drone.
+    pub drone: N,
     /// Onset, s.
     pub start_s: f64,
     /// End, s.
     pub end_s: f64,
     /// What goes wrong.
-    pub kind: FaultKind,
+    pub kind: FaultKind<N>,
 }
 
 impl Fault {

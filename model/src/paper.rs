@@ -35,7 +35,7 @@ use nalgebra::Vector2;
 use crate::control::{AxisController, TABLE_I};
 use crate::error::ModelError;
 use crate::scenario::{
-    AltitudeConfig, AttitudeConfig, ControllerConfig, DroneConfig, EstimatorConfig,
+    AltitudeConfig, AttitudeConfig, ControllerConfig, ControllerLaw, DroneConfig, EstimatorConfig,
     FeedForwardConfig, FeedForwardSource, FormationConfig, MocapConfig, ReferenceConfig, Scenario,
     ScenarioConfig, SimConfig, VehicleConfig,
 };
@@ -113,12 +113,11 @@ pub fn aggregation_scenario(controller: AxisController) -> Result<Scenario, Mode
         // A placeholder preset for validation; the controller is replaced below so that any
         // gains, not only Table I's, can be flown.
         controller: ControllerConfig {
-            preset: Some(TABLE_I[0].name.into()),
+            law: ControllerLaw::Preset(TABLE_I[0].name.into()),
             feed_forward: FeedForwardConfig {
                 source: FeedForwardSource::Zero,
                 lowpass_cutoff_hz: None,
             },
-            ..ControllerConfig::default()
         },
         attitude: AttitudeConfig::default(),
         altitude,

@@ -323,3 +323,49 @@ fn ingest_modules_import_no_circle() {
     );
     assert_eq!(import_circle(&graph), None);
 }
+
+/// The files under `dir` (paths relative to it) whose code names `word` as a path segment
+/// (`use word::…`, `word::Result`, `word!`).
+fn files_naming(dir: &Path, word: &str) -> Vec<String> {
+    sources(dir)
+        .into_iter()
+        .filter(|(_, code)| {
+            code.match_indices(word).any(|(i, _)| {
+                let before = code[..i].chars().next_back();
+                let after = code[i + word.len()..].chars().next();
+                !before.is_some_and(|c| c.is_alphanumeric() || c == '_')
+                    && !after.is_some_and(|c| c.is_alphanumeric() || c == '_')
+            })
+        })
+        .map(|(file, _)| file)
+        .collect()
+}
+
+#[test]
+fn only_the_binary_uses_anyhow_the_twin_library_returns_its_typed_error() {
+    let twin = root().join("twin/src");
+    let naming = files_naming(&twin, "anyhow");
+    // The checker sees the binary's own uses (so an empty list below means something).
+    assert!(
+        naming
+            .iter()
+            .any(|f| f == "main.rs" || f.starts_with("cli/")),
+        "{naming:?}"
+    );
+    let library: Vec<&String> = naming
+        .iter()
+        .filter(|f| *f != "main.rs" && !f.starts_with("cli/"))
+        .collect();
+    assert!(
+        library.is_empty(),
+        "the twin library names anyhow in {library:?}"
+    );
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("a.rs"),
+        "fn f() -> anyhow::Result<()> { Ok(()) }",
+    )
+    .unwrap();
+    std::fs::write(dir.path().join("b.rs"), "// anyhow\nfn g(no_anyhow: u8) {}").unwrap();
+    assert_eq!(files_naming(dir.path(), "anyhow"), ["a.rs"]);
+}

@@ -21,7 +21,7 @@
 //! distribution over one step. (On the simulator's flights the estimate is 0.45 ms early,
 //! the mean of the simulator's delivery of each frame on its next 1 kHz physics step.)
 
-use anyhow::Context as _;
+use crate::error::Context as _;
 use nalgebra::Vector2;
 use quadtwin_ingest::Nanos;
 use quadtwin_model::alignment::{LeaderTrack, estimate_start};
@@ -98,7 +98,7 @@ pub fn estimate(
     params: &TwinParams,
     origin: Nanos,
     frames: &Frames,
-) -> anyhow::Result<(Reference, AlignmentReport)> {
+) -> crate::error::Result<(Reference, AlignmentReport)> {
     let seconds = |at: Nanos| (i128::from(at.0) - i128::from(origin.0)) as f64 * 1e-9;
     let graph = &scenario.graph;
     let tracks: Vec<LeaderTrack> = (0..graph.len())
@@ -165,7 +165,7 @@ struct Trial<'a> {
 
 impl Trial<'_> {
     /// Per block, the sum of the squared residuals (rad²) and their count, with start `tau`.
-    fn blocks(&self, tau: f64) -> anyhow::Result<[(f64, usize); BLOCKS]> {
+    fn blocks(&self, tau: f64) -> crate::error::Result<[(f64, usize); BLOCKS]> {
         let mut scenario = self.scenario.clone();
         scenario.reference = Reference::Shifted {
             offset_s: tau,
@@ -185,12 +185,12 @@ impl Trial<'_> {
         Ok(sink.blocks)
     }
 
-    fn cost(&self, tau: f64) -> anyhow::Result<f64> {
+    fn cost(&self, tau: f64) -> crate::error::Result<f64> {
         Ok(self.blocks(tau)?.iter().map(|b| b.0).sum())
     }
 
     /// The τ minimizing the cost near `guess`: a grid, then golden-section search.
-    fn search(&self, guess: f64) -> anyhow::Result<f64> {
+    fn search(&self, guess: f64) -> crate::error::Result<f64> {
         let steps = (2.0 * GRID_HALF_WIDTH_S / GRID_STEP_S).round() as i64;
         let mut coarse = (guess, f64::INFINITY);
         for k in 0..=steps {
@@ -219,7 +219,7 @@ impl Trial<'_> {
     }
 
     /// (σ of τ by the jackknife over the blocks, RMS residual at `best` in degrees).
-    fn jackknife(&self, best: f64) -> anyhow::Result<(f64, f64)> {
+    fn jackknife(&self, best: f64) -> crate::error::Result<(f64, f64)> {
         let h = CURVATURE_STEP_S;
         let [low, mid, high] = [best - h, best, best + h].map(|tau| self.blocks(tau));
         let (low, mid, high) = (low?, mid?, high?);
@@ -254,11 +254,11 @@ struct CostSink {
 }
 
 impl TwinSink for CostSink {
-    fn setup(&mut self, _: &TwinSetup) -> anyhow::Result<()> {
+    fn setup(&mut self, _: &TwinSetup) -> crate::error::Result<()> {
         Ok(())
     }
 
-    fn frame(&mut self, frame: &TwinFrame) -> anyhow::Result<()> {
+    fn frame(&mut self, frame: &TwinFrame) -> crate::error::Result<()> {
         if frame.time_s < self.from_s {
             return Ok(());
         }
@@ -271,11 +271,11 @@ impl TwinSink for CostSink {
         Ok(())
     }
 
-    fn event(&mut self, _: &TwinEvent) -> anyhow::Result<()> {
+    fn event(&mut self, _: &TwinEvent) -> crate::error::Result<()> {
         Ok(())
     }
 
-    fn finish(&mut self) -> anyhow::Result<()> {
+    fn finish(&mut self) -> crate::error::Result<()> {
         Ok(())
     }
 }

@@ -13,7 +13,7 @@
 use std::net::SocketAddr;
 use std::time::Duration;
 
-use anyhow::Context as _;
+use crate::error::Context as _;
 
 use crate::TwinError;
 use nalgebra::{Point3, UnitQuaternion};
@@ -196,14 +196,14 @@ pub async fn serve(
     options.validate()?;
     stream_flight(scenario, options, ready)
         .await
-        .map_err(|e| TwinError::output(&*e))
+        .map_err(TwinError::output)
 }
 
 async fn stream_flight(
     scenario: Scenario,
     options: EmulatorOptions,
     ready: impl FnOnce(SocketAddr),
-) -> anyhow::Result<EmulatorSummary> {
+) -> crate::error::Result<EmulatorSummary> {
     let clock_hz = options.server.clock_hz;
     let mut server = EmulatorServer::bind(options.server.clone(), rigid_bodies(&scenario))
         .await
@@ -260,7 +260,7 @@ struct ReferenceSender {
 }
 
 impl ReferenceSender {
-    async fn bind(to: SocketAddr, scenario: &Scenario) -> anyhow::Result<Self> {
+    async fn bind(to: SocketAddr, scenario: &Scenario) -> crate::error::Result<Self> {
         let local: SocketAddr = if to.is_ipv4() {
             (std::net::Ipv4Addr::UNSPECIFIED, 0).into()
         } else {

@@ -13,7 +13,7 @@ use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::{BufReader, Read};
 
-use anyhow::Context as _;
+use crate::error::Context as _;
 use indicatif::ProgressBar;
 use quadtwin_ingest::{
     FlightReader, FlightSource, FlightStream, IngestReport, ReaderOptions, SkipReason, SummaryRead,
@@ -54,7 +54,7 @@ pub fn open(
     source: &FlightSource,
     options: &ReaderOptions,
     bar: &ProgressBar,
-) -> anyhow::Result<(FlightReader, Option<u64>)> {
+) -> crate::error::Result<(FlightReader, Option<u64>)> {
     let mut recording_start_ns: Option<u64> = None;
     let streams = source
         .files
@@ -76,7 +76,7 @@ pub fn open(
             let stream = f.compression.stream(counted, &f.path)?;
             Ok((f.path.clone(), stream, summary))
         })
-        .collect::<anyhow::Result<Vec<FlightStream>>>()?;
+        .collect::<crate::error::Result<Vec<FlightStream>>>()?;
     Ok((
         FlightReader::from_readers(streams, options)?,
         recording_start_ns,
@@ -96,7 +96,10 @@ pub fn missing_drones(config: &TwinConfig, report: &IngestReport) -> Vec<String>
 
 /// Reads the whole flight for its bodies (the `--allow-missing-drones` scan) and gives the
 /// configured drones it has no pose of.
-pub fn scan_for_missing(source: &FlightSource, config: &TwinConfig) -> anyhow::Result<Vec<String>> {
+pub fn scan_for_missing(
+    source: &FlightSource,
+    config: &TwinConfig,
+) -> crate::error::Result<Vec<String>> {
     let (mut reader, _) = open(
         source,
         &reader_options(source, config),
@@ -108,13 +111,15 @@ pub fn scan_for_missing(source: &FlightSource, config: &TwinConfig) -> anyhow::R
 
 /// `config` without the drones named in `missing`: their edges and leader roles gone. An error
 /// when what is left is no formation the twin can run (no drone, or a group without a leader).
-pub fn without_drones(config: &TwinConfig, missing: &[String]) -> anyhow::Result<TwinConfig> {
+pub fn without_drones(config: &TwinConfig, missing: &[String]) -> crate::error::Result<TwinConfig> {
     let scenario = &config.scenario;
     let kept: Vec<usize> = (0..scenario.drones.len())
         .filter(|&i| !missing.contains(&scenario.drones[i].name))
         .collect();
     if kept.is_empty() {
-        anyhow::bail!("no configured drone has a pose in the recording");
+        return Err(crate::TwinError::Flight(
+            "no configured drone has a pose in the recording".to_owned(),
+        ));
     }
     let new_index = |old: usize| kept.iter().position(|&k| k == old);
     let edges: Vec<(usize, usize)> = scenario
@@ -136,12 +141,12 @@ pub fn without_drones(config: &TwinConfig, missing: &[String]) -> anyhow::Result
     let graph = FormationGraph::new(kept.len(), &edges, &leaders)
         .and_then(|g| g.check_invertible().map(|()| g))
         .map_err(|e| {
-            anyhow::anyhow!(
+            crate::TwinError::Flight(format!(
                 "without {} the formation of {} cannot be run: {e} (drones by index: {})",
                 missing.join(", "),
                 config.origin,
                 names.join(", ")
-            )
+            ))
         })?;
     let mut reduced = config.clone();
     reduced.scenario.drones = kept.iter().map(|&i| scenario.drones[i].clone()).collect();
@@ -161,7 +166,7 @@ pub fn missing_error(
     config: &TwinConfig,
     missing: &[String],
     report: &IngestReport,
-) -> anyhow::Error {
+) -> crate::TwinError {
     let seen: Vec<&str> = report.bodies.keys().map(String::as_str).collect();
     let configured = |body: &String| config.scenario.drones.iter().any(|d| d.name == *body);
     let (what, verb) = match missing {
@@ -175,7 +180,7 @@ pub fn missing_error(
         .map_or("BODY", String::as_str);
     let first = missing.first().map_or("", String::as_str);
     let failures = decode_verdicts(report);
-    anyhow::anyhow!(
+    crate::TwinError::Flight(format!(
         "{label}: configured {what} {} {verb} no pose in the recording (bodies seen: {}){}. If \
          one of the bodies is {first}, map it in the formation config ([[drones]] name = \
          \"{first}\" with source = \"{candidate}\"); or replay with --allow-missing-drones to \
@@ -192,7 +197,7 @@ pub fn missing_error(
             format!("; {}", failures.join("; "))
         },
         if missing.len() == 1 { "it" } else { "them" }
-    )
+    ))
 }
 
 /// Why a recording gave no pose of a configured drone, as far as the report tells: channels

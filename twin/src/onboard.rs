@@ -62,7 +62,7 @@ impl<'a> OnboardMatcher<'a> {
     }
 
     /// Takes one onboard sample (in any order against the frames).
-    pub fn sample(&mut self, sample: RawOnboard) -> anyhow::Result<()> {
+    pub fn sample(&mut self, sample: RawOnboard) -> crate::error::Result<()> {
         self.pending.push_back(sample);
         if self.pending.len() > MAX_PENDING {
             self.release(true, 1)?;
@@ -72,7 +72,7 @@ impl<'a> OnboardMatcher<'a> {
 
     /// Forwards the pending samples that can be paired now (all of them when `force`), at
     /// most `limit`.
-    fn release(&mut self, force: bool, limit: usize) -> anyhow::Result<()> {
+    fn release(&mut self, force: bool, limit: usize) -> crate::error::Result<()> {
         let Some(epoch) = self.epoch_ns else {
             return Ok(());
         };
@@ -119,13 +119,13 @@ impl<'a> OnboardMatcher<'a> {
 }
 
 impl TwinSink for OnboardMatcher<'_> {
-    fn setup(&mut self, setup: &TwinSetup) -> anyhow::Result<()> {
+    fn setup(&mut self, setup: &TwinSetup) -> crate::error::Result<()> {
         self.epoch_ns = Some(setup.epoch_ns);
         self.inner.setup(setup)?;
         self.release(false, usize::MAX)
     }
 
-    fn frame(&mut self, frame: &TwinFrame) -> anyhow::Result<()> {
+    fn frame(&mut self, frame: &TwinFrame) -> crate::error::Result<()> {
         self.inner.frame(frame)?;
         let act_ns = frame.log_time_ns.saturating_add(self.latency_ns);
         let desired = frame.drones.iter().map(|d| d.desired_rpy_rad).collect();
@@ -143,20 +143,20 @@ impl TwinSink for OnboardMatcher<'_> {
         Ok(())
     }
 
-    fn event(&mut self, event: &TwinEvent) -> anyhow::Result<()> {
+    fn event(&mut self, event: &TwinEvent) -> crate::error::Result<()> {
         self.inner.event(event)
     }
 
-    fn finish(&mut self) -> anyhow::Result<()> {
+    fn finish(&mut self) -> crate::error::Result<()> {
         self.release(true, usize::MAX)?;
         self.inner.finish()
     }
 
-    fn onboard(&mut self, sample: &OnboardSample) -> anyhow::Result<()> {
+    fn onboard(&mut self, sample: &OnboardSample) -> crate::error::Result<()> {
         self.inner.onboard(sample)
     }
 
-    fn aligned(&mut self, alignment: &crate::align::AlignmentReport) -> anyhow::Result<()> {
+    fn aligned(&mut self, alignment: &crate::align::AlignmentReport) -> crate::error::Result<()> {
         self.inner.aligned(alignment)
     }
 
@@ -164,7 +164,7 @@ impl TwinSink for OnboardMatcher<'_> {
         &mut self,
         event: &TwinEvent,
         diagnosis: &crate::diagnosis::Diagnosis,
-    ) -> anyhow::Result<()> {
+    ) -> crate::error::Result<()> {
         self.inner.diagnosis(event, diagnosis)
     }
 }
@@ -182,19 +182,19 @@ mod tests {
     struct Keep(Vec<OnboardSample>);
 
     impl TwinSink for Keep {
-        fn setup(&mut self, _: &TwinSetup) -> anyhow::Result<()> {
+        fn setup(&mut self, _: &TwinSetup) -> crate::error::Result<()> {
             Ok(())
         }
-        fn frame(&mut self, _: &TwinFrame) -> anyhow::Result<()> {
+        fn frame(&mut self, _: &TwinFrame) -> crate::error::Result<()> {
             Ok(())
         }
-        fn event(&mut self, _: &TwinEvent) -> anyhow::Result<()> {
+        fn event(&mut self, _: &TwinEvent) -> crate::error::Result<()> {
             Ok(())
         }
-        fn finish(&mut self) -> anyhow::Result<()> {
+        fn finish(&mut self) -> crate::error::Result<()> {
             Ok(())
         }
-        fn onboard(&mut self, sample: &OnboardSample) -> anyhow::Result<()> {
+        fn onboard(&mut self, sample: &OnboardSample) -> crate::error::Result<()> {
             self.0.push(*sample);
             Ok(())
         }
@@ -210,7 +210,7 @@ mod tests {
             reference_m: zero,
             drones: vec![DroneFrame {
                 measured: true,
-                position_m: zero,
+                position_in_world_m: nalgebra::Point3::origin(),
                 world_from_body: UnitQuaternion::identity(),
                 velocity_m_s: zero,
                 measured_rpy_rad: zero,

@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
-use anyhow::Context as _;
+use crate::error::Context as _;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use quadtwin_ingest::{FlightSource, IngestReport, Nanos};
 
@@ -79,7 +79,7 @@ pub fn replay(
     sink: &mut dyn TwinSink,
     options: ReplayOptions,
 ) -> Result<ReplayStats, TwinError> {
-    replay_flight(source, config, sink, options).map_err(|e| TwinError::input(&*e))
+    replay_flight(source, config, sink, options).map_err(TwinError::input)
 }
 
 fn replay_flight(
@@ -87,7 +87,7 @@ fn replay_flight(
     config: &TwinConfig,
     sink: &mut dyn TwinSink,
     options: ReplayOptions,
-) -> anyhow::Result<ReplayStats> {
+) -> crate::error::Result<ReplayStats> {
     let label = source.label();
     let missing = if options.allow_missing_drones {
         flight_input::scan_for_missing(source, config)?
@@ -133,7 +133,7 @@ fn replay_flight(
     // The file is read and decoded on its own thread; the twin takes the poses in order.
     let (sender, receiver) = std::sync::mpsc::sync_channel(BATCHES_IN_FLIGHT);
     let time_source = config.reader.time_source;
-    let report = std::thread::scope(|scope| -> anyhow::Result<IngestReport> {
+    let report = std::thread::scope(|scope| -> crate::error::Result<IngestReport> {
         let reader = std::thread::Builder::new()
             .name("mcap-reader".to_owned())
             .spawn_scoped(scope, || {
@@ -146,8 +146,8 @@ fn replay_flight(
         drop(incoming);
         reader
             .join()
-            .map_err(|_| anyhow::anyhow!("the MCAP reading thread panicked"))?
-            .map_err(anyhow::Error::from)
+            .map_err(|_| crate::TwinError::Sink("the MCAP reading thread panicked".to_owned()))?
+            .map_err(crate::TwinError::from)
     })?;
     run.check_input(&label, config, &index, &report)?;
     if run.pipeline.is_aligning() {
@@ -240,7 +240,7 @@ struct ReplayRun<'r, 's> {
 
 impl ReplayRun<'_, '_> {
     /// Takes the next item (`None`: the end of the file); `Ok(false)` at the end.
-    fn take(&mut self, next: Option<Incoming>, index: &DroneIndex) -> anyhow::Result<bool> {
+    fn take(&mut self, next: Option<Incoming>, index: &DroneIndex) -> crate::error::Result<bool> {
         let (time, drone) = match &next {
             Some(Incoming::Pose { time, drone, .. }) => (*time, Some(*drone)),
             Some(Incoming::Unknown { time, .. }) => (*time, None),
@@ -288,7 +288,7 @@ impl ReplayRun<'_, '_> {
     }
 
     /// Hands the open frame to the twin (setting the sinks up at the first).
-    fn close_frame(&mut self) -> anyhow::Result<()> {
+    fn close_frame(&mut self) -> crate::error::Result<()> {
         let Some(t0) = self.grouping.frame_time() else {
             return Ok(());
         };
@@ -305,7 +305,7 @@ impl ReplayRun<'_, '_> {
     }
 
     /// The onboard samples read before this point, to the matcher.
-    fn pass_onboard(&mut self) -> anyhow::Result<()> {
+    fn pass_onboard(&mut self) -> crate::error::Result<()> {
         for raw in self.onboard.drain(..) {
             self.matcher.sample(raw)?;
         }
@@ -320,10 +320,10 @@ impl ReplayRun<'_, '_> {
         config: &TwinConfig,
         index: &DroneIndex,
         report: &IngestReport,
-    ) -> anyhow::Result<()> {
+    ) -> crate::error::Result<()> {
         if !self.pipeline.is_set_up() {
             let unknown = &self.frame.counts().unknown_bodies;
-            anyhow::bail!(
+            return Err(crate::TwinError::Flight(format!(
                 "{label}: no pose of a configured drone ({}) found{}{}",
                 index.names().join(", "),
                 flight_input::why_no_pose(report),
@@ -335,7 +335,7 @@ impl ReplayRun<'_, '_> {
                         unknown.keys().cloned().collect::<Vec<_>>().join(", ")
                     )
                 }
-            );
+            )));
         }
         if let Some(r) = &config.reference_channel
             && self.counts.reference_samples == 0
@@ -344,11 +344,11 @@ impl ReplayRun<'_, '_> {
                 || "the recording has no such channel".to_owned(),
                 |c| format!("its channel is not read: {}", c.reason),
             );
-            anyhow::bail!(
+            return Err(crate::TwinError::Flight(format!(
                 "{label}: reference.kind = \"channel\": no sample of the reference topic {:?} \
                  ({why})",
                 r.topic
-            );
+            )));
         }
         let never_seen = flight_input::missing_drones(config, report);
         if !never_seen.is_empty() {

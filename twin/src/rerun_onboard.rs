@@ -54,13 +54,13 @@ impl OnboardSeries {
         &mut self,
         rec: &RecordingStream,
         sample: &OnboardSample,
-    ) -> anyhow::Result<()> {
+    ) -> crate::error::Result<()> {
         let Some(drone) = self.drones.get(sample.drone) else {
-            anyhow::bail!(
+            return Err(crate::TwinError::Sink(format!(
                 "onboard sample of drone {} of {}",
                 sample.drone,
                 self.drones.len()
-            );
+            )));
         };
         let key = (sample.drone, sample.kind);
         if !self.series.contains_key(&key) {
@@ -90,7 +90,7 @@ impl OnboardSeries {
     }
 
     /// Sends every buffered sample.
-    pub(crate) fn flush(&mut self, rec: &RecordingStream) -> anyhow::Result<()> {
+    pub(crate) fn flush(&mut self, rec: &RecordingStream) -> crate::error::Result<()> {
         for ((drone, kind), columns) in &mut self.series {
             if columns.time_s.is_empty() {
                 continue;

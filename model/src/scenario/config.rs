@@ -5,6 +5,9 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
+use super::wire::ControllerWire;
+use crate::control::AxisController;
+use crate::faults::Fault;
 use crate::per_drone::DroneOverridesConfig;
 
 /// A scenario file as written.
@@ -76,31 +79,25 @@ pub struct FormationConfig {
     pub edges: Vec<[String; 2]>,
 }
 
-/// The formation controller: a Table I preset, or a variant with gains.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
-#[serde(deny_unknown_fields)]
+/// The formation controller: a Table I preset, or a variant with exactly its gains. Written
+/// flat, as `preset = …` or `variant = …` with the gains (see `wire`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "ControllerWire", into = "ControllerWire")]
 pub struct ControllerConfig {
-    /// A row of Table I, `table1-1` … `table1-6`; excludes `variant` and gains.
-    pub preset: Option<String>,
-    /// `bounded-pd`, `cnf`, `nested` or `added`.
-    pub variant: Option<String>,
-    /// Bound M, m/s².
-    pub m: Option<f64>,
-    /// Position gain k1.
-    pub k1: Option<f64>,
-    /// Rate gain k2.
-    pub k2: Option<f64>,
-    /// CNF η1.
-    pub eta1: Option<f64>,
-    /// CNF η2.
-    pub eta2: Option<f64>,
-    /// Nested: inner weight.
-    pub inner_gain: Option<f64>,
-    /// Nested and added: rate weight.
-    pub rate_gain: Option<f64>,
+    /// The control law and its gains.
+    pub law: ControllerLaw,
     /// Source of Ẍ^d.
-    #[serde(default)]
     pub feed_forward: FeedForwardConfig,
+}
+
+/// `controller.preset`, or `controller.variant` with its gains.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ControllerLaw {
+    /// A row of Table I, `table1-1` … `table1-6`.
+    Preset(String),
+    /// A variant with exactly its gains, as written (their bounds are checked by
+    /// [`ControllerConfig::resolve`]).
+    Variant(AxisController),
 }
 
 /// `controller.feed_forward.source`. `Unknown` holds a value outside the list, refused by the
@@ -404,29 +401,6 @@ pub struct TrackingLossConfig {
     pub end_s: f64,
 }
 
-/// An injected fault; the fields used depend on `kind`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct FaultConfig {
-    /// Drone name.
-    pub drone: String,
-    /// `motor-thrust-loss`, `attitude-gain-degradation`, `wind-gust`,
-    /// `neighbour-link-delay` or `neighbour-link-loss`.
-    pub kind: String,
-    /// Onset, s.
-    pub start_s: f64,
-    /// End, s.
-    pub end_s: f64,
-    /// `motor-thrust-loss`: rotor 1–4.
-    pub motor: Option<u8>,
-    /// `motor-thrust-loss`: fraction lost.
-    pub loss_fraction: Option<f64>,
-    /// `attitude-gain-degradation`: gain factor.
-    pub factor: Option<f64>,
-    /// `wind-gust`: peak force, N.
-    pub peak_force_n: Option<[f64; 3]>,
-    /// Link faults: the neighbour's name.
-    pub neighbour: Option<String>,
-    /// `neighbour-link-delay`: delay, s.
-    pub delay_s: Option<f64>,
-}
+/// An injected fault, drones by name. Written flat, the kind named by `kind = …` with its
+/// keys (see `wire`); a key its kind does not have is refused.
+pub type FaultConfig = Fault<String>;

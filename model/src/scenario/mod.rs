@@ -23,6 +23,7 @@ use crate::reference::Reference;
 pub mod config;
 mod sections;
 mod validate;
+mod wire;
 
 pub use config::*;
 pub(crate) use validate::{required, vec2};

@@ -17,116 +17,63 @@ use crate::mocap::{Glitch, MocapSettings, TrackingLoss};
 use crate::reference::Reference;
 
 impl ControllerConfig {
-    /// The per-axis controller this section describes.
+    /// The per-axis controller this section describes, every gain within its bounds.
     pub fn resolve(&self) -> Result<AxisController, ModelError> {
-        if let Some(preset) = &self.preset {
-            let ctx = "with controller.preset (a preset fixes the variant and gains)";
-            forbidden("controller.variant", &self.variant, ctx)?;
-            for (key, v) in self.gain_fields() {
-                forbidden(key, &v, ctx)?;
-            }
-            return AxisController::preset(preset).ok_or_else(|| ModelError::Invalid {
-                key: "controller.preset".into(),
-                reason: format!("unknown preset {preset:?} (table1-1 … table1-6)"),
-            });
-        }
-        let Some(variant) = &self.variant else {
-            return Err(ModelError::Invalid {
-                key: "controller".into(),
-                reason: "give either preset = \"table1-N\" or variant = \"cnf\" | \"bounded-pd\" | \"nested\" | \"added\"".into(),
-            });
-        };
-        self.resolve_variant(variant)
-    }
-
-    /// `variant = …` with its gains: the gains it uses are required, the others refused.
-    fn resolve_variant(&self, variant: &str) -> Result<AxisController, ModelError> {
-        let ctx = format!("for controller.variant = {variant:?}");
-        let get = |key: &str, v: Option<f64>| -> Result<f64, ModelError> {
-            bounds::CONTROLLER_GAIN.check(
-                &format!("controller.{key}"),
-                required(&format!("controller.{key}"), v, &ctx)?,
-            )
-        };
-        let m = get("m", self.m)?;
-        let k1 = get("k1", self.k1)?;
-        let k2 = get("k2", self.k2)?;
-        let controller = match variant {
-            "bounded-pd" => AxisController::BoundedPd { m, k1, k2 },
-            "cnf" => {
-                let eta1 = bounds::CONTROLLER_ETA1.check(
-                    "controller.eta1",
-                    required("controller.eta1", self.eta1, &ctx)?,
-                )?;
-                AxisController::Cnf {
-                    m,
-                    k1,
-                    k2,
-                    eta1,
-                    eta2: get("eta2", self.eta2)?,
-                }
-            }
-            "nested" => AxisController::Nested {
-                m,
-                k1,
-                k2,
-                inner_gain: get("inner_gain", self.inner_gain)?,
-                rate_gain: get("rate_gain", self.rate_gain)?,
-            },
-            "added" => AxisController::Added {
-                m,
-                k1,
-                k2,
-                rate_gain: get("rate_gain", self.rate_gain)?,
-            },
-            other => {
-                return Err(ModelError::Invalid {
-                    key: "controller.variant".into(),
-                    reason: format!("unknown variant {other:?} (bounded-pd, cnf, nested, added)"),
+        let controller = match &self.law {
+            ControllerLaw::Preset(preset) => {
+                return AxisController::preset(preset).ok_or_else(|| ModelError::Invalid {
+                    key: "controller.preset".into(),
+                    reason: format!("unknown preset {preset:?} (table1-1 … table1-6)"),
                 });
             }
+            ControllerLaw::Variant(controller) => *controller,
         };
-        for (key, v) in self.unused_gains(variant) {
-            forbidden(key, &v, &ctx)?;
+        let gains = match controller {
+            AxisController::BoundedPd { m, k1, k2 } => vec![("m", m), ("k1", k1), ("k2", k2)],
+            AxisController::Cnf {
+                m,
+                k1,
+                k2,
+                eta1,
+                eta2,
+            } => vec![
+                ("m", m),
+                ("k1", k1),
+                ("k2", k2),
+                ("eta1", eta1),
+                ("eta2", eta2),
+            ],
+            AxisController::Nested {
+                m,
+                k1,
+                k2,
+                inner_gain,
+                rate_gain,
+            } => vec![
+                ("m", m),
+                ("k1", k1),
+                ("k2", k2),
+                ("inner_gain", inner_gain),
+                ("rate_gain", rate_gain),
+            ],
+            AxisController::Added {
+                m,
+                k1,
+                k2,
+                rate_gain,
+            } => {
+                vec![("m", m), ("k1", k1), ("k2", k2), ("rate_gain", rate_gain)]
+            }
+        };
+        for (key, value) in gains {
+            let range = if key == "eta1" {
+                bounds::CONTROLLER_ETA1
+            } else {
+                bounds::CONTROLLER_GAIN
+            };
+            range.check(&format!("controller.{key}"), value)?;
         }
         Ok(controller)
-    }
-
-    /// The gains `variant` does not use.
-    fn unused_gains(&self, variant: &str) -> Vec<(&'static str, Option<f64>)> {
-        match variant {
-            "bounded-pd" => vec![
-                ("controller.eta1", self.eta1),
-                ("controller.eta2", self.eta2),
-                ("controller.inner_gain", self.inner_gain),
-                ("controller.rate_gain", self.rate_gain),
-            ],
-            "cnf" => vec![
-                ("controller.inner_gain", self.inner_gain),
-                ("controller.rate_gain", self.rate_gain),
-            ],
-            "added" => vec![
-                ("controller.eta1", self.eta1),
-                ("controller.eta2", self.eta2),
-                ("controller.inner_gain", self.inner_gain),
-            ],
-            _ => vec![
-                ("controller.eta1", self.eta1),
-                ("controller.eta2", self.eta2),
-            ],
-        }
-    }
-
-    fn gain_fields(&self) -> [(&'static str, Option<f64>); 7] {
-        [
-            ("controller.m", self.m),
-            ("controller.k1", self.k1),
-            ("controller.k2", self.k2),
-            ("controller.eta1", self.eta1),
-            ("controller.eta2", self.eta2),
-            ("controller.inner_gain", self.inner_gain),
-            ("controller.rate_gain", self.rate_gain),
-        ]
     }
 }
 
@@ -313,6 +260,7 @@ impl MocapConfig {
 }
 
 impl FaultConfig {
+    /// The fault with drones as indices, every value within its bounds.
     pub(super) fn resolve(
         &self,
         key: &str,
@@ -321,54 +269,53 @@ impl FaultConfig {
     ) -> Result<Fault, ModelError> {
         let drone = index(&format!("{key}.drone"), &self.drone)?;
         let (start_s, end_s) = window(key, self.start_s, self.end_s)?;
-        let ctx = format!("for kind = {:?}", self.kind);
         let field = |name: &str| format!("{key}.{name}");
-        let mut used: Vec<&str> = Vec::new();
-        let kind = match self.kind.as_str() {
-            "motor-thrust-loss" => {
-                used.extend(["motor", "loss_fraction"]);
-                self.motor_thrust_loss(&field, &ctx)?
-            }
-            "attitude-gain-degradation" => {
-                used.push("factor");
-                let factor = positive(
-                    &field("factor"),
-                    required(&field("factor"), self.factor, &ctx)?,
-                )?;
-                if factor > 1.0 {
-                    return Err(ModelError::OutOfRange {
-                        key: field("factor"),
-                        value: factor,
-                        range: "(0, 1]".into(),
-                    });
-                }
-                FaultKind::AttitudeGainDegradation { factor }
-            }
-            "wind-gust" => {
-                used.push("peak_force_n");
-                let f = required(&field("peak_force_n"), self.peak_force_n, &ctx)?;
-                FaultKind::WindGust {
-                    peak_force_n: vec3(&field("peak_force_n"), f, bounds::FORCE_N)?,
-                }
-            }
-            "neighbour-link-delay" | "neighbour-link-loss" => {
-                used.push("neighbour");
-                if self.kind == "neighbour-link-delay" {
-                    used.push("delay_s");
-                }
-                self.link_fault(drone, &field, &ctx, index, graph)?
-            }
-            other => {
-                return Err(ModelError::Invalid {
-                    key: field("kind"),
-                    reason: format!(
-                        "unknown fault {other:?} (motor-thrust-loss, attitude-gain-degradation, \
-                         wind-gust, neighbour-link-delay, neighbour-link-loss)"
-                    ),
+        let fraction = |name: &str, value: f64| -> Result<f64, ModelError> {
+            let value = positive(&field(name), value)?;
+            if value > 1.0 {
+                return Err(ModelError::OutOfRange {
+                    key: field(name),
+                    value,
+                    range: "(0, 1]".into(),
                 });
             }
+            Ok(value)
         };
-        self.refuse_unused(&used, &field, &ctx)?;
+        let neighbour = |name: &str| self.neighbour_of(drone, name, &field, index, graph);
+        let kind = match &self.kind {
+            &FaultKind::MotorThrustLoss {
+                motor,
+                loss_fraction,
+            } => {
+                if !(1..=4).contains(&motor) {
+                    return Err(ModelError::OutOfRange {
+                        key: field("motor"),
+                        value: f64::from(motor),
+                        range: "1..=4".into(),
+                    });
+                }
+                FaultKind::MotorThrustLoss {
+                    motor,
+                    loss_fraction: fraction("loss_fraction", loss_fraction)?,
+                }
+            }
+            &FaultKind::AttitudeGainDegradation { factor } => FaultKind::AttitudeGainDegradation {
+                factor: fraction("factor", factor)?,
+            },
+            &FaultKind::WindGust { peak_force_n } => FaultKind::WindGust {
+                peak_force_n: vec3(&field("peak_force_n"), peak_force_n.into(), bounds::FORCE_N)?,
+            },
+            FaultKind::NeighbourLinkDelay {
+                neighbour: name,
+                delay_s,
+            } => FaultKind::NeighbourLinkDelay {
+                neighbour: neighbour(name)?,
+                delay_s: bounds::TWIN_DURATION_S.check(&field("delay_s"), *delay_s)?,
+            },
+            FaultKind::NeighbourLinkLoss { neighbour: name } => FaultKind::NeighbourLinkLoss {
+                neighbour: neighbour(name)?,
+            },
+        };
         Ok(Fault {
             drone,
             start_s,
@@ -377,53 +324,15 @@ impl FaultConfig {
         })
     }
 
-    /// `motor-thrust-loss`: rotor 1–4 and the fraction of its thrust lost, (0, 1].
-    fn motor_thrust_loss(
-        &self,
-        field: &dyn Fn(&str) -> String,
-        ctx: &str,
-    ) -> Result<FaultKind, ModelError> {
-        let motor = required(&field("motor"), self.motor, ctx)?;
-        if !(1..=4).contains(&motor) {
-            return Err(ModelError::OutOfRange {
-                key: field("motor"),
-                value: f64::from(motor),
-                range: "1..=4".into(),
-            });
-        }
-        let loss = positive(
-            &field("loss_fraction"),
-            required(&field("loss_fraction"), self.loss_fraction, ctx)?,
-        )?;
-        if loss > 1.0 {
-            return Err(ModelError::OutOfRange {
-                key: field("loss_fraction"),
-                value: loss,
-                range: "(0, 1]".into(),
-            });
-        }
-        Ok(FaultKind::MotorThrustLoss {
-            motor,
-            loss_fraction: loss,
-        })
-    }
-
-    /// `neighbour-link-delay` / `-loss`: the link from `drone` to a neighbour of it.
-    fn link_fault(
+    /// A link fault's neighbour: a drone linked to `drone` in the graph.
+    fn neighbour_of(
         &self,
         drone: usize,
+        name: &str,
         field: &dyn Fn(&str) -> String,
-        ctx: &str,
         index: &dyn Fn(&str, &str) -> Result<usize, ModelError>,
         graph: &FormationGraph,
-    ) -> Result<FaultKind, ModelError> {
-        let name = self
-            .neighbour
-            .as_deref()
-            .ok_or_else(|| ModelError::Invalid {
-                key: field("neighbour"),
-                reason: format!("required {ctx}"),
-            })?;
+    ) -> Result<usize, ModelError> {
         let neighbour = index(&field("neighbour"), name)?;
         if !graph.neighbours(drone).contains(&neighbour) {
             return Err(ModelError::Invalid {
@@ -431,44 +340,7 @@ impl FaultConfig {
                 reason: format!("{name:?} is not a neighbour of {:?}", self.drone),
             });
         }
-        if self.kind == "neighbour-link-delay" {
-            let delay = bounds::TWIN_DURATION_S.check(
-                &field("delay_s"),
-                required(&field("delay_s"), self.delay_s, ctx)?,
-            )?;
-            Ok(FaultKind::NeighbourLinkDelay {
-                neighbour,
-                delay_s: delay,
-            })
-        } else {
-            Ok(FaultKind::NeighbourLinkLoss { neighbour })
-        }
-    }
-
-    /// A key set that this fault's kind does not use is an error.
-    fn refuse_unused(
-        &self,
-        used: &[&str],
-        field: &dyn Fn(&str) -> String,
-        ctx: &str,
-    ) -> Result<(), ModelError> {
-        let present = [
-            ("motor", self.motor.is_some()),
-            ("loss_fraction", self.loss_fraction.is_some()),
-            ("factor", self.factor.is_some()),
-            ("peak_force_n", self.peak_force_n.is_some()),
-            ("neighbour", self.neighbour.is_some()),
-            ("delay_s", self.delay_s.is_some()),
-        ];
-        for (name, is_set) in present {
-            if is_set && !used.contains(&name) {
-                return Err(ModelError::Invalid {
-                    key: field(name),
-                    reason: format!("not used {ctx}"),
-                });
-            }
-        }
-        Ok(())
+        Ok(neighbour)
     }
 }
 

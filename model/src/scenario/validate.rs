@@ -3,6 +3,7 @@
 
 use nalgebra::{Vector2, Vector3};
 
+use super::wire::check_tagged_sections;
 use super::{DroneSpec, Scenario, ScenarioConfig};
 use crate::altitude::AltitudeController;
 use crate::config_bounds as bounds;
@@ -27,11 +28,15 @@ fn drone_index(names: &[String], key: &str, name: &str) -> Result<usize, ModelEr
 impl ScenarioConfig {
     /// Parses a scenario file; unknown keys and wrong types are errors with their location.
     pub fn from_toml(text: &str) -> Result<Self, ModelError> {
+        if let Ok(table) = text.parse::<toml::Table>() {
+            check_tagged_sections(&table)?;
+        }
         toml::from_str(text).map_err(|e| ModelError::Parse(e.to_string()))
     }
 
     /// Reads a scenario from an already parsed TOML table (e.g. after merging a base file).
     pub fn from_table(table: toml::Table) -> Result<Self, ModelError> {
+        check_tagged_sections(&table)?;
         table
             .try_into()
             .map_err(|e: toml::de::Error| ModelError::Parse(e.to_string()))

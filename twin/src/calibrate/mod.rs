@@ -49,12 +49,13 @@ pub struct CalibrateOptions {
 #[derive(Debug, thiserror::Error)]
 pub enum CalibrateError {
     /// A flight could not be read or replayed.
-    #[error("{flight}: {error:#}")]
+    #[error("{flight}")]
     Flight {
         /// The flight.
         flight: String,
         /// What went wrong.
-        error: anyhow::Error,
+        #[source]
+        error: Box<crate::TwinError>,
     },
     /// The flights cannot identify the twin's parameters (too short, no motion).
     #[error("{0}")]
@@ -112,9 +113,9 @@ fn record_flight(
     config: &TwinConfig,
 ) -> Result<recorded::RecordedFlight, CalibrateError> {
     let label = path.display().to_string();
-    let failed = |error: anyhow::Error| CalibrateError::Flight {
+    let failed = |error: crate::TwinError| CalibrateError::Flight {
         flight: label.clone(),
-        error,
+        error: Box::new(error),
     };
     let source = FlightSource::resolve(&[path.to_owned()]).map_err(|e| failed(e.into()))?;
     let mut recorder = recorded::Recorder::default();

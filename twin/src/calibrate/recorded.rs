@@ -60,7 +60,7 @@ pub struct Recorder {
 }
 
 impl TwinSink for Recorder {
-    fn setup(&mut self, setup: &TwinSetup) -> anyhow::Result<()> {
+    fn setup(&mut self, setup: &TwinSetup) -> crate::error::Result<()> {
         let n = setup.drones.len();
         self.flight.excluded = vec![Vec::new(); n];
         self.flight.judged = vec![Vec::new(); n];
@@ -68,13 +68,13 @@ impl TwinSink for Recorder {
         Ok(())
     }
 
-    fn frame(&mut self, frame: &TwinFrame) -> anyhow::Result<()> {
+    fn frame(&mut self, frame: &TwinFrame) -> crate::error::Result<()> {
         let poses = frame
             .drones
             .iter()
             .map(|d| {
                 d.measured
-                    .then_some(MeasuredPose::new(d.position_m.into(), d.world_from_body))
+                    .then_some(MeasuredPose::new(d.position_in_world_m, d.world_from_body))
             })
             .collect();
         for (i, d) in frame.drones.iter().enumerate() {
@@ -90,7 +90,7 @@ impl TwinSink for Recorder {
         Ok(())
     }
 
-    fn event(&mut self, event: &TwinEvent) -> anyhow::Result<()> {
+    fn event(&mut self, event: &TwinEvent) -> crate::error::Result<()> {
         match *event {
             TwinEvent::Mocap {
                 drone,
@@ -109,11 +109,11 @@ impl TwinSink for Recorder {
         Ok(())
     }
 
-    fn finish(&mut self) -> anyhow::Result<()> {
+    fn finish(&mut self) -> crate::error::Result<()> {
         Ok(())
     }
 
-    fn aligned(&mut self, alignment: &crate::align::AlignmentReport) -> anyhow::Result<()> {
+    fn aligned(&mut self, alignment: &crate::align::AlignmentReport) -> crate::error::Result<()> {
         // The replay estimated the start and starts over: the frames from the first follow.
         self.flight.frames.clear();
         self.flight.judged.iter_mut().for_each(Vec::clear);

@@ -54,11 +54,11 @@ struct Collect {
 }
 
 impl TwinSink for Collect {
-    fn setup(&mut self, _: &TwinSetup) -> anyhow::Result<()> {
+    fn setup(&mut self, _: &TwinSetup) -> crate::error::Result<()> {
         Ok(())
     }
 
-    fn frame(&mut self, frame: &TwinFrame) -> anyhow::Result<()> {
+    fn frame(&mut self, frame: &TwinFrame) -> crate::error::Result<()> {
         for (per_drone, d) in self.residuals.iter_mut().zip(&frame.drones) {
             if let Some(slot) = per_drone.get_mut(self.frame) {
                 *slot = [d.residual_rad.x, d.residual_rad.y];
@@ -67,11 +67,11 @@ impl TwinSink for Collect {
         Ok(())
     }
 
-    fn event(&mut self, _: &TwinEvent) -> anyhow::Result<()> {
+    fn event(&mut self, _: &TwinEvent) -> crate::error::Result<()> {
         Ok(())
     }
 
-    fn finish(&mut self) -> anyhow::Result<()> {
+    fn finish(&mut self) -> crate::error::Result<()> {
         Ok(())
     }
 }

@@ -5,7 +5,7 @@
 
 use std::path::Path;
 
-use anyhow::Context as _;
+use crate::error::Context as _;
 use rerun::{RecordingStreamBuilder, Scalars, SeriesLines, TimeColumn};
 
 use super::outcome::Calibration;
@@ -24,7 +24,7 @@ pub fn save(
     path: &Path,
     flights: &[RecordedFlight],
     calibration: &Calibration,
-) -> anyhow::Result<()> {
+) -> crate::error::Result<()> {
     let rec = RecordingStreamBuilder::new(quadtwin_blueprints::APPLICATION_ID)
         .recording_name("quadtwin calibrate")
         .save(path)
@@ -52,7 +52,7 @@ pub fn save(
             }
         }
     }
-    rec.flush_blocking()?;
+    rec.flush_blocking().map_err(crate::TwinError::rerun)?;
     Ok(())
 }
 

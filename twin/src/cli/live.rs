@@ -138,7 +138,7 @@ fn live_command(
     let mut rerun_sink = if rerun_sinks.is_empty() {
         None
     } else {
-        let make = move || -> anyhow::Result<Box<dyn quadtwin_twin::engine::TwinSink + Send>> {
+        let make = move || -> Result<Box<dyn quadtwin_twin::engine::TwinSink + Send>, TwinError> {
             let sink = quadtwin_twin::rerun_sink::RerunSink::new(&rerun_sinks, "live")?
                 .with_batch_limits(quadtwin_twin::rerun_sink::BatchLimits::LIVE);
             Ok(Box::new(sink))

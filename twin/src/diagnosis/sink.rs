@@ -82,16 +82,16 @@ pub struct Diagnoser<'a> {
 }
 
 impl TwinSink for Diagnoser<'_> {
-    fn setup(&mut self, setup: &TwinSetup) -> anyhow::Result<()> {
+    fn setup(&mut self, setup: &TwinSetup) -> crate::error::Result<()> {
         self.inner.setup(setup)
     }
 
-    fn frame(&mut self, frame: &TwinFrame) -> anyhow::Result<()> {
+    fn frame(&mut self, frame: &TwinFrame) -> crate::error::Result<()> {
         self.state.keep(frame);
         self.inner.frame(frame)
     }
 
-    fn event(&mut self, event: &TwinEvent) -> anyhow::Result<()> {
+    fn event(&mut self, event: &TwinEvent) -> crate::error::Result<()> {
         self.inner.event(event)?;
         if let TwinEvent::Deviation {
             drone,
@@ -106,20 +106,20 @@ impl TwinSink for Diagnoser<'_> {
         Ok(())
     }
 
-    fn finish(&mut self) -> anyhow::Result<()> {
+    fn finish(&mut self) -> crate::error::Result<()> {
         self.inner.finish()
     }
 
-    fn onboard(&mut self, sample: &OnboardSample) -> anyhow::Result<()> {
+    fn onboard(&mut self, sample: &OnboardSample) -> crate::error::Result<()> {
         self.inner.onboard(sample)
     }
 
-    fn aligned(&mut self, alignment: &crate::align::AlignmentReport) -> anyhow::Result<()> {
+    fn aligned(&mut self, alignment: &crate::align::AlignmentReport) -> crate::error::Result<()> {
         self.state.frames.iter_mut().for_each(VecDeque::clear);
         self.inner.aligned(alignment)
     }
 
-    fn monitor_note(&mut self, time_s: f64, text: &str, warning: bool) -> anyhow::Result<()> {
+    fn monitor_note(&mut self, time_s: f64, text: &str, warning: bool) -> crate::error::Result<()> {
         self.inner.monitor_note(time_s, text, warning)
     }
 }

@@ -83,18 +83,18 @@ impl Engine {
         t_s: f64,
         poses: &[Option<MeasuredPose>],
         sink: &mut dyn TwinSink,
-    ) -> anyhow::Result<bool> {
+    ) -> crate::error::Result<bool> {
         let Some(auto) = self.auto_start.as_mut() else {
             return Ok(false);
         };
         let complete = auto.hold(time, t_s, poses);
         if auto.frames.len() > MAX_HELD_FRAMES {
-            anyhow::bail!(
+            return Err(crate::TwinError::Flight(format!(
                 "reference.start = \"auto\": the leader {} did not move by {ONSET_M} m in the \
                  first {MAX_HELD_FRAMES} frames ({t_s:.1} s); give reference.start = {{ offset_s \
                  = … }} instead",
                 self.scenario.drones[auto.leader].name
-            );
+            )));
         }
         self.last_frame_s = Some(t_s);
         if complete {
@@ -105,7 +105,7 @@ impl Engine {
 
     /// Makes the estimate from the held frames, re-initializes the twin with the shifted
     /// reference and runs the held frames through it.
-    pub(super) fn align_now(&mut self, sink: &mut dyn TwinSink) -> anyhow::Result<()> {
+    pub(super) fn align_now(&mut self, sink: &mut dyn TwinSink) -> crate::error::Result<()> {
         let Some(auto) = self.auto_start.take() else {
             return Ok(());
         };

@@ -238,7 +238,7 @@ impl Engine {
     ) -> DroneFrame {
         DroneFrame {
             measured,
-            position_m: pose.position_in_world_m.coords,
+            position_in_world_m: pose.position_in_world_m,
             world_from_body: pose.world_from_body,
             velocity_m_s: self.primary.outer().velocity_m_s(i),
             measured_rpy_rad,

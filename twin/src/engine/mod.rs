@@ -224,7 +224,7 @@ impl Engine {
         time: Nanos,
         poses: &[Option<MeasuredPose>],
         sink: &mut dyn TwinSink,
-    ) -> anyhow::Result<bool> {
+    ) -> crate::error::Result<bool> {
         let first = *self.first_ns.get_or_insert(time);
         let Some(offset) = time.0.checked_sub(first.0) else {
             return Ok(false);
@@ -334,9 +334,9 @@ impl Engine {
         frame.edge_distances_m.clear();
         let drones = &frame.drones;
         frame.edge_distances_m.extend(
-            self.edges
-                .iter()
-                .map(|&(a, b)| (drones[a].position_m - drones[b].position_m).norm()),
+            self.edges.iter().map(|&(a, b)| {
+                (drones[a].position_in_world_m - drones[b].position_in_world_m).norm()
+            }),
         );
         frame.time_s = t;
         frame.log_time_ns = time.0;
@@ -369,7 +369,7 @@ impl Engine {
     }
 
     /// Closes every open event at the last frame's time and tells the sink the flight is over.
-    pub fn finish(&mut self, sink: &mut dyn TwinSink) -> anyhow::Result<()> {
+    pub fn finish(&mut self, sink: &mut dyn TwinSink) -> crate::error::Result<()> {
         self.align_now(sink)?;
         let t = self.last_time_s;
         let mut events = Vec::new();

@@ -4,7 +4,7 @@
 //! batch (Rerun's columnar `send_columns`) or summarize (the report) without the engine holding
 //! the whole flight in memory.
 
-use nalgebra::{UnitQuaternion, Vector2, Vector3};
+use nalgebra::{Point3, UnitQuaternion, Vector2, Vector3};
 
 /// Static facts of a replay, sent once before the first frame.
 #[derive(Debug, Clone, PartialEq)]
@@ -32,7 +32,7 @@ pub struct DroneFrame {
     /// tracking loss or rejected glitch; the other fields then hold the twin's last values).
     pub measured: bool,
     /// Measured position, world frame (Z up), m.
-    pub position_m: Vector3<f64>,
+    pub position_in_world_m: Point3<f64>,
     /// Measured attitude, body to world.
     pub world_from_body: UnitQuaternion<f64>,
     /// Velocity estimate from the positions, m/s.
@@ -333,16 +333,16 @@ impl ActiveAlert {
 /// flight is replayed (events when they end, so with their full span), then `finish`.
 pub trait TwinSink {
     /// The replay's static facts.
-    fn setup(&mut self, setup: &TwinSetup) -> anyhow::Result<()>;
+    fn setup(&mut self, setup: &TwinSetup) -> crate::error::Result<()>;
     /// One frame.
-    fn frame(&mut self, frame: &TwinFrame) -> anyhow::Result<()>;
+    fn frame(&mut self, frame: &TwinFrame) -> crate::error::Result<()>;
     /// One event, once its span is known.
-    fn event(&mut self, event: &TwinEvent) -> anyhow::Result<()>;
+    fn event(&mut self, event: &TwinEvent) -> crate::error::Result<()>;
     /// The end of the flight: flush and close.
-    fn finish(&mut self) -> anyhow::Result<()>;
+    fn finish(&mut self) -> crate::error::Result<()>;
     /// One onboard attitude sample, when the recording has onboard channels; between `setup`
     /// and `finish`, in time order per drone and kind. Ignored unless a sink wants them.
-    fn onboard(&mut self, sample: &OnboardSample) -> anyhow::Result<()> {
+    fn onboard(&mut self, sample: &OnboardSample) -> crate::error::Result<()> {
         let _ = sample;
         Ok(())
     }
@@ -352,19 +352,19 @@ pub trait TwinSink {
         &mut self,
         event: &TwinEvent,
         diagnosis: &crate::diagnosis::Diagnosis,
-    ) -> anyhow::Result<()> {
+    ) -> crate::error::Result<()> {
         let _ = (event, diagnosis);
         Ok(())
     }
     /// The reference's start was estimated (`reference.start = "auto"`) and the twin
     /// re-initialized; the frames from the first on follow. Ignored unless a sink wants it.
-    fn aligned(&mut self, alignment: &crate::align::AlignmentReport) -> anyhow::Result<()> {
+    fn aligned(&mut self, alignment: &crate::align::AlignmentReport) -> crate::error::Result<()> {
         let _ = alignment;
         Ok(())
     }
     /// A live monitor's note that is no [`TwinEvent`] (the stream stalled, or resumed), at
     /// flight time `time_s`; `warning` for an alert. Ignored unless a sink wants them.
-    fn monitor_note(&mut self, time_s: f64, text: &str, warning: bool) -> anyhow::Result<()> {
+    fn monitor_note(&mut self, time_s: f64, text: &str, warning: bool) -> crate::error::Result<()> {
         let _ = (time_s, text, warning);
         Ok(())
     }

@@ -32,7 +32,7 @@ impl FramePipeline {
         config: &TwinConfig,
         recorded_reference_window_s: Option<f64>,
         diagnose: bool,
-    ) -> anyhow::Result<Self> {
+    ) -> crate::error::Result<Self> {
         let mut engine = Engine::new(config.scenario.clone(), config.params.clone())?;
         if let Some(window_s) = recorded_reference_window_s {
             engine.use_recorded_reference(window_s);
@@ -93,7 +93,7 @@ impl FramePipeline {
         time: Nanos,
         poses: &[Option<MeasuredPose>],
         sink: &mut dyn TwinSink,
-    ) -> anyhow::Result<bool> {
+    ) -> crate::error::Result<bool> {
         if !self.set_up {
             let epoch = self.time_origin.unwrap_or(time);
             self.engine.set_time_origin(epoch);
@@ -117,7 +117,7 @@ impl FramePipeline {
 
     /// Ends the flight: the engine's open events, then the sinks' `finish` (only that when no
     /// frame came).
-    pub fn finish(&mut self, sink: &mut dyn TwinSink) -> anyhow::Result<()> {
+    pub fn finish(&mut self, sink: &mut dyn TwinSink) -> crate::error::Result<()> {
         if !self.set_up {
             return sink.finish();
         }
@@ -145,18 +145,18 @@ mod tests {
     }
 
     impl TwinSink for Count {
-        fn setup(&mut self, setup: &TwinSetup) -> anyhow::Result<()> {
+        fn setup(&mut self, setup: &TwinSetup) -> crate::error::Result<()> {
             self.epochs_ns.push(setup.epoch_ns);
             Ok(())
         }
-        fn frame(&mut self, frame: &TwinFrame) -> anyhow::Result<()> {
+        fn frame(&mut self, frame: &TwinFrame) -> crate::error::Result<()> {
             self.frames.push(frame.time_s);
             Ok(())
         }
-        fn event(&mut self, _: &TwinEvent) -> anyhow::Result<()> {
+        fn event(&mut self, _: &TwinEvent) -> crate::error::Result<()> {
             Ok(())
         }
-        fn finish(&mut self) -> anyhow::Result<()> {
+        fn finish(&mut self) -> crate::error::Result<()> {
             self.finished += 1;
             Ok(())
         }

@@ -81,14 +81,14 @@ impl HtmlSink {
 }
 
 impl TwinSink for HtmlSink {
-    fn setup(&mut self, setup: &TwinSetup) -> anyhow::Result<()> {
+    fn setup(&mut self, setup: &TwinSetup) -> crate::error::Result<()> {
         self.drones = setup.drones.clone();
         self.threshold_deg = setup.threshold_rad.to_degrees();
         self.samples = vec![Vec::new(); setup.drones.len()];
         Ok(())
     }
 
-    fn frame(&mut self, frame: &TwinFrame) -> anyhow::Result<()> {
+    fn frame(&mut self, frame: &TwinFrame) -> crate::error::Result<()> {
         if self.frames_seen.is_multiple_of(self.stride.max(1)) {
             self.keep(frame);
         }
@@ -96,12 +96,12 @@ impl TwinSink for HtmlSink {
         Ok(())
     }
 
-    fn event(&mut self, event: &TwinEvent) -> anyhow::Result<()> {
+    fn event(&mut self, event: &TwinEvent) -> crate::error::Result<()> {
         self.events.push(event.clone());
         Ok(())
     }
 
-    fn finish(&mut self) -> anyhow::Result<()> {
+    fn finish(&mut self) -> crate::error::Result<()> {
         Ok(())
     }
 }

@@ -3,7 +3,7 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use anyhow::Context as _;
+use crate::error::Context as _;
 use plotters::style::RGBColor;
 
 use super::plot::{Line, Plot};
@@ -23,14 +23,14 @@ figure{margin:.6em 0}figcaption{font-size:90%;color:#555}code{background:#f4f4f4
 
 /// Writes the report to `path`; what fails is the output's ([`crate::TwinError::Output`]).
 pub fn write(path: &Path, report: &Report, sink: &HtmlSink) -> Result<(), crate::TwinError> {
-    let html = render(report, sink).map_err(|e| crate::TwinError::output(&*e))?;
+    let html = render(report, sink).map_err(crate::TwinError::output)?;
     std::fs::write(path, html)
         .with_context(|| format!("writing {}", path.display()))
-        .map_err(|e| crate::TwinError::output(&*e))
+        .map_err(crate::TwinError::output)
 }
 
 /// The whole page.
-fn render(report: &Report, sink: &HtmlSink) -> anyhow::Result<String> {
+fn render(report: &Report, sink: &HtmlSink) -> crate::error::Result<String> {
     let mut out = String::new();
     let _ = write!(
         out,
@@ -174,7 +174,12 @@ fn events_table(out: &mut String, report: &Report) {
 
 /// A drone's section: pitch and roll, measured vs predicted, over the flight; the residual
 /// around each of its alerts (or over the flight when it had none).
-fn drone_section(out: &mut String, sink: &HtmlSink, i: usize, name: &str) -> anyhow::Result<()> {
+fn drone_section(
+    out: &mut String,
+    sink: &HtmlSink,
+    i: usize,
+    name: &str,
+) -> crate::error::Result<()> {
     let samples = sink.samples.get(i).map_or(&[][..], Vec::as_slice);
     let color = drone_rgb(i);
     let _ = writeln!(
@@ -220,7 +225,7 @@ fn residual_figures(
     i: usize,
     name: &str,
     samples: &[Sample],
-) -> anyhow::Result<()> {
+) -> crate::error::Result<()> {
     let color = drone_rgb(i);
     let alerts: Vec<&TwinEvent> = sink
         .events

@@ -23,7 +23,7 @@ pub(super) struct Plot<'a> {
 
 impl Plot<'_> {
     /// The plot as an `<svg>` element of `width` × `height` pixels.
-    pub(super) fn svg(&self, width: u32, height: u32) -> anyhow::Result<String> {
+    pub(super) fn svg(&self, width: u32, height: u32) -> crate::error::Result<String> {
         let xs = self.lines.iter().flat_map(|l| l.points.iter().map(|p| p.0));
         let (x0, x1) = span(xs).unwrap_or((0.0, 1.0));
         let ys = self
@@ -85,8 +85,8 @@ impl Plot<'_> {
     }
 }
 
-fn plot_error(e: impl std::fmt::Display) -> anyhow::Error {
-    anyhow::anyhow!("drawing a plot of the HTML report: {e}")
+fn plot_error(e: impl std::fmt::Display) -> crate::TwinError {
+    crate::TwinError::Plot(e.to_string())
 }
 
 /// (min, max) of the finite values, if any.

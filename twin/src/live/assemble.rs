@@ -57,8 +57,8 @@ pub struct AssemblyCounts {
 #[derive(Debug, Clone)]
 pub struct FrameAssembler {
     drones: DroneIndex,
-    /// (stream timestamp, wall ns) of the first accepted frame.
-    epoch: Option<(f64, u64)>,
+    /// (stream timestamp, wall-clock time) of the first accepted frame.
+    epoch: Option<(f64, Nanos)>,
     /// Added to the stream's clock after clock jumps, s.
     offset_s: f64,
     /// Frame number and mapped time of the last accepted frame.
@@ -88,21 +88,25 @@ impl FrameAssembler {
     /// The twin time of a time on the stream's clock (Motive's timestamp, in ns), on the
     /// mapping in force (the live reference stream's mocap-clock samples); `None` before the
     /// first frame.
-    pub fn mocap_to_twin_ns(&self, mocap_ns: u64) -> Option<u64> {
-        let (epoch_ts, epoch_wall_ns) = self.epoch?;
-        let mapped_s = mocap_ns as f64 * 1e-9 - epoch_ts + self.offset_s;
-        Some(epoch_wall_ns.saturating_add((mapped_s.max(0.0) * 1e9).round() as u64))
+    pub fn mocap_to_twin(&self, mocap: Nanos) -> Option<Nanos> {
+        let (epoch_ts, epoch_wall) = self.epoch?;
+        let mapped_s = mocap.0 as f64 * 1e-9 - epoch_ts + self.offset_s;
+        Some(Nanos(
+            epoch_wall
+                .0
+                .saturating_add((mapped_s.max(0.0) * 1e9).round() as u64),
+        ))
     }
 
-    /// Maps `frame`, received at wall-clock `wall_ns`, or drops it (counted).
-    pub fn accept(&mut self, frame: &LiveFrame, wall_ns: u64) -> Option<Frame> {
+    /// Maps `frame`, received at wall-clock time `received`, or drops it (counted).
+    pub fn accept(&mut self, frame: &LiveFrame, received: Nanos) -> Option<Frame> {
         self.counts.frames_in += 1;
         let ts = frame.server_timestamp_s;
         if !ts.is_finite() {
             self.counts.bad_timestamps += 1;
             return None;
         }
-        let (epoch_ts, epoch_wall_ns) = *self.epoch.get_or_insert((ts, wall_ns));
+        let (epoch_ts, epoch_wall) = *self.epoch.get_or_insert((ts, received));
         let mut mapped_s = ts - epoch_ts + self.offset_s;
         if let Some((last_number, last_s)) = self.last {
             let dt = mapped_s - last_s;
@@ -149,7 +153,7 @@ impl FrameAssembler {
             poses.put(i, body.pose);
         }
         let offset_ns = (mapped_s.max(0.0) * 1e9).round() as u64;
-        let (frame, counts) = poses.finish(Nanos(epoch_wall_ns.saturating_add(offset_ns)));
+        let (frame, counts) = poses.finish(Nanos(epoch_wall.0.saturating_add(offset_ns)));
         self.counts.poses = counts;
         Some(frame)
     }
@@ -166,6 +170,7 @@ mod tests {
     use crate::engine::MeasuredPose;
 
     const WALL_NS: u64 = 1_800_000_000_000_000_000;
+    const WALL: Nanos = Nanos(WALL_NS);
 
     fn pose(name: &str, tracked: bool) -> LivePose {
         LivePose {
@@ -196,11 +201,11 @@ mod tests {
     #[test]
     fn time_follows_the_stream_clock_from_the_wall_time_of_the_first_frame() {
         let mut a = assembler();
-        let first = a.accept(&frame(100, 50.0, vec![]), WALL_NS).unwrap();
+        let first = a.accept(&frame(100, 50.0, vec![]), WALL).unwrap();
         assert_eq!(first.time.0, WALL_NS);
         // Received late (network jitter): the stream clock decides, not the wall clock.
         let second = a
-            .accept(&frame(101, 50.004, vec![]), WALL_NS + 9_000_000)
+            .accept(&frame(101, 50.004, vec![]), Nanos(WALL_NS + 9_000_000))
             .unwrap();
         assert_eq!(second.time.0, WALL_NS + 4_000_000);
     }
@@ -220,7 +225,7 @@ mod tests {
                         pose("uav1", true),
                     ],
                 ),
-                WALL_NS,
+                WALL,
             )
             .unwrap();
         assert!(f.poses[0].is_some());
@@ -230,7 +235,7 @@ mod tests {
         assert_eq!(c.poses.duplicate_poses, 1);
         assert_eq!(c.poses.unknown_bodies.get("wand"), Some(&1));
         let g = a
-            .accept(&frame(2, 0.004, vec![pose("Rigid Body 2", true)]), WALL_NS)
+            .accept(&frame(2, 0.004, vec![pose("Rigid Body 2", true)]), WALL)
             .unwrap();
         assert!(g.poses[1].is_some(), "mapped Motive name");
     }
@@ -238,14 +243,14 @@ mod tests {
     #[test]
     fn late_frames_dropped_gaps_counted() {
         let mut a = assembler();
-        assert!(a.accept(&frame(10, 1.0, vec![]), WALL_NS).is_some());
-        assert!(a.accept(&frame(13, 1.012, vec![]), WALL_NS).is_some());
+        assert!(a.accept(&frame(10, 1.0, vec![]), WALL).is_some());
+        assert!(a.accept(&frame(13, 1.012, vec![]), WALL).is_some());
         assert_eq!(a.counts().frame_number_gaps, 2);
         // A duplicate and a reordered datagram do not advance time.
-        assert!(a.accept(&frame(13, 1.012, vec![]), WALL_NS).is_none());
-        assert!(a.accept(&frame(12, 1.008, vec![]), WALL_NS).is_none());
+        assert!(a.accept(&frame(13, 1.012, vec![]), WALL).is_none());
+        assert!(a.accept(&frame(12, 1.008, vec![]), WALL).is_none());
         assert_eq!(a.counts().late_frames, 2);
-        assert!(a.accept(&frame(14, f64::NAN, vec![]), WALL_NS).is_none());
+        assert!(a.accept(&frame(14, f64::NAN, vec![]), WALL).is_none());
         assert_eq!(a.counts().bad_timestamps, 1);
         assert_eq!(a.counts().frames_accepted, 2);
     }
@@ -256,23 +261,20 @@ mod tests {
         let mut last = 0;
         for k in 0..10 {
             last = a
-                .accept(
-                    &frame(500 + k, 20.0 + f64::from(k) * 0.004, vec![]),
-                    WALL_NS,
-                )
+                .accept(&frame(500 + k, 20.0 + f64::from(k) * 0.004, vec![]), WALL)
                 .unwrap()
                 .time
                 .0;
         }
         // Motive restarted: frame numbers and timestamps start over.
-        let restarted = a.accept(&frame(0, 0.0, vec![]), WALL_NS).unwrap();
+        let restarted = a.accept(&frame(0, 0.0, vec![]), WALL).unwrap();
         assert_eq!(a.counts().clock_jumps, 1);
         assert!(restarted.time.0 > last);
         assert!(restarted.time.0 - last < 5_000_000, "one period later");
-        let next = a.accept(&frame(1, 0.004, vec![]), WALL_NS).unwrap();
+        let next = a.accept(&frame(1, 0.004, vec![]), WALL).unwrap();
         assert_eq!(next.time.0 - restarted.time.0, 4_000_000);
         // A timestamp leaping an hour ahead between consecutive frames.
-        let leap = a.accept(&frame(2, 3600.0, vec![]), WALL_NS).unwrap();
+        let leap = a.accept(&frame(2, 3600.0, vec![]), WALL).unwrap();
         assert_eq!(a.counts().clock_jumps, 2);
         assert!(leap.time.0 - next.time.0 < 5_000_000);
         assert_eq!(a.counts().late_frames, 0);
@@ -285,9 +287,7 @@ mod tests {
         for k in 0..2000 {
             // Frame k at k × 0.5 ms, its stamp rounded down to the millisecond.
             let stamp_s = (f64::from(k) * 0.5).floor() * 1e-3;
-            let f = a
-                .accept(&frame(k, 100.0 + stamp_s, vec![]), WALL_NS)
-                .unwrap();
+            let f = a.accept(&frame(k, 100.0 + stamp_s, vec![]), WALL).unwrap();
             times.push(f.time.0);
         }
         assert!(times.windows(2).all(|w| w[1] > w[0]), "strictly increasing");
@@ -298,7 +298,7 @@ mod tests {
         let last_ms = (times[1999] - WALL_NS) as f64 * 1e-6;
         assert!((last_ms - 999.0).abs() < 0.01, "{last_ms} ms");
         // A real duplicate (same number) is still late.
-        assert!(a.accept(&frame(1999, 100.999, vec![]), WALL_NS).is_none());
+        assert!(a.accept(&frame(1999, 100.999, vec![]), WALL).is_none());
         assert_eq!(a.counts().late_frames, 1);
     }
 }

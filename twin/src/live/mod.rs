@@ -37,7 +37,7 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use anyhow::Context as _;
+use crate::error::Context as _;
 use quadtwin_ingest::Nanos;
 use quadtwin_ingest::natnet::{ClientConfig, ClientStats, NatNetClient};
 use serde::Serialize;
@@ -137,7 +137,7 @@ pub fn run(
     sink: &mut dyn TwinSink,
     out: &mut dyn Write,
 ) -> Result<LiveSessionReport, crate::TwinError> {
-    run_session(config, options, sink, out).map_err(|e| crate::TwinError::output(&*e))
+    run_session(config, options, sink, out).map_err(crate::TwinError::output)
 }
 
 fn run_session(
@@ -145,7 +145,7 @@ fn run_session(
     options: &LiveOptions,
     sink: &mut dyn TwinSink,
     out: &mut dyn Write,
-) -> anyhow::Result<LiveSessionReport> {
+) -> crate::error::Result<LiveSessionReport> {
     let names: Vec<String> = config
         .scenario
         .drones
@@ -167,7 +167,7 @@ fn run_session(
         stall_notes: Vec::new(),
         reference: None,
         reference_ready: VecDeque::new(),
-        last_frame_ns: 0,
+        last_frame: Nanos(0),
     };
     let mut twin = Twin::new(config, options, names, out)?;
     let runtime = tokio::runtime::Builder::new_current_thread()
@@ -216,7 +216,7 @@ async fn session(
     sink: &mut dyn TwinSink,
     options: &LiveOptions,
     ended: (&mut ClientStats, &mut Option<ReferenceStreamReport>),
-) -> anyhow::Result<()> {
+) -> crate::error::Result<()> {
     let client_config = &options.client;
     let mut client = NatNetClient::start(client_config.clone())
         .await
@@ -267,7 +267,7 @@ async fn turns(
     client: &mut NatNetClient,
     notes: &mut Vec<String>,
     duration: Option<Duration>,
-) -> anyhow::Result<()> {
+) -> crate::error::Result<()> {
     let stop = stop_signal(duration);
     tokio::pin!(stop);
     // Wakes the loop when no frames come, for the status line.
@@ -320,7 +320,7 @@ async fn turns(
 fn finalize_recording(
     network: &mut Network,
     client_stats: &ClientStats,
-) -> Option<anyhow::Result<u64>> {
+) -> Option<crate::error::Result<u64>> {
     let assembly = network.assembler.counts();
     network.recorder.take().map(|mut thread| {
         let r = thread.stop()?;
@@ -355,8 +355,8 @@ async fn readable(reference: Option<&ReferenceReceiver>) {
 /// Hands the reference samples taken so far to the twin (before each frame: the socket is read
 /// after each frame is taken, so the twin has every sample sent before the frame).
 fn pass_reference(network: &mut Network, pipeline: &mut FramePipeline) {
-    for (time_ns, xy_m) in network.reference_ready.drain(..) {
-        pipeline.push_reference(Nanos(time_ns), xy_m);
+    for (time, xy_m) in network.reference_ready.drain(..) {
+        pipeline.push_reference(time, xy_m);
     }
 }
 

@@ -5,6 +5,7 @@
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
+use quadtwin_ingest::Nanos;
 use quadtwin_ingest::natnet::{ClientEvent, NatNetClient};
 
 use super::assemble::FrameAssembler;
@@ -38,9 +39,9 @@ pub(super) struct Network {
     /// The live reference stream (`--reference-udp`), and its samples mapped to twin time
     /// and recorded, waiting for the twin.
     pub(super) reference: Option<ReferenceReceiver>,
-    pub(super) reference_ready: VecDeque<(u64, nalgebra::Vector2<f64>)>,
-    /// Twin time of the last frame taken, ns.
-    pub(super) last_frame_ns: u64,
+    pub(super) reference_ready: VecDeque<(Nanos, nalgebra::Vector2<f64>)>,
+    /// Twin time of the last frame taken.
+    pub(super) last_frame: Nanos,
 }
 
 impl Network {
@@ -52,7 +53,7 @@ impl Network {
         event: ClientEvent,
         now_ns: u64,
         notes: &mut Vec<String>,
-    ) -> anyhow::Result<()> {
+    ) -> crate::error::Result<()> {
         match event {
             ClientEvent::Frame(frame) => {
                 // Receipt as the client stamped it, on our monotonic clock.
@@ -63,14 +64,14 @@ impl Network {
                     notes.push(resumed.clone());
                     self.stall_notes.push((resumed, false));
                 }
-                let wall = frame.received_ns;
+                let wall = Nanos(frame.received_ns);
                 let Some(assembled) = self.assembler.accept(&frame, wall) else {
                     return Ok(());
                 };
-                self.last_frame_ns = assembled.time.0;
+                self.last_frame = assembled.time;
                 let system_latency_s = frame.latency_s;
                 if let Some(r) = self.recorder.as_mut() {
-                    r.write(frame, assembled.time.0, wall)?;
+                    r.write(frame, assembled.time, wall)?;
                 }
                 // The reference samples sent before this frame, recorded right after its poses.
                 self.take_reference(now_ns)?;
@@ -112,7 +113,7 @@ impl Network {
         &mut self,
         client: &mut NatNetClient,
         notes: &mut Vec<String>,
-    ) -> anyhow::Result<()> {
+    ) -> crate::error::Result<()> {
         // Bounded, so that a flood faster than this side can take it still leaves the twin
         // (and the stop check) their turn; the rest waits in the socket's buffer.
         for _ in 0..TAKE_BATCH {
@@ -126,7 +127,7 @@ impl Network {
 
     /// Takes the reference datagrams received so far: those that can be mapped to twin time
     /// are recorded and wait for the twin in `reference_ready`.
-    pub(super) fn take_reference(&mut self, now_ns: u64) -> anyhow::Result<()> {
+    pub(super) fn take_reference(&mut self, now_ns: u64) -> crate::error::Result<()> {
         let Some(r) = self.reference.as_mut() else {
             return Ok(());
         };
@@ -135,13 +136,13 @@ impl Network {
         let recorder = &mut self.recorder;
         let ready = &mut self.reference_ready;
         r.drain(
-            self.last_frame_ns,
-            |ns| assembler.mocap_to_twin_ns(ns),
-            |time_ns, position_m| {
+            self.last_frame,
+            |mocap| assembler.mocap_to_twin(mocap),
+            |time, position_m| {
                 if let Some(rec) = recorder.as_mut() {
-                    rec.write_reference(time_ns, now_ns, nalgebra::Point3::from(position_m))?;
+                    rec.write_reference(time, Nanos(now_ns), nalgebra::Point3::from(position_m))?;
                 }
-                ready.push_back((time_ns, position_m.xy()));
+                ready.push_back((time, position_m.xy()));
                 Ok(())
             },
         )
@@ -206,7 +207,7 @@ mod tests {
             stall_notes: Vec::new(),
             reference: None,
             reference_ready: VecDeque::new(),
-            last_frame_ns: 0,
+            last_frame: Nanos(0),
         };
         let mut notes = Vec::new();
         for k in 1..=5 {

@@ -19,7 +19,7 @@
 use std::sync::mpsc::{self, Receiver, SyncSender, TrySendError};
 use std::thread::JoinHandle;
 
-use anyhow::{Context as _, anyhow};
+use crate::error::Context as _;
 
 use crate::engine::{OnboardSample, TwinEvent, TwinFrame, TwinSetup, TwinSink};
 
@@ -45,32 +45,32 @@ enum Message {
 pub struct OffloadedSink {
     tx: Option<SyncSender<Message>>,
     spare: Receiver<Box<TwinFrame>>,
-    worker: Option<JoinHandle<anyhow::Result<()>>>,
+    worker: Option<JoinHandle<crate::error::Result<()>>>,
     frames_skipped: u64,
 }
 
 impl OffloadedSink {
     /// Moves `inner` to a new thread named `name`.
-    pub fn spawn(name: &str, inner: Box<dyn TwinSink + Send>) -> anyhow::Result<Self> {
+    pub fn spawn(name: &str, inner: Box<dyn TwinSink + Send>) -> crate::error::Result<Self> {
         Self::start(name, false, move || Ok(inner))
     }
 
     /// Starts a thread named `name` at the lowest scheduling priority and builds the sink
     /// there with `make` (whose threads inherit the priority); `make`'s error is returned here.
-    pub fn spawn_background<F>(name: &str, make: F) -> anyhow::Result<Self>
+    pub fn spawn_background<F>(name: &str, make: F) -> crate::error::Result<Self>
     where
-        F: FnOnce() -> anyhow::Result<Box<dyn TwinSink + Send>> + Send + 'static,
+        F: FnOnce() -> crate::error::Result<Box<dyn TwinSink + Send>> + Send + 'static,
     {
         Self::start(name, true, make)
     }
 
-    fn start<F>(name: &str, background: bool, make: F) -> anyhow::Result<Self>
+    fn start<F>(name: &str, background: bool, make: F) -> crate::error::Result<Self>
     where
-        F: FnOnce() -> anyhow::Result<Box<dyn TwinSink + Send>> + Send + 'static,
+        F: FnOnce() -> crate::error::Result<Box<dyn TwinSink + Send>> + Send + 'static,
     {
         let (tx, rx) = mpsc::sync_channel(CAPACITY);
         let (spare_tx, spare) = mpsc::sync_channel(SPARE_FRAMES);
-        let (built_tx, built) = mpsc::sync_channel::<anyhow::Result<()>>(1);
+        let (built_tx, built) = mpsc::sync_channel::<crate::error::Result<()>>(1);
         let worker = std::thread::Builder::new()
             .name(name.to_owned())
             .spawn(move || {
@@ -93,9 +93,9 @@ impl OffloadedSink {
                 work(inner, &rx, &spare_tx)
             })
             .context("starting the sink thread")?;
-        built
-            .recv()
-            .map_err(|_| anyhow!("the sink thread ended before its sink was built"))??;
+        built.recv().map_err(|_| {
+            crate::TwinError::Sink("the sink thread ended before its sink was built".to_owned())
+        })??;
         Ok(Self {
             tx: Some(tx),
             spare,
@@ -109,7 +109,7 @@ impl OffloadedSink {
         self.frames_skipped
     }
 
-    fn send(&mut self, message: Message) -> anyhow::Result<()> {
+    fn send(&mut self, message: Message) -> crate::error::Result<()> {
         match self.tx.as_ref().map(|tx| tx.send(message)) {
             Some(Ok(())) => Ok(()),
             _ => Err(self.ended_early()),
@@ -117,18 +117,18 @@ impl OffloadedSink {
     }
 
     /// The worker ended before `finish`: it failed, and its error is the one to report.
-    fn ended_early(&mut self) -> anyhow::Error {
+    fn ended_early(&mut self) -> crate::TwinError {
         self.join()
             .err()
-            .unwrap_or_else(|| anyhow!("the sink thread ended"))
+            .unwrap_or_else(|| crate::TwinError::Sink("the sink thread ended".to_owned()))
     }
 
-    fn join(&mut self) -> anyhow::Result<()> {
+    fn join(&mut self) -> crate::error::Result<()> {
         self.tx = None;
         match self.worker.take() {
             Some(worker) => worker
                 .join()
-                .map_err(|_| anyhow!("the sink thread panicked"))?,
+                .map_err(|_| crate::TwinError::Sink("the sink thread panicked".to_owned()))?,
             None => Ok(()),
         }
     }
@@ -138,7 +138,7 @@ fn work(
     mut inner: Box<dyn TwinSink + Send>,
     rx: &Receiver<Message>,
     spare: &SyncSender<Box<TwinFrame>>,
-) -> anyhow::Result<()> {
+) -> crate::error::Result<()> {
     // Ends when the sender is dropped (finish) after everything queued was handled.
     for message in rx {
         match message {
@@ -159,10 +159,10 @@ fn work(
 }
 
 impl TwinSink for OffloadedSink {
-    fn setup(&mut self, setup: &TwinSetup) -> anyhow::Result<()> {
+    fn setup(&mut self, setup: &TwinSetup) -> crate::error::Result<()> {
         self.send(Message::Setup(Box::new(setup.clone())))
     }
-    fn frame(&mut self, frame: &TwinFrame) -> anyhow::Result<()> {
+    fn frame(&mut self, frame: &TwinFrame) -> crate::error::Result<()> {
         let copy = match self.spare.try_recv() {
             Ok(mut spare) => {
                 refill(&mut spare, frame);
@@ -179,13 +179,13 @@ impl TwinSink for OffloadedSink {
             _ => Err(self.ended_early()),
         }
     }
-    fn event(&mut self, event: &TwinEvent) -> anyhow::Result<()> {
+    fn event(&mut self, event: &TwinEvent) -> crate::error::Result<()> {
         self.send(Message::Event(event.clone()))
     }
-    fn onboard(&mut self, sample: &OnboardSample) -> anyhow::Result<()> {
+    fn onboard(&mut self, sample: &OnboardSample) -> crate::error::Result<()> {
         self.send(Message::Onboard(*sample))
     }
-    fn aligned(&mut self, alignment: &crate::align::AlignmentReport) -> anyhow::Result<()> {
+    fn aligned(&mut self, alignment: &crate::align::AlignmentReport) -> crate::error::Result<()> {
         self.send(Message::Aligned(*alignment))
     }
 
@@ -193,17 +193,17 @@ impl TwinSink for OffloadedSink {
         &mut self,
         event: &TwinEvent,
         diagnosis: &crate::diagnosis::Diagnosis,
-    ) -> anyhow::Result<()> {
+    ) -> crate::error::Result<()> {
         self.send(Message::Diagnosis(
             event.clone(),
             Box::new(diagnosis.clone()),
         ))
     }
 
-    fn monitor_note(&mut self, time_s: f64, text: &str, warning: bool) -> anyhow::Result<()> {
+    fn monitor_note(&mut self, time_s: f64, text: &str, warning: bool) -> crate::error::Result<()> {
         self.send(Message::Note(time_s, text.to_owned(), warning))
     }
-    fn finish(&mut self) -> anyhow::Result<()> {
+    fn finish(&mut self) -> crate::error::Result<()> {
         self.join()
     }
 }
@@ -239,13 +239,16 @@ mod tests {
     }
 
     impl TwinSink for Log {
-        fn setup(&mut self, _: &TwinSetup) -> anyhow::Result<()> {
+        fn setup(&mut self, _: &TwinSetup) -> crate::error::Result<()> {
             self.seen.lock().unwrap().push("setup".into());
             Ok(())
         }
-        fn frame(&mut self, frame: &TwinFrame) -> anyhow::Result<()> {
+        fn frame(&mut self, frame: &TwinFrame) -> crate::error::Result<()> {
             if self.fail_at == Some(frame.time_s) {
-                anyhow::bail!("disk full at {}", frame.time_s);
+                return Err(crate::TwinError::Sink(format!(
+                    "disk full at {}",
+                    frame.time_s
+                )));
             }
             self.seen
                 .lock()
@@ -253,10 +256,10 @@ mod tests {
                 .push(format!("frame {}", frame.time_s));
             Ok(())
         }
-        fn event(&mut self, _: &TwinEvent) -> anyhow::Result<()> {
+        fn event(&mut self, _: &TwinEvent) -> crate::error::Result<()> {
             Ok(())
         }
-        fn finish(&mut self) -> anyhow::Result<()> {
+        fn finish(&mut self) -> crate::error::Result<()> {
             self.seen.lock().unwrap().push("finish".into());
             Ok(())
         }
@@ -317,10 +320,10 @@ mod tests {
             log: Log,
         }
         impl TwinSink for Stalled {
-            fn setup(&mut self, s: &TwinSetup) -> anyhow::Result<()> {
+            fn setup(&mut self, s: &TwinSetup) -> crate::error::Result<()> {
                 self.log.setup(s)
             }
-            fn frame(&mut self, frame: &TwinFrame) -> anyhow::Result<()> {
+            fn frame(&mut self, frame: &TwinFrame) -> crate::error::Result<()> {
                 let (open, opened) = &*self.gate;
                 let mut open = open.lock().unwrap();
                 while !*open {
@@ -329,11 +332,11 @@ mod tests {
                 drop(open);
                 self.log.frame(frame)
             }
-            fn event(&mut self, _: &TwinEvent) -> anyhow::Result<()> {
+            fn event(&mut self, _: &TwinEvent) -> crate::error::Result<()> {
                 self.log.seen.lock().unwrap().push("event".into());
                 Ok(())
             }
-            fn finish(&mut self) -> anyhow::Result<()> {
+            fn finish(&mut self) -> crate::error::Result<()> {
                 self.log.finish()
             }
         }
@@ -396,17 +399,17 @@ mod tests {
     fn a_background_sink_and_the_threads_it_starts_run_at_the_lowest_priority() {
         struct Probe(Arc<Mutex<Vec<i64>>>);
         impl TwinSink for Probe {
-            fn setup(&mut self, _: &TwinSetup) -> anyhow::Result<()> {
+            fn setup(&mut self, _: &TwinSetup) -> crate::error::Result<()> {
                 self.0.lock().unwrap().push(nice());
                 Ok(())
             }
-            fn frame(&mut self, _: &TwinFrame) -> anyhow::Result<()> {
+            fn frame(&mut self, _: &TwinFrame) -> crate::error::Result<()> {
                 Ok(())
             }
-            fn event(&mut self, _: &TwinEvent) -> anyhow::Result<()> {
+            fn event(&mut self, _: &TwinEvent) -> crate::error::Result<()> {
                 Ok(())
             }
-            fn finish(&mut self) -> anyhow::Result<()> {
+            fn finish(&mut self) -> crate::error::Result<()> {
                 Ok(())
             }
         }
@@ -425,7 +428,9 @@ mod tests {
         assert_eq!(*seen.lock().unwrap(), [19, 19]);
         assert_eq!(nice(), before, "the caller's priority is untouched");
 
-        let failed = OffloadedSink::spawn_background("test-sink", || anyhow::bail!("no disk"));
+        let failed = OffloadedSink::spawn_background("test-sink", || {
+            return Err(crate::TwinError::Sink("no disk".to_owned()));
+        });
         assert!(failed.err().unwrap().to_string().contains("no disk"));
     }
 

@@ -25,7 +25,7 @@ use std::sync::mpsc::{self, RecvTimeoutError, SyncSender};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use anyhow::{Context as _, anyhow};
+use crate::error::Context as _;
 use quadtwin_ingest::natnet::LiveFrame;
 use quadtwin_ingest::{Nanos, RecordingOptions, RecordingWriter};
 
@@ -51,7 +51,7 @@ pub struct LiveRecorder {
 
 impl LiveRecorder {
     /// Creates `path` (overwriting it).
-    pub fn create(path: &Path) -> anyhow::Result<Self> {
+    pub fn create(path: &Path) -> crate::error::Result<Self> {
         let file = File::create(path).with_context(|| format!("creating {}", path.display()))?;
         // Small chunks: each flush closes one, and a crash loses at most the open one.
         let options = RecordingOptions {
@@ -76,8 +76,13 @@ impl LiveRecorder {
         self.poses
     }
 
-    /// Writes the tracked poses of `frame` at twin time `time_ns`, received at `wall_ns`.
-    pub fn write(&mut self, frame: &LiveFrame, time_ns: u64, wall_ns: u64) -> anyhow::Result<()> {
+    /// Writes the tracked poses of `frame` at twin time `time`, received at wall-clock `wall`.
+    pub fn write(
+        &mut self,
+        frame: &LiveFrame,
+        time: Nanos,
+        wall: Nanos,
+    ) -> crate::error::Result<()> {
         for body in frame.bodies.iter().filter(|b| b.tracking_valid) {
             let topic = match self.topics.get(&body.name) {
                 Some(t) => t.clone(),
@@ -90,8 +95,8 @@ impl LiveRecorder {
             };
             self.writer.write_pose(
                 &topic,
-                Nanos(wall_ns),
-                Nanos(time_ns),
+                wall,
+                time,
                 "world",
                 body.pose.position_in_world_m,
                 body.pose.world_from_body,
@@ -102,27 +107,26 @@ impl LiveRecorder {
         self.flush_if_due()
     }
 
-    /// Writes a reference sample r (m, Z up) at twin time `time_ns`, received at `wall_ns`.
+    /// Writes a reference sample r (m, Z up) at twin time `time`, received at wall-clock `wall`.
     pub fn write_reference(
         &mut self,
-        time_ns: u64,
-        wall_ns: u64,
+        time: Nanos,
+        wall: Nanos,
         position_m: nalgebra::Point3<f64>,
-    ) -> anyhow::Result<()> {
+    ) -> crate::error::Result<()> {
         if !self.reference_channel {
             self.writer
                 .add_reference_channel(quadtwin_ingest::DEFAULT_REFERENCE_TOPIC)?;
             self.reference_channel = true;
         }
-        self.writer
-            .write_reference(Nanos(wall_ns), Nanos(time_ns), position_m)?;
+        self.writer.write_reference(wall, time, position_m)?;
         self.unflushed = true;
         self.flush_if_due()
     }
 
     /// Flushes when [`FLUSH_INTERVAL`] has passed since the last flush and something is
     /// waiting; call it on a timer too, so that a quiet stream is flushed as well.
-    pub fn flush_if_due(&mut self) -> anyhow::Result<()> {
+    pub fn flush_if_due(&mut self) -> crate::error::Result<()> {
         if self.unflushed && self.last_flush.elapsed() >= FLUSH_INTERVAL {
             self.writer
                 .flush()
@@ -135,7 +139,11 @@ impl LiveRecorder {
 
     /// Writes `metadata` (e.g. the server's description and the session's counters) under
     /// `name`, then the summary and footer.
-    pub fn finish(mut self, name: &str, metadata: BTreeMap<String, String>) -> anyhow::Result<()> {
+    pub fn finish(
+        mut self,
+        name: &str,
+        metadata: BTreeMap<String, String>,
+    ) -> crate::error::Result<()> {
         self.writer.write_metadata(name, metadata)?;
         let file = self.writer.finish()?;
         file.into_inner()
@@ -148,30 +156,30 @@ impl LiveRecorder {
 /// A [`LiveRecorder`] on a thread of its own, fed over a bounded channel.
 pub struct RecorderThread {
     tx: Option<SyncSender<Received>>,
-    worker: Option<JoinHandle<anyhow::Result<LiveRecorder>>>,
+    worker: Option<JoinHandle<crate::error::Result<LiveRecorder>>>,
 }
 
-/// Something to record at twin time `time_ns`, received at wall-clock time `wall_ns`.
+/// Something to record at twin time `time`, received at wall-clock time `wall`.
 enum Received {
     Frame {
         frame: LiveFrame,
-        time_ns: u64,
-        wall_ns: u64,
+        time: Nanos,
+        wall: Nanos,
     },
     Reference {
-        time_ns: u64,
-        wall_ns: u64,
+        time: Nanos,
+        wall: Nanos,
         position_m: nalgebra::Point3<f64>,
     },
 }
 
 impl RecorderThread {
     /// Moves `recorder` to a new thread, which also flushes it on the [`FLUSH_CHECK`] timer.
-    pub fn spawn(recorder: LiveRecorder) -> anyhow::Result<Self> {
+    pub fn spawn(recorder: LiveRecorder) -> crate::error::Result<Self> {
         let (tx, rx) = mpsc::sync_channel::<Received>(RECORDER_QUEUE_FRAMES);
         let worker = std::thread::Builder::new()
             .name("recorder".into())
-            .spawn(move || -> anyhow::Result<LiveRecorder> {
+            .spawn(move || -> crate::error::Result<LiveRecorder> {
                 // Background work, like the Rerun sink's: the twin comes first. Best effort.
                 let _ = thread_priority::set_current_thread_priority(
                     thread_priority::ThreadPriority::Min,
@@ -179,16 +187,14 @@ impl RecorderThread {
                 let mut recorder = recorder;
                 loop {
                     match rx.recv_timeout(FLUSH_CHECK) {
-                        Ok(Received::Frame {
-                            frame,
-                            time_ns,
-                            wall_ns,
-                        }) => recorder.write(&frame, time_ns, wall_ns)?,
+                        Ok(Received::Frame { frame, time, wall }) => {
+                            recorder.write(&frame, time, wall)?;
+                        }
                         Ok(Received::Reference {
-                            time_ns,
-                            wall_ns,
+                            time,
+                            wall,
                             position_m,
-                        }) => recorder.write_reference(time_ns, wall_ns, position_m)?,
+                        }) => recorder.write_reference(time, wall, position_m)?,
                         Err(RecvTimeoutError::Timeout) => recorder.flush_if_due()?,
                         Err(RecvTimeoutError::Disconnected) => return Ok(recorder),
                     }
@@ -201,51 +207,54 @@ impl RecorderThread {
         })
     }
 
-    /// Hands `frame` over, to be written at twin time `time_ns`, received at `wall_ns`; waits
+    /// Hands `frame` over, to be written at twin time `time`, received at `wall`; waits
     /// only when [`RECORDER_QUEUE_FRAMES`] frames are still unwritten. A write error of the
     /// thread comes back here (or from [`Self::stop`]).
-    pub fn write(&mut self, frame: LiveFrame, time_ns: u64, wall_ns: u64) -> anyhow::Result<()> {
-        self.send(Received::Frame {
-            frame,
-            time_ns,
-            wall_ns,
-        })
+    pub fn write(
+        &mut self,
+        frame: LiveFrame,
+        time: Nanos,
+        wall: Nanos,
+    ) -> crate::error::Result<()> {
+        self.send(Received::Frame { frame, time, wall })
     }
 
     /// Hands a reference sample over, like [`Self::write`].
     pub fn write_reference(
         &mut self,
-        time_ns: u64,
-        wall_ns: u64,
+        time: Nanos,
+        wall: Nanos,
         position_m: nalgebra::Point3<f64>,
-    ) -> anyhow::Result<()> {
+    ) -> crate::error::Result<()> {
         self.send(Received::Reference {
-            time_ns,
-            wall_ns,
+            time,
+            wall,
             position_m,
         })
     }
 
-    fn send(&mut self, received: Received) -> anyhow::Result<()> {
+    fn send(&mut self, received: Received) -> crate::error::Result<()> {
         match self.tx.as_ref().map(|tx| tx.send(received)) {
             Some(Ok(())) => Ok(()),
             // The thread ended early: it failed; its error is the one to report.
             _ => Err(self
                 .stop()
                 .err()
-                .unwrap_or_else(|| anyhow!("the recorder thread ended"))),
+                .unwrap_or_else(|| crate::TwinError::Sink("the recorder thread ended".to_owned()))),
         }
     }
 
     /// Waits until every frame handed over is written, and gives the recorder back (for
     /// [`LiveRecorder::finish`]).
-    pub fn stop(&mut self) -> anyhow::Result<LiveRecorder> {
+    pub fn stop(&mut self) -> crate::error::Result<LiveRecorder> {
         self.tx = None;
         match self.worker.take() {
             Some(worker) => worker
                 .join()
-                .map_err(|_| anyhow!("the recorder thread panicked"))?,
-            None => Err(anyhow!("the recorder thread was already stopped")),
+                .map_err(|_| crate::TwinError::Sink("the recorder thread panicked".to_owned()))?,
+            None => Err(crate::TwinError::Sink(
+                "the recorder thread was already stopped".to_owned(),
+            )),
         }
     }
 }
@@ -318,7 +327,7 @@ mod tests {
         let write = |thread: &mut RecorderThread, k: u32| {
             let frame = frame(k);
             let wall_ns = frame.received_ns;
-            thread.write(frame, u64::from(k + 1) * 4_000_000, wall_ns)
+            thread.write(frame, Nanos(u64::from(k + 1) * 4_000_000), Nanos(wall_ns))
         };
         for k in 0..10 {
             write(&mut thread, k).unwrap();

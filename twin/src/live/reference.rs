@@ -17,8 +17,9 @@
 use std::collections::VecDeque;
 use std::net::SocketAddr;
 
-use anyhow::Context as _;
+use crate::error::Context as _;
 use nalgebra::Vector3;
+use quadtwin_ingest::Nanos;
 use quadtwin_ingest::reference_stream::{
     ReferenceClock, ReferenceDatagram, ReferenceStream, ReferenceStreamCounts,
 };
@@ -94,7 +95,7 @@ pub struct ReferenceReceiver {
 
 impl ReferenceReceiver {
     /// Binds `address` (inside a tokio runtime).
-    pub async fn bind(address: SocketAddr) -> anyhow::Result<Self> {
+    pub async fn bind(address: SocketAddr) -> crate::error::Result<Self> {
         let socket = tokio::net::UdpSocket::bind(address)
             .await
             .with_context(|| format!("binding the reference stream's socket {address}"))?;
@@ -136,27 +137,27 @@ impl ReferenceReceiver {
         }
     }
 
-    /// Hands every waiting sample that `mocap_to_twin_ns` can map (mocap-clock samples; Unix
-    /// ones always) to a twin time not after `up_to_ns` (the last frame's) to
-    /// `use_sample(twin time ns, r)`, in order; later ones wait for their frame.
+    /// Hands every waiting sample that `mocap_to_twin` can map (mocap-clock samples; Unix
+    /// ones always) to a twin time not after `up_to` (the last frame's) to
+    /// `use_sample(twin time, r)`, in order; later ones wait for their frame.
     pub fn drain(
         &mut self,
-        up_to_ns: u64,
-        mocap_to_twin_ns: impl Fn(u64) -> Option<u64>,
-        mut use_sample: impl FnMut(u64, Vector3<f64>) -> anyhow::Result<()>,
-    ) -> anyhow::Result<()> {
+        up_to: Nanos,
+        mocap_to_twin: impl Fn(Nanos) -> Option<Nanos>,
+        mut use_sample: impl FnMut(Nanos, Vector3<f64>) -> crate::error::Result<()>,
+    ) -> crate::error::Result<()> {
         while let Some(sample) = self.waiting.front() {
-            let time_ns = match sample.clock {
-                ReferenceClock::Unix => Some(sample.time_ns),
-                ReferenceClock::Mocap => mocap_to_twin_ns(sample.time_ns),
+            let time = match sample.clock {
+                ReferenceClock::Unix => Some(Nanos(sample.time_ns)),
+                ReferenceClock::Mocap => mocap_to_twin(Nanos(sample.time_ns)),
             };
-            let Some(time_ns) = time_ns.filter(|&t| t <= up_to_ns) else {
+            let Some(time) = time.filter(|&t| t <= up_to) else {
                 break;
             };
             let position_m = sample.position_m;
             self.waiting.pop_front();
             self.report.samples_used += 1;
-            use_sample(time_ns, position_m)?;
+            use_sample(time, position_m)?;
         }
         Ok(())
     }
@@ -206,10 +207,10 @@ mod tests {
             let mut used = Vec::new();
             // No mapping yet (no frame): everything waits.
             rx.drain(
-                u64::MAX,
+                Nanos(u64::MAX),
                 |_| None,
                 |t, _| {
-                    used.push(t);
+                    used.push(t.0);
                     Ok(())
                 },
             )
@@ -218,10 +219,10 @@ mod tests {
             let mut xs = Vec::new();
             // Samples after the last frame wait for it.
             rx.drain(
-                1_005,
-                |ns| Some(ns + 5),
+                Nanos(1_005),
+                |t| Some(Nanos(t.0 + 5)),
                 |t, _| {
-                    used.push(t);
+                    used.push(t.0);
                     Ok(())
                 },
             )
@@ -229,10 +230,10 @@ mod tests {
             assert_eq!(used, [1_005]);
             used.clear();
             rx.drain(
-                u64::MAX,
-                |ns| Some(ns + 5),
+                Nanos(u64::MAX),
+                |t| Some(Nanos(t.0 + 5)),
                 |t, r| {
-                    used.push(t);
+                    used.push(t.0);
                     xs.push(r.x);
                     Ok(())
                 },

@@ -18,13 +18,13 @@ pub(super) struct EventPrinter<'a> {
 }
 
 impl TwinSink for EventPrinter<'_> {
-    fn setup(&mut self, _: &TwinSetup) -> anyhow::Result<()> {
+    fn setup(&mut self, _: &TwinSetup) -> crate::error::Result<()> {
         Ok(())
     }
-    fn frame(&mut self, _: &TwinFrame) -> anyhow::Result<()> {
+    fn frame(&mut self, _: &TwinFrame) -> crate::error::Result<()> {
         Ok(())
     }
-    fn event(&mut self, event: &TwinEvent) -> anyhow::Result<()> {
+    fn event(&mut self, event: &TwinEvent) -> crate::error::Result<()> {
         writeln!(
             self.out,
             "EVENT {} {}",
@@ -37,18 +37,18 @@ impl TwinSink for EventPrinter<'_> {
         &mut self,
         event: &TwinEvent,
         diagnosis: &crate::diagnosis::Diagnosis,
-    ) -> anyhow::Result<()> {
+    ) -> crate::error::Result<()> {
         let drone = self.drones.get(event.drone()).cloned().unwrap_or_default();
         writeln!(self.out, "DIAGNOSIS {drone}: {}", diagnosis.text())?;
         self.out.flush()?;
         Ok(())
     }
-    fn aligned(&mut self, alignment: &crate::align::AlignmentReport) -> anyhow::Result<()> {
+    fn aligned(&mut self, alignment: &crate::align::AlignmentReport) -> crate::error::Result<()> {
         writeln!(self.out, "ALIGNED {}", alignment.describe())?;
         self.out.flush()?;
         Ok(())
     }
-    fn finish(&mut self) -> anyhow::Result<()> {
+    fn finish(&mut self) -> crate::error::Result<()> {
         self.out.flush()?;
         Ok(())
     }

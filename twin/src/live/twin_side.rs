@@ -34,7 +34,7 @@ impl<'o> Twin<'o> {
         options: &LiveOptions,
         names: Vec<String>,
         out: &'o mut dyn Write,
-    ) -> anyhow::Result<Self> {
+    ) -> crate::error::Result<Self> {
         let reference_window_s = options.reference_udp.map(|(_, window_s)| window_s);
         Ok(Self {
             pipeline: FramePipeline::new(config, reference_window_s, true)?,
@@ -59,7 +59,7 @@ impl<'o> Twin<'o> {
         &mut self,
         pending: Pending,
         sink: &mut dyn TwinSink,
-    ) -> anyhow::Result<()> {
+    ) -> crate::error::Result<()> {
         let Pending {
             frame,
             received,
@@ -89,7 +89,7 @@ impl<'o> Twin<'o> {
     }
 
     /// Ends the flight: the open events to `sink` and the printer, then their `finish`.
-    pub(super) fn finish(&mut self, sink: &mut dyn TwinSink) -> anyhow::Result<()> {
+    pub(super) fn finish(&mut self, sink: &mut dyn TwinSink) -> crate::error::Result<()> {
         if self.pipeline.is_set_up() {
             let sinks: [&mut dyn TwinSink; 2] = [sink, &mut self.printer];
             self.pipeline.finish(&mut Fanout(sinks))

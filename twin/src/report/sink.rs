@@ -140,18 +140,18 @@ fn event_report(e: &TwinEvent, diagnosis: Option<&Diagnosis>, names: &[String]) 
 }
 
 impl TwinSink for ReportSink {
-    fn aligned(&mut self, alignment: &crate::align::AlignmentReport) -> anyhow::Result<()> {
+    fn aligned(&mut self, alignment: &crate::align::AlignmentReport) -> crate::error::Result<()> {
         self.alignment = Some(*alignment);
         Ok(())
     }
 
-    fn setup(&mut self, setup: &TwinSetup) -> anyhow::Result<()> {
+    fn setup(&mut self, setup: &TwinSetup) -> crate::error::Result<()> {
         self.drones = vec![DroneTotals::default(); setup.drones.len()];
         self.setup = Some(setup.clone());
         Ok(())
     }
 
-    fn frame(&mut self, frame: &TwinFrame) -> anyhow::Result<()> {
+    fn frame(&mut self, frame: &TwinFrame) -> crate::error::Result<()> {
         self.frames += 1;
         self.duration_s = frame.time_s;
         for (totals, d) in self.drones.iter_mut().zip(&frame.drones) {
@@ -169,7 +169,7 @@ impl TwinSink for ReportSink {
         Ok(())
     }
 
-    fn event(&mut self, event: &TwinEvent) -> anyhow::Result<()> {
+    fn event(&mut self, event: &TwinEvent) -> crate::error::Result<()> {
         self.events.push(event.clone());
         self.diagnoses.push(None);
         Ok(())
@@ -179,18 +179,18 @@ impl TwinSink for ReportSink {
         &mut self,
         event: &TwinEvent,
         diagnosis: &crate::diagnosis::Diagnosis,
-    ) -> anyhow::Result<()> {
+    ) -> crate::error::Result<()> {
         if let Some(k) = self.events.iter().rposition(|e| e == event) {
             self.diagnoses[k] = Some(diagnosis.clone());
         }
         Ok(())
     }
 
-    fn finish(&mut self) -> anyhow::Result<()> {
+    fn finish(&mut self) -> crate::error::Result<()> {
         Ok(())
     }
 
-    fn onboard(&mut self, sample: &OnboardSample) -> anyhow::Result<()> {
+    fn onboard(&mut self, sample: &OnboardSample) -> crate::error::Result<()> {
         if sample.kind != quadtwin_ingest::OnboardKind::Setpoint {
             return Ok(());
         }

@@ -286,7 +286,9 @@ impl Batch {
         self.log_time_ns.push(to_i64_ns(frame.log_time_ns));
         self.reference.push(f32x3(&frame.reference_m));
         for (columns, d) in self.drones.iter_mut().zip(&frame.drones) {
-            columns.translations.push(f32x3(&d.position_m));
+            columns
+                .translations
+                .push(f32x3(&d.position_in_world_m.coords));
             let q = d.world_from_body.quaternion();
             #[allow(clippy::cast_possible_truncation)] // f32 is what Rerun stores
             columns.quaternions.push(rerun::Quaternion::from_xyzw([
@@ -299,7 +301,9 @@ impl Batch {
             if d.measured {
                 columns.measured_time_s.push(frame.time_s);
                 columns.measured_log_ns.push(to_i64_ns(frame.log_time_ns));
-                columns.measured_positions.push(f32x3(&d.position_m));
+                columns
+                    .measured_positions
+                    .push(f32x3(&d.position_in_world_m.coords));
                 for (values, group) in columns.measured.iter_mut().zip(&MEASURED) {
                     group.push(values, d);
                 }
@@ -309,15 +313,21 @@ impl Batch {
             let (Some(da), Some(db)) = (frame.drones.get(a), frame.drones.get(b)) else {
                 continue;
             };
-            self.edge_strips
-                .push([f32x3(&da.position_m), f32x3(&db.position_m)]);
+            self.edge_strips.push([
+                f32x3(&da.position_in_world_m.coords),
+                f32x3(&db.position_in_world_m.coords),
+            ]);
             let error_m = (frame.edge_distances_m[k] - frame.edge_desired_distances_m[k]).abs();
             self.edge_colors.push(edge_color(error_m));
             self.edge_distances.push(frame.edge_distances_m[k]);
         }
     }
 
-    pub(super) fn send(&self, rec: &RecordingStream, layout: &SinkLayout) -> anyhow::Result<()> {
+    pub(super) fn send(
+        &self,
+        rec: &RecordingStream,
+        layout: &SinkLayout,
+    ) -> crate::error::Result<()> {
         let n = self.time_s.len();
         let times = [
             TimeColumn::new_duration_secs(FLIGHT_TIMELINE, self.time_s.iter().copied()),
@@ -391,7 +401,7 @@ impl DroneColumns {
         name: &str,
         times: &[TimeColumn; 2],
         n: usize,
-    ) -> anyhow::Result<()> {
+    ) -> crate::error::Result<()> {
         rec.send_columns(
             format!("world/drones/{name}"),
             times.iter().cloned(),
@@ -448,7 +458,7 @@ pub(super) fn send_scalars(
     times: &[TimeColumn; 2],
     rows: usize,
     values: &[f64],
-) -> anyhow::Result<()> {
+) -> crate::error::Result<()> {
     let per_row = values.len() / rows.max(1);
     rec.send_columns(
         path,

@@ -60,7 +60,11 @@ impl EventLog {
     }
 
     /// The first status: every drone healthy.
-    pub(super) fn start(&self, rec: &RecordingStream, layout: &SinkLayout) -> anyhow::Result<()> {
+    pub(super) fn start(
+        &self,
+        rec: &RecordingStream,
+        layout: &SinkLayout,
+    ) -> crate::error::Result<()> {
         self.log_status(rec, layout, false)
     }
 
@@ -70,11 +74,14 @@ impl EventLog {
         rec: &RecordingStream,
         layout: &SinkLayout,
         event: &TwinEvent,
-    ) -> anyhow::Result<bool> {
+    ) -> crate::error::Result<bool> {
         let drone = event.drone();
         let color = layout.drone_colors.get(drone).copied();
         let Some(status) = self.status.get_mut(drone) else {
-            anyhow::bail!("event of drone {drone}, setup has {}", layout.drones.len());
+            return Err(crate::TwinError::Sink(format!(
+                "event of drone {drone}, setup has {}",
+                layout.drones.len()
+            )));
         };
         match *event {
             TwinEvent::Deviation {
@@ -142,7 +149,7 @@ impl EventLog {
         drone: usize,
         start_s: f64,
         end_s: f64,
-    ) -> anyhow::Result<()> {
+    ) -> crate::error::Result<()> {
         let burst = &mut self.bursts[drone];
         match burst {
             Some(b) if start_s - b.end_s < DROPOUT_BURST_GAP_S => {
@@ -173,7 +180,7 @@ impl EventLog {
         rec: &RecordingStream,
         layout: &SinkLayout,
         now_s: Option<f64>,
-    ) -> anyhow::Result<()> {
+    ) -> crate::error::Result<()> {
         for (drone, burst) in self.bursts.iter_mut().enumerate() {
             let ended =
                 burst.is_some_and(|b| now_s.is_none_or(|t| t - b.end_s >= DROPOUT_BURST_GAP_S));
@@ -189,7 +196,7 @@ impl EventLog {
         &mut self,
         rec: &RecordingStream,
         layout: &SinkLayout,
-    ) -> anyhow::Result<()> {
+    ) -> crate::error::Result<()> {
         self.flush_bursts(rec, layout, None)?;
         self.log_status(rec, layout, true)
     }
@@ -215,7 +222,7 @@ impl EventLog {
         rec: &RecordingStream,
         layout: &SinkLayout,
         ended: bool,
-    ) -> anyhow::Result<()> {
+    ) -> crate::error::Result<()> {
         let text = status_markdown(&layout.drones, &self.status, ended);
         rec.log_static(
             paths::OVERVIEW_STATUS,
@@ -232,7 +239,7 @@ fn log_deviation_bar(
     drone: usize,
     start_s: f64,
     end_s: f64,
-) -> anyhow::Result<()> {
+) -> crate::error::Result<()> {
     let level = quadtwin_blueprints::deviation_lane(drone, layout.drones.len());
     let path = paths::deviation_state(&layout.drones[drone]);
     log_bar(rec, layout, &path, level, start_s, end_s)
@@ -247,7 +254,7 @@ pub(super) fn log_bar(
     level: f64,
     start_s: f64,
     end_s: f64,
-) -> anyhow::Result<()> {
+) -> crate::error::Result<()> {
     let steps = ((end_s - start_s).max(0.0) / BAR_STEP_S).ceil() as usize;
     let times: Vec<f64> = (0..=steps)
         .map(|k| (start_s + k as f64 * BAR_STEP_S).min(end_s))
@@ -266,7 +273,7 @@ fn log_alert(
     layout: &SinkLayout,
     event: &TwinEvent,
     color: Option<Color>,
-) -> anyhow::Result<()> {
+) -> crate::error::Result<()> {
     let text = event.describe(&layout.drones);
     let at_s = event.start_s();
     log_text(
@@ -289,7 +296,7 @@ pub(super) fn log_text(
     text: &str,
     level: &str,
     color: Option<Color>,
-) -> anyhow::Result<()> {
+) -> crate::error::Result<()> {
     let mut entry = TextLog::new(text).with_level(level);
     if let Some(color) = color {
         entry = entry.with_color(color);
@@ -307,7 +314,7 @@ fn log_burst(
     layout: &SinkLayout,
     drone: usize,
     b: &Burst,
-) -> anyhow::Result<()> {
+) -> crate::error::Result<()> {
     let name = layout.drones.get(drone).map_or("?", String::as_str);
     let text = burst_text(name, b);
     let color = layout.drone_colors.get(drone).copied();

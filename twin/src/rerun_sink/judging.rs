@@ -30,7 +30,7 @@ impl JudgingLog {
         rec: &RecordingStream,
         frame: &TwinFrame,
         layout: &SinkLayout,
-    ) -> anyhow::Result<()> {
+    ) -> crate::error::Result<()> {
         self.last_time_s = Some(frame.time_s);
         let names = &layout.drones;
         for (i, (since, d)) in self
@@ -78,7 +78,7 @@ impl JudgingLog {
         &mut self,
         rec: &RecordingStream,
         layout: &SinkLayout,
-    ) -> anyhow::Result<()> {
+    ) -> crate::error::Result<()> {
         let Some(end_s) = self.last_time_s else {
             return Ok(());
         };
@@ -97,7 +97,7 @@ fn log_not_judged(
     drone: usize,
     start_s: f64,
     end_s: f64,
-) -> anyhow::Result<()> {
+) -> crate::error::Result<()> {
     let level = quadtwin_blueprints::deviation_lane(drone, layout.drones.len());
     log_bar(
         rec,

@@ -66,7 +66,7 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
-use anyhow::{Context as _, anyhow, bail};
+use crate::error::Context as _;
 use quadtwin_blueprints::paths;
 use rerun::external::re_uri::RedapUri;
 use rerun::sink::{FileSink, GrpcSink, LogSink};
@@ -185,10 +185,10 @@ impl RerunSink {
     /// `recording_name` names the recording in the viewer (e.g. the flight's file stem). What
     /// fails is the output's ([`crate::TwinError::Output`]).
     pub fn new(sinks: &RerunSinks, recording_name: &str) -> Result<Self, crate::TwinError> {
-        Self::open(sinks, recording_name).map_err(|e| crate::TwinError::output(&*e))
+        Self::open(sinks, recording_name).map_err(crate::TwinError::output)
     }
 
-    fn open(sinks: &RerunSinks, recording_name: &str) -> anyhow::Result<Self> {
+    fn open(sinks: &RerunSinks, recording_name: &str) -> crate::error::Result<Self> {
         let mut log_sinks: Vec<Box<dyn LogSink>> = Vec::new();
         if let Some(path) = &sinks.save {
             let file = FileSink::new(path.clone())
@@ -199,9 +199,11 @@ impl RerunSink {
             let uri = match url.parse::<RedapUri>() {
                 Ok(RedapUri::Proxy(uri)) => uri,
                 Ok(_) => {
-                    bail!("{url} is not a viewer's proxy address (like {DEFAULT_CONNECT_URL})")
+                    return Err(crate::TwinError::Sink(format!(
+                        "{url} is not a viewer's proxy address (like {DEFAULT_CONNECT_URL})"
+                    )));
                 }
-                Err(e) => return Err(anyhow!("{url}: {e}")),
+                Err(e) => return Err(crate::TwinError::Sink(format!("{url}: {e}"))),
             };
             log_sinks.push(Box::new(GrpcSink::new(uri)));
         }
@@ -214,7 +216,9 @@ impl RerunSink {
             None => None,
         };
         if log_sinks.is_empty() {
-            bail!("no Rerun output: give --save FILE.rrd, --spawn, --connect [URL] or --serve-web");
+            return Err(crate::TwinError::Sink(format!(
+                "no Rerun output: give --save FILE.rrd, --spawn, --connect [URL] or --serve-web"
+            )));
         }
         let rec = RecordingStreamBuilder::new(quadtwin_blueprints::APPLICATION_ID)
             .recording_name(recording_name)
@@ -260,16 +264,18 @@ impl RerunSink {
         self
     }
 
-    fn rec(&self) -> anyhow::Result<&RecordingStream> {
+    fn rec(&self) -> crate::error::Result<&RecordingStream> {
         self.rec
             .as_ref()
-            .ok_or_else(|| anyhow!("the Rerun sink was already finished"))
+            .ok_or_else(|| crate::TwinError::Sink("the Rerun sink was already finished".to_owned()))
     }
 
     /// Sends the layout, opened on what is known so far.
-    fn send_layout(&self) -> anyhow::Result<()> {
+    fn send_layout(&self) -> crate::error::Result<()> {
         let (Some(layout), Some(events)) = (&self.layout, &self.events) else {
-            bail!("the layout is sent after setup");
+            return Err(crate::TwinError::Sink(
+                "the layout is sent after setup".to_owned(),
+            ));
         };
         let focus = events.focus(layout, &self.peak_residual_deg);
         quadtwin_blueprints::layout_with(&layout.drones, &focus)
@@ -278,16 +284,17 @@ impl RerunSink {
     }
 
     /// Sends the buffered frames, one chunk per entity, and the dropout bursts that are over.
-    fn flush_batch(&mut self) -> anyhow::Result<()> {
+    fn flush_batch(&mut self) -> crate::error::Result<()> {
         let Some(&last_s) = self.batch.time_s.last() else {
             return Ok(());
         };
-        let rec = self
-            .rec
-            .as_ref()
-            .ok_or_else(|| anyhow!("the Rerun sink was already finished"))?;
+        let rec = self.rec.as_ref().ok_or_else(|| {
+            crate::TwinError::Sink("the Rerun sink was already finished".to_owned())
+        })?;
         let (Some(layout), Some(events)) = (self.layout.as_ref(), self.events.as_mut()) else {
-            bail!("frames buffered before setup");
+            return Err(crate::TwinError::Sink(
+                "frames buffered before setup".to_owned(),
+            ));
         };
         self.batch.send(rec, layout)?;
         events.flush_bursts(rec, layout, Some(last_s))?;
@@ -297,7 +304,7 @@ impl RerunSink {
             .is_some_and(|every| batches_sent.is_multiple_of(every))
         {
             rec.flush_with_timeout(FLUSH_TIMEOUT)
-                .map_err(|e| anyhow!("flushing the Rerun output: {e}"))?;
+                .map_err(|e| crate::TwinError::Sink(format!("flushing the Rerun output: {e}")))?;
         }
         self.batches_sent = batches_sent;
         self.batch.clear();
@@ -306,7 +313,7 @@ impl RerunSink {
 }
 
 /// The viewers to stream to: the one spawned, the one to connect to (once each).
-fn viewer_urls(sinks: &RerunSinks) -> anyhow::Result<Vec<String>> {
+fn viewer_urls(sinks: &RerunSinks) -> crate::error::Result<Vec<String>> {
     let mut urls: Vec<String> = Vec::new();
     if sinks.spawn {
         let info = rerun::spawn(&rerun::SpawnOptions::default()).context(
@@ -323,7 +330,7 @@ fn viewer_urls(sinks: &RerunSinks) -> anyhow::Result<Vec<String>> {
 }
 
 impl TwinSink for RerunSink {
-    fn setup(&mut self, setup: &TwinSetup) -> anyhow::Result<()> {
+    fn setup(&mut self, setup: &TwinSetup) -> crate::error::Result<()> {
         let layout = SinkLayout::new(setup);
         let rec = self.rec()?;
         style::log_static(rec, &layout, setup)?;
@@ -341,16 +348,15 @@ impl TwinSink for RerunSink {
         Ok(())
     }
 
-    fn frame(&mut self, frame: &TwinFrame) -> anyhow::Result<()> {
-        let layout = self
-            .layout
-            .as_ref()
-            .ok_or_else(|| anyhow!("frame at {:.3} s before setup", frame.time_s))?;
+    fn frame(&mut self, frame: &TwinFrame) -> crate::error::Result<()> {
+        let layout = self.layout.as_ref().ok_or_else(|| {
+            crate::TwinError::Sink(format!("frame at {:.3} s before setup", frame.time_s))
+        })?;
         if frame.drones.len() != layout.drones.len()
             || frame.edge_distances_m.len() != layout.edges.len()
             || frame.edge_desired_distances_m.len() != layout.edges.len()
         {
-            bail!(
+            return Err(crate::TwinError::Sink(format!(
                 "frame at {:.3} s has {} drones and {}/{} edge distances, setup {} drones and {} edges",
                 frame.time_s,
                 frame.drones.len(),
@@ -358,7 +364,7 @@ impl TwinSink for RerunSink {
                 frame.edge_desired_distances_m.len(),
                 layout.drones.len(),
                 layout.edges.len()
-            );
+            )));
         }
         for (peak, d) in self.peak_residual_deg.iter_mut().zip(&frame.drones) {
             if d.measured {
@@ -373,7 +379,7 @@ impl TwinSink for RerunSink {
         let layout = self
             .layout
             .as_ref()
-            .ok_or_else(|| anyhow!("frame before setup"))?;
+            .ok_or_else(|| crate::TwinError::Sink("frame before setup".to_owned()))?;
         self.batch.push(frame, layout);
         if let Some(rec) = self.rec.as_ref() {
             self.judging.frame(rec, frame, layout)?;
@@ -384,13 +390,12 @@ impl TwinSink for RerunSink {
         Ok(())
     }
 
-    fn event(&mut self, event: &TwinEvent) -> anyhow::Result<()> {
-        let rec = self
-            .rec
-            .as_ref()
-            .ok_or_else(|| anyhow!("the Rerun sink was already finished"))?;
+    fn event(&mut self, event: &TwinEvent) -> crate::error::Result<()> {
+        let rec = self.rec.as_ref().ok_or_else(|| {
+            crate::TwinError::Sink("the Rerun sink was already finished".to_owned())
+        })?;
         let (Some(layout), Some(events)) = (self.layout.as_ref(), self.events.as_mut()) else {
-            bail!("event before setup");
+            return Err(crate::TwinError::Sink("event before setup".to_owned()));
         };
         if let TwinEvent::Deviation {
             drone, peak_rad, ..
@@ -406,19 +411,18 @@ impl TwinSink for RerunSink {
         Ok(())
     }
 
-    fn onboard(&mut self, sample: &OnboardSample) -> anyhow::Result<()> {
-        let rec = self
-            .rec
-            .as_ref()
-            .ok_or_else(|| anyhow!("the Rerun sink was already finished"))?;
+    fn onboard(&mut self, sample: &OnboardSample) -> crate::error::Result<()> {
+        let rec = self.rec.as_ref().ok_or_else(|| {
+            crate::TwinError::Sink("the Rerun sink was already finished".to_owned())
+        })?;
         self.onboard.push(rec, sample)
     }
 
-    fn monitor_note(&mut self, time_s: f64, text: &str, warning: bool) -> anyhow::Result<()> {
+    fn monitor_note(&mut self, time_s: f64, text: &str, warning: bool) -> crate::error::Result<()> {
         let layout = self
             .layout
             .as_ref()
-            .ok_or_else(|| anyhow!("monitor note before setup"))?;
+            .ok_or_else(|| crate::TwinError::Sink("monitor note before setup".to_owned()))?;
         let level = if warning { "WARN" } else { "INFO" };
         self.rec()?.send_columns(
             paths::EVENTS_ALERTS,
@@ -430,11 +434,11 @@ impl TwinSink for RerunSink {
         Ok(())
     }
 
-    fn aligned(&mut self, alignment: &crate::align::AlignmentReport) -> anyhow::Result<()> {
+    fn aligned(&mut self, alignment: &crate::align::AlignmentReport) -> crate::error::Result<()> {
         let layout = self
             .layout
             .as_ref()
-            .ok_or_else(|| anyhow!("alignment before setup"))?;
+            .ok_or_else(|| crate::TwinError::Sink("alignment before setup".to_owned()))?;
         let text_log = TextLog::new(alignment.describe()).with_level("INFO");
         self.rec()?.send_columns(
             paths::EVENTS_JUDGING,
@@ -448,7 +452,7 @@ impl TwinSink for RerunSink {
         &mut self,
         event: &TwinEvent,
         diagnosis: &crate::diagnosis::Diagnosis,
-    ) -> anyhow::Result<()> {
+    ) -> crate::error::Result<()> {
         let (Some(layout), TwinEvent::Deviation { drone, end_s, .. }) =
             (self.layout.as_ref(), event)
         else {
@@ -466,24 +470,22 @@ impl TwinSink for RerunSink {
         send_explained(rec, layout, &name, &diagnosis.explained_rad)
     }
 
-    fn finish(&mut self) -> anyhow::Result<()> {
+    fn finish(&mut self) -> crate::error::Result<()> {
         self.flush_batch()?;
-        let rec = self
-            .rec
-            .as_ref()
-            .ok_or_else(|| anyhow!("the Rerun sink was already finished"))?;
+        let rec = self.rec.as_ref().ok_or_else(|| {
+            crate::TwinError::Sink("the Rerun sink was already finished".to_owned())
+        })?;
         self.onboard.flush(rec)?;
         if let (Some(layout), Some(events)) = (self.layout.as_ref(), self.events.as_mut()) {
             events.finish(rec, layout)?;
             self.judging.finish(rec, layout)?;
             self.send_layout()?;
         }
-        let rec = self
-            .rec
-            .take()
-            .ok_or_else(|| anyhow!("the Rerun sink was already finished"))?;
+        let rec = self.rec.take().ok_or_else(|| {
+            crate::TwinError::Sink("the Rerun sink was already finished".to_owned())
+        })?;
         rec.flush_with_timeout(FLUSH_TIMEOUT)
-            .map_err(|e| anyhow!("flushing the Rerun output: {e}"))?;
+            .map_err(|e| crate::TwinError::Sink(format!("flushing the Rerun output: {e}")))?;
         if self.served.is_some() {
             // The web viewer reads from the stream's gRPC server: keep it until we are dropped.
             self.finished = Some(rec);
@@ -502,7 +504,7 @@ fn send_explained(
     layout: &SinkLayout,
     name: &str,
     explained_rad: &[(f64, [f64; 2])],
-) -> anyhow::Result<()> {
+) -> crate::error::Result<()> {
     if explained_rad.is_empty() {
         return Ok(());
     }

@@ -29,7 +29,7 @@ pub(super) fn log_static(
     rec: &RecordingStream,
     layout: &SinkLayout,
     setup: &TwinSetup,
-) -> anyhow::Result<()> {
+) -> crate::error::Result<()> {
     rec.log_static(paths::WORLD, &ViewCoordinates::RIGHT_HAND_Z_UP())?;
     rec.log_static(
         paths::CONFIG,
@@ -87,7 +87,7 @@ fn log_drone_static(
     name: &str,
     color: Color,
     leader: bool,
-) -> anyhow::Result<()> {
+) -> crate::error::Result<()> {
     // X configuration: two 0.30 m diagonals, and a nose along body +x.
     let half_diagonal = 0.15 / std::f32::consts::SQRT_2;
     let arms = [

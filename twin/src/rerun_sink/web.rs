@@ -4,7 +4,7 @@
 
 use std::net::{IpAddr, SocketAddr, TcpListener};
 
-use anyhow::Context as _;
+use crate::error::Context as _;
 use rerun::sink::LogSink;
 
 /// Rerun's web viewer port by default (`rerun --web-viewer`'s).
@@ -71,7 +71,7 @@ pub(super) struct Served {
 }
 
 /// Starts both servers; the gRPC one as a log sink for the recording stream.
-pub(super) fn start(serve: &WebServe) -> anyhow::Result<(Box<dyn LogSink>, Served)> {
+pub(super) fn start(serve: &WebServe) -> crate::error::Result<(Box<dyn LogSink>, Served)> {
     // The SDK's gRPC server binds on its own thread and only logs a failure; check first that
     // the port is free, so that a port in use is an error here (a race remains, of milliseconds).
     let grpc_addr = SocketAddr::new(serve.bind, serve.grpc_port);
@@ -89,6 +89,7 @@ pub(super) fn start(serve: &WebServe) -> anyhow::Result<(Box<dyn LogSink>, Serve
     };
     let grpc =
         rerun::grpc_server::GrpcServerSink::new(&serve.bind.to_string(), serve.grpc_port, options)
+            .map_err(crate::TwinError::rerun)
             .with_context(|| format!("--serve-web: the data server on {grpc_addr}"))?;
     let web = rerun::serve_web_viewer(rerun::web_viewer::WebViewerConfig {
         bind_ip: serve.bind.to_string(),
@@ -97,6 +98,7 @@ pub(super) fn start(serve: &WebServe) -> anyhow::Result<(Box<dyn LogSink>, Serve
         open_browser: false,
         ..Default::default()
     })
+    .map_err(crate::TwinError::rerun)
     .with_context(|| {
         format!(
             "--serve-web: serving the web viewer on {}",
@@ -112,7 +114,7 @@ pub(super) fn start(serve: &WebServe) -> anyhow::Result<(Box<dyn LogSink>, Serve
 }
 
 /// Blocks until Ctrl-C (or SIGTERM): how long `replay --serve-web` keeps serving the flight.
-pub fn wait_for_ctrl_c() -> anyhow::Result<()> {
+pub fn wait_for_ctrl_c() -> crate::error::Result<()> {
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;

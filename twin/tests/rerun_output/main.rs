@@ -112,7 +112,7 @@ fn frame(k: usize) -> TwinFrame {
             let predicted = Vector3::new(roll, pitch, 0.0);
             DroneFrame {
                 measured: !(i == 2 && DROPOUT_FRAMES.contains(&k)),
-                position_m: position,
+                position_in_world_m: position.into(),
                 world_from_body: UnitQuaternion::from_euler_angles(measured.x, measured.y, 0.0),
                 velocity_m_s: Vector3::new(-omega * radius * s, omega * radius * c, 0.0),
                 measured_rpy_rad: measured,
@@ -137,7 +137,7 @@ fn frame(k: usize) -> TwinFrame {
     let edges = setup().edges;
     let edge_distances_m = edges
         .iter()
-        .map(|&(a, b)| (drones[a].position_m - drones[b].position_m).norm())
+        .map(|&(a, b)| (drones[a].position_in_world_m - drones[b].position_in_world_m).norm())
         .collect();
     let edge_desired_distances_m = edges
         .iter()
