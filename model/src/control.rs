@@ -187,6 +187,52 @@ impl AxisController {
         }
     }
 
+    /// The variant's name in a scenario file (`controller.variant`).
+    pub fn variant(&self) -> &'static str {
+        match self {
+            Self::BoundedPd { .. } => "bounded-pd",
+            Self::Cnf { .. } => "cnf",
+            Self::Nested { .. } => "nested",
+            Self::Added { .. } => "added",
+        }
+    }
+
+    /// The gains with their keys in a scenario file (`controller.<key>`), in the file's order.
+    pub fn gains(&self) -> Vec<(&'static str, f64)> {
+        let (m, k1, k2, more) = match *self {
+            Self::BoundedPd { m, k1, k2 } => (m, k1, k2, vec![]),
+            Self::Cnf {
+                m,
+                k1,
+                k2,
+                eta1,
+                eta2,
+            } => (m, k1, k2, vec![("eta1", eta1), ("eta2", eta2)]),
+            Self::Nested {
+                m,
+                k1,
+                k2,
+                inner_gain,
+                rate_gain,
+            } => (
+                m,
+                k1,
+                k2,
+                vec![("inner_gain", inner_gain), ("rate_gain", rate_gain)],
+            ),
+            Self::Added {
+                m,
+                k1,
+                k2,
+                rate_gain,
+            } => (m, k1, k2, vec![("rate_gain", rate_gain)]),
+        };
+        [("m", m), ("k1", k1), ("k2", k2)]
+            .into_iter()
+            .chain(more)
+            .collect()
+    }
+
     /// The feedback part of u, i.e. u − Ẍ^d, for error `e` (m) and rate `e_dot` (m/s).
     pub fn feedback(&self, e: f64, e_dot: f64) -> f64 {
         match *self {

@@ -28,44 +28,7 @@ impl ControllerConfig {
             }
             ControllerLaw::Variant(controller) => *controller,
         };
-        let gains = match controller {
-            AxisController::BoundedPd { m, k1, k2 } => vec![("m", m), ("k1", k1), ("k2", k2)],
-            AxisController::Cnf {
-                m,
-                k1,
-                k2,
-                eta1,
-                eta2,
-            } => vec![
-                ("m", m),
-                ("k1", k1),
-                ("k2", k2),
-                ("eta1", eta1),
-                ("eta2", eta2),
-            ],
-            AxisController::Nested {
-                m,
-                k1,
-                k2,
-                inner_gain,
-                rate_gain,
-            } => vec![
-                ("m", m),
-                ("k1", k1),
-                ("k2", k2),
-                ("inner_gain", inner_gain),
-                ("rate_gain", rate_gain),
-            ],
-            AxisController::Added {
-                m,
-                k1,
-                k2,
-                rate_gain,
-            } => {
-                vec![("m", m), ("k1", k1), ("k2", k2), ("rate_gain", rate_gain)]
-            }
-        };
-        for (key, value) in gains {
+        for (key, value) in controller.gains() {
             let range = if key == "eta1" {
                 bounds::CONTROLLER_ETA1
             } else {

@@ -125,52 +125,30 @@ impl TryFrom<ControllerWire> for ControllerConfig {
 
 impl From<ControllerConfig> for ControllerWire {
     fn from(config: ControllerConfig) -> Self {
-        let mut wire = Self {
-            feed_forward: config.feed_forward,
-            ..Self::default()
-        };
         let controller = match config.law {
             ControllerLaw::Preset(preset) => {
-                wire.preset = Some(preset);
-                return wire;
+                return Self {
+                    preset: Some(preset),
+                    feed_forward: config.feed_forward,
+                    ..Self::default()
+                };
             }
             ControllerLaw::Variant(controller) => controller,
         };
-        let (variant, m, k1, k2) = match controller {
-            AxisController::BoundedPd { m, k1, k2 } => ("bounded-pd", m, k1, k2),
-            AxisController::Cnf {
-                m,
-                k1,
-                k2,
-                eta1,
-                eta2,
-            } => {
-                (wire.eta1, wire.eta2) = (Some(eta1), Some(eta2));
-                ("cnf", m, k1, k2)
-            }
-            AxisController::Nested {
-                m,
-                k1,
-                k2,
-                inner_gain,
-                rate_gain,
-            } => {
-                (wire.inner_gain, wire.rate_gain) = (Some(inner_gain), Some(rate_gain));
-                ("nested", m, k1, k2)
-            }
-            AxisController::Added {
-                m,
-                k1,
-                k2,
-                rate_gain,
-            } => {
-                wire.rate_gain = Some(rate_gain);
-                ("added", m, k1, k2)
-            }
-        };
-        wire.variant = Some(variant.to_owned());
-        (wire.m, wire.k1, wire.k2) = (Some(m), Some(k1), Some(k2));
-        wire
+        let gains = controller.gains();
+        let gain = |key: &str| gains.iter().find_map(|&(k, v)| (k == key).then_some(v));
+        Self {
+            preset: None,
+            variant: Some(controller.variant().to_owned()),
+            m: gain("m"),
+            k1: gain("k1"),
+            k2: gain("k2"),
+            eta1: gain("eta1"),
+            eta2: gain("eta2"),
+            inner_gain: gain("inner_gain"),
+            rate_gain: gain("rate_gain"),
+            feed_forward: config.feed_forward,
+        }
     }
 }
 

@@ -123,7 +123,7 @@ fn record_flight(
         skip_diagnosis: true,
         ..ReplayOptions::default()
     };
-    replay(&source, config, &mut recorder, options).map_err(|e| failed(e.into()))?;
+    replay(&source, config, &mut recorder, options).map_err(failed)?;
     let mut flight = recorder.flight;
     flight.label = path.display().to_string();
     Ok(flight)

@@ -429,7 +429,7 @@ mod tests {
         assert_eq!(nice(), before, "the caller's priority is untouched");
 
         let failed = OffloadedSink::spawn_background("test-sink", || {
-            return Err(crate::TwinError::Sink("no disk".to_owned()));
+            Err(crate::TwinError::Sink("no disk".to_owned()))
         });
         assert!(failed.err().unwrap().to_string().contains("no disk"));
     }

@@ -216,9 +216,10 @@ impl RerunSink {
             None => None,
         };
         if log_sinks.is_empty() {
-            return Err(crate::TwinError::Sink(format!(
+            return Err(crate::TwinError::Sink(
                 "no Rerun output: give --save FILE.rrd, --spawn, --connect [URL] or --serve-web"
-            )));
+                    .to_owned(),
+            ));
         }
         let rec = RecordingStreamBuilder::new(quadtwin_blueprints::APPLICATION_ID)
             .recording_name(recording_name)
