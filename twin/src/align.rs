@@ -21,7 +21,6 @@
 //! distribution over one step. (On the simulator's flights the estimate is 0.45 ms early,
 //! the mean of the simulator's delivery of each frame on its next 1 kHz physics step.)
 
-use crate::error::Context as _;
 use nalgebra::Vector2;
 use quadtwin_ingest::Nanos;
 use quadtwin_model::alignment::{LeaderTrack, estimate_start};
@@ -30,6 +29,7 @@ use quadtwin_model::scenario::Scenario;
 use serde::Serialize;
 
 use crate::engine::{Engine, MeasuredPose, TwinEvent, TwinFrame, TwinParams, TwinSetup, TwinSink};
+use crate::error::Context as _;
 
 /// Seconds of motion after the leader's onset that the estimate uses.
 pub const WINDOW_S: f64 = 5.0;

@@ -13,9 +13,8 @@
 use std::net::SocketAddr;
 use std::time::Duration;
 
-use crate::error::Context as _;
-
 use crate::TwinError;
+use crate::error::Context as _;
 use nalgebra::{Point3, UnitQuaternion};
 use quadtwin_ingest::UpAxis;
 use quadtwin_ingest::frame_convention::z_up_to_y_up;

@@ -13,13 +13,13 @@ use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::{BufReader, Read};
 
-use crate::error::Context as _;
 use indicatif::ProgressBar;
 use quadtwin_ingest::{
     FlightReader, FlightSource, FlightStream, IngestReport, ReaderOptions, SkipReason, SummaryRead,
 };
 use quadtwin_model::graph::FormationGraph;
 
+use crate::error::Context as _;
 use crate::twin_config::TwinConfig;
 
 /// Read buffer of a file, bytes.

@@ -6,12 +6,12 @@ use std::collections::BTreeMap;
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
-use crate::error::Context as _;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use quadtwin_ingest::{FlightSource, IngestReport, Nanos};
 
 use crate::TwinError;
 use crate::engine::TwinSink;
+use crate::error::Context as _;
 use crate::flight_input;
 pub use crate::frames::Fanout;
 use crate::frames::grouping::{FrameGrouping, Placement};

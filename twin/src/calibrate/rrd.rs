@@ -5,8 +5,9 @@
 
 use std::path::Path;
 
-use crate::error::Context as _;
 use rerun::{RecordingStreamBuilder, Scalars, SeriesLines, TimeColumn};
+
+use crate::error::Context as _;
 
 use super::outcome::Calibration;
 use super::recorded::RecordedFlight;

@@ -3,12 +3,12 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use crate::error::Context as _;
 use plotters::style::RGBColor;
 
 use super::plot::{Line, Plot};
 use super::{HtmlSink, Sample};
 use crate::engine::output::TwinEvent;
+use crate::error::Context as _;
 use crate::report::Report;
 
 /// Seconds of flight shown before and after an event in its residual plot.

@@ -37,7 +37,6 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use crate::error::Context as _;
 use quadtwin_ingest::Nanos;
 use quadtwin_ingest::natnet::{ClientConfig, ClientStats, NatNetClient};
 use serde::Serialize;
@@ -50,6 +49,7 @@ use self::reference::{ReferenceReceiver, ReferenceStreamReport};
 pub use self::terminal::{session_table, status_text};
 use self::twin_side::Twin;
 use crate::engine::TwinSink;
+use crate::error::Context as _;
 use crate::frames::{DroneIndex, FramePipeline};
 use crate::twin_config::TwinConfig;
 

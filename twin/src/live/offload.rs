@@ -19,9 +19,8 @@
 use std::sync::mpsc::{self, Receiver, SyncSender, TrySendError};
 use std::thread::JoinHandle;
 
-use crate::error::Context as _;
-
 use crate::engine::{OnboardSample, TwinEvent, TwinFrame, TwinSetup, TwinSink};
+use crate::error::Context as _;
 
 /// Messages the channel holds before the twin waits for the sink thread.
 pub const CAPACITY: usize = 4096;

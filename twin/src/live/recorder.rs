@@ -25,9 +25,10 @@ use std::sync::mpsc::{self, RecvTimeoutError, SyncSender};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use crate::error::Context as _;
 use quadtwin_ingest::natnet::LiveFrame;
 use quadtwin_ingest::{Nanos, RecordingOptions, RecordingWriter};
+
+use crate::error::Context as _;
 
 /// Time after a flush from which the next write or timer check flushes again.
 pub const FLUSH_INTERVAL: Duration = Duration::from_millis(500);

@@ -17,7 +17,6 @@
 use std::collections::VecDeque;
 use std::net::SocketAddr;
 
-use crate::error::Context as _;
 use nalgebra::Vector3;
 use quadtwin_ingest::Nanos;
 use quadtwin_ingest::reference_stream::{
@@ -25,6 +24,7 @@ use quadtwin_ingest::reference_stream::{
 };
 use serde::Serialize;
 
+use crate::error::Context as _;
 use crate::twin_config::TwinConfig;
 
 /// What the live monitor takes its reference from, checked against the config: the stream's

@@ -66,13 +66,13 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
-use crate::error::Context as _;
 use quadtwin_blueprints::paths;
 use rerun::external::re_uri::RedapUri;
 use rerun::sink::{FileSink, GrpcSink, LogSink};
 use rerun::{RecordingStream, RecordingStreamBuilder, TextLog};
 
 use crate::engine::output::{OnboardSample, TwinEvent, TwinFrame, TwinSetup, TwinSink};
+use crate::error::Context as _;
 
 mod batch;
 pub mod events;
@@ -203,7 +203,7 @@ impl RerunSink {
                         "{url} is not a viewer's proxy address (like {DEFAULT_CONNECT_URL})"
                     )));
                 }
-                Err(e) => return Err(crate::TwinError::Sink(format!("{url}: {e}"))),
+                Err(e) => return Err(crate::TwinError::rerun(e)).context(url),
             };
             log_sinks.push(Box::new(GrpcSink::new(uri)));
         }
@@ -305,7 +305,8 @@ impl RerunSink {
             .is_some_and(|every| batches_sent.is_multiple_of(every))
         {
             rec.flush_with_timeout(FLUSH_TIMEOUT)
-                .map_err(|e| crate::TwinError::Sink(format!("flushing the Rerun output: {e}")))?;
+                .map_err(crate::TwinError::rerun)
+                .context("flushing the Rerun output")?;
         }
         self.batches_sent = batches_sent;
         self.batch.clear();
@@ -486,7 +487,8 @@ impl TwinSink for RerunSink {
             crate::TwinError::Sink("the Rerun sink was already finished".to_owned())
         })?;
         rec.flush_with_timeout(FLUSH_TIMEOUT)
-            .map_err(|e| crate::TwinError::Sink(format!("flushing the Rerun output: {e}")))?;
+            .map_err(crate::TwinError::rerun)
+            .context("flushing the Rerun output")?;
         if self.served.is_some() {
             // The web viewer reads from the stream's gRPC server: keep it until we are dropped.
             self.finished = Some(rec);

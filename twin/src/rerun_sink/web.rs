@@ -4,8 +4,9 @@
 
 use std::net::{IpAddr, SocketAddr, TcpListener};
 
-use crate::error::Context as _;
 use rerun::sink::LogSink;
+
+use crate::error::Context as _;
 
 /// Rerun's web viewer port by default (`rerun --web-viewer`'s).
 pub const DEFAULT_WEB_PORT: u16 = 9090;
