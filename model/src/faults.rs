@@ -4,9 +4,10 @@ use nalgebra::Vector3;
 
 use crate::dynamics::VehicleParams;
 
-/// What goes wrong.
+/// What goes wrong; `N` names a neighbour: its index in the simulator and the twin, its name in
+/// a scenario file ([`crate::scenario::FaultConfig`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub enum FaultKind {
+pub enum FaultKind<N = usize> {
     /// One rotor loses a fraction of its thrust: a thrust loss plus a roll/pitch/yaw torque.
     MotorThrustLoss {
         /// Rotor 1–4 (see [`crate::dynamics::rotor_position_in_body`]).
@@ -29,15 +30,15 @@ pub enum FaultKind {
     },
     /// The radio link from `neighbour` delivers its state and command `delay_s` late.
     NeighbourLinkDelay {
-        /// Index of the neighbour whose messages are delayed.
-        neighbour: usize,
+        /// The neighbour whose messages are delayed.
+        neighbour: N,
         /// Extra delay, s.
         delay_s: f64,
     },
     /// The radio link from `neighbour` is lost: the drone keeps the last message it received.
     NeighbourLinkLoss {
-        /// Index of the neighbour whose messages are lost.
-        neighbour: usize,
+        /// The neighbour whose messages are lost.
+        neighbour: N,
     },
     /// A payload picked up (or a mass shift): the plant's mass grows by `added_mass_kg` and its
     /// inertia is `inertia_factor` × the nominal (all three axes), while the drone's
@@ -56,7 +57,7 @@ pub enum FaultKind {
     },
 }
 
-impl FaultKind {
+impl<N> FaultKind<N> {
     /// A short label, as used in configs and ground truth.
     pub fn label(&self) -> &'static str {
         match self {
@@ -71,17 +72,17 @@ impl FaultKind {
     }
 }
 
-/// A fault on one drone over [start_s, end_s).
+/// A fault on one drone over [start_s, end_s); `N` names the drones as in [`FaultKind`].
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Fault {
-    /// Index of the faulty drone.
-    pub drone: usize,
+pub struct Fault<N = usize> {
+    /// The faulty drone.
+    pub drone: N,
     /// Onset, s.
     pub start_s: f64,
     /// End, s.
     pub end_s: f64,
     /// What goes wrong.
-    pub kind: FaultKind,
+    pub kind: FaultKind<N>,
 }
 
 /// What the faults acting on a drone do to its plant at one instant.
@@ -201,7 +202,7 @@ mod tests {
         assert!((v.inertia_kg_m2.m22 - 9e-3).abs() < 1e-15);
         assert_eq!(plant.max_rotor_thrust_n, Some(1.2));
         assert_eq!(
-            FaultKind::RotorLimit {
+            FaultKind::<usize>::RotorLimit {
                 max_rotor_thrust_n: 1.0
             }
             .label(),

@@ -3,6 +3,7 @@
 
 use nalgebra::{Vector2, Vector3};
 
+use super::wire::check_tagged_sections;
 use super::{DroneSpec, Scenario, ScenarioConfig};
 use crate::altitude::AltitudeController;
 use crate::config_bounds as bounds;
@@ -27,11 +28,15 @@ fn drone_index(names: &[String], key: &str, name: &str) -> Result<usize, ModelEr
 impl ScenarioConfig {
     /// Parses a scenario file; unknown keys and wrong types are errors with their location.
     pub fn from_toml(text: &str) -> Result<Self, ModelError> {
+        if let Ok(table) = text.parse::<toml::Table>() {
+            check_tagged_sections(&table)?;
+        }
         toml::from_str(text).map_err(|e| ModelError::Parse(e.to_string()))
     }
 
     /// Reads a scenario from an already parsed TOML table (e.g. after merging a base file).
     pub fn from_table(table: toml::Table) -> Result<Self, ModelError> {
+        check_tagged_sections(&table)?;
         table
             .try_into()
             .map_err(|e: toml::de::Error| ModelError::Parse(e.to_string()))
@@ -313,15 +318,19 @@ mod tests {
     use crate::error::ModelError;
     use crate::faults::{Fault, FaultKind};
     use crate::graph::FormationGraph;
-    use crate::scenario::{FaultConfig, VehicleConfig};
+    use crate::scenario::VehicleConfig;
+    use crate::scenario::wire::FaultWire;
 
+    /// A fault read as the scenario file's `faults[0]` (its wire form typed with that key),
+    /// then resolved.
     fn fault(toml: &str) -> Result<Fault, ModelError> {
-        let config: FaultConfig = toml::from_str(&format!(
+        let wire: FaultWire = toml::from_str(&format!(
             "drone = \"uav1\"\nstart_s = 1.0\nend_s = 2.0\n{toml}"
         ))
         .unwrap();
         let index = |_: &str, _: &str| Ok(0);
-        config.resolve("faults[0]", &index, &FormationGraph::paper_ring())
+        wire.typed("faults[0]")?
+            .resolve("faults[0]", &index, &FormationGraph::paper_ring())
     }
 
     #[test]
