@@ -2,9 +2,12 @@
 
 use nalgebra::Vector3;
 
-/// What goes wrong.
+use crate::dynamics::VehicleParams;
+
+/// What goes wrong; `N` names a neighbour: its index in the simulator and the twin, its name in
+/// a scenario file ([`crate::scenario::FaultConfig`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub enum FaultKind {
+pub enum FaultKind<N = usize> {
     /// One rotor loses a fraction of its thrust: a thrust loss plus a roll/pitch/yaw torque.
     MotorThrustLoss {
         /// Rotor 1–4 (see [`crate::dynamics::rotor_position_in_body`]).
@@ -27,19 +30,34 @@ pub enum FaultKind {
     },
     /// The radio link from `neighbour` delivers its state and command `delay_s` late.
     NeighbourLinkDelay {
-        /// Index of the neighbour whose messages are delayed.
-        neighbour: usize,
+        /// The neighbour whose messages are delayed.
+        neighbour: N,
         /// Extra delay, s.
         delay_s: f64,
     },
     /// The radio link from `neighbour` is lost: the drone keeps the last message it received.
     NeighbourLinkLoss {
-        /// Index of the neighbour whose messages are lost.
-        neighbour: usize,
+        /// The neighbour whose messages are lost.
+        neighbour: N,
+    },
+    /// A payload picked up (or a mass shift): the plant's mass grows by `added_mass_kg` and its
+    /// inertia is `inertia_factor` × the nominal (all three axes), while the drone's
+    /// controllers keep the nominal values.
+    Payload {
+        /// Mass added, kg (≥ 0).
+        added_mass_kg: f64,
+        /// The inertia's factor, > 0.
+        inertia_factor: f64,
+    },
+    /// The rotors give at most `max_rotor_thrust_n` each (a sagging battery, a hot motor): the
+    /// mixer clamps them ([`crate::mixer`]), below `[vehicle] max_rotor_thrust_n` if that is set.
+    RotorLimit {
+        /// The most thrust one rotor gives, N.
+        max_rotor_thrust_n: f64,
     },
 }
 
-impl FaultKind {
+impl<N> FaultKind<N> {
     /// A short label, as used in configs and ground truth.
     pub fn label(&self) -> &'static str {
         match self {
@@ -48,21 +66,64 @@ impl FaultKind {
             Self::WindGust { .. } => "wind-gust",
             Self::NeighbourLinkDelay { .. } => "neighbour-link-delay",
             Self::NeighbourLinkLoss { .. } => "neighbour-link-loss",
+            Self::Payload { .. } => "payload",
+            Self::RotorLimit { .. } => "rotor-limit",
         }
     }
 }
 
-/// A fault on one drone over [start_s, end_s).
+/// A fault on one drone over [start_s, end_s); `N` names the drones as in [`FaultKind`].
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Fault {
-    /// Index of the faulty drone.
-    pub drone: usize,
+pub struct Fault<N = usize> {
+    /// The faulty drone.
+    pub drone: N,
     /// Onset, s.
     pub start_s: f64,
     /// End, s.
     pub end_s: f64,
     /// What goes wrong.
-    pub kind: FaultKind,
+    pub kind: FaultKind<N>,
+}
+
+/// What the faults acting on a drone do to its plant at one instant.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlantFaults {
+    /// Mass added, kg, and the inertia's factor (payloads compound), if a payload acts.
+    pub payload: Option<(f64, f64)>,
+    /// The rotors' limit, N: the lowest of the vehicle's and the faults', if any.
+    pub max_rotor_thrust_n: Option<f64>,
+}
+
+impl PlantFaults {
+    /// Folds one active fault's kind into the plant.
+    pub fn add(&mut self, kind: &FaultKind) {
+        match *kind {
+            FaultKind::Payload {
+                added_mass_kg,
+                inertia_factor,
+            } => {
+                let (m, f) = self.payload.unwrap_or((0.0, 1.0));
+                self.payload = Some((m + added_mass_kg, f * inertia_factor));
+            }
+            FaultKind::RotorLimit { max_rotor_thrust_n } => {
+                let limit = self
+                    .max_rotor_thrust_n
+                    .map_or(max_rotor_thrust_n, |m| m.min(max_rotor_thrust_n));
+                self.max_rotor_thrust_n = Some(limit);
+            }
+            _ => {}
+        }
+    }
+
+    /// The plant's vehicle: `nominal` with the payload's mass and inertia.
+    pub fn plant_vehicle(&self, nominal: &VehicleParams) -> Option<VehicleParams> {
+        self.payload
+            .map(|(added_mass_kg, inertia_factor)| VehicleParams {
+                mass_kg: nominal.mass_kg + added_mass_kg,
+                inertia_kg_m2: nominal.inertia_kg_m2 * inertia_factor,
+                ..*nominal
+            })
+    }
 }
 
 impl Fault {
@@ -101,5 +162,51 @@ mod tests {
         assert!(f.gust_force_n(10.0).x.abs() < 1e-12);
         assert_eq!(f.gust_force_n(12.5), Vector3::zeros());
         assert_eq!(f.kind.label(), "wind-gust");
+    }
+
+    #[test]
+    fn payloads_compound_and_the_lowest_rotor_limit_holds() {
+        let nominal = VehicleParams {
+            mass_kg: 0.4,
+            inertia_kg_m2: nalgebra::Matrix3::from_diagonal(&Vector3::new(2e-3, 3e-3, 4e-3)),
+            gravity_m_s2: 10.0,
+            arm_length_m: 0.13,
+            yaw_torque_per_thrust_m: 0.016,
+            max_rotor_thrust_n: Some(2.0),
+        };
+        let mut plant = PlantFaults {
+            payload: None,
+            max_rotor_thrust_n: nominal.max_rotor_thrust_n,
+        };
+        assert_eq!(plant.plant_vehicle(&nominal), None);
+        for kind in [
+            FaultKind::Payload {
+                added_mass_kg: 0.1,
+                inertia_factor: 1.5,
+            },
+            FaultKind::Payload {
+                added_mass_kg: 0.05,
+                inertia_factor: 2.0,
+            },
+            FaultKind::RotorLimit {
+                max_rotor_thrust_n: 1.2,
+            },
+            FaultKind::RotorLimit {
+                max_rotor_thrust_n: 1.5,
+            },
+        ] {
+            plant.add(&kind);
+        }
+        let v = plant.plant_vehicle(&nominal).unwrap();
+        assert!((v.mass_kg - 0.55).abs() < 1e-12);
+        assert!((v.inertia_kg_m2.m22 - 9e-3).abs() < 1e-15);
+        assert_eq!(plant.max_rotor_thrust_n, Some(1.2));
+        assert_eq!(
+            FaultKind::<usize>::RotorLimit {
+                max_rotor_thrust_n: 1.0
+            }
+            .label(),
+            "rotor-limit"
+        );
     }
 }

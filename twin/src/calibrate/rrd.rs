@@ -5,8 +5,9 @@
 
 use std::path::Path;
 
-use anyhow::Context as _;
 use rerun::{RecordingStreamBuilder, Scalars, SeriesLines, TimeColumn};
+
+use crate::error::Context as _;
 
 use super::outcome::Calibration;
 use super::recorded::RecordedFlight;
@@ -24,7 +25,7 @@ pub fn save(
     path: &Path,
     flights: &[RecordedFlight],
     calibration: &Calibration,
-) -> anyhow::Result<()> {
+) -> crate::error::Result<()> {
     let rec = RecordingStreamBuilder::new(quadtwin_blueprints::APPLICATION_ID)
         .recording_name("quadtwin calibrate")
         .save(path)
@@ -52,7 +53,7 @@ pub fn save(
             }
         }
     }
-    rec.flush_blocking()?;
+    rec.flush_blocking().map_err(crate::TwinError::rerun)?;
     Ok(())
 }
 

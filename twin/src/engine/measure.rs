@@ -238,7 +238,7 @@ impl Engine {
     ) -> DroneFrame {
         DroneFrame {
             measured,
-            position_m: pose.position_in_world_m.coords,
+            position_in_world_m: pose.position_in_world_m,
             world_from_body: pose.world_from_body,
             velocity_m_s: self.primary.outer().velocity_m_s(i),
             measured_rpy_rad,
@@ -249,6 +249,7 @@ impl Engine {
             command_u_m_s2: Vector2::zeros(),
             slot_m: Vector3::zeros(),
             disturbance_force_n: self.drones[i].disturbance.force_n,
+            disturbance_along_body_z_n: self.drones[i].disturbance.along_body_z_n,
             judgement: self.judging.judgement(i),
         }
     }
