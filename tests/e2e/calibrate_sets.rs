@@ -84,11 +84,10 @@ const FLEETS: [Fleet; 4] = [
     },
     Fleet {
         name: "heavy",
-        // uav3 carries 0.18 kg more (its firmware knows: its thrust command scales with it) and
-        // has 5× the drag: drag/mass 0.25/0.6 = 0.175/0.42.
+        // uav3 has 4× the drag (0.2 N·s/m at the fleet's mass).
         firmware: "[vehicle]\nmotor_time_constant_s = 0.04\ninertia_kg_m2 = [3.0e-3, 3.5e-3, 5.5e-3]\n\
                    [attitude]\nderivative_cutoff_hz = 5.0\n\
-                   [drone.uav3.vehicle]\nmass_kg = 0.6\nlinear_drag_n_s_m = 0.25\n",
+                   [drone.uav3.vehicle]\nlinear_drag_n_s_m = 0.2\n",
         latency_s: 0.006,
         truth: &[
             ("roll_k1_per_eps2", 400.0),
@@ -100,7 +99,7 @@ const FLEETS: [Fleet; 4] = [
         feed_forward: "neighbour-commands, low-pass",
         derivatives: "filtered",
         own: &[],
-        drag: &[("uav3", 0.175)],
+        drag: &[("uav3", 0.2)],
     },
     Fleet {
         name: "no-feed-forward",

@@ -79,18 +79,18 @@ fn run(flight: &RecordedFlight, scenario: &Scenario, params: &TwinParams) -> Opt
 }
 
 impl TwinSink for Run {
-    fn setup(&mut self, _: &TwinSetup) -> anyhow::Result<()> {
+    fn setup(&mut self, _: &TwinSetup) -> crate::error::Result<()> {
         Ok(())
     }
 
-    fn frame(&mut self, frame: &TwinFrame) -> anyhow::Result<()> {
+    fn frame(&mut self, frame: &TwinFrame) -> crate::error::Result<()> {
         for (forces, d) in self.forces.iter_mut().zip(&frame.drones) {
             forces.push(d.disturbance_force_n);
         }
         Ok(())
     }
 
-    fn event(&mut self, event: &TwinEvent) -> anyhow::Result<()> {
+    fn event(&mut self, event: &TwinEvent) -> crate::error::Result<()> {
         let (drone, span, of_mocap) = match *event {
             TwinEvent::Mocap {
                 drone,
@@ -113,7 +113,7 @@ impl TwinSink for Run {
         Ok(())
     }
 
-    fn finish(&mut self) -> anyhow::Result<()> {
+    fn finish(&mut self) -> crate::error::Result<()> {
         Ok(())
     }
 }
