@@ -4,8 +4,8 @@
 `quadtwin replay` of the same flight as the baseline of the same run (a calibration is some
 hundreds of twin runs over the flight, made cheap by keeping the frames in memory).
 
-The flights are simulated once (firmware A of tests/e2e/calibrate.rs: every fitted value off
-the formation config's), then, interleaved and REPS times each: the replay and the
+The flights are simulated once (firmware A, data/firmware/firmware-a.toml, as in tests/e2e/calibrate.rs:
+every fitted value off the formation config's), then, interleaved and REPS times each: the replay and the
 calibration. Prints per command the wall time median and minimum, the CPU time, the peak RSS,
 the twin runs the calibration made and its ratio to the replay.
 
@@ -27,16 +27,8 @@ from importlib import import_module  # noqa: E402
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 run = import_module("replay-w1").run
 
-FIRMWARE = """
-[attitude]
-k1 = [2.5, 3.0, 1.0]
-k2 = [2.0, 2.4, 1.4]
-[vehicle]
-gravity_m_s2 = 9.81
-motor_time_constant_s = 0.035
-[mocap]
-latency_s = 0.009
-"""
+# The fleet of tests/e2e/calibrate.rs: its firmware, and the mocap's latency.
+FIRMWARE = (ROOT / "data/firmware/firmware-a.toml").read_text() + "\n[mocap]\nlatency_s = 0.009\n"
 
 
 def flight(binary, tmp, rate_hz):

@@ -25,6 +25,15 @@ impl Nanos {
         Some(Self(nanos as u64))
     }
 
+    /// `sec` seconds and `nsec` nanoseconds (a message stamp); `None` if `nsec` is not below
+    /// 10⁹ or the sum does not fit.
+    pub fn from_sec_nsec(sec: u64, nsec: u64) -> Option<Self> {
+        if nsec >= NANOS_PER_SEC {
+            return None;
+        }
+        sec.checked_mul(NANOS_PER_SEC)?.checked_add(nsec).map(Self)
+    }
+
     /// The time in seconds (whole and fractional parts converted apart to keep precision).
     pub fn as_secs_f64(self) -> f64 {
         (self.0 / NANOS_PER_SEC) as f64 + (self.0 % NANOS_PER_SEC) as f64 * 1e-9
@@ -48,20 +57,30 @@ impl Nanos {
             sec: time.sec,
             nanosec: time.nanosec,
         };
-        let sec = u64::try_from(time.sec).map_err(|_| invalid)?;
-        if u64::from(time.nanosec) >= NANOS_PER_SEC {
-            return Err(IngestError::InvalidRosTime {
-                sec: time.sec,
-                nanosec: time.nanosec,
-            });
-        }
-        Ok(Self(sec * NANOS_PER_SEC + u64::from(time.nanosec)))
+        u64::try_from(time.sec)
+            .ok()
+            .and_then(|sec| Self::from_sec_nsec(sec, u64::from(time.nanosec)))
+            .ok_or(invalid)
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn from_sec_nsec_rejects_a_full_second_of_nanoseconds_and_overflow() {
+        assert_eq!(
+            Nanos::from_sec_nsec(2, 999_999_999),
+            Some(Nanos(2_999_999_999))
+        );
+        assert_eq!(Nanos::from_sec_nsec(2, 1_000_000_000), None);
+        assert_eq!(Nanos::from_sec_nsec(u64::MAX / NANOS_PER_SEC + 1, 0), None);
+        assert_eq!(
+            Nanos::from_sec_nsec(u64::MAX / NANOS_PER_SEC, u64::MAX % NANOS_PER_SEC + 1),
+            None
+        );
+    }
 
     #[test]
     fn from_secs_rejects_negative_nan_and_overflow() {

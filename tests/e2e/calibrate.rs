@@ -12,15 +12,9 @@ use crate::support::{
     rrd_entities, simulate,
 };
 
-/// The firmware of the simulated fleet: every value differs from the formation config's.
-const FIRMWARE: &str = r#"
-[attitude]
-k1 = [2.5, 3.0, 1.0]
-k2 = [2.0, 2.4, 1.4]
-[vehicle]
-gravity_m_s2 = 9.81
-motor_time_constant_s = 0.035
-"#;
+/// The firmware of the simulated fleet (`data/firmware/firmware-a.toml`, which the calibration
+/// bench flies too): every value differs from the formation config's.
+const FIRMWARE: &str = include_str!("../../data/firmware/firmware-a.toml");
 /// k1Θ/ε², k2Θ/ε of roll and pitch (ε = 0.1), and the latency the mocap adds.
 const TRUE_K1_PER_EPS2: [f64; 2] = [250.0, 300.0];
 const TRUE_K2_PER_EPS: [f64; 2] = [20.0, 24.0];
@@ -42,7 +36,7 @@ fn scenario(name: &str, extra: &str) -> PathBuf {
     std::fs::write(
         &path,
         format!(
-            "extends = {:?}\nname = {name:?}\n{FIRMWARE}[mocap]\nlatency_s = {TRUE_LATENCY_S}\n{extra}",
+            "extends = {:?}\nname = {name:?}\n{FIRMWARE}\n[mocap]\nlatency_s = {TRUE_LATENCY_S}\n{extra}",
             base.display().to_string()
         ),
     )
@@ -204,7 +198,7 @@ fn a_default_config_calibrated_on_a_nominal_flight_recovers_the_firmware_and_fit
     std::fs::write(
         &truth_config,
         format!(
-            "extends = {:?}\n{FIRMWARE}[twin]\nlatency_s = {TRUE_LATENCY_S}\n",
+            "extends = {:?}\n{FIRMWARE}\n[twin]\nlatency_s = {TRUE_LATENCY_S}\n",
             formation.display().to_string()
         ),
     )

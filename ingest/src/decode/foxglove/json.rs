@@ -80,13 +80,7 @@ struct JsonFrameTransforms {
 
 fn json_stamp(t: Option<JsonTime>) -> Option<Nanos> {
     let t = t?;
-    if t.nsec >= 1_000_000_000 {
-        return None;
-    }
-    t.sec
-        .checked_mul(1_000_000_000)
-        .and_then(|s| s.checked_add(t.nsec))
-        .map(Nanos)
+    Nanos::from_sec_nsec(t.sec, t.nsec)
 }
 
 fn json_position(v: Option<JsonVector3>) -> Point3<f64> {

@@ -121,12 +121,7 @@ pub struct ProtoFrameTransforms {
 
 pub(super) fn proto_stamp(t: Option<ProtoTimestamp>) -> Option<Nanos> {
     let t = t?;
-    let seconds = u64::try_from(t.seconds).ok()?;
-    let nanos = u64::try_from(t.nanos).ok().filter(|n| *n < 1_000_000_000)?;
-    seconds
-        .checked_mul(1_000_000_000)
-        .and_then(|s| s.checked_add(nanos))
-        .map(Nanos)
+    Nanos::from_sec_nsec(u64::try_from(t.seconds).ok()?, u64::try_from(t.nanos).ok()?)
 }
 
 fn proto_position(v: Option<ProtoVector3>) -> Point3<f64> {

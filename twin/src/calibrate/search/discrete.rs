@@ -141,13 +141,13 @@ const PROBE_LIMIT: f64 = 1.02;
 /// alternative whose short fit stays far above the current form's cost cannot lower it by
 /// [`SWITCH_GAIN`]: its probe's cost is what is compared (an upper bound of its minimum).
 fn probe_then_fit(context: &fit::Context<'_>, starts: [Vec<f64>; 2], current_cost: f64) -> Outcome {
-    let alone = fit::Context {
-        workers: 1,
-        ..*context
-    };
     let [first, second] = if context.workers < 2 {
         starts.map(|x0| fit::probe(context, &x0))
     } else {
+        let alone = fit::Context {
+            workers: 1,
+            ..*context
+        };
         std::thread::scope(|scope| {
             let alone = &alone;
             starts
