@@ -23,6 +23,9 @@ pub const ROTOR_THRUST_N: Bounds = Bounds::above(0.0, 10_000.0);
 pub const ADDED_MASS_KG: Bounds = Bounds::closed(0.0, 100.0);
 /// `faults[k].inertia_factor` (a payload: the plant's inertia × this).
 pub const INERTIA_FACTOR: Bounds = Bounds::above(0.0, 100.0);
+/// `vehicle.thrust_scale`: a drone that gets under half or over twice its commanded thrust
+/// does not fly its firmware's loops.
+pub const THRUST_SCALE: Bounds = Bounds::closed(0.5, 2.0);
 /// `vehicle.linear_drag_n_s_m`.
 pub const LINEAR_DRAG_N_S_M: Bounds = Bounds::closed(0.0, 100.0);
 /// `sim.duration_s`: up to a day.

@@ -33,13 +33,28 @@ impl VehicleParams {
 }
 
 /// Effects of the real plant around the ideal rigid body.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PlantEffects {
     /// Time constant of the first-order lag from commanded to actual thrust and torque, s
     /// (0 = no lag).
     pub motor_time_constant_s: f64,
     /// Linear drag coefficient, N·s/m: F_drag = −c v in the world frame.
     pub linear_drag_n_s_m: f64,
+    /// Collective thrust the drone gets per newton its firmware commands (1: as commanded).
+    /// A payload Δm at the centre of mass that the firmware's m does not include acts as
+    /// m/(m + Δm); so do a fleet's weaker propellers on the collective. Torques are not scaled.
+    pub thrust_scale: f64,
+}
+
+impl Default for PlantEffects {
+    /// No motor lag, no drag, thrust as commanded.
+    fn default() -> Self {
+        Self {
+            motor_time_constant_s: 0.0,
+            linear_drag_n_s_m: 0.0,
+            thrust_scale: 1.0,
+        }
+    }
 }
 
 /// The state of one rigid body.
@@ -421,6 +436,7 @@ mod tests {
         let plant = PlantEffects {
             motor_time_constant_s: 0.02,
             linear_drag_n_s_m: 0.1,
+            ..PlantEffects::default()
         };
         let s0 = BodyState::hovering(Vector3::new(1.0, 2.0, 1.0), &v);
         let wrench = Wrench {
@@ -487,6 +503,7 @@ mod tests {
         let plant = PlantEffects {
             motor_time_constant_s: 0.05,
             linear_drag_n_s_m: 0.0,
+            ..PlantEffects::default()
         };
         let mut s = BodyState::hovering(Vector3::zeros(), &v);
         s.thrust_n = 0.0;
@@ -512,6 +529,7 @@ mod tests {
             let plant = PlantEffects {
                 motor_time_constant_s: lag_s,
                 linear_drag_n_s_m: 0.1,
+                ..PlantEffects::default()
             };
             let mut full = BodyState::hovering(Vector3::new(1.0, 2.0, 1.0), &v);
             full.world_from_body = UnitQuaternion::from_euler_angles(0.2, -0.3, 1.0);

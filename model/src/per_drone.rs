@@ -1,9 +1,9 @@
 //! A drone's own attitude-loop and vehicle values where it differs from the fleet's:
 //! `[drone.<name>.attitude]` takes the keys `k1`, `k2` of `[attitude]`, and
 //! `[drone.<name>.vehicle]` the keys `mass_kg`, `inertia_kg_m2`, `motor_time_constant_s`,
-//! `linear_drag_n_s_m` of `[vehicle]`; everything else stays the fleet's. A simulation flies
-//! them (the drone and its firmware both), the twin models them, and `quadtwin calibrate`
-//! writes them for drones that differ from the fleet.
+//! `linear_drag_n_s_m`, `thrust_scale` of `[vehicle]`; everything else stays the fleet's. A
+//! simulation flies them (the drone and its firmware both), the twin models them, and
+//! `quadtwin calibrate` writes them for drones that differ from the fleet.
 
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
@@ -54,6 +54,9 @@ pub struct VehicleOverridesConfig {
     /// Linear drag, N·s/m.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub linear_drag_n_s_m: Option<f64>,
+    /// Collective thrust per newton commanded (a payload its firmware does not know).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub thrust_scale: Option<f64>,
 }
 
 /// A drone's own values, validated (`None`: the fleet's).
@@ -71,6 +74,8 @@ pub struct DroneOverrides {
     pub motor_time_constant_s: Option<f64>,
     /// Linear drag, N·s/m.
     pub linear_drag_n_s_m: Option<f64>,
+    /// Collective thrust per newton commanded.
+    pub thrust_scale: Option<f64>,
 }
 
 /// One drone's model: the fleet's values with its own over them.
@@ -124,6 +129,7 @@ impl DroneOverridesConfig {
                 bounds::LINEAR_DRAG_N_S_M,
                 own.linear_drag_n_s_m,
             )?,
+            thrust_scale: check("thrust_scale", bounds::THRUST_SCALE, own.thrust_scale)?,
         })
     }
 }
@@ -149,6 +155,7 @@ impl DroneOverrides {
             .motor_time_constant_s
             .unwrap_or(m.plant.motor_time_constant_s);
         m.plant.linear_drag_n_s_m = self.linear_drag_n_s_m.unwrap_or(m.plant.linear_drag_n_s_m);
+        m.plant.thrust_scale = self.thrust_scale.unwrap_or(m.plant.thrust_scale);
         m
     }
 }

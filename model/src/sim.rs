@@ -403,6 +403,9 @@ impl Simulation {
                 wrench.thrust_command_n = given.thrust_n;
                 wrench.torque_command_in_body_nm = given.torque_in_body_nm;
             }
+            // What the rotors give of the firmware's collective command (a payload it does not
+            // know); exact for the nominal 1.
+            wrench.thrust_command_n *= own.plant.thrust_scale;
             // A payload changes the plant only: the controllers above kept the nominal values.
             let payload = plant.plant_vehicle(&own.vehicle);
             let (vehicle, inertia_inverse) = match &payload {

@@ -168,7 +168,8 @@ fn a_default_config_calibrated_on_a_nominal_flight_recovers_the_firmware_and_fit
     // The residuals are ~10× smaller now: the threshold advised for them is written, and the
     // replay below raises no false deviation with it.
     let advised_deg = report["threshold"]["value_deg"].as_f64().unwrap();
-    assert!((0.5..1.0).contains(&advised_deg), "{report}");
+    // 3× the healthy p99 (~0.14°), at least 0.4°.
+    assert!((0.4..1.0).contains(&advised_deg), "{report}");
     assert!(written.contains("threshold_deg = "), "{written}");
     assert_eq!(
         report["derivatives"]

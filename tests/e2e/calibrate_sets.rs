@@ -1,11 +1,10 @@
 //! `quadtwin calibrate` on four more fleets whose firmware differs from the defaults in other
-//! ways (stiffer and faster, ε and a slower feed-forward low-pass with one drone's loop softer
-//! than the others', a heavier and slower-motored
-//! vehicle with a slower derivative filter and one drone heavier still, with more drag and
-//! faster motors than the rest, no feed-forward at all; the stiff one without
-//! Θ̇^d/Θ̈^d feed-forward): calibrated from the
-//! default formation config on one nominal 30 s flight each, then replayed; a faulty flight of
-//! each replayed with its calibrated config.
+//! ways: stiffer and faster, without Θ̇^d/Θ̈^d feed-forward; ε and a slower feed-forward
+//! low-pass, one drone's loop softer than the others'; a heavier, slower-motored vehicle with a
+//! slower derivative filter, one drone with 4× the drag; no feed-forward at all, one drone
+//! carrying a payload its firmware does not know. Each is calibrated from the default
+//! formation config on one nominal 30 s flight, then replayed; a faulty flight of each is
+//! replayed with its calibrated config.
 
 use std::path::Path;
 
@@ -22,11 +21,15 @@ struct Fleet {
     truth: &'static [(&'static str, f64)],
     feed_forward: &'static str,
     derivatives: &'static str,
-    /// A drone whose attitude loop differs from the fleet's: (drone, id, true value).
+    /// A drone whose attitude loop differs from the fleet's, every value it must have of its
+    /// own: (drone, id, true value).
     own: &'static [(&'static str, &'static str, f64)],
     /// Drones whose drag/mass differs from the config's 0.05/0.42: (drone, the drag at the
     /// config's 0.42 kg that gives the same drag/mass, N·s/m).
     drag: &'static [(&'static str, f64)],
+    /// Drones whose collective thrust per newton commanded differs from 1 (a payload their
+    /// firmware's mass does not include): (drone, thrust scale).
+    thrust_scale: &'static [(&'static str, f64)],
 }
 
 /// The config's drag, N·s/m (the simulated drones fly it unless [`Fleet::drag`] says).
@@ -54,6 +57,7 @@ const FLEETS: [Fleet; 4] = [
         derivatives: "zero",
         own: &[],
         drag: &[],
+        thrust_scale: &[],
     },
     Fleet {
         name: "epsilon",
@@ -81,6 +85,7 @@ const FLEETS: [Fleet; 4] = [
             ("uav3", "pitch_k2_per_eps", 16.67),
         ],
         drag: &[],
+        thrust_scale: &[],
     },
     Fleet {
         name: "heavy",
@@ -100,11 +105,14 @@ const FLEETS: [Fleet; 4] = [
         derivatives: "filtered",
         own: &[],
         drag: &[("uav3", 0.2)],
+        thrust_scale: &[],
     },
     Fleet {
         name: "no-feed-forward",
+        // uav2 carries 22 g its firmware's 0.42 kg does not include: 0.42/0.442 ≈ 0.95.
         firmware: "[controller]\nfeed_forward = { source = \"zero\" }\n\
-                   [vehicle]\nmotor_time_constant_s = 0.01\n",
+                   [vehicle]\nmotor_time_constant_s = 0.01\n\
+                   [drone.uav2.vehicle]\nthrust_scale = 0.95\n",
         latency_s: 0.010,
         truth: &[
             ("roll_k2_per_eps", 28.0),
@@ -118,6 +126,7 @@ const FLEETS: [Fleet; 4] = [
         derivatives: "filtered",
         own: &[],
         drag: &[],
+        thrust_scale: &[("uav2", 0.95)],
     },
 ];
 
@@ -134,6 +143,10 @@ fn within(id: &str, fitted: f64, truth: f64) -> bool {
 
 /// How far a fitted drag may be from the truth, N·s/m (a fifth of the config's).
 const DRAG_TOLERANCE_N_S_M: f64 = 0.01;
+/// How far a fitted thrust scale may be from the truth.
+const THRUST_SCALE_TOLERANCE: f64 = 0.01;
+/// The per-drone parameters fitted from the translational residual, not the attitude loop.
+const TRANSLATIONAL: [&str; 2] = ["linear_drag_n_s_m", "thrust_scale"];
 
 fn worst_rms_deg(report: &Value) -> f64 {
     report["drones"]
@@ -202,6 +215,7 @@ fn check_fleet(fleet: &Fleet, dir: &Path) -> Vec<String> {
     }
     wrong.extend(check_own_gains(fleet, &report));
     wrong.extend(check_drag(fleet, &report));
+    wrong.extend(check_thrust_scale(fleet, &report));
     let chosen = report["feed_forward"].as_str().unwrap();
     if !chosen.starts_with(fleet.feed_forward) {
         wrong.push(format!("{}: feed-forward {chosen}", fleet.name));
@@ -265,7 +279,7 @@ fn check_own_gains(fleet: &Fleet, report: &Value) -> Vec<String> {
         .as_array()
         .unwrap()
         .iter()
-        .filter(|p| !p["drone"].is_null() && p["id"] != "linear_drag_n_s_m")
+        .filter(|p| !p["drone"].is_null() && !TRANSLATIONAL.contains(&p["id"].as_str().unwrap()))
         .collect();
     for &(drone, id, truth) in fleet.own {
         match own.iter().find(|p| p["drone"] == drone && p["id"] == id) {
@@ -274,9 +288,13 @@ fn check_own_gains(fleet: &Fleet, report: &Value) -> Vec<String> {
         }
     }
     for p in own {
-        if !fleet.own.iter().any(|&(d, _, _)| p["drone"] == d) {
+        if !fleet
+            .own
+            .iter()
+            .any(|&(d, id, _)| p["drone"] == d && p["id"] == id)
+        {
             wrong.push(format!(
-                "{}: gains of its own where none differ: {p}",
+                "{}: a value of its own where none differs: {p}",
                 fleet.name
             ));
         }
@@ -313,6 +331,51 @@ fn check_drag(fleet: &Fleet, report: &Value) -> Vec<String> {
                 "{}: {name}'s drag {other:?} (true {truth})",
                 fleet.name
             )),
+        }
+    }
+    wrong
+}
+
+/// Every drone's thrust scale: the one that carries a payload identified within
+/// [`THRUST_SCALE_TOLERANCE`], its along-body-z estimate at least halved; the others within
+/// it of 1 (kept at the prior).
+fn check_thrust_scale(fleet: &Fleet, report: &Value) -> Vec<String> {
+    let mut wrong = Vec::new();
+    for d in report["drones"].as_array().unwrap() {
+        let name = d["name"].as_str().unwrap();
+        let truth = fleet
+            .thrust_scale
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|&(_, s)| s);
+        let fitted = report["parameters"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|p| p["drone"] == name && p["id"] == "thrust_scale");
+        let Some(p) = fitted else {
+            wrong.push(format!("{}: {name} has no thrust_scale", fleet.name));
+            continue;
+        };
+        let value = p["value"].as_f64().unwrap();
+        let [before, after] = [
+            d["thrust_error_rms_before_n"].as_f64().unwrap(),
+            d["thrust_error_rms_after_n"].as_f64().unwrap(),
+        ];
+        let right = match truth {
+            Some(s) => {
+                p["identified"] == true
+                    && (value - s).abs() <= THRUST_SCALE_TOLERANCE
+                    && after < 0.5 * before
+            }
+            None => (value - 1.0).abs() <= THRUST_SCALE_TOLERANCE,
+        };
+        if !right {
+            wrong.push(format!(
+                "{}: {name}'s thrust scale {p} (true {truth:?}); along body z {before:.4} → \
+                 {after:.4} N",
+                fleet.name
+            ));
         }
     }
     wrong
@@ -358,10 +421,11 @@ fn check_translational(fleet: &Fleet, flight: &Path, report: &Value) -> Vec<Stri
 
 /// The faults every fleet flies: (drone, fault TOML, its start s, the time it must be flagged
 /// within, s). A thrust loss kicks the attitude at once. A degraded loop shows only as the drone
-/// manoeuvres: with the threshold the calibration advises (its residuals are ~10× smaller than
-/// with the defaults) it is flagged within 0.1–0.3 s — the heavier, slower vehicle's the latest
-/// (0.30 s at 0.5°; 0.33 s with the true parameters and the default threshold on the bundled
-/// faulty sample).
+/// manoeuvres, its residual growing at a few degrees per second: with the threshold the
+/// calibration advises (3× the healthy p99, ~0.4°; its residuals are ~10× smaller than with the
+/// defaults) it is flagged within 0.1–0.22 s — the heavier, slower vehicle's the latest
+/// (0.26 s at the 0.5° the calibration advised before; 0.33 s with the true parameters and the
+/// default threshold on the bundled faulty sample).
 const FAULTS: [(&str, &str, f64, f64); 2] = [
     (
         "uav2",
@@ -373,7 +437,7 @@ const FAULTS: [(&str, &str, f64, f64); 2] = [
         "uav4",
         "kind = \"attitude-gain-degradation\"\nstart_s = 20.0\nend_s = 23.0\nfactor = 0.08\n",
         20.0,
-        0.35,
+        0.25,
     ),
 ];
 

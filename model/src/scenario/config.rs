@@ -224,6 +224,11 @@ pub struct VehicleConfig {
     /// each rotor to it (`quadtwin_model::mixer`), the diagnosis tests saturation against it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_rotor_thrust_n: Option<f64>,
+    /// Collective thrust the drones get per newton their firmware commands (absent: 1); see
+    /// [`crate::dynamics::PlantEffects::thrust_scale`]. The simulator flies it; the twin's
+    /// disturbance estimate models it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub thrust_scale: Option<f64>,
 }
 
 impl Default for VehicleConfig {
@@ -237,6 +242,7 @@ impl Default for VehicleConfig {
             motor_time_constant_s: 0.02,
             linear_drag_n_s_m: 0.05,
             max_rotor_thrust_n: None,
+            thrust_scale: None,
         }
     }
 }

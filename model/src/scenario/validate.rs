@@ -152,7 +152,7 @@ impl ScenarioConfig {
         Ok(graph)
     }
 
-    /// The plant effects of `[vehicle]` (motor lag, drag).
+    /// The plant effects of `[vehicle]` (motor lag, drag, thrust scale).
     fn plant(&self) -> Result<PlantEffects, ModelError> {
         let v = &self.vehicle;
         Ok(PlantEffects {
@@ -160,6 +160,11 @@ impl ScenarioConfig {
                 .check("vehicle.motor_time_constant_s", v.motor_time_constant_s)?,
             linear_drag_n_s_m: bounds::LINEAR_DRAG_N_S_M
                 .check("vehicle.linear_drag_n_s_m", v.linear_drag_n_s_m)?,
+            thrust_scale: v
+                .thrust_scale
+                .map(|s| bounds::THRUST_SCALE.check("vehicle.thrust_scale", s))
+                .transpose()?
+                .unwrap_or(1.0),
         })
     }
 

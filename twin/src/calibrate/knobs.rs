@@ -6,8 +6,9 @@
 //! keeps its configured value. Positive quantities are fitted as logarithms (scale-free steps,
 //! never negative); the latency as itself, clamped at 0. A drone whose loop differs from the
 //! fleet's gets its own k1Θ/ε², k2Θ/ε ([`Knob::OwnStiffness`], [`Knob::OwnDamping`]), written
-//! as `[drone.<name>.attitude]`. Each drone's linear drag ([`Knob::OwnLinearDrag`]) is fitted apart, from the disturbance
-//! estimate (see `calibrate::translational`).
+//! as `[drone.<name>.attitude]`. Each drone's linear drag
+//! ([`Knob::OwnLinearDrag`]) and thrust scale ([`Knob::OwnThrustScale`]) are fitted apart, from
+//! the disturbance estimate (see `calibrate::translational`).
 
 use quadtwin_model::attitude::DesiredDerivatives;
 use quadtwin_model::feedforward::FeedForward;
@@ -42,6 +43,8 @@ pub enum Knob {
     OwnDamping(usize, usize),
     /// One drone's own linear drag at its configured mass (drone index), N·s/m.
     OwnLinearDrag(usize),
+    /// One drone's collective thrust per newton commanded (drone index).
+    OwnThrustScale(usize),
 }
 
 const AXES: [&str; 2] = ["roll", "pitch"];
@@ -92,6 +95,7 @@ impl Knob {
             Self::OwnStiffness(_, a) => format!("{} k1Θ/ε² [1/s²]", AXES[a]),
             Self::OwnDamping(_, a) => format!("{} k2Θ/ε [1/s]", AXES[a]),
             Self::OwnLinearDrag(_) => "linear drag [N·s/m]".into(),
+            Self::OwnThrustScale(_) => "thrust scale [-]".into(),
         }
     }
 
@@ -111,20 +115,27 @@ impl Knob {
             Self::OwnStiffness(_, a) => format!("{}_k1_per_eps2", AXES[a]),
             Self::OwnDamping(_, a) => format!("{}_k2_per_eps", AXES[a]),
             Self::OwnLinearDrag(_) => "linear_drag_n_s_m".into(),
+            Self::OwnThrustScale(_) => "thrust_scale".into(),
         }
     }
 
     /// The drone whose own gain this is (`None`: the fleet's).
     pub fn drone(self) -> Option<usize> {
         match self {
-            Self::OwnStiffness(d, _) | Self::OwnDamping(d, _) | Self::OwnLinearDrag(d) => Some(d),
+            Self::OwnStiffness(d, _)
+            | Self::OwnDamping(d, _)
+            | Self::OwnLinearDrag(d)
+            | Self::OwnThrustScale(d) => Some(d),
             _ => None,
         }
     }
 
     /// Whether the knob is fitted as its logarithm.
     pub fn logarithmic(self) -> bool {
-        !matches!(self, Self::Latency | Self::Gravity | Self::OwnLinearDrag(_))
+        !matches!(
+            self,
+            Self::Latency | Self::Gravity | Self::OwnLinearDrag(_) | Self::OwnThrustScale(_)
+        )
     }
 
     /// Its value in the model.
@@ -154,6 +165,7 @@ impl Knob {
             Self::OwnStiffness(d, a) => scenario.drone_model(d).attitude.k1[a] / (eps * eps),
             Self::OwnDamping(d, a) => scenario.drone_model(d).attitude.k2[a] / eps,
             Self::OwnLinearDrag(d) => scenario.drone_model(d).plant.linear_drag_n_s_m,
+            Self::OwnThrustScale(d) => scenario.drone_model(d).plant.thrust_scale,
         }
     }
 
@@ -166,6 +178,7 @@ impl Knob {
             Self::Gravity => (9.0, 11.0),
             Self::MotorTimeConstant => (0.002, 0.2),
             Self::OwnLinearDrag(_) => (0.0, f64::INFINITY),
+            Self::OwnThrustScale(_) => (0.5, 2.0),
             _ => (prior / 5.0, prior * 5.0),
         }
     }
@@ -205,6 +218,7 @@ impl Knob {
             Self::OwnLinearDrag(d) => {
                 scenario.drones[d].overrides.linear_drag_n_s_m = Some(value.max(0.0))
             }
+            Self::OwnThrustScale(d) => scenario.drones[d].overrides.thrust_scale = Some(value),
         }
     }
 

@@ -76,6 +76,9 @@ pub struct DroneFit {
     /// RMS of its external-force estimate (the translational residual the disturbance detector
     /// judges) with the given config and with the calibrated one, N.
     pub force_rms_n: [f64; 2],
+    /// RMS of the estimate's part along body z (a thrust error: a payload, a wrong g), the
+    /// same two, N.
+    pub thrust_rms_n: [f64; 2],
 }
 
 /// A calibration's result.
@@ -191,6 +194,10 @@ pub struct DroneReport {
     pub disturbance_rms_before_n: f64,
     /// …with the calibrated config, N.
     pub disturbance_rms_after_n: f64,
+    /// RMS of the estimate's part along body z with the given config, N.
+    pub thrust_error_rms_before_n: f64,
+    /// …with the calibrated config, N.
+    pub thrust_error_rms_after_n: f64,
 }
 
 impl Calibration {
@@ -233,6 +240,8 @@ impl Calibration {
                     own_loop: d.own_loop,
                     disturbance_rms_before_n: d.force_rms_n[0],
                     disturbance_rms_after_n: d.force_rms_n[1],
+                    thrust_error_rms_before_n: d.thrust_rms_n[0],
+                    thrust_error_rms_after_n: d.thrust_rms_n[1],
                 })
                 .collect(),
             threshold: ThresholdReport {
@@ -283,7 +292,7 @@ impl Calibration {
             self.threshold.basis
         );
         out += "drone      roll rms/p99 [°] before → after    pitch rms/p99 [°] before → after\n";
-        for d in &self.drones {
+        for (i, d) in self.drones.iter().enumerate() {
             let axis = |a: usize| {
                 format!(
                     "{:.2}/{:.2} → {:.2}/{:.2}",
@@ -299,19 +308,20 @@ impl Calibration {
             }
             if d.own_loop {
                 out += &format!(
-                    "  {}: its attitude loop differs from the fleet's: gains and motor lag of \
-                     its own\n",
-                    d.name
+                    "  {}: its attitude loop differs from the fleet's: {} of its own\n",
+                    d.name,
+                    self.own_loop_kind(i)
                 );
             }
         }
-        out += "drone      external-force estimate RMS [N] before → after\n";
+        out += "drone      external-force estimate RMS [N] before → after, along body z\n";
         for d in &self.drones {
-            let [b, a] = d.force_rms_n;
-            out += &format!("{:<10} {b:.3} → {a:.3}\n", d.name);
+            let ([b, a], [tb, ta]) = (d.force_rms_n, d.thrust_rms_n);
+            out += &format!("{:<10} {b:.3} → {a:.3}, {tb:.3} → {ta:.3}\n", d.name);
         }
         out += "mass: kept as configured (only drag/mass acts: the firmware's thrust scales \
-                with its mass, eq. 9); the drag is fitted at the configured mass\n";
+                with its mass, eq. 9); the drag is fitted at the configured mass, and what the \
+                firmware's mass does not know (a payload) as a thrust scale\n";
         out
     }
 
@@ -324,8 +334,9 @@ impl Calibration {
             text += &format!("#   {flight} ({s:.1} s)\n");
         }
         text += "# Fitted by least squares (Huber loss) of the twin's pitch/roll residuals; each\n\
-                 # drone's linear drag from its external-force estimate (eq. 9), written below as\n\
-                 # [drone.<name>.vehicle] linear_drag_n_s_m at the configured mass_kg:\n";
+                 # drone's linear drag and thrust scale from its external-force estimate (eq. 9),\n\
+                 # written below as [drone.<name>.vehicle] linear_drag_n_s_m (at the configured\n\
+                 # mass_kg) and thrust_scale (where it differs from the given one):\n";
         for line in self.summary().lines() {
             text += &format!("#   {line}\n");
         }
@@ -392,10 +403,27 @@ impl Calibration {
 }
 
 impl Calibration {
+    /// What drone `d` has of its own: gains, a motor lag or both.
+    fn own_loop_kind(&self, d: usize) -> &'static str {
+        let own = &self.scenario.drones[d].overrides;
+        match (
+            own.k1.is_some() || own.k2.is_some(),
+            own.motor_time_constant_s.is_some(),
+        ) {
+            (true, true) => "gains and a motor lag",
+            (false, true) => "a motor lag",
+            _ => "gains",
+        }
+    }
+
     /// `[drone.<name>.attitude]` of the drones with gains of their own.
     fn own_gains_toml(&self) -> String {
         let mut text = String::new();
-        for (d, fit) in self.drones.iter().enumerate().filter(|(_, f)| f.own_loop) {
+        for (d, fit) in self.drones.iter().enumerate() {
+            let own = &self.scenario.drones[d].overrides;
+            if own.k1.is_none() && own.k2.is_none() {
+                continue;
+            }
             let a = self.scenario.drone_model(d).attitude;
             text += &format!(
                 "\n[drone.{}.attitude]\nk1 = [{}, {}, {}]\nk2 = [{}, {}, {}]\n",
@@ -413,12 +441,16 @@ impl Calibration {
 }
 
 impl Calibration {
-    /// `[drone.<name>.vehicle]` of the drones with a motor lag or drag of their own.
+    /// `[drone.<name>.vehicle]` of the drones with a motor lag, drag or thrust scale of their
+    /// own.
     fn own_vehicle_toml(&self) -> String {
         let mut text = String::new();
         for (d, fit) in self.drones.iter().enumerate() {
             let own = &self.scenario.drones[d].overrides;
-            if own.motor_time_constant_s.is_none() && own.linear_drag_n_s_m.is_none() {
+            if own.motor_time_constant_s.is_none()
+                && own.linear_drag_n_s_m.is_none()
+                && own.thrust_scale.is_none()
+            {
                 continue;
             }
             text += &format!("\n[drone.{}.vehicle]\n", toml_key(&fit.name));
@@ -427,6 +459,9 @@ impl Calibration {
             }
             if let Some(drag) = own.linear_drag_n_s_m {
                 text += &format!("linear_drag_n_s_m = {drag}\n");
+            }
+            if let Some(scale) = own.thrust_scale {
+                text += &format!("thrust_scale = {scale}\n");
             }
         }
         text

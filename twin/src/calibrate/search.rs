@@ -97,6 +97,7 @@ pub fn calibrate_flights(
     let mut knobs = results(&fleet, &own, (scenario, &config.params), (&model, &params));
     let drag = drag_stage(flights, &first_pass.drones, &mut model, &params)?;
     knobs.extend(drag.iter().map(|d| d.knob.clone()));
+    knobs.extend(drag.iter().map(|d| d.thrust_scale.clone()));
     let drones = names
         .iter()
         .enumerate()
@@ -107,6 +108,7 @@ pub fn calibrate_flights(
             excluded: fleet.excluded[d].clone(),
             own_loop: own.drones().contains(&d),
             force_rms_n: [drag[d].rms_before_n, drag[d].rms_after_n],
+            thrust_rms_n: [drag[d].thrust_rms_before_n, drag[d].thrust_rms_after_n],
         })
         .collect();
     Ok(Calibration {
@@ -125,8 +127,8 @@ pub fn calibrate_flights(
     })
 }
 
-/// Each drone's drag fitted in the calibrated `model` (and set there where identified); the
-/// residual before is `first`'s, with the given config.
+/// Each drone's drag and thrust scale fitted in the calibrated `model` (and set there where
+/// identified); the residuals before are `first`'s, with the given config.
 fn drag_stage(
     flights: &[RecordedFlight],
     first: &[DragFit],
@@ -137,8 +139,11 @@ fn drag_stage(
     let mut scratch = params.clone();
     for (fit, given) in drag.iter_mut().zip(first) {
         fit.rms_before_n = given.rms_before_n;
-        if fit.knob.note.is_none() {
-            fit.knob.knob.set(model, &mut scratch, fit.knob.value);
+        fit.thrust_rms_before_n = given.thrust_rms_before_n;
+        for knob in [&fit.knob, &fit.thrust_scale] {
+            if knob.note.is_none() {
+                knob.knob.set(model, &mut scratch, knob.value);
+            }
         }
     }
     Ok(drag)

@@ -1,17 +1,20 @@
 //! The deviation threshold a calibrated twin can afford.
 //!
 //! With the config's defaults a healthy drone's pitch/roll residual is ~1°, so the threshold
-//! must sit well above that; once calibrated it is ~0.05–0.2°, and a threshold 3.5 times the
-//! largest healthy 99th percentile (~9σ of a normal residual) still leaves a wide margin (the detector also asks for
-//! persistence) while a fault crosses it much sooner. It is never raised, and never set under
-//! [`FLOOR_DEG`] (the mocap's own orientation noise on a real rig).
+//! must sit well above that; once calibrated it is ~0.05–0.2°, and a threshold [`HEADROOM`]
+//! times the largest healthy 99th percentile (~7.7σ of a normal residual) still leaves a wide
+//! margin (the detector also asks for persistence) while a fault crosses it much sooner: a
+//! degraded attitude loop shows only as the drone manoeuvres, its residual growing at a few
+//! degrees per second, so every tenth of a degree is ~0.04 s of detection. It is never raised,
+//! and never set under [`FLOOR_DEG`] (several times a real rig's orientation noise).
 
 use super::outcome::AxisStats;
 
-/// The threshold as a multiple of the largest healthy 99th percentile after the fit.
-pub const HEADROOM: f64 = 3.5;
+/// The threshold as a multiple of the largest healthy 99th percentile after the fit (~7.7σ
+/// of a normal residual).
+pub const HEADROOM: f64 = 3.0;
 /// The lowest threshold written, degrees.
-pub const FLOOR_DEG: f64 = 0.5;
+pub const FLOOR_DEG: f64 = 0.4;
 
 /// The threshold a calibration advises.
 #[derive(Debug, Clone, PartialEq)]
@@ -92,12 +95,13 @@ mod tests {
     #[test]
     fn the_threshold_follows_the_healthy_drones_and_is_never_raised() {
         let prior = 1.5_f64.to_radians();
-        let after = [stats(0.2), stats(0.18), stats(2.0)];
+        // 3 × 0.205° = 0.615°, written as 0.62°.
+        let after = [stats(0.205), stats(0.18), stats(2.0)];
         let excluded = [None, None, Some("faulty".to_owned())];
         let advice = advise(&after, &excluded, prior, false);
         assert!(advice.lowered());
         assert!(
-            (advice.value_rad.to_degrees() - 0.7).abs() < 1e-9,
+            (advice.value_rad.to_degrees() - 0.62).abs() < 1e-9,
             "{advice:?}"
         );
         // Floor, and never above the config's.

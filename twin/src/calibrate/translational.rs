@@ -1,4 +1,5 @@
-//! Each drone's linear drag, from the translational residual the disturbance detector judges.
+//! Each drone's linear drag and thrust scale, from the translational residual the disturbance
+//! detector judges.
 //!
 //! The twin's external-force estimate (`engine::disturbance`, eq. 9 against the measured
 //! velocity change) is, for a fixed recording, exactly linear in the drone's drag d: every step
@@ -12,6 +13,14 @@
 //! its own mass (eq. 9, F_T = m(g + u^Z)/(cos θ cos φ)), so the acceleration it gives is
 //! independent of m and only d/m acts. The drag is fitted at the configured mass and written as
 //! `[drone.<name>.vehicle] linear_drag_n_s_m`; `mass_kg` keeps its configured value.
+//!
+//! What the firmware's m does not know — a payload Δm, weaker propellers — acts as a thrust
+//! scale s (collective thrust per newton commanded; m/(m + Δm) for a payload): the estimate's
+//! part along body z is exactly linear in s as it is in d, so two more runs, at the prior s₀
+//! and at s₀ + 1 (the fitted drags in both), give it, and s is the same Huber fit of that part.
+//! A thrust scale acts in every frame, hover included, so any flight pins it down; it is
+//! written as `[drone.<name>.vehicle] thrust_scale` only where it differs from the prior by
+//! more than its interval and [`MIN_SCALE_CHANGE`].
 
 use nalgebra::Vector3;
 use quadtwin_model::scenario::Scenario;
@@ -36,6 +45,13 @@ const MAX_ABSOLUTE_CI_N_S_M: f64 = 0.02;
 const HUBER_SIGMAS: f64 = 1.345;
 /// Reweighting iterations.
 const ITERATIONS: usize = 20;
+/// The thrust-scale step of the second run (any non-zero value: the estimate is linear in it).
+const PROBE_SCALE: f64 = 1.0;
+/// Largest 95 % half-width of an identified thrust scale.
+const MAX_SCALE_CI: f64 = 0.02;
+/// The least change of the thrust scale from its prior that is written (1 %: a payload of
+/// ~4 g on a 0.42 kg drone; less is within what the firmware's mass can be known to).
+pub const MIN_SCALE_CHANGE: f64 = 0.01;
 
 /// Per frame and drone, the disturbance estimate, N (`[drone][frame]`).
 type Forces = Vec<Vec<Vector3<f64>>>;
@@ -49,12 +65,20 @@ pub struct DragFit {
     pub rms_before_n: f64,
     /// …with the calibrated drag, N.
     pub rms_after_n: f64,
+    /// The thrust scale (its prior, the value written, its interval or why it was kept).
+    pub thrust_scale: FittedKnob,
+    /// RMS of the estimate's part along body z with the prior thrust scale, N…
+    pub thrust_rms_before_n: f64,
+    /// …and with the calibrated one, N.
+    pub thrust_rms_after_n: f64,
 }
 
 /// A run's estimates and each drone's events (s): the mocap events alone, and with the
 /// external forces.
 struct Run {
     forces: Forces,
+    /// The estimates' part along body z, N, as vectors (x only) for the same fit.
+    along_body_z: Forces,
     mocap: Vec<Vec<(f64, f64)>>,
     events: Vec<Vec<(f64, f64)>>,
 }
@@ -66,6 +90,7 @@ fn run(flight: &RecordedFlight, scenario: &Scenario, params: &TwinParams) -> Opt
     let mut engine = flight.engine(scenario, params)?;
     let mut sink = Run {
         forces: vec![Vec::with_capacity(flight.frames.len()); n],
+        along_body_z: vec![Vec::with_capacity(flight.frames.len()); n],
         mocap: vec![Vec::new(); n],
         events: vec![Vec::new(); n],
     };
@@ -84,8 +109,10 @@ impl TwinSink for Run {
     }
 
     fn frame(&mut self, frame: &TwinFrame) -> crate::error::Result<()> {
-        for (forces, d) in self.forces.iter_mut().zip(&frame.drones) {
-            forces.push(d.disturbance_force_n);
+        for (d, drone) in frame.drones.iter().enumerate() {
+            self.forces[d].push(drone.disturbance_force_n);
+            let along = Vector3::new(drone.disturbance_along_body_z_n, 0.0, 0.0);
+            self.along_body_z[d].push(along);
         }
         Ok(())
     }
@@ -127,13 +154,25 @@ fn with_drag(scenario: &Scenario, drag_n_s_m: impl Fn(usize) -> f64) -> Scenario
     s
 }
 
-/// One drone's samples: the force at zero drag and its change per N·s/m.
+/// `scenario` with every drone's thrust scale set to `scale`.
+fn with_scale(scenario: &Scenario, scale: impl Fn(usize) -> f64) -> Scenario {
+    let mut s = scenario.clone();
+    for (d, drone) in s.drones.iter_mut().enumerate() {
+        drone.overrides.thrust_scale = Some(scale(d));
+    }
+    s
+}
+
+/// One drone's samples of an estimate linear in one parameter p: the estimate at p = 0 and
+/// its change per unit of p (drag: p = d; thrust scale: p = s − s₀).
 #[derive(Debug, Default)]
 struct Linear {
     f0: Vec<Vector3<f64>>,
     g: Vec<Vector3<f64>>,
     /// Frame period over the disturbance window: the share of a sample that is independent.
     independence: f64,
+    /// The least p.
+    lower: f64,
 }
 
 impl Linear {
@@ -178,7 +217,7 @@ impl Linear {
             if den <= 0.0 || !num.is_finite() {
                 return (drag, None);
             }
-            drag = (-num / den).max(0.0);
+            drag = (-num / den).max(self.lower);
         }
         (drag, self.half_width(drag, &weights))
     }
@@ -219,7 +258,8 @@ pub struct DragPass {
 }
 
 /// Fits each drone's drag in `scenario` (its other values fixed) from its judged frames of
-/// `flights` away from mocap events, then runs the twin with the fitted drags for the events.
+/// `flights` away from mocap events, then its thrust scale with the fitted drag; the events
+/// are those of the twin with the fitted drags.
 pub fn fit_drag(
     flights: &[RecordedFlight],
     scenario: &Scenario,
@@ -227,34 +267,76 @@ pub fn fit_drag(
 ) -> Result<DragPass, CalibrateError> {
     let failed =
         || CalibrateError::NotConverged("the twin's disturbance estimate could not be run".into());
+    let n = scenario.drones.len();
     let zero = with_drag(scenario, |_| 0.0);
     let probe = with_drag(scenario, |_| PROBE_DRAG_N_S_M);
-    let n = scenario.drones.len();
-    let mut linear: Vec<Linear> = (0..n).map(|_| Linear::default()).collect();
+    let mut drag: Vec<Linear> = (0..n).map(|_| Linear::default()).collect();
     for flight in flights {
         let at_zero = run(flight, &zero, params).ok_or_else(failed)?;
         let at_probe = run(flight, &probe, params).ok_or_else(failed)?;
         let forces = [&at_zero.forces, &at_probe.forces];
-        collect(flight, forces, &at_zero.mocap, params, &mut linear);
+        collect(
+            flight,
+            forces,
+            PROBE_DRAG_N_S_M,
+            &at_zero.mocap,
+            params,
+            &mut drag,
+        );
     }
-    let drones: Vec<DragFit> = (0..n)
-        .map(|d| drone_fit(d, &linear[d], scenario, params))
+    let drags: Vec<(FittedKnob, [f64; 2])> = (0..n)
+        .map(|d| drone_fit(d, &drag[d], scenario, params))
         .collect();
-    let fitted = with_drag(scenario, |d| drones[d].knob.value);
-    let events = flights
-        .iter()
-        .map(|flight| run(flight, &fitted, params).map(|r| r.events))
-        .collect::<Option<Vec<_>>>()
-        .ok_or_else(failed)?;
+    let fitted = with_drag(scenario, |d| drags[d].0.value);
+    let prior_scale = |d: usize| fitted.drone_model(d).plant.thrust_scale;
+    let stepped = with_scale(&fitted, |d| prior_scale(d) + PROBE_SCALE);
+    let mut scale: Vec<Linear> = (0..n)
+        .map(|d| Linear {
+            lower: Knob::OwnThrustScale(d).bounds(1.0).0 - prior_scale(d),
+            ..Linear::default()
+        })
+        .collect();
+    let mut events = Vec::with_capacity(flights.len());
+    for flight in flights {
+        let at_prior = run(flight, &fitted, params).ok_or_else(failed)?;
+        let at_step = run(flight, &stepped, params).ok_or_else(failed)?;
+        let along = [&at_prior.along_body_z, &at_step.along_body_z];
+        collect(
+            flight,
+            along,
+            PROBE_SCALE,
+            &at_prior.mocap,
+            params,
+            &mut scale,
+        );
+        events.push(at_prior.events);
+    }
+    let drones = drags
+        .into_iter()
+        .enumerate()
+        .map(|(d, (knob, [rms_before_n, rms_after_n]))| {
+            let (thrust_scale, [thrust_rms_before_n, thrust_rms_after_n]) =
+                scale_fit(d, &scale[d], &fitted, params);
+            DragFit {
+                knob,
+                rms_before_n,
+                rms_after_n,
+                thrust_scale,
+                thrust_rms_before_n,
+                thrust_rms_after_n,
+            }
+        })
+        .collect();
     Ok(DragPass { drones, events })
 }
 
-/// Adds `flight`'s usable frames to each drone's samples: judged, the window full, away from
-/// mocap events (an external force is left in: the Huber loss bounds it, and a drag the config
-/// gets wrong shows as one).
+/// Adds `flight`'s usable frames to each drone's samples of an estimate run at p and at
+/// p + `probe` (`f0`, `f1`): judged, the window full, away from mocap events (an external
+/// force is left in: the Huber loss bounds it, and a drag the config gets wrong shows as one).
 fn collect(
     flight: &RecordedFlight,
     [f0, f1]: [&Forces; 2],
+    probe: f64,
     mocap: &[Vec<(f64, f64)>],
     params: &TwinParams,
     linear: &mut [Linear],
@@ -268,7 +350,7 @@ fn collect(
             let near_event = mocap[d]
                 .iter()
                 .any(|&(a, b)| t >= a - EVENT_MARGIN_S && t <= b + EVENT_MARGIN_S);
-            let g = (f1[d][k] - f0[d][k]) / PROBE_DRAG_N_S_M;
+            let g = (f1[d][k] - f0[d][k]) / probe;
             let estimated = f0[d][k] != Vector3::zeros() || g != Vector3::zeros();
             let finite = f0[d][k].iter().chain(&g).all(|x| x.is_finite());
             if flight.judged[d][k] && !near_event && estimated && finite {
@@ -279,8 +361,54 @@ fn collect(
     }
 }
 
-/// Drone `d`'s drag from its samples, or its prior with why not.
-fn drone_fit(d: usize, samples: &Linear, scenario: &Scenario, params: &TwinParams) -> DragFit {
+/// Drone `d`'s thrust scale from its samples (p = s − s₀), and the RMS of the estimate's part
+/// along body z at the prior and at the value written, N.
+fn scale_fit(
+    d: usize,
+    samples: &Linear,
+    scenario: &Scenario,
+    params: &TwinParams,
+) -> (FittedKnob, [f64; 2]) {
+    let knob = Knob::OwnThrustScale(d);
+    let prior = knob.value(scenario, params);
+    let (step, ci95) = samples.fit(0.0);
+    let fitted = prior + step;
+    let note = match ci95 {
+        _ if samples.f0.is_empty() => {
+            Some("not identifiable from these flights: no judged frame".to_owned())
+        }
+        Some(ci) if ci <= MAX_SCALE_CI => (step.abs() <= ci.max(MIN_SCALE_CHANGE)).then(|| {
+            format!(
+                "kept at the prior {prior}: the fit, {fitted:.4} ± {ci:.4}, is within its \
+                 interval or {:.0} % of it",
+                MIN_SCALE_CHANGE * 100.0
+            )
+        }),
+        _ => Some(format!(
+            "not identifiable from these flights (±{}): kept at the prior",
+            ci95.map_or("∞".into(), |ci| format!("{ci:.3}"))
+        )),
+    };
+    let value = if note.is_none() { fitted } else { prior };
+    let rms = [samples.rms(0.0), samples.rms(value - prior)];
+    let knob = FittedKnob {
+        knob,
+        prior,
+        value,
+        ci95: ci95.filter(|_| note.is_none()),
+        note,
+    };
+    (knob, rms)
+}
+
+/// Drone `d`'s drag from its samples, or its prior with why not, and the RMS of the estimate
+/// at the prior and at the value written, N.
+fn drone_fit(
+    d: usize,
+    samples: &Linear,
+    scenario: &Scenario,
+    params: &TwinParams,
+) -> (FittedKnob, [f64; 2]) {
     let knob = Knob::OwnLinearDrag(d);
     let prior = knob.value(scenario, params);
     let speed = samples.speed_p95_m_s();
@@ -302,17 +430,15 @@ fn drone_fit(d: usize, samples: &Linear, scenario: &Scenario, params: &TwinParam
         }
     };
     let value = if note.is_none() { drag } else { prior };
-    DragFit {
-        knob: FittedKnob {
-            knob,
-            prior,
-            value,
-            ci95: ci95.filter(|_| note.is_none()),
-            note,
-        },
-        rms_before_n: samples.rms(prior),
-        rms_after_n: samples.rms(value),
-    }
+    let rms = [samples.rms(prior), samples.rms(value)];
+    let knob = FittedKnob {
+        knob,
+        prior,
+        value,
+        ci95: ci95.filter(|_| note.is_none()),
+        note,
+    };
+    (knob, rms)
 }
 
 /// `flights` with each drone's left-out intervals replaced by `events` (one per flight).

@@ -113,7 +113,7 @@ pub(super) fn disturbance_update(
         *thrust = command_n;
     }
     let body_z = pose.world_from_body * Vector3::z();
-    let a_model = body_z * (*thrust / mass_kg)
+    let a_model = body_z * (*thrust * own.plant.thrust_scale / mass_kg)
         - Vector3::new(0.0, 0.0, vehicle.gravity_m_s2)
         - v * (own.plant.linear_drag_n_s_m / mass_kg);
     // The same first-order lag as the velocity estimator, so both sides carry it.
