@@ -233,5 +233,24 @@ mod tests {
             "{err}"
         );
         assert!(parse("[drone.uav2.vehicle]\nmas_kg = 1.0\n").is_err());
+        let err = parse("[drone.uav2.vehicle]\nthrust_scale = 0.1\n").unwrap_err();
+        assert!(
+            err.to_string().contains("drone.uav2.vehicle.thrust_scale"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn a_thrust_scale_is_the_fleets_unless_a_drone_has_its_own() {
+        let own = format!("{BASE}[drone.uav2.vehicle]\nthrust_scale = 0.9\n");
+        let mut config = ScenarioConfig::from_toml_without(&own, &["twin"]).unwrap();
+        assert!((config.clone().validate().unwrap().plant.thrust_scale - 1.0).abs() < 1e-12);
+        config.vehicle.thrust_scale = Some(0.98);
+        let s = config.clone().validate().unwrap();
+        assert!((s.drone_model(0).plant.thrust_scale - 0.98).abs() < 1e-12);
+        assert!((s.drone_model(1).plant.thrust_scale - 0.9).abs() < 1e-12);
+        config.vehicle.thrust_scale = Some(f64::NAN);
+        let err = config.validate().unwrap_err().to_string();
+        assert!(err.contains("vehicle.thrust_scale"), "{err}");
     }
 }

@@ -10,7 +10,7 @@ use crate::reference::{
     PhaseProfile, PiecewisePolynomial, PolynomialPiece, Reference, Segment, SpeedProfile, Stop,
     TableSample,
 };
-use crate::scenario::{ReferenceConfig, required, vec2};
+use crate::scenario::{ReferenceConfig, ReferenceKind, required, vec2};
 
 /// When the reference's time 0 is, in flight time (`reference.start`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -94,18 +94,18 @@ pub fn resolve(config: &ReferenceConfig, prefix: &str) -> Result<Reference, Mode
 
 fn resolve_kind(c: &ReferenceConfig, prefix: &str) -> Result<Reference, ModelError> {
     let key = |name: &str| format!("{prefix}.{name}");
-    let ctx = format!("for {prefix}.kind = {:?}", c.kind);
-    if c.noise_m.is_some() && c.kind != "table" {
+    let ctx = format!("for {prefix}.kind = \"{}\"", c.kind.name());
+    if c.noise_m.is_some() && c.kind != ReferenceKind::Table {
         return Err(ModelError::Invalid {
             key: key("noise_m"),
-            reason: format!("only for kind = \"table\", not {:?}", c.kind),
+            reason: format!("only for kind = \"table\", not \"{}\"", c.kind.name()),
         });
     }
-    match c.kind.as_str() {
-        "fixed" => Ok(Reference::Fixed {
+    match c.kind {
+        ReferenceKind::Fixed => Ok(Reference::Fixed {
             point_m: vec2(&key("point_m"), required(&key("point_m"), c.point_m, &ctx)?)?,
         }),
-        "circle" => {
+        ReferenceKind::Circle => {
             let radius_m = bounds::REFERENCE_SIZE_M.check(
                 &key("radius_m"),
                 required(&key("radius_m"), c.radius_m, &ctx)?,
@@ -123,7 +123,7 @@ fn resolve_kind(c: &ReferenceConfig, prefix: &str) -> Result<Reference, ModelErr
                 phase: phase_profile(c, prefix, speed / radius_m)?,
             })
         }
-        "lemniscate" => {
+        ReferenceKind::Lemniscate => {
             let period_s = bounds::REFERENCE_DURATION_S.check(
                 &key("period_s"),
                 required(&key("period_s"), c.period_s, &ctx)?,
@@ -138,16 +138,9 @@ fn resolve_kind(c: &ReferenceConfig, prefix: &str) -> Result<Reference, ModelErr
                 phase: phase_profile(c, prefix, std::f64::consts::TAU / period_s)?,
             })
         }
-        "waypoints" => waypoints(c, prefix, &ctx),
-        "table" | "polynomial" => file_reference(c, prefix, &ctx),
-        "segments" => segments(c, prefix, &ctx),
-        other => Err(ModelError::Invalid {
-            key: key("kind"),
-            reason: format!(
-                "unknown kind {other:?} (fixed, circle, lemniscate, waypoints, table, polynomial, \
-                 segments)"
-            ),
-        }),
+        ReferenceKind::Waypoints => waypoints(c, prefix, &ctx),
+        ReferenceKind::Table | ReferenceKind::Polynomial => file_reference(c, prefix, &ctx),
+        ReferenceKind::Segments => segments(c, prefix, &ctx),
     }
 }
 
@@ -257,14 +250,14 @@ fn file_reference(c: &ReferenceConfig, prefix: &str, ctx: &str) -> Result<Refere
         key: key("file"),
         reason: format!("{file}: {error}"),
     };
-    let polynomial = match (c.kind.as_str(), &c.loaded) {
+    let polynomial = match (c.kind, &c.loaded) {
         (_, None) => {
             return Err(ModelError::Invalid {
                 key: key("file"),
                 reason: format!("{file}: not loaded (trajectory files are read by the CLI)"),
             });
         }
-        ("table", Some(TrajectoryData::Table(samples))) => {
+        (ReferenceKind::Table, Some(TrajectoryData::Table(samples))) => {
             let shifted: Vec<TableSample> = samples
                 .iter()
                 .map(|s| TableSample {
@@ -282,7 +275,7 @@ fn file_reference(c: &ReferenceConfig, prefix: &str, ctx: &str) -> Result<Refere
                 }
             }
         }
-        ("polynomial", Some(TrajectoryData::Polynomial(pieces))) => {
+        (ReferenceKind::Polynomial, Some(TrajectoryData::Polynomial(pieces))) => {
             let shifted = pieces
                 .iter()
                 .map(|p| {
@@ -297,7 +290,7 @@ fn file_reference(c: &ReferenceConfig, prefix: &str, ctx: &str) -> Result<Refere
         (kind, Some(_)) => {
             return Err(ModelError::Invalid {
                 key: key("file"),
-                reason: format!("{file}: loaded as another kind than {kind:?}"),
+                reason: format!("{file}: loaded as another kind than \"{}\"", kind.name()),
             });
         }
     };
@@ -317,7 +310,7 @@ fn segments(c: &ReferenceConfig, prefix: &str, ctx: &str) -> Result<Reference, M
     let mut start_s = 0.0;
     for (k, segment) in list.iter().enumerate() {
         let seg_prefix = format!("{prefix}.segments[{k}]");
-        if segment.kind == "segments" || segment.start.is_some() {
+        if segment.kind == ReferenceKind::Segments || segment.start.is_some() {
             return Err(ModelError::Invalid {
                 key: seg_prefix,
                 reason: "a segment is one trajectory (no segments or start of its own)".into(),
@@ -404,6 +397,19 @@ mod tests {
 
     fn config(text: &str) -> ReferenceConfig {
         toml::from_str(text).unwrap()
+    }
+
+    #[test]
+    fn an_unknown_kind_is_refused_naming_it_and_the_kinds() {
+        let e = toml::from_str::<ReferenceConfig>("kind = \"spiral\"\nradius_m = 1.0\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("spiral") && e.contains("lemniscate"), "{e}");
+        assert_eq!(
+            config("kind = \"waypoints\"\n").kind,
+            ReferenceKind::Waypoints
+        );
+        assert_eq!(ReferenceKind::Polynomial.name(), "polynomial");
     }
 
     #[test]

@@ -247,12 +247,49 @@ impl Default for VehicleConfig {
     }
 }
 
+/// `reference.kind`: which trajectory (`fixed`, `circle`, `lemniscate`, `waypoints`, `table`,
+/// `polynomial` or `segments`); an unknown name is refused where the file is read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ReferenceKind {
+    /// A fixed point (`point_m`).
+    #[default]
+    Fixed,
+    /// A circle (`centre_m`, `radius_m`, `speed_m_s`, ramps).
+    Circle,
+    /// A figure-eight (`half_length_m`, `half_width_m`, `period_s`, ramps).
+    Lemniscate,
+    /// Straight legs through `points_m` at `times_s`.
+    Waypoints,
+    /// A sampled table from `file`.
+    Table,
+    /// Crazyswarm / uav_trajectories polynomial pieces from `file`.
+    Polynomial,
+    /// Trajectories one after the other (`segments`).
+    Segments,
+}
+
+impl ReferenceKind {
+    /// Its name in the file.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Fixed => "fixed",
+            Self::Circle => "circle",
+            Self::Lemniscate => "lemniscate",
+            Self::Waypoints => "waypoints",
+            Self::Table => "table",
+            Self::Polynomial => "polynomial",
+            Self::Segments => "segments",
+        }
+    }
+}
+
 /// The reference formation trajectory (resolved by [`crate::reference_config`]).
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ReferenceConfig {
-    /// `fixed`, `circle`, `lemniscate`, `waypoints`, `table`, `polynomial` or `segments`.
-    pub kind: String,
+    /// Which trajectory; the keys below apply to the kinds they name.
+    pub kind: ReferenceKind,
     /// `fixed`: the point, m.
     pub point_m: Option<[f64; 2]>,
     /// `circle`, `lemniscate`: centre, m.

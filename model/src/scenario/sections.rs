@@ -177,7 +177,7 @@ impl ReferenceConfig {
     /// A reference fixed at `point_m` (x, y), every other key unset.
     pub fn fixed(point_m: [f64; 2]) -> Self {
         Self {
-            kind: "fixed".to_owned(),
+            kind: ReferenceKind::Fixed,
             point_m: Some(point_m),
             ..Self::default()
         }

@@ -393,8 +393,9 @@ impl Calibration {
         text += &self.own_vehicle_toml();
         text += &format!("\n[twin]\nlatency_s = {}\n", self.params.latency_s);
         if self.threshold.lowered() {
+            // Advised in hundredths of a degree (`threshold::advise`).
             text += &format!(
-                "threshold_deg = {}\n",
+                "threshold_deg = {:.2}\n",
                 self.threshold.value_rad.to_degrees()
             );
         }

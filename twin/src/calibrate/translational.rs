@@ -103,6 +103,18 @@ fn run(flight: &RecordedFlight, scenario: &Scenario, params: &TwinParams) -> Opt
     complete.then_some(sink)
 }
 
+impl Run {
+    /// The estimates across body z (what the disturbance detector judges).
+    fn lateral(&self) -> &Forces {
+        &self.forces
+    }
+
+    /// Their part along body z.
+    fn along_body_z(&self) -> &Forces {
+        &self.along_body_z
+    }
+}
+
 impl TwinSink for Run {
     fn setup(&mut self, _: &TwinSetup) -> crate::error::Result<()> {
         Ok(())
@@ -265,25 +277,18 @@ pub fn fit_drag(
     scenario: &Scenario,
     params: &TwinParams,
 ) -> Result<DragPass, CalibrateError> {
-    let failed =
-        || CalibrateError::NotConverged("the twin's disturbance estimate could not be run".into());
     let n = scenario.drones.len();
     let zero = with_drag(scenario, |_| 0.0);
     let probe = with_drag(scenario, |_| PROBE_DRAG_N_S_M);
     let mut drag: Vec<Linear> = (0..n).map(|_| Linear::default()).collect();
-    for flight in flights {
-        let at_zero = run(flight, &zero, params).ok_or_else(failed)?;
-        let at_probe = run(flight, &probe, params).ok_or_else(failed)?;
-        let forces = [&at_zero.forces, &at_probe.forces];
-        collect(
-            flight,
-            forces,
-            PROBE_DRAG_N_S_M,
-            &at_zero.mocap,
-            params,
-            &mut drag,
-        );
-    }
+    sample(
+        flights,
+        [&zero, &probe],
+        PROBE_DRAG_N_S_M,
+        params,
+        Run::lateral,
+        &mut drag,
+    )?;
     let drags: Vec<(FittedKnob, [f64; 2])> = (0..n)
         .map(|d| drone_fit(d, &drag[d], scenario, params))
         .collect();
@@ -296,21 +301,16 @@ pub fn fit_drag(
             ..Linear::default()
         })
         .collect();
-    let mut events = Vec::with_capacity(flights.len());
-    for flight in flights {
-        let at_prior = run(flight, &fitted, params).ok_or_else(failed)?;
-        let at_step = run(flight, &stepped, params).ok_or_else(failed)?;
-        let along = [&at_prior.along_body_z, &at_step.along_body_z];
-        collect(
-            flight,
-            along,
-            PROBE_SCALE,
-            &at_prior.mocap,
-            params,
-            &mut scale,
-        );
-        events.push(at_prior.events);
-    }
+    let along = Run::along_body_z;
+    let at_prior = sample(
+        flights,
+        [&fitted, &stepped],
+        PROBE_SCALE,
+        params,
+        along,
+        &mut scale,
+    )?;
+    let events = at_prior.into_iter().map(|r| r.events).collect();
     let drones = drags
         .into_iter()
         .enumerate()
@@ -328,6 +328,30 @@ pub fn fit_drag(
         })
         .collect();
     Ok(DragPass { drones, events })
+}
+
+/// Runs the twin over `flights` with `base` and with `stepped` (one parameter `probe` higher
+/// in every drone) and adds `part` of both runs' estimates to each drone's samples; returns the
+/// runs with `base`.
+fn sample(
+    flights: &[RecordedFlight],
+    [base, stepped]: [&Scenario; 2],
+    probe: f64,
+    params: &TwinParams,
+    part: fn(&Run) -> &Forces,
+    linear: &mut [Linear],
+) -> Result<Vec<Run>, CalibrateError> {
+    let failed =
+        || CalibrateError::NotConverged("the twin's disturbance estimate could not be run".into());
+    let mut runs = Vec::with_capacity(flights.len());
+    for flight in flights {
+        let at_base = run(flight, base, params).ok_or_else(failed)?;
+        let at_step = run(flight, stepped, params).ok_or_else(failed)?;
+        let estimates = [part(&at_base), part(&at_step)];
+        collect(flight, estimates, probe, &at_base.mocap, params, linear);
+        runs.push(at_base);
+    }
+    Ok(runs)
 }
 
 /// Adds `flight`'s usable frames to each drone's samples of an estimate run at p and at

@@ -8,7 +8,7 @@ pub mod table;
 use std::path::{Path, PathBuf};
 
 use quadtwin_model::reference_config::{TrajectoryData, files_mut};
-use quadtwin_model::scenario::ScenarioConfig;
+use quadtwin_model::scenario::{ReferenceKind, ScenarioConfig};
 use thiserror::Error;
 
 /// Why a trajectory file could not be used.
@@ -102,17 +102,17 @@ pub fn load_into(config: &mut ScenarioConfig, base_dir: &Path) -> Result<(), Tra
                 error,
             })
         };
-        let data = match reference.kind.as_str() {
-            "table" => TrajectoryData::Table(
+        let data = match reference.kind {
+            ReferenceKind::Table => TrajectoryData::Table(
                 table::parse(&read(&path)?).map_err(|e| e.into_file_error(&path))?,
             ),
-            "polynomial" => TrajectoryData::Polynomial(
+            ReferenceKind::Polynomial => TrajectoryData::Polynomial(
                 crazyswarm::parse(&read(&path)?).map_err(|e| e.into_file_error(&path))?,
             ),
             other => {
                 return Err(TrajectoryFileError::NotAFileKind {
                     key,
-                    kind: other.to_owned(),
+                    kind: other.name().to_owned(),
                 });
             }
         };
