@@ -216,6 +216,10 @@ fn check_fleet(fleet: &Fleet, dir: &Path) -> Vec<String> {
     wrong.extend(check_own_gains(fleet, &report));
     wrong.extend(check_drag(fleet, &report));
     wrong.extend(check_thrust_scale(fleet, &report));
+    wrong.extend(check_payload_line(
+        fleet,
+        &String::from_utf8_lossy(&out.stdout),
+    ));
     let chosen = report["feed_forward"].as_str().unwrap();
     if !chosen.starts_with(fleet.feed_forward) {
         wrong.push(format!("{}: feed-forward {chosen}", fleet.name));
@@ -374,6 +378,27 @@ fn check_thrust_scale(fleet: &Fleet, report: &Value) -> Vec<String> {
             wrong.push(format!(
                 "{}: {name}'s thrust scale {p} (true {truth:?}); along body z {before:.4} → \
                  {after:.4} N",
+                fleet.name
+            ));
+        }
+    }
+    wrong
+}
+
+/// The terminal summary reads each thrust scale as the payload that gives it, within 5 g
+/// (m (1/s − 1) at the config's 0.42 kg).
+fn check_payload_line(fleet: &Fleet, summary: &str) -> Vec<String> {
+    let mut wrong = Vec::new();
+    for &(drone, scale) in fleet.thrust_scale {
+        let grams = 420.0 * (1.0 / scale - 1.0);
+        let prefix = format!("{drone}: as if it carried ");
+        let said = summary
+            .lines()
+            .find_map(|l| l.split_once(&prefix))
+            .and_then(|(_, rest)| rest.split(' ').next()?.parse::<f64>().ok());
+        if !said.is_some_and(|g| (g - grams).abs() <= 5.0) {
+            wrong.push(format!(
+                "{}: {drone}'s payload {said:?} g (true {grams:.0}): {summary}",
                 fleet.name
             ));
         }

@@ -281,6 +281,9 @@ impl Calibration {
                 (Some(note), _) => note.clone(),
             };
             out += &format!("{:<38} {:<12.5} {}\n", self.label(k.knob), k.prior, fitted);
+            if let (Knob::OwnThrustScale(d), None) = (k.knob, &k.note) {
+                out += &self.payload_line(d, k.value);
+            }
         }
         for option in [DiscreteOption::FeedForward, DiscreteOption::Derivatives] {
             out += &format!("{}: {}\n", option.label(), option.name(&self.scenario));
@@ -404,6 +407,18 @@ impl Calibration {
 }
 
 impl Calibration {
+    /// A thrust scale read as the payload that would give it: s = m/(m + Δm).
+    fn payload_line(&self, d: usize, scale: f64) -> String {
+        let mass_kg = self.scenario.drone_model(d).vehicle.mass_kg;
+        let payload_g = mass_kg * (1.0 / scale - 1.0) * 1000.0;
+        format!(
+            "  = {}: as if it carried {payload_g:.0} g its firmware's {mass_kg} kg leaves out \
+             (or its rotors gave {:.1} % of the thrust commanded)\n",
+            self.drones[d].name,
+            scale * 100.0
+        )
+    }
+
     /// What drone `d` has of its own: gains, a motor lag or both.
     fn own_loop_kind(&self, d: usize) -> &'static str {
         let own = &self.scenario.drones[d].overrides;
