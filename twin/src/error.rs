@@ -159,6 +159,7 @@ macro_rules! rerun_errors {
 rerun_errors!(
     rerun::RecordingStreamError,
     rerun::SerializationError,
+    rerun::log::ChunkError,
     rerun::sink::FileSinkError,
     rerun::SpawnError,
     quadtwin_blueprints::BlueprintError,

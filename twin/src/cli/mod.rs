@@ -97,6 +97,10 @@ pub(crate) struct RerunArgs {
     /// Save the Rerun recording to this .rrd file.
     #[arg(long)]
     save: Option<PathBuf>,
+    /// How --save compresses the file's chunks: lz4 (Rerun's own), or off (a larger file,
+    /// written with a third of the encoding work).
+    #[arg(long, value_enum, default_value_t = SaveCompressionArg::Lz4, requires = "save")]
+    save_compression: SaveCompressionArg,
     /// Spawn a local Rerun viewer (the `rerun` binary from `pip install rerun-sdk==0.36.3`).
     #[arg(long)]
     spawn: bool,
@@ -116,6 +120,15 @@ pub(crate) struct RerunArgs {
     web_bind: IpAddr,
 }
 
+/// `--save-compression`'s values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub(crate) enum SaveCompressionArg {
+    /// LZ4 (Rerun's own file sink's).
+    Lz4,
+    /// Uncompressed.
+    Off,
+}
+
 impl RerunArgs {
     /// The Rerun outputs asked for.
     pub(crate) fn sinks(&self) -> Result<quadtwin_twin::rerun_sink::RerunSinks, TwinError> {
@@ -129,6 +142,10 @@ impl RerunArgs {
         };
         Ok(quadtwin_twin::rerun_sink::RerunSinks {
             save: self.save.clone(),
+            save_compression: match self.save_compression {
+                SaveCompressionArg::Lz4 => quadtwin_twin::rerun_sink::SaveCompression::Lz4,
+                SaveCompressionArg::Off => quadtwin_twin::rerun_sink::SaveCompression::Off,
+            },
             spawn: self.spawn,
             connect: self.connect.clone(),
             serve_web,

@@ -79,7 +79,7 @@ fn replay_command(
     let mut rerun_sink = rerun_sink(&name, &rerun_sinks)?;
     print_web_url(&rerun_sinks)?;
     let mut html_sink = report_args.html.as_ref().map(|_| HtmlSink::new());
-    let rerun = rerun_sink.as_mut().map(|s| s as &mut dyn TwinSink);
+    let rerun = rerun_sink.as_deref_mut().map(|s| s as &mut dyn TwinSink);
     let mut fanout = fan_out(&mut report_sink, rerun, html_sink.as_mut());
     let stats = replay::replay(&source, &config, &mut fanout, replay_options)?;
     drop(fanout);
@@ -116,13 +116,26 @@ fn recording_name(flight: &std::path::Path) -> String {
         .map_or_else(|| "flight".to_owned(), |s| s.to_string_lossy().into_owned())
 }
 
-/// The Rerun sink for the requested outputs, if any; `name` names the recording.
+/// The Rerun sink for the requested outputs, if any; `name` names the recording. With a file
+/// as the only output, the sink runs on a thread of its own (`OffloadedSink::spawn_lossless`:
+/// every frame reaches it, in order), so that building Rerun's chunks overlaps the twin; a
+/// viewer's sink stays here (`--serve-web` keeps serving after the replay).
 fn rerun_sink(
     name: &str,
     sinks: &quadtwin_twin::rerun_sink::RerunSinks,
-) -> Result<Option<quadtwin_twin::rerun_sink::RerunSink>, quadtwin_twin::TwinError> {
+) -> Result<Option<Box<dyn TwinSink>>, quadtwin_twin::TwinError> {
+    use quadtwin_twin::rerun_sink::RerunSink;
     if sinks.is_empty() {
         return Ok(None);
     }
-    quadtwin_twin::rerun_sink::RerunSink::new(sinks, name).map(Some)
+    if !sinks.live() {
+        let (sinks, name) = (sinks.clone(), name.to_owned());
+        let make = move || -> Result<Box<dyn TwinSink + Send>, quadtwin_twin::TwinError> {
+            Ok(Box::new(RerunSink::new(&sinks, &name)?))
+        };
+        let offloaded =
+            quadtwin_twin::live::offload::OffloadedSink::spawn_lossless("rerun-sink", make)?;
+        return Ok(Some(Box::new(offloaded)));
+    }
+    Ok(Some(Box::new(RerunSink::new(sinks, name)?)))
 }

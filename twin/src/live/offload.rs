@@ -25,6 +25,16 @@ use crate::error::Context as _;
 /// Messages the channel holds before the twin waits for the sink thread.
 pub const CAPACITY: usize = 4096;
 
+/// Messages the channel of a [lossless](OffloadedSink::spawn_lossless) sink holds: a replay
+/// waits for the sink thread instead of skipping, so a short queue suffices, and its frames
+/// keep coming back for reuse.
+pub const LOSSLESS_CAPACITY: usize = 8;
+
+/// Frames a lossless sink hands over at once: one hand-over (and at most one wake-up of the
+/// other thread) per this many frames instead of per frame, which cost more system time than
+/// the sink's work saved on the twin's thread.
+pub const LOSSLESS_FRAME_BATCH: usize = 64;
+
 /// Frames the sink thread hands back for reuse: the twin refills a returned frame in place
 /// instead of allocating its Vecs anew, and no frame is freed on the other thread (glibc's
 /// cross-thread frees are slow).
@@ -33,6 +43,8 @@ const SPARE_FRAMES: usize = 64;
 enum Message {
     Setup(Box<TwinSetup>),
     Frame(Box<TwinFrame>),
+    /// A lossless sink's frames, in order.
+    Frames(Vec<Box<TwinFrame>>),
     Event(TwinEvent),
     Onboard(OnboardSample),
     Aligned(crate::align::AlignmentReport),
@@ -46,12 +58,32 @@ pub struct OffloadedSink {
     spare: Receiver<Box<TwinFrame>>,
     worker: Option<JoinHandle<crate::error::Result<()>>>,
     frames_skipped: u64,
+    /// Whether a frame waits for room in the channel (a replay) instead of being skipped.
+    lossless: bool,
+    /// A lossless sink's frames not handed over yet (sent before any other message).
+    pending: Vec<Box<TwinFrame>>,
 }
 
 impl OffloadedSink {
     /// Moves `inner` to a new thread named `name`.
     pub fn spawn(name: &str, inner: Box<dyn TwinSink + Send>) -> crate::error::Result<Self> {
-        Self::start(name, false, move || Ok(inner))
+        Self::start(name, false, (CAPACITY, SPARE_FRAMES), move || Ok(inner))
+    }
+
+    /// Starts a thread named `name` and builds the sink there with `make`; no frame is ever
+    /// skipped: the twin waits while [`LOSSLESS_CAPACITY`] messages are queued (a replay,
+    /// whose every frame must reach the file, with the sink's work beside the twin's on
+    /// another core). `make`'s error is returned here.
+    pub fn spawn_lossless<F>(name: &str, make: F) -> crate::error::Result<Self>
+    where
+        F: FnOnce() -> crate::error::Result<Box<dyn TwinSink + Send>> + Send + 'static,
+    {
+        // Every frame in flight can come back: the queue's batches, the one being handled and
+        // the one being filled.
+        let spares = (LOSSLESS_CAPACITY + 2) * LOSSLESS_FRAME_BATCH;
+        let mut sink = Self::start(name, false, (LOSSLESS_CAPACITY, spares), make)?;
+        sink.lossless = true;
+        Ok(sink)
     }
 
     /// Starts a thread named `name` at the lowest scheduling priority and builds the sink
@@ -60,15 +92,21 @@ impl OffloadedSink {
     where
         F: FnOnce() -> crate::error::Result<Box<dyn TwinSink + Send>> + Send + 'static,
     {
-        Self::start(name, true, make)
+        Self::start(name, true, (CAPACITY, SPARE_FRAMES), make)
     }
 
-    fn start<F>(name: &str, background: bool, make: F) -> crate::error::Result<Self>
+    /// `capacity` messages queued at most, `spares` frames handed back at most.
+    fn start<F>(
+        name: &str,
+        background: bool,
+        (capacity, spares): (usize, usize),
+        make: F,
+    ) -> crate::error::Result<Self>
     where
         F: FnOnce() -> crate::error::Result<Box<dyn TwinSink + Send>> + Send + 'static,
     {
-        let (tx, rx) = mpsc::sync_channel(CAPACITY);
-        let (spare_tx, spare) = mpsc::sync_channel(SPARE_FRAMES);
+        let (tx, rx) = mpsc::sync_channel(capacity);
+        let (spare_tx, spare) = mpsc::sync_channel(spares);
         let (built_tx, built) = mpsc::sync_channel::<crate::error::Result<()>>(1);
         let worker = std::thread::Builder::new()
             .name(name.to_owned())
@@ -100,6 +138,8 @@ impl OffloadedSink {
             spare,
             worker: Some(worker),
             frames_skipped: 0,
+            lossless: false,
+            pending: Vec::new(),
         })
     }
 
@@ -109,6 +149,20 @@ impl OffloadedSink {
     }
 
     fn send(&mut self, message: Message) -> crate::error::Result<()> {
+        self.send_pending()?;
+        self.send_now(message)
+    }
+
+    /// A lossless sink's pending frames, handed over.
+    fn send_pending(&mut self) -> crate::error::Result<()> {
+        if self.pending.is_empty() {
+            return Ok(());
+        }
+        let frames = std::mem::replace(&mut self.pending, Vec::with_capacity(LOSSLESS_FRAME_BATCH));
+        self.send_now(Message::Frames(frames))
+    }
+
+    fn send_now(&mut self, message: Message) -> crate::error::Result<()> {
         match self.tx.as_ref().map(|tx| tx.send(message)) {
             Some(Ok(())) => Ok(()),
             _ => Err(self.ended_early()),
@@ -147,6 +201,12 @@ fn work(
                 // Back to the twin; when it holds enough spares already, dropped here.
                 let _ = spare.try_send(frame);
             }
+            Message::Frames(frames) => {
+                for frame in frames {
+                    inner.frame(&frame)?;
+                    let _ = spare.try_send(frame);
+                }
+            }
             Message::Event(event) => inner.event(&event)?,
             Message::Onboard(sample) => inner.onboard(&sample)?,
             Message::Aligned(alignment) => inner.aligned(&alignment)?,
@@ -169,6 +229,13 @@ impl TwinSink for OffloadedSink {
             }
             Err(_) => Box::new(frame.clone()),
         };
+        if self.lossless {
+            self.pending.push(copy);
+            if self.pending.len() >= LOSSLESS_FRAME_BATCH {
+                self.send_pending()?;
+            }
+            return Ok(());
+        }
         match self.tx.as_ref().map(|tx| tx.try_send(Message::Frame(copy))) {
             Some(Ok(())) => Ok(()),
             Some(Err(TrySendError::Full(_))) => {
@@ -203,6 +270,7 @@ impl TwinSink for OffloadedSink {
         self.send(Message::Note(time_s, text.to_owned(), warning))
     }
     fn finish(&mut self) -> crate::error::Result<()> {
+        self.send_pending()?;
         self.join()
     }
 }

@@ -2,8 +2,11 @@
 //! scalar series they feed.
 
 use quadtwin_blueprints::paths;
+use rerun::external::arrow::array::Array as _;
+use rerun::log::{Chunk, ChunkComponents, ChunkId, RowId};
 use rerun::{
-    Color, LineStrips3D, Points3D, RecordingStream, Scalars, SeriesLines, TimeColumn, Transform3D,
+    Color, EntityPath, LineStrips3D, Points3D, RecordingStream, Scalars, SerializedComponentColumn,
+    SeriesLines, TimeColumn, Transform3D,
 };
 
 use super::style::{
@@ -336,7 +339,8 @@ impl Batch {
                 self.log_time_ns.iter().copied(),
             ),
         ];
-        rec.send_columns(
+        send_in_order(
+            rec,
             "world/reference",
             times.iter().cloned(),
             Points3D::update_fields()
@@ -373,7 +377,8 @@ impl Batch {
         )?;
 
         if !layout.edges.is_empty() {
-            rec.send_columns(
+            send_in_order(
+                rec,
                 "world/edges",
                 times.iter().cloned(),
                 LineStrips3D::update_fields()
@@ -402,7 +407,8 @@ impl DroneColumns {
         times: &[TimeColumn; 2],
         n: usize,
     ) -> crate::error::Result<()> {
-        rec.send_columns(
+        send_in_order(
+            rec,
             format!("world/drones/{name}"),
             times.iter().cloned(),
             Transform3D::update_fields()
@@ -410,7 +416,8 @@ impl DroneColumns {
                 .with_many_quaternion(self.quaternions.iter().copied())
                 .columns_of_unit_batches()?,
         )?;
-        rec.send_columns(
+        send_in_order(
+            rec,
             format!("world/desired/{name}"),
             times.iter().cloned(),
             Points3D::update_fields()
@@ -430,7 +437,8 @@ impl DroneColumns {
                 self.measured_log_ns.iter().copied(),
             ),
         ];
-        rec.send_columns(
+        send_in_order(
+            rec,
             paths::trail(name),
             measured_times.iter().cloned(),
             Points3D::update_fields()
@@ -460,10 +468,47 @@ pub(super) fn send_scalars(
     values: &[f64],
 ) -> crate::error::Result<()> {
     let per_row = values.len() / rows.max(1);
-    rec.send_columns(
+    send_in_order(
+        rec,
         path,
         times.iter().cloned(),
         Scalars::new(values.iter().copied()).columns(std::iter::repeat_n(per_row, rows))?,
     )?;
+    Ok(())
+}
+
+/// `rec.send_columns(path, times, columns)`, for rows already in time order (a batch's frames
+/// are): the chunk is the one `send_columns` builds (`Chunk::from_auto_row_ids`: sequential
+/// row ids after the chunk's id), without its stable sort of the rows by time, which leaves
+/// rows in order where they are but looks each timeline up in a map per comparison (~6 % of
+/// the twin's thread on W1). Rows out of order on a timeline go through `send_columns`.
+pub(super) fn send_in_order(
+    rec: &RecordingStream,
+    path: impl Into<EntityPath>,
+    times: impl IntoIterator<Item = TimeColumn>,
+    columns: impl IntoIterator<Item = SerializedComponentColumn>,
+) -> crate::error::Result<()> {
+    let times: Vec<TimeColumn> = times.into_iter().collect();
+    if !times.iter().all(TimeColumn::is_sorted) {
+        rec.send_columns(path, times, columns)?;
+        return Ok(());
+    }
+    let id = ChunkId::new();
+    let timelines = times
+        .into_iter()
+        .map(|column| (*column.timeline().name(), column))
+        .collect();
+    let components: ChunkComponents = columns
+        .into_iter()
+        .map(|column| (column.descriptor, column.list_array))
+        .collect();
+    let rows = components.list_arrays().next().map_or(0, |list| list.len());
+    let row_ids: Vec<RowId> =
+        std::iter::successors(Some(RowId::from_tuid((*id).next())), |row| Some(row.next()))
+            .take(rows)
+            .collect();
+    let chunk =
+        Chunk::from_native_row_ids(id, path.into(), Some(true), &row_ids, timelines, components)?;
+    rec.send_chunk(chunk);
     Ok(())
 }

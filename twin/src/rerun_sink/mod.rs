@@ -67,8 +67,9 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use quadtwin_blueprints::paths;
+use rerun::external::re_log_encoding::Compression;
 use rerun::external::re_uri::RedapUri;
-use rerun::sink::{FileSink, GrpcSink, LogSink};
+use rerun::sink::{GrpcSink, LogSink};
 use rerun::{RecordingStream, RecordingStreamBuilder, TextLog};
 
 use crate::engine::output::{OnboardSample, TwinEvent, TwinFrame, TwinSetup, TwinSink};
@@ -76,6 +77,7 @@ use crate::error::Context as _;
 
 mod batch;
 pub mod events;
+mod file;
 mod judging;
 mod style;
 pub mod web;
@@ -100,6 +102,8 @@ const FLUSH_TIMEOUT: Duration = Duration::from_secs(60);
 pub struct RerunSinks {
     /// `--save FILE.rrd`: write a recording file.
     pub save: Option<PathBuf>,
+    /// `--save-compression`: how the file's chunks are compressed.
+    pub save_compression: SaveCompression,
     /// `--spawn`: start a viewer (the `rerun` executable on PATH, from `pip install
     /// rerun-sdk==0.36.3`) or reuse the one already listening on Rerun's default port.
     pub spawn: bool,
@@ -109,14 +113,35 @@ pub struct RerunSinks {
     pub serve_web: Option<WebServe>,
 }
 
+/// How the chunks of a `--save` file are compressed.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum SaveCompression {
+    /// LZ4, as Rerun's own file sink writes them.
+    #[default]
+    Lz4,
+    /// Uncompressed: on a replay of W1 the file is ~1.45× larger, and the writer thread (the
+    /// replay's longest with LZ4) spends about a third of the instructions.
+    Off,
+}
+
+impl SaveCompression {
+    fn rerun(self) -> Compression {
+        match self {
+            Self::Lz4 => Compression::LZ4,
+            Self::Off => Compression::Off,
+        }
+    }
+}
+
 impl RerunSinks {
     /// Whether no output was asked for.
     pub fn is_empty(&self) -> bool {
         self.save.is_none() && !self.spawn && self.connect.is_none() && self.serve_web.is_none()
     }
 
-    /// Whether a viewer may watch while the flight is replayed.
-    fn live(&self) -> bool {
+    /// Whether a viewer may watch while the flight is replayed (else a file is the only
+    /// output).
+    pub fn live(&self) -> bool {
         self.spawn || self.connect.is_some() || self.serve_web.is_some()
     }
 }
@@ -132,9 +157,6 @@ pub struct RerunSink {
     limits: BatchLimits,
     /// The optional onboard series ([`crate::rerun_onboard`]).
     onboard: crate::rerun_onboard::OnboardSeries,
-    /// File only: wait for the writer every this many batches (see [`FILE_FLUSH_EVERY`]).
-    flush_every: Option<u32>,
-    batches_sent: u32,
     /// Whether a viewer may watch during the flight (then the layout is sent early and updated).
     live_viewer: bool,
     /// `--serve-web`: the servers, kept until the sink is dropped (after `finish` too).
@@ -144,13 +166,6 @@ pub struct RerunSink {
     /// The judging entries and not-judged bars ([`judging`]).
     judging: judging::JudgingLog,
 }
-
-/// When only a file is written, the replay waits for Rerun's writer thread every this many
-/// batches. The SDK queues up to 1024 chunks for the writer; when the machine is busy the twin
-/// outruns the writer's compression and the queue (tens of MB per batch of 4096 frames) would
-/// hold ~100 MB or more. Waiting every few batches keeps the memory bounded at a few batches
-/// while the twin and the writer still overlap in between.
-const FILE_FLUSH_EVERY: u32 = 4;
 
 /// When a batch of buffered frames is sent.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -191,7 +206,7 @@ impl RerunSink {
     fn open(sinks: &RerunSinks, recording_name: &str) -> crate::error::Result<Self> {
         let mut log_sinks: Vec<Box<dyn LogSink>> = Vec::new();
         if let Some(path) = &sinks.save {
-            let file = FileSink::new(path.clone())
+            let file = file::RrdFileSink::create(path, sinks.save_compression.rerun())
                 .with_context(|| format!("creating {}", path.display()))?;
             log_sinks.push(Box::new(file));
         }
@@ -221,11 +236,17 @@ impl RerunSink {
                     .to_owned(),
             ));
         }
-        let rec = RecordingStreamBuilder::new(quadtwin_blueprints::APPLICATION_ID)
-            .recording_name(recording_name)
+        let live = sinks.live();
+        let mut builder = RecordingStreamBuilder::new(quadtwin_blueprints::APPLICATION_ID)
+            .recording_name(recording_name);
+        if !live {
+            // A file only: the batcher's queues short, so that the file writer's back-pressure
+            // reaches the twin (see `file`).
+            builder = builder.batcher_config(file::batcher_config());
+        }
+        let rec = builder
             .set_sinks(log_sinks)
             .context("opening the Rerun recording stream")?;
-        let live = sinks.live();
         let mut sink = Self::from_stream(rec).with_batch_limits(if live {
             BatchLimits::LIVE
         } else {
@@ -233,9 +254,6 @@ impl RerunSink {
         });
         sink.live_viewer = live;
         sink.served = served;
-        if !live {
-            sink.flush_every = Some(FILE_FLUSH_EVERY);
-        }
         Ok(sink)
     }
 
@@ -250,8 +268,6 @@ impl RerunSink {
             batch: Batch::default(),
             limits: BatchLimits::default(),
             onboard: Default::default(),
-            flush_every: None,
-            batches_sent: 0,
             live_viewer: false,
             served: None,
             finished: None,
@@ -299,16 +315,6 @@ impl RerunSink {
         };
         self.batch.send(rec, layout)?;
         events.flush_bursts(rec, layout, Some(last_s))?;
-        let batches_sent = self.batches_sent + 1;
-        if self
-            .flush_every
-            .is_some_and(|every| batches_sent.is_multiple_of(every))
-        {
-            rec.flush_with_timeout(FLUSH_TIMEOUT)
-                .map_err(crate::TwinError::rerun)
-                .context("flushing the Rerun output")?;
-        }
-        self.batches_sent = batches_sent;
         self.batch.clear();
         Ok(())
     }
