@@ -10,11 +10,14 @@ and the peak RSS (VmHWM sampled from /proc).
 
 Usage: scripts/replay-w1.py [--reps N] [--mcap /tmp/W1.mcap] QUADTWIN_BINARY [MORE_BINARIES...]
 e.g.   cargo build --release -p quadtwin-twin && scripts/replay-w1.py target/release/quadtwin
+A binary may carry extra `--save` options after commas, measured as a binary of its own:
+       scripts/replay-w1.py BEFORE AFTER AFTER,--save-compression,off
 """
 
 import argparse
 import os
 import pathlib
+import shutil
 import statistics
 import subprocess
 import tempfile
@@ -56,14 +59,16 @@ def main():
     mcap = args.mcap
     if not os.path.exists(mcap):
         subprocess.run(
-            [args.binaries[0], "sim", str(ROOT / "data/scenarios/paper-circle.toml"), "--out", mcap,
+            [args.binaries[0].split(",")[0], "sim", str(ROOT / "data/scenarios/paper-circle.toml"), "--out", mcap,
              "--duration-s", "600", "--truth-every", "4"],
             check=True, stdout=subprocess.DEVNULL,
         )
     out = tempfile.mkdtemp()
     commands = {}
-    for k, binary in enumerate(args.binaries):
-        commands[f"[{k}] replay --save"] = [binary, "replay", mcap, "--save", f"{out}/{k}.rrd"]
+    for k, spec in enumerate(args.binaries):
+        binary, *save_options = spec.split(",")
+        commands[f"[{k}] replay --save"] = [
+            binary, "replay", mcap, "--save", f"{out}/{k}.rrd", *save_options]
         commands[f"[{k}] replay"] = [binary, "replay", mcap]
     commands["rerun mcap convert"] = [
         str(ROOT / ".venv/bin/rerun"), "mcap", "convert", mcap, "-o", f"{out}/convert.rrd"]
@@ -73,6 +78,7 @@ def main():
             results[name].append(run(cmd))
     for k, binary in enumerate(args.binaries):
         print(f"[{k}] = {binary}")
+    shutil.rmtree(out)  # the .rrd files (~1 GB for W1)
     for name, runs in results.items():
         walls = [r[0] for r in runs]
         median = statistics.median(walls)

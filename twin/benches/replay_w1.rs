@@ -1,7 +1,8 @@
 //! Workload W1: 4 drones × 240 Hz × 10 minutes, simulated here (not committed), replayed by
 //! `quadtwin replay --save W1.rrd`, against `rerun mcap convert` of the same file as the
-//! baseline measured in the same run. Reports the real-time factor, the ratio to the baseline
-//! and the peak RSS (sampled from /proc while the process runs).
+//! baseline measured in the same run, and once more with `--save-compression off`. Reports the
+//! real-time factor, the ratio to the baseline and the peak RSS (sampled from /proc while the
+//! process runs).
 //!
 //! `cargo bench -p quadtwin-twin --bench replay_w1` (needs the venv of
 //! `scripts/setup-test-tools.sh` for the `rerun` CLI; set QUADTWIN_W1_MINUTES to change the
@@ -86,6 +87,19 @@ fn main() {
         ])
         .stdout(std::process::Stdio::null());
     let (replay_wall, replay_rss) = measure(replay);
+    let uncompressed = dir.path().join("W1-uncompressed.rrd");
+    let mut replay_off = Command::new(env!("CARGO_BIN_EXE_quadtwin"));
+    replay_off
+        .args([
+            "replay",
+            flight.to_str().unwrap(),
+            "--save",
+            uncompressed.to_str().unwrap(),
+            "--save-compression",
+            "off",
+        ])
+        .stdout(std::process::Stdio::null());
+    let (off_wall, off_rss) = measure(replay_off);
 
     let rerun = [
         std::env::var_os("QUADTWIN_VENV").map(|v| Path::new(&v).join("bin/rerun")),
@@ -116,13 +130,20 @@ fn main() {
         replay_rss as f64 / 1024.0
     );
     println!(
+        "  --save-compression off: {:.3} s wall = {:.0}x real time, peak RSS {:.0} MB",
+        off_wall.as_secs_f64(),
+        flight_s / off_wall.as_secs_f64(),
+        off_rss as f64 / 1024.0
+    );
+    println!(
         "rerun mcap convert:     {:.3} s wall = {:.0}x real time, peak RSS {:.0} MB",
         convert_wall.as_secs_f64(),
         flight_s / convert_wall.as_secs_f64(),
         convert_rss as f64 / 1024.0
     );
     println!(
-        "replay / convert time ratio: {:.2} (goal ≤ 1)",
-        replay_wall.as_secs_f64() / convert_wall.as_secs_f64()
+        "replay / convert time ratio: {:.2}, uncompressed {:.2} (goal: ≤ 0.25, and ≥ 1000x real time)",
+        replay_wall.as_secs_f64() / convert_wall.as_secs_f64(),
+        off_wall.as_secs_f64() / convert_wall.as_secs_f64()
     );
 }

@@ -448,6 +448,61 @@ mod tests {
         assert_eq!(seen[seen.len() - 2], "event");
     }
 
+    #[test]
+    fn a_lossless_sink_gets_every_frame_and_event_in_order() {
+        /// Slow on every frame, so that the twin side outruns it and must wait.
+        struct Slow(Log);
+        impl TwinSink for Slow {
+            fn setup(&mut self, s: &TwinSetup) -> crate::error::Result<()> {
+                self.0.setup(s)
+            }
+            fn frame(&mut self, frame: &TwinFrame) -> crate::error::Result<()> {
+                std::thread::sleep(std::time::Duration::from_micros(20));
+                self.0.frame(frame)
+            }
+            fn event(&mut self, _: &TwinEvent) -> crate::error::Result<()> {
+                self.0.seen.lock().unwrap().push("event".into());
+                Ok(())
+            }
+            fn finish(&mut self) -> crate::error::Result<()> {
+                self.0.finish()
+            }
+        }
+        let seen = Arc::new(Mutex::new(Vec::new()));
+        let log = Log {
+            seen: Arc::clone(&seen),
+            fail_at: None,
+        };
+        let mut sink = OffloadedSink::spawn_lossless("test-sink", move || {
+            Ok(Box::new(Slow(log)) as Box<dyn TwinSink + Send>)
+        })
+        .unwrap();
+        sink.setup(&setup()).unwrap();
+        // Far more frames than the channel holds, an event after a batch's worth and one in the
+        // middle of a batch, and a last batch left partly filled for `finish`.
+        let frames = (LOSSLESS_CAPACITY + 4) * LOSSLESS_FRAME_BATCH + 7;
+        let events_after = [LOSSLESS_FRAME_BATCH - 1, 100, frames - 3];
+        let event = TwinEvent::Disturbance {
+            drone: 0,
+            start_s: 0.0,
+            end_s: 1.0,
+            peak_force_n: nalgebra::Vector3::zeros(),
+        };
+        let mut expected = vec!["setup".to_owned()];
+        for k in 0..frames {
+            sink.frame(&frame(k as f64)).unwrap();
+            expected.push(format!("frame {k}"));
+            if events_after.contains(&k) {
+                sink.event(&event).unwrap();
+                expected.push("event".to_owned());
+            }
+        }
+        sink.finish().unwrap();
+        expected.push("finish".to_owned());
+        assert_eq!(sink.frames_skipped(), 0);
+        assert_eq!(*seen.lock().unwrap(), expected);
+    }
+
     /// This thread's nice value (Linux), from /proc.
     #[cfg(target_os = "linux")]
     fn nice() -> i64 {

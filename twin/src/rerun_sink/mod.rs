@@ -14,7 +14,11 @@
 //! (512 frames or 1 s of flight time) when a viewer watches (`--spawn`, `--connect`,
 //! `--serve-web`), after
 //! [`BatchLimits::FILE`] (4096 frames or 20 s) when only a file is written: Rerun's cost is
-//! mostly per chunk, and larger chunks make a 2.5× faster and 13 % smaller file.
+//! mostly per chunk, and larger chunks make a 2.5× faster and 13 % smaller file. A batch's rows
+//! are in time order, so its chunks are built without Rerun's re-sort (`batch::send_in_order`).
+//! The `.rrd` file is written by Rerun's encoder on a writer thread of ours behind a short
+//! queue ([`file`]), whose back-pressure bounds the memory; `--save-compression off`
+//! ([`SaveCompression`]) leaves its chunks uncompressed.
 //!
 //! Application id `quadtwin` ([`quadtwin_blueprints::APPLICATION_ID`]); the recording is named
 //! after the flight. Two timelines: `flight_time` (duration, seconds from the first message)
