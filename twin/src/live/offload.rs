@@ -43,7 +43,8 @@ const SPARE_FRAMES: usize = 64;
 enum Message {
     Setup(Box<TwinSetup>),
     Frame(Box<TwinFrame>),
-    /// A lossless sink's frames, in order.
+    /// A lossless sink's frames, in order (boxed: each goes back on its own as a spare).
+    #[allow(clippy::vec_box)]
     Frames(Vec<Box<TwinFrame>>),
     Event(TwinEvent),
     Onboard(OnboardSample),
@@ -61,6 +62,7 @@ pub struct OffloadedSink {
     /// Whether a frame waits for room in the channel (a replay) instead of being skipped.
     lossless: bool,
     /// A lossless sink's frames not handed over yet (sent before any other message).
+    #[allow(clippy::vec_box)] // boxed: each frame goes back on its own as a spare
     pending: Vec<Box<TwinFrame>>,
 }
 
