@@ -47,6 +47,19 @@ fn measure(mut cmd: Command) -> (Duration, u64) {
     }
 }
 
+/// `quadtwin replay FLIGHT --save RRD OPTIONS…`, its output discarded.
+fn replay_save(flight: &Path, rrd: &Path, options: &[&str]) -> Command {
+    let mut replay = Command::new(env!("CARGO_BIN_EXE_quadtwin"));
+    replay
+        .arg("replay")
+        .arg(flight)
+        .arg("--save")
+        .arg(rrd)
+        .args(options)
+        .stdout(std::process::Stdio::null());
+    replay
+}
+
 fn main() {
     let minutes: f64 = std::env::var("QUADTWIN_W1_MINUTES")
         .ok()
@@ -76,30 +89,12 @@ fn main() {
         started.elapsed().as_secs_f64()
     );
 
-    let rrd = dir.path().join("W1.rrd");
-    let mut replay = Command::new(env!("CARGO_BIN_EXE_quadtwin"));
-    replay
-        .args([
-            "replay",
-            flight.to_str().unwrap(),
-            "--save",
-            rrd.to_str().unwrap(),
-        ])
-        .stdout(std::process::Stdio::null());
-    let (replay_wall, replay_rss) = measure(replay);
-    let uncompressed = dir.path().join("W1-uncompressed.rrd");
-    let mut replay_off = Command::new(env!("CARGO_BIN_EXE_quadtwin"));
-    replay_off
-        .args([
-            "replay",
-            flight.to_str().unwrap(),
-            "--save",
-            uncompressed.to_str().unwrap(),
-            "--save-compression",
-            "off",
-        ])
-        .stdout(std::process::Stdio::null());
-    let (off_wall, off_rss) = measure(replay_off);
+    let (replay_wall, replay_rss) = measure(replay_save(&flight, &dir.path().join("W1.rrd"), &[]));
+    let (off_wall, off_rss) = measure(replay_save(
+        &flight,
+        &dir.path().join("W1-uncompressed.rrd"),
+        &["--save-compression", "off"],
+    ));
 
     let rerun = [
         std::env::var_os("QUADTWIN_VENV").map(|v| Path::new(&v).join("bin/rerun")),
