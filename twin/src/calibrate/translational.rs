@@ -408,20 +408,10 @@ fn scale_fit(
                 MIN_SCALE_CHANGE * 100.0
             )
         }),
-        _ => Some(format!(
-            "not identifiable from these flights (±{}): kept at the prior",
-            ci95.map_or("∞".into(), |ci| format!("{ci:.3}"))
-        )),
+        _ => Some(too_wide(ci95)),
     };
-    let value = if note.is_none() { fitted } else { prior };
-    let rms = [samples.rms(0.0), samples.rms(value - prior)];
-    let knob = FittedKnob {
-        knob,
-        prior,
-        value,
-        ci95: ci95.filter(|_| note.is_none()),
-        note,
-    };
+    let knob = judged(knob, prior, fitted, ci95, note);
+    let rms = [samples.rms(0.0), samples.rms(knob.value - prior)];
     (knob, rms)
 }
 
@@ -447,22 +437,39 @@ fn drone_fit(
     } else {
         match ci95 {
             Some(ci) if ci <= MAX_ABSOLUTE_CI_N_S_M.max(MAX_RELATIVE_CI * drag) => None,
-            _ => Some(format!(
-                "not identifiable from these flights (±{}): kept at the prior",
-                ci95.map_or("∞".into(), |ci| format!("{ci:.3}"))
-            )),
+            _ => Some(too_wide(ci95)),
         }
     };
-    let value = if note.is_none() { drag } else { prior };
-    let rms = [samples.rms(prior), samples.rms(value)];
-    let knob = FittedKnob {
+    let knob = judged(knob, prior, drag, ci95, note);
+    let rms = [samples.rms(prior), samples.rms(knob.value)];
+    (knob, rms)
+}
+
+/// `knob` at `fitted` with its interval when there is no `note` (identified), else at its
+/// `prior` with the note.
+fn judged(
+    knob: Knob,
+    prior: f64,
+    fitted: f64,
+    ci95: Option<f64>,
+    note: Option<String>,
+) -> FittedKnob {
+    let identified = note.is_none();
+    FittedKnob {
         knob,
         prior,
-        value,
-        ci95: ci95.filter(|_| note.is_none()),
+        value: if identified { fitted } else { prior },
+        ci95: ci95.filter(|_| identified),
         note,
-    };
-    (knob, rms)
+    }
+}
+
+/// The note of a value whose 95 % interval is too wide (or undetermined).
+fn too_wide(ci95: Option<f64>) -> String {
+    format!(
+        "not identifiable from these flights (±{}): kept at the prior",
+        ci95.map_or("∞".into(), |ci| format!("{ci:.3}"))
+    )
 }
 
 /// `flights` with each drone's left-out intervals replaced by `events` (one per flight).
