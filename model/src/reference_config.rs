@@ -409,7 +409,13 @@ mod tests {
             config("kind = \"waypoints\"\n").kind,
             ReferenceKind::Waypoints
         );
-        assert_eq!(ReferenceKind::Polynomial.name(), "polynomial");
+        // `name` is the file's word for every kind: what serde reads back.
+        use ReferenceKind::*;
+        for kind in [
+            Fixed, Circle, Lemniscate, Waypoints, Table, Polynomial, Segments,
+        ] {
+            assert_eq!(config(&format!("kind = \"{}\"\n", kind.name())).kind, kind);
+        }
     }
 
     #[test]

@@ -448,7 +448,7 @@ fn check_translational(fleet: &Fleet, flight: &Path, report: &Value) -> Vec<Stri
 /// within, s). A thrust loss kicks the attitude at once. A degraded loop shows only as the drone
 /// manoeuvres, its residual growing at a few degrees per second: with the threshold the
 /// calibration advises (3× the healthy p99, ~0.4°; its residuals are ~10× smaller than with the
-/// defaults) it is flagged within 0.1–0.22 s — the heavier, slower vehicle's the latest
+/// defaults) it is flagged within 0.08–0.22 s — the heavier, slower vehicle's the latest
 /// (0.26 s at the 0.5° the calibration advised before; 0.33 s with the true parameters and the
 /// default threshold on the bundled faulty sample).
 const FAULTS: [(&str, &str, f64, f64); 2] = [

@@ -11,6 +11,7 @@
 //! the disturbance estimate (see `calibrate::translational`).
 
 use quadtwin_model::attitude::DesiredDerivatives;
+use quadtwin_model::config_bounds::THRUST_SCALE;
 use quadtwin_model::feedforward::FeedForward;
 use quadtwin_model::scenario::Scenario;
 
@@ -178,7 +179,7 @@ impl Knob {
             Self::Gravity => (9.0, 11.0),
             Self::MotorTimeConstant => (0.002, 0.2),
             Self::OwnLinearDrag(_) => (0.0, f64::INFINITY),
-            Self::OwnThrustScale(_) => (0.5, 2.0),
+            Self::OwnThrustScale(_) => (THRUST_SCALE.lo, THRUST_SCALE.hi),
             _ => (prior / 5.0, prior * 5.0),
         }
     }

@@ -186,15 +186,15 @@ pub struct DroneReport {
     pub pitch_p99_after_deg: f64,
     /// Why it was excluded from the fleet parameters.
     pub excluded: Option<String>,
-    /// Whether its attitude loop differs from the fleet's: its own gains and motor lag are in
-    /// `parameters` and in the calibrated config (`[drone.<name>.attitude]`,
-    /// `[drone.<name>.vehicle]`).
+    /// Whether its attitude loop differs from the fleet's: its own gains are in `parameters`
+    /// and in the calibrated config (`[drone.<name>.attitude]`).
     pub own_loop: bool,
     /// RMS of its external-force estimate with the given config, N.
     pub disturbance_rms_before_n: f64,
     /// …with the calibrated config, N.
     pub disturbance_rms_after_n: f64,
-    /// RMS of the estimate's part along body z with the given config, N.
+    /// RMS of the estimate's part along body z with the given thrust scale (the drags of the
+    /// first pass, fitted with the given config), N.
     pub thrust_error_rms_before_n: f64,
     /// …with the calibrated config, N.
     pub thrust_error_rms_after_n: f64,
@@ -295,7 +295,7 @@ impl Calibration {
             self.threshold.basis
         );
         out += "drone      roll rms/p99 [°] before → after    pitch rms/p99 [°] before → after\n";
-        for (i, d) in self.drones.iter().enumerate() {
+        for d in &self.drones {
             let axis = |a: usize| {
                 format!(
                     "{:.2}/{:.2} → {:.2}/{:.2}",
@@ -311,9 +311,8 @@ impl Calibration {
             }
             if d.own_loop {
                 out += &format!(
-                    "  {}: its attitude loop differs from the fleet's: {} of its own\n",
-                    d.name,
-                    self.own_loop_kind(i)
+                    "  {}: its attitude loop differs from the fleet's: gains of its own\n",
+                    d.name
                 );
             }
         }
@@ -419,27 +418,10 @@ impl Calibration {
         )
     }
 
-    /// What drone `d` has of its own: gains, a motor lag or both.
-    fn own_loop_kind(&self, d: usize) -> &'static str {
-        let own = &self.scenario.drones[d].overrides;
-        match (
-            own.k1.is_some() || own.k2.is_some(),
-            own.motor_time_constant_s.is_some(),
-        ) {
-            (true, true) => "gains and a motor lag",
-            (false, true) => "a motor lag",
-            _ => "gains",
-        }
-    }
-
     /// `[drone.<name>.attitude]` of the drones with gains of their own.
     fn own_gains_toml(&self) -> String {
         let mut text = String::new();
-        for (d, fit) in self.drones.iter().enumerate() {
-            let own = &self.scenario.drones[d].overrides;
-            if own.k1.is_none() && own.k2.is_none() {
-                continue;
-            }
+        for (d, fit) in self.drones.iter().enumerate().filter(|(_, f)| f.own_loop) {
             let a = self.scenario.drone_model(d).attitude;
             text += &format!(
                 "\n[drone.{}.attitude]\nk1 = [{}, {}, {}]\nk2 = [{}, {}, {}]\n",

@@ -18,7 +18,7 @@
 //! scale s (collective thrust per newton commanded; m/(m + Δm) for a payload): the estimate's
 //! part along body z is exactly linear in s as it is in d, so two more runs, at the prior s₀
 //! and at s₀ + 1 (the fitted drags in both), give it, and s is the same Huber fit of that part.
-//! A thrust scale acts in every frame, hover included, so any flight pins it down; it is
+//! The thrust acts in every frame, so the scale needs no manoeuvre (unlike the drag); it is
 //! written as `[drone.<name>.vehicle] thrust_scale` only where it differs from the prior by
 //! more than its interval and [`MIN_SCALE_CHANGE`].
 
