@@ -62,6 +62,9 @@ const PROCESS_BATCH: usize = 64;
 /// Client events taken at most between two frames of the twin.
 pub(crate) const TAKE_BATCH: usize = 256;
 
+/// How long a stopped monitor keeps taking what is already in the socket's buffer.
+const STOP_DRAIN: Duration = Duration::from_secs(2);
+
 /// How a live session runs.
 #[derive(Debug, Clone)]
 pub struct LiveOptions {
@@ -244,14 +247,8 @@ async fn session(
     }
     let duration = options.duration_s.map(Duration::from_secs_f64);
     let result = turns(network, twin, sink, &mut client, &mut notes, duration).await;
-    // Stopped: the frames already received still go through the twin.
-    let result = result.and_then(|()| {
-        while let Some(pending) = network.backlog.pop_front() {
-            pass_reference(network, &mut twin.pipeline);
-            twin.process(pending, sink)?;
-        }
-        Ok(())
-    });
+    let result =
+        result.and_then(|()| drain_after_stop(network, twin, sink, &mut client, &mut notes));
     twin.print(&mut notes);
     *ended.0 = client.stats();
     *ended.1 = network.reference.as_ref().map(ReferenceReceiver::report);
@@ -312,6 +309,34 @@ async fn turns(
             }
         }
         twin.update_status(&network.counts_text());
+    }
+}
+
+/// Stopped: the frames already received go through the twin, those in the backlog and those
+/// still in the socket's buffer (a monitor behind the stream when Ctrl-C came would otherwise
+/// leave the flight's last frames out of the report), for at most [`STOP_DRAIN`]: a stream that
+/// goes on is cut there.
+fn drain_after_stop(
+    network: &mut Network,
+    twin: &mut Twin<'_>,
+    sink: &mut dyn TwinSink,
+    client: &mut NatNetClient,
+    notes: &mut Vec<String>,
+) -> crate::error::Result<()> {
+    let deadline = Instant::now() + STOP_DRAIN;
+    loop {
+        network.take_ready(client, notes)?;
+        network.take_reference(client.now_ns())?;
+        if network.backlog.is_empty() {
+            return Ok(());
+        }
+        while let Some(pending) = network.backlog.pop_front() {
+            pass_reference(network, &mut twin.pipeline);
+            twin.process(pending, sink)?;
+        }
+        if Instant::now() > deadline {
+            return Ok(());
+        }
     }
 }
 
