@@ -2,7 +2,8 @@
 //! ways: stiffer and faster, without Θ̇^d/Θ̈^d feed-forward; ε and a slower feed-forward
 //! low-pass, one drone's loop softer than the others'; a heavier, slower-motored vehicle with a
 //! slower derivative filter, one drone with 4× the drag; no feed-forward at all, one drone
-//! carrying a payload its firmware does not know. Each is calibrated from the default
+//! carrying a payload its firmware does not know and another with motors three times slower
+//! than the others'. Each is calibrated from the default
 //! formation config on one nominal 30 s flight, then replayed; a faulty flight of each is
 //! replayed with its calibrated config.
 
@@ -109,10 +110,12 @@ const FLEETS: [Fleet; 4] = [
     },
     Fleet {
         name: "no-feed-forward",
-        // uav2 carries 22 g its firmware's 0.42 kg does not include: 0.42/0.442 ≈ 0.95.
+        // uav2 carries 22 g its firmware's 0.42 kg does not include: 0.42/0.442 ≈ 0.95; uav3's
+        // motors are three times slower than the others'.
         firmware: "[controller]\nfeed_forward = { source = \"zero\" }\n\
                    [vehicle]\nmotor_time_constant_s = 0.01\n\
-                   [drone.uav2.vehicle]\nthrust_scale = 0.95\n",
+                   [drone.uav2.vehicle]\nthrust_scale = 0.95\n\
+                   [drone.uav3.vehicle]\nmotor_time_constant_s = 0.03\n",
         latency_s: 0.010,
         truth: &[
             ("roll_k2_per_eps", 28.0),
@@ -124,7 +127,7 @@ const FLEETS: [Fleet; 4] = [
         ],
         feed_forward: "zero",
         derivatives: "filtered",
-        own: &[],
+        own: &[("uav3", "motor_time_constant_s", 0.03)],
         drag: &[],
         thrust_scale: &[("uav2", 0.95)],
     },

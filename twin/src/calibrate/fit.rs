@@ -179,6 +179,7 @@ fn column_groups(knobs: &[Knob]) -> Vec<Vec<usize>> {
         let kind = match k {
             Knob::OwnStiffness(_, a) => Knob::OwnStiffness(0, a),
             Knob::OwnDamping(_, a) => Knob::OwnDamping(0, a),
+            Knob::OwnMotorTimeConstant(_) => Knob::OwnMotorTimeConstant(0),
             Knob::OwnLinearDrag(_) => Knob::OwnLinearDrag(0),
             _ => {
                 groups.push(vec![j]);

@@ -6,7 +6,8 @@
 //! keeps its configured value. Positive quantities are fitted as logarithms (scale-free steps,
 //! never negative); the latency as itself, clamped at 0. A drone whose loop differs from the
 //! fleet's gets its own k1Θ/ε², k2Θ/ε ([`Knob::OwnStiffness`], [`Knob::OwnDamping`]), written
-//! as `[drone.<name>.attitude]`. Each drone's linear drag
+//! as `[drone.<name>.attitude]`, and/or its own motor lag ([`Knob::OwnMotorTimeConstant`]),
+//! written as `[drone.<name>.vehicle] motor_time_constant_s`. Each drone's linear drag
 //! ([`Knob::OwnLinearDrag`]) and thrust scale ([`Knob::OwnThrustScale`]) are fitted apart, from
 //! the disturbance estimate (see `calibrate::translational`).
 
@@ -42,6 +43,8 @@ pub enum Knob {
     OwnStiffness(usize, usize),
     /// One drone's own k2Θ/ε of an axis (drone index, axis), 1/s.
     OwnDamping(usize, usize),
+    /// One drone's own first-order motor lag (drone index), s.
+    OwnMotorTimeConstant(usize),
     /// One drone's own linear drag at its configured mass (drone index), N·s/m.
     OwnLinearDrag(usize),
     /// One drone's collective thrust per newton commanded (drone index).
@@ -95,6 +98,7 @@ impl Knob {
             Self::InertiaRatio => "inertia ratio J_zz/J_xx [-]".into(),
             Self::OwnStiffness(_, a) => format!("{} k1Θ/ε² [1/s²]", AXES[a]),
             Self::OwnDamping(_, a) => format!("{} k2Θ/ε [1/s]", AXES[a]),
+            Self::OwnMotorTimeConstant(_) => "motor time constant [s]".into(),
             Self::OwnLinearDrag(_) => "linear drag [N·s/m]".into(),
             Self::OwnThrustScale(_) => "thrust scale [-]".into(),
         }
@@ -115,6 +119,7 @@ impl Knob {
             Self::InertiaRatio => "inertia_ratio_zz_xx".into(),
             Self::OwnStiffness(_, a) => format!("{}_k1_per_eps2", AXES[a]),
             Self::OwnDamping(_, a) => format!("{}_k2_per_eps", AXES[a]),
+            Self::OwnMotorTimeConstant(_) => "motor_time_constant_s".into(),
             Self::OwnLinearDrag(_) => "linear_drag_n_s_m".into(),
             Self::OwnThrustScale(_) => "thrust_scale".into(),
         }
@@ -125,6 +130,7 @@ impl Knob {
         match self {
             Self::OwnStiffness(d, _)
             | Self::OwnDamping(d, _)
+            | Self::OwnMotorTimeConstant(d)
             | Self::OwnLinearDrag(d)
             | Self::OwnThrustScale(d) => Some(d),
             _ => None,
@@ -165,6 +171,7 @@ impl Knob {
             }
             Self::OwnStiffness(d, a) => scenario.drone_model(d).attitude.k1[a] / (eps * eps),
             Self::OwnDamping(d, a) => scenario.drone_model(d).attitude.k2[a] / eps,
+            Self::OwnMotorTimeConstant(d) => scenario.drone_model(d).plant.motor_time_constant_s,
             Self::OwnLinearDrag(d) => scenario.drone_model(d).plant.linear_drag_n_s_m,
             Self::OwnThrustScale(d) => scenario.drone_model(d).plant.thrust_scale,
         }
@@ -177,7 +184,7 @@ impl Knob {
         match self {
             Self::Latency => (0.0, 0.05),
             Self::Gravity => (9.0, 11.0),
-            Self::MotorTimeConstant => (0.002, 0.2),
+            Self::MotorTimeConstant | Self::OwnMotorTimeConstant(_) => (0.002, 0.2),
             Self::OwnLinearDrag(_) => (0.0, f64::INFINITY),
             Self::OwnThrustScale(_) => (THRUST_SCALE.lo, THRUST_SCALE.hi),
             _ => (prior / 5.0, prior * 5.0),
@@ -215,6 +222,9 @@ impl Knob {
                 let mut k2 = scenario.drone_model(d).attitude.k2;
                 k2[a] = value * eps;
                 scenario.drones[d].overrides.k2 = Some(k2);
+            }
+            Self::OwnMotorTimeConstant(d) => {
+                scenario.drones[d].overrides.motor_time_constant_s = Some(value)
             }
             Self::OwnLinearDrag(d) => {
                 scenario.drones[d].overrides.linear_drag_n_s_m = Some(value.max(0.0))

@@ -70,9 +70,11 @@ pub struct DroneFit {
     pub after: [AxisStats; 2],
     /// Why the drone was left out of the fleet's parameters, if it was.
     pub excluded: Option<String>,
-    /// Whether its attitude loop differs from the fleet's (it has gains and a motor lag of its
-    /// own).
+    /// Whether its attitude loop differs from the fleet's (it has gains and/or a motor lag of
+    /// its own).
     pub own_loop: bool,
+    /// Whether it has attitude gains of its own (`[drone.<name>.attitude]`).
+    pub own_gains: bool,
     /// RMS of its external-force estimate (the translational residual the disturbance detector
     /// judges) with the given config and with the calibrated one, N.
     pub force_rms_n: [f64; 2],
@@ -186,8 +188,9 @@ pub struct DroneReport {
     pub pitch_p99_after_deg: f64,
     /// Why it was excluded from the fleet parameters.
     pub excluded: Option<String>,
-    /// Whether its attitude loop differs from the fleet's: its own gains are in `parameters`
-    /// and in the calibrated config (`[drone.<name>.attitude]`).
+    /// Whether its attitude loop differs from the fleet's: its own gains and/or motor lag are in
+    /// `parameters` and in the calibrated config (`[drone.<name>.attitude]`, `[drone.<name>.vehicle]
+    /// motor_time_constant_s`).
     pub own_loop: bool,
     /// RMS of its external-force estimate with the given config, N.
     pub disturbance_rms_before_n: f64,
@@ -310,8 +313,21 @@ impl Calibration {
                 out += &format!("  {}: {why}\n", d.name);
             }
             if d.own_loop {
+                let lag = self
+                    .scenario
+                    .drones
+                    .iter()
+                    .find(|o| o.name == d.name)
+                    .and_then(|o| o.overrides.motor_time_constant_s);
+                let what = match (d.own_gains, lag) {
+                    (true, Some(tau)) => {
+                        format!("gains and a motor lag ({:.1} ms) of its own", tau * 1e3)
+                    }
+                    (false, Some(tau)) => format!("a motor lag of its own ({:.1} ms)", tau * 1e3),
+                    _ => "gains of its own".to_owned(),
+                };
                 out += &format!(
-                    "  {}: its attitude loop differs from the fleet's: gains of its own\n",
+                    "  {}: its attitude loop differs from the fleet's: {what}\n",
                     d.name
                 );
             }
@@ -421,7 +437,7 @@ impl Calibration {
     /// `[drone.<name>.attitude]` of the drones with gains of their own.
     fn own_gains_toml(&self) -> String {
         let mut text = String::new();
-        for (d, fit) in self.drones.iter().enumerate().filter(|(_, f)| f.own_loop) {
+        for (d, fit) in self.drones.iter().enumerate().filter(|(_, f)| f.own_gains) {
             let a = self.scenario.drone_model(d).attitude;
             text += &format!(
                 "\n[drone.{}.attitude]\nk1 = [{}, {}, {}]\nk2 = [{}, {}, {}]\n",

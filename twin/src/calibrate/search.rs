@@ -23,7 +23,7 @@ use crate::engine::TwinParams;
 use crate::twin_config::TwinConfig;
 
 pub use self::discrete::{DiscreteOption, derivatives_name, feed_forward_name};
-use self::own::OwnGains;
+use self::own::OwnLoops;
 
 /// Knobs left at their prior, with why.
 type Notes = Vec<(Knob, String)>;
@@ -75,7 +75,7 @@ pub fn calibrate_flights(
     state.huber_rad = huber_scale(&before).max(MIN_HUBER_RAD);
 
     let mut fleet = state.fit_fleet(scenario, knobs, notes, tilted)?;
-    let (mut model, mut params, own) = state.own_gains_stage(&mut fleet, &config.params, tilted)?;
+    let (mut model, mut params, own) = state.own_loops_stage(&mut fleet, &config.params, tilted)?;
     progress.inc(1);
     let own_search = state.with_params(&params);
     let after = own_search.stats(&model, &own.knobs, &own.x, names.len());
@@ -107,6 +107,7 @@ pub fn calibrate_flights(
             after: after[d],
             excluded: fleet.excluded[d].clone(),
             own_loop: own.drones().contains(&d),
+            own_gains: own.gain_drones().contains(&d),
             force_rms_n: [drag[d].rms_before_n, drag[d].rms_after_n],
             thrust_rms_n: [drag[d].thrust_rms_before_n, drag[d].thrust_rms_after_n],
         })
@@ -184,7 +185,7 @@ struct Fitted {
 /// fitted ones, those left at the prior, then the drones' own gains.
 fn results(
     fleet: &FleetFit,
-    own: &OwnGains,
+    own: &OwnLoops,
     config: (&Scenario, &TwinParams),
     calibrated: (&Scenario, &TwinParams),
 ) -> Vec<FittedKnob> {

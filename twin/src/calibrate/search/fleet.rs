@@ -1,10 +1,11 @@
 //! The fleet's parameters: the main fit, the discrete options compared, the drones that do
-//! not fit the fleet left out (those whose loop merely differs get gains of their own later;
+//! not fit the fleet left out (those whose loop merely differs get values of their own later;
 //! those that do not look nominal even so are excluded), the knobs the flights do not pin down
 //! put back to their prior.
 
 use quadtwin_model::scenario::Scenario;
 
+use super::own::{Round, own_knobs};
 use super::{DiscreteOption, Fitted, FleetFit, Notes, PATIENCE, Search, not_nominal, prior_values};
 use crate::calibrate::CalibrateError;
 use crate::calibrate::fit::Sample;
@@ -74,8 +75,8 @@ impl Search<'_> {
     }
 
     /// Leaves the drones that do not fit the fleet's parameters out of them and refits without
-    /// them (from the config's values). A drone that fits with attitude gains of its own stays
-    /// nominal (its own gains are fitted later); the others are excluded, with why.
+    /// them (from the config's values). A drone that fits with an attitude loop of its own stays
+    /// nominal (its own values are fitted later); the others are excluded, with why.
     fn leave_out_misfits(
         &self,
         model: &Scenario,
@@ -102,8 +103,12 @@ impl Search<'_> {
         }
         let (fleet_model, fleet_params) = self.context(model, knobs, samples_used).model(x);
         let own_search = self.with_params(&fleet_params);
-        let misfit_samples = samples::select(self.flights, &misfits);
-        let own = own_search.fit_own_gains(&fleet_model, &misfits, tilted, &misfit_samples)?;
+        let own = own_search.fit_own_loops(
+            &fleet_model,
+            &own_knobs(&misfits, tilted),
+            None,
+            Round::Screen,
+        )?;
         let with_own = own_search.stats(&fleet_model, &own.knobs, &own.x, drones);
         for &d in &misfits {
             after[d] = with_own[d];
