@@ -154,6 +154,7 @@ impl Search<'_> {
         if own.knobs.is_empty() {
             return Ok((model, params, own));
         }
+        self.progress.inc_length(1);
         let (x, intervals) = self.with_params(&params).fit_values(
             &model,
             &own.knobs,
