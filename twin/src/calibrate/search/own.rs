@@ -106,8 +106,8 @@ impl Search<'_> {
     /// different (their values against the drones' median) are set aside and the fleet's
     /// values refitted from the others — one odd drone pulls the first fit towards itself —
     /// then every nominal drone's own values are fitted again against those and kept where
-    /// they also explain the drone's residuals better (the fleet refitted once more if that
-    /// changed who flies its values). Returns the fleet's model and twin settings (`config`
+    /// they also explain the drone's residuals better (the fleet refitted once more if a drone
+    /// it was refitted from keeps values of its own). Returns the fleet's model and twin settings (`config`
     /// with the fleet's latency) and the own loops (not applied).
     pub(super) fn own_loops_stage(
         &self,
@@ -124,6 +124,11 @@ impl Search<'_> {
             .with_params(&params)
             .fit_own_loops(&model, &knobs, None, Round::Screen)?;
         let shared = without(&nominal, &first.drones());
+        eprintln!(
+            "DEBUG screen: {:?} evals {}",
+            first.knobs,
+            self.evaluations.load(std::sync::atomic::Ordering::Relaxed)
+        );
         if first.knobs.is_empty() || shared.is_empty() {
             return Ok((model, params, first));
         }
@@ -146,7 +151,14 @@ impl Search<'_> {
             self.with_params(&params)
                 .fit_own_loops(&model, &knobs, Some(&start), Round::Decide)?;
         let flying_the_fleets = without(&nominal, &own.drones());
-        if flying_the_fleets == shared || flying_the_fleets.is_empty() {
+        eprintln!(
+            "DEBUG decide: {:?} evals {}",
+            own.knobs,
+            self.evaluations.load(std::sync::atomic::Ordering::Relaxed)
+        );
+        // The fleet was refitted from `shared`: only a drone of those that now keeps values of
+        // its own makes it refit again (one set aside that keeps none merely lent no data).
+        if !own.drones().iter().any(|d| shared.contains(d)) || flying_the_fleets.is_empty() {
             return Ok((model, params, own));
         }
         self.refit_fleet(fleet, &samples::select(self.flights, &flying_the_fleets))?;
@@ -200,9 +212,17 @@ impl Search<'_> {
                 Round::Screen => reference(knobs, &values, j, drones.len()),
                 Round::Decide => None,
             };
+            // The median is an estimate as uncertain as the value: their difference's interval
+            // is √2 times the value's.
+            let widen = if median.is_some() {
+                std::f64::consts::SQRT_2
+            } else {
+                1.0
+            };
             let reference = median.unwrap_or_else(|| knobs[j].from_internal(fleet[j]));
-            let margin =
-                intervals[j].map_or(f64::INFINITY, |ci| ci.max(MIN_DIFFERENCE * reference));
+            let margin = intervals[j].map_or(f64::INFINITY, |ci| {
+                (widen * ci).max(MIN_DIFFERENCE * reference)
+            });
             (values[j] - reference).abs() > margin
         };
         let mut differing: Vec<Group> = (0..knobs.len())
