@@ -124,11 +124,6 @@ impl Search<'_> {
             .with_params(&params)
             .fit_own_loops(&model, &knobs, None, Round::Screen)?;
         let shared = without(&nominal, &first.drones());
-        eprintln!(
-            "DEBUG screen: {:?} evals {}",
-            first.knobs,
-            self.evaluations.load(std::sync::atomic::Ordering::Relaxed)
-        );
         if first.knobs.is_empty() || shared.is_empty() {
             return Ok((model, params, first));
         }
@@ -151,11 +146,6 @@ impl Search<'_> {
             self.with_params(&params)
                 .fit_own_loops(&model, &knobs, Some(&start), Round::Decide)?;
         let flying_the_fleets = without(&nominal, &own.drones());
-        eprintln!(
-            "DEBUG decide: {:?} evals {}",
-            own.knobs,
-            self.evaluations.load(std::sync::atomic::Ordering::Relaxed)
-        );
         // The fleet was refitted from `shared`: only a drone of those that now keeps values of
         // its own makes it refit again (one set aside that keeps none merely lent no data).
         if !own.drones().iter().any(|d| shared.contains(d)) || flying_the_fleets.is_empty() {
