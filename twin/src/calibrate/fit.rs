@@ -176,15 +176,9 @@ fn column_groups(knobs: &[Knob]) -> Vec<Vec<usize>> {
     let mut groups: Vec<Vec<usize>> = Vec::new();
     let mut own: Vec<(Knob, Vec<usize>)> = Vec::new();
     for (j, &k) in knobs.iter().enumerate() {
-        let kind = match k {
-            Knob::OwnStiffness(_, a) => Knob::OwnStiffness(0, a),
-            Knob::OwnDamping(_, a) => Knob::OwnDamping(0, a),
-            Knob::OwnMotorTimeConstant(_) => Knob::OwnMotorTimeConstant(0),
-            Knob::OwnLinearDrag(_) => Knob::OwnLinearDrag(0),
-            _ => {
-                groups.push(vec![j]);
-                continue;
-            }
+        let Some(kind) = k.kind() else {
+            groups.push(vec![j]);
+            continue;
         };
         match own.iter_mut().find(|(o, _)| *o == kind) {
             Some((_, g)) => g.push(j),

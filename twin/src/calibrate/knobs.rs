@@ -137,6 +137,19 @@ impl Knob {
         }
     }
 
+    /// The same value of drone 0 for a drone's own knob (the same gain, lag or drag of every
+    /// drone share it); `None` for the fleet's.
+    pub fn kind(self) -> Option<Self> {
+        match self {
+            Self::OwnStiffness(_, a) => Some(Self::OwnStiffness(0, a)),
+            Self::OwnDamping(_, a) => Some(Self::OwnDamping(0, a)),
+            Self::OwnMotorTimeConstant(_) => Some(Self::OwnMotorTimeConstant(0)),
+            Self::OwnLinearDrag(_) => Some(Self::OwnLinearDrag(0)),
+            Self::OwnThrustScale(_) => Some(Self::OwnThrustScale(0)),
+            _ => None,
+        }
+    }
+
     /// Whether the knob is fitted as its logarithm.
     pub fn logarithmic(self) -> bool {
         !matches!(

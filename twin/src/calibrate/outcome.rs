@@ -70,17 +70,23 @@ pub struct DroneFit {
     pub after: [AxisStats; 2],
     /// Why the drone was left out of the fleet's parameters, if it was.
     pub excluded: Option<String>,
-    /// Whether its attitude loop differs from the fleet's (it has gains and/or a motor lag of
-    /// its own).
-    pub own_loop: bool,
     /// Whether it has attitude gains of its own (`[drone.<name>.attitude]`).
     pub own_gains: bool,
+    /// Whether it has a motor lag of its own (`[drone.<name>.vehicle] motor_time_constant_s`).
+    pub own_lag: bool,
     /// RMS of its external-force estimate (the translational residual the disturbance detector
     /// judges) with the given config and with the calibrated one, N.
     pub force_rms_n: [f64; 2],
     /// RMS of the estimate's part along body z (a thrust error: a payload, a wrong g), the
     /// same two, N.
     pub thrust_rms_n: [f64; 2],
+}
+
+impl DroneFit {
+    /// Whether its attitude loop differs from the fleet's: gains and/or a motor lag of its own.
+    pub fn own_loop(&self) -> bool {
+        self.own_gains || self.own_lag
+    }
 }
 
 /// A calibration's result.
@@ -240,7 +246,7 @@ impl Calibration {
                     pitch_rms_after_deg: d.after[1].rms_rad.to_degrees(),
                     pitch_p99_after_deg: d.after[1].p99_rad.to_degrees(),
                     excluded: d.excluded.clone(),
-                    own_loop: d.own_loop,
+                    own_loop: d.own_loop(),
                     disturbance_rms_before_n: d.force_rms_n[0],
                     disturbance_rms_after_n: d.force_rms_n[1],
                     thrust_error_rms_before_n: d.thrust_rms_n[0],
@@ -298,7 +304,7 @@ impl Calibration {
             self.threshold.basis
         );
         out += "drone      roll rms/p99 [°] before → after    pitch rms/p99 [°] before → after\n";
-        for d in &self.drones {
+        for (i, d) in self.drones.iter().enumerate() {
             let axis = |a: usize| {
                 format!(
                     "{:.2}/{:.2} → {:.2}/{:.2}",
@@ -312,18 +318,11 @@ impl Calibration {
             if let Some(why) = &d.excluded {
                 out += &format!("  {}: {why}\n", d.name);
             }
-            if d.own_loop {
-                let lag = self
-                    .scenario
-                    .drones
-                    .iter()
-                    .find(|o| o.name == d.name)
-                    .and_then(|o| o.overrides.motor_time_constant_s);
-                let what = match (d.own_gains, lag) {
-                    (true, Some(tau)) => {
-                        format!("gains and a motor lag ({:.1} ms) of its own", tau * 1e3)
-                    }
-                    (false, Some(tau)) => format!("a motor lag of its own ({:.1} ms)", tau * 1e3),
+            if d.own_loop() {
+                let lag_ms = self.scenario.drone_model(i).plant.motor_time_constant_s * 1e3;
+                let what = match (d.own_gains, d.own_lag) {
+                    (true, true) => format!("gains and a motor lag ({lag_ms:.1} ms) of its own"),
+                    (false, true) => format!("a motor lag of its own ({lag_ms:.1} ms)"),
                     _ => "gains of its own".to_owned(),
                 };
                 out += &format!(

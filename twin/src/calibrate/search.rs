@@ -106,8 +106,8 @@ pub fn calibrate_flights(
             before: before[d],
             after: after[d],
             excluded: fleet.excluded[d].clone(),
-            own_loop: own.drones().contains(&d),
             own_gains: own.gain_drones().contains(&d),
+            own_lag: own.lag_drones().contains(&d),
             force_rms_n: [drag[d].rms_before_n, drag[d].rms_after_n],
             thrust_rms_n: [drag[d].thrust_rms_before_n, drag[d].thrust_rms_after_n],
         })

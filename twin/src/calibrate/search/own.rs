@@ -81,18 +81,24 @@ impl OwnLoops {
 
     /// The drones that have values of their own.
     pub fn drones(&self) -> Vec<usize> {
-        let mut d: Vec<usize> = self.knobs.iter().filter_map(|k| k.drone()).collect();
-        d.sort_unstable();
-        d.dedup();
-        d
+        self.drones_where(|_| true)
     }
 
     /// The drones that have attitude gains of their own.
     pub fn gain_drones(&self) -> Vec<usize> {
+        self.drones_where(|k| !Group::of(k).lag)
+    }
+
+    /// The drones that have a motor lag of their own.
+    pub fn lag_drones(&self) -> Vec<usize> {
+        self.drones_where(|k| Group::of(k).lag)
+    }
+
+    fn drones_where(&self, keep: impl Fn(Knob) -> bool) -> Vec<usize> {
         let mut d: Vec<usize> = self
             .knobs
             .iter()
-            .filter(|k| !matches!(k, Knob::OwnMotorTimeConstant(_)))
+            .filter(|&&k| keep(k))
             .filter_map(|k| k.drone())
             .collect();
         d.sort_unstable();
@@ -107,8 +113,8 @@ impl Search<'_> {
     /// values refitted from the others — one odd drone pulls the first fit towards itself —
     /// then every nominal drone's own values are fitted again against those and kept where
     /// they also explain the drone's residuals better (the fleet refitted once more if a drone
-    /// it was refitted from keeps values of its own). Returns the fleet's model and twin settings (`config`
-    /// with the fleet's latency) and the own loops (not applied).
+    /// it was refitted from keeps values of its own). Returns the fleet's model and twin
+    /// settings (`config` with the fleet's latency) and the own loops (not applied).
     pub(super) fn own_loops_stage(
         &self,
         fleet: &mut FleetFit,
@@ -131,17 +137,12 @@ impl Search<'_> {
         let (model, params) = fleet.applied(config);
         // From the first round's values where it had them: a slow drone's lag fitted from the
         // fleet's can stop where its gains make up for part of it.
-        let start: Vec<f64> = super::prior_values(&knobs, &model, &params)
-            .into_iter()
-            .zip(&knobs)
-            .map(|(fleet, k)| {
-                first
-                    .knobs
-                    .iter()
-                    .position(|o| o == k)
-                    .map_or(fleet, |i| first.x[i])
-            })
-            .collect();
+        let mut start = super::prior_values(&knobs, &model, &params);
+        for (k, &x) in first.knobs.iter().zip(&first.x) {
+            if let Some(j) = knobs.iter().position(|o| o == k) {
+                start[j] = x;
+            }
+        }
         let own =
             self.with_params(&params)
                 .fit_own_loops(&model, &knobs, Some(&start), Round::Decide)?;
@@ -157,12 +158,9 @@ impl Search<'_> {
             return Ok((model, params, own));
         }
         self.progress.inc_length(1);
-        let (x, intervals) = self.with_params(&params).fit_values(
-            &model,
-            &own.knobs,
-            &own.drones(),
-            Some(&own.x),
-        )?;
+        let (x, intervals) =
+            self.with_params(&params)
+                .fit_values(&model, &own.knobs, &own.drones(), &own.x)?;
         Ok((
             model,
             params,
@@ -175,9 +173,9 @@ impl Search<'_> {
     }
 
     /// Fits `knobs` (own values of some drones) in `model` (the fleet's fit applied, with
-    /// `self.params` its twin settings) from `start` (`None`: the fleet's values); keeps those that differ clearly and, with
-    /// in the [`Round::Decide`], also explain their drone's residuals better
-    /// ([`Self::worth_keeping`]).
+    /// `self.params` its twin settings) from `start` (`None`: the fleet's values); keeps those
+    /// that differ clearly and, in the [`Round::Decide`], also explain their drone's residuals
+    /// better ([`Self::worth_keeping`]).
     pub(super) fn fit_own_loops(
         &self,
         model: &Scenario,
@@ -193,7 +191,7 @@ impl Search<'_> {
         self.progress
             .set_message("fitting each drone's own attitude loop");
         let fleet = super::prior_values(knobs, model, self.params);
-        let (x, intervals) = self.fit_values(model, knobs, &drones, start)?;
+        let (x, intervals) = self.fit_values(model, knobs, &drones, start.unwrap_or(&fleet))?;
         let values: Vec<f64> = (0..knobs.len())
             .map(|j| knobs[j].from_internal(x[j]))
             .collect();
@@ -269,18 +267,16 @@ impl Search<'_> {
             .collect()
     }
 
-    /// `knobs` fitted on the samples of `drones` from `start` (`None`: the fleet's values),
-    /// with their intervals.
+    /// `knobs` fitted on the samples of `drones` from the internal values `x0`, with their
+    /// intervals.
     fn fit_values(
         &self,
         model: &Scenario,
         knobs: &[Knob],
         drones: &[usize],
-        start: Option<&[f64]>,
+        x0: &[f64],
     ) -> Result<(Vec<f64>, Vec<Option<f64>>), CalibrateError> {
         let samples_used: Vec<Sample> = samples::select(self.flights, drones);
-        let fleet = super::prior_values(knobs, model, self.params);
-        let x0 = start.unwrap_or(&fleet);
         let x = self.fit(model, knobs, &samples_used, x0, OWN_PATIENCE)?;
         let intervals = self.intervals(model, knobs, &samples_used, &x);
         Ok((x, intervals))
@@ -365,14 +361,8 @@ fn reference(knobs: &[Knob], values: &[f64], j: usize, drones: usize) -> Option<
     if drones < MEDIAN_FROM_DRONES {
         return None;
     }
-    let kind = |k: Knob| match k {
-        Knob::OwnStiffness(_, a) => Knob::OwnStiffness(0, a),
-        Knob::OwnDamping(_, a) => Knob::OwnDamping(0, a),
-        Knob::OwnMotorTimeConstant(_) => Knob::OwnMotorTimeConstant(0),
-        other => other,
-    };
     let mut same: Vec<f64> = (0..knobs.len())
-        .filter(|&i| kind(knobs[i]) == kind(knobs[j]))
+        .filter(|&i| knobs[i].kind() == knobs[j].kind())
         .map(|i| values[i])
         .collect();
     same.sort_by(f64::total_cmp);
